@@ -1,0 +1,236 @@
+//! File plumbing shared by every stage: JSON read with errors that name the file and the
+//! problem, atomic writes (temp file, fsync, rename) so a crash never leaves a half-written
+//! output or loses a previous save, PNG read/write at 8 and 16 bits, and float32 `.npy`.
+//! Nothing here knows about scenes or models.
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+#[derive(Debug, thiserror::Error)]
+pub enum IoError {
+    #[error("{path}: {source}")]
+    Os { path: String, source: std::io::Error },
+    #[error("{path}: malformed JSON: {message}")]
+    Json { path: String, message: String },
+    #[error("{path}: {problem}")]
+    Format { path: String, problem: String },
+}
+
+pub fn show(path: &Path) -> String {
+    path.display().to_string()
+}
+
+fn os(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
+    move |source| IoError::Os { path: show(path), source }
+}
+
+pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
+    IoError::Format { path: show(path), problem: problem.into() }
+}
+
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
+    let text = fs::read_to_string(path).map_err(os(path))?;
+    serde_json::from_str(&text).map_err(|e| IoError::Json { path: show(path), message: e.to_string() })
+}
+
+/// Writes bytes so that `path` holds either its old content or all of the new, never a part.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)?;
+        // The rename is durable only once the directory entry is.
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result.map_err(os(path))
+}
+
+pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<(), IoError> {
+    let text = serde_json::to_vec_pretty(value).expect("serializing plain data cannot fail");
+    write_atomic(path, &text)
+}
+
+pub fn create_dir_all(path: &Path) -> Result<(), IoError> {
+    fs::create_dir_all(path).map_err(os(path))
+}
+
+fn encode_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+    bytes: &[u8],
+) -> Result<(), IoError> {
+    use image::ImageEncoder;
+    let mut buf = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut buf)
+        .write_image(bytes, width, height, color)
+        .map_err(|e| format_err(path, format!("cannot encode PNG: {e}")))?;
+    write_atomic(path, &buf)
+}
+
+pub fn write_rgb8_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), IoError> {
+    encode_png(path, width, height, image::ExtendedColorType::Rgb8, rgb)
+}
+
+pub fn write_gray16_png(path: &Path, width: u32, height: u32, v: &[u16]) -> Result<(), IoError> {
+    // PNG stores 16-bit samples big-endian.
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
+    encode_png(path, width, height, image::ExtendedColorType::L16, &bytes)
+}
+
+fn open_image(path: &Path) -> Result<image::DynamicImage, IoError> {
+    let reader = image::ImageReader::open(path).map_err(os(path))?;
+    let reader = reader
+        .with_guessed_format()
+        .map_err(|e| format_err(path, format!("cannot read image: {e}")))?;
+    reader
+        .decode()
+        .map_err(|e| format_err(path, format!("corrupt or unsupported image: {e}")))
+}
+
+/// Reads any 8- or 16-bit colour or grey PNG as 8-bit RGB.
+pub fn read_rgb8(path: &Path) -> Result<image::RgbImage, IoError> {
+    Ok(open_image(path)?.to_rgb8())
+}
+
+/// Reads a single-channel 16-bit PNG (depth in mm, mask labels); refuses colour images so that
+/// a mislabelled file is not silently reinterpreted.
+pub fn read_gray16(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
+    let img = open_image(path)?;
+    match img {
+        image::DynamicImage::ImageLuma16(g) => {
+            let (w, h) = g.dimensions();
+            Ok((w, h, g.into_raw()))
+        }
+        image::DynamicImage::ImageLuma8(g) => {
+            let (w, h) = g.dimensions();
+            Ok((w, h, g.into_raw().into_iter().map(u16::from).collect()))
+        }
+        other => Err(format_err(
+            path,
+            format!("expected a single-channel 16-bit PNG, found {:?}", other.color()),
+        )),
+    }
+}
+
+/// A float32 array read from or written to `.npy` (little-endian, C order).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NpyF32 {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<(), IoError> {
+    assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape does not match data");
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape_txt = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_txt}, }}");
+    // The header is padded so that the data starts on a 64-byte boundary (npy format 1.0).
+    let unpadded = 10 + header.len() + 1;
+    header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
+    header.push('\n');
+    let mut out = BufWriter::new(Vec::with_capacity(10 + header.len() + 4 * data.len()));
+    out.write_all(b"\x93NUMPY\x01\x00").unwrap();
+    out.write_all(&(header.len() as u16).to_le_bytes()).unwrap();
+    out.write_all(header.as_bytes()).unwrap();
+    for v in data {
+        out.write_all(&v.to_le_bytes()).unwrap();
+    }
+    write_atomic(path, &out.into_inner().unwrap())
+}
+
+pub fn read_npy_f32(path: &Path) -> Result<NpyF32, IoError> {
+    let bytes = fs::read(path).map_err(os(path))?;
+    parse_npy_f32(&bytes).map_err(|p| format_err(path, p))
+}
+
+fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy file".into());
+    }
+    let (hlen, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => {
+            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+        }
+        v => return Err(format!("unsupported .npy version {v}")),
+    };
+    let header = bytes
+        .get(start..start + hlen)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("truncated .npy header")?;
+    if !header.contains("'<f4'") {
+        return Err(format!("expected float32 little-endian ('<f4'), header is {}", header.trim()));
+    }
+    if header.contains("'fortran_order': True") {
+        return Err("Fortran-ordered arrays are not supported".into());
+    }
+    let open = header.find("'shape':").ok_or("no shape in .npy header")?;
+    let rest = &header[open..];
+    let (l, r) = (rest.find('(').ok_or("bad shape")?, rest.find(')').ok_or("bad shape")?);
+    let shape: Vec<usize> = rest[l + 1..r]
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape entry '{s}'")))
+        .collect::<Result<_, _>>()?;
+    let count = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).ok_or("shape overflows")?;
+    let body = &bytes[start + hlen..];
+    if body.len() != count.checked_mul(4).ok_or("shape overflows")? {
+        return Err(format!("shape {shape:?} needs {} bytes of data, file has {}", count * 4, body.len()));
+    }
+    let data = body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    Ok(NpyF32 { shape, data })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn npy_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        let data: Vec<f32> = (0..24).map(|i| i as f32 * 0.5).collect();
+        write_npy_f32(&p, &[2, 4, 3], &data).unwrap();
+        let back = read_npy_f32(&p).unwrap();
+        assert_eq!(back.shape, vec![2, 4, 3]);
+        assert_eq!(back.data, data);
+        let raw = fs::read(&p).unwrap();
+        assert_eq!((raw.len() - 24 * 4) % 64, 0, "data must start 64-byte aligned");
+    }
+
+    #[test]
+    fn truncated_npy_is_an_error_not_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        write_npy_f32(&p, &[10], &[1.0; 10]).unwrap();
+        let raw = fs::read(&p).unwrap();
+        fs::write(&p, &raw[..raw.len() - 3]).unwrap();
+        let err = read_npy_f32(&p).unwrap_err().to_string();
+        assert!(err.contains("a.npy") && err.contains("bytes"), "{err}");
+    }
+
+    #[test]
+    fn atomic_write_to_a_missing_folder_fails_and_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nope").join("x.json");
+        assert!(write_atomic(&p, b"{}").is_err());
+        assert!(!dir.path().join("nope").exists());
+    }
+}

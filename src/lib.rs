@@ -1,0 +1,10 @@
+//! TopoGS Studio: posed photos of an indoor scene in, a connected planar model out (bounded
+//! planes, their edges and corners), by plane-anchored 3D Gaussians optimized under
+//! photometric, geometric and topological losses (see `docs/ARCHITECTURE.md` for the map of
+//! modules and where each equation of the paper lives).
+
+pub mod cli;
+pub mod io;
+pub mod model;
+pub mod progress;
+pub mod scene;

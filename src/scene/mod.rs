@@ -1,0 +1,28 @@
+//! The input scene: cameras (OpenCV intrinsics and world-to-camera pose), views (an image and
+//! its optional priors), datasets, and their loaders and validation. `synthetic` builds the
+//! built-in rooms with exact ground truth. This module owns reading inputs; it does not know
+//! about planes, Gaussians or models beyond carrying the ground truth it was given.
+
+pub mod camera;
+pub mod colmap;
+pub mod dataset;
+pub mod nerfstudio;
+pub mod priors;
+pub mod synthetic;
+
+pub use camera::{Camera, Intrinsics};
+pub use dataset::{Dataset, GroundTruth, View};
+
+use crate::io::IoError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error(transparent)]
+    Io(#[from] IoError),
+    #[error("{path}: {problem}")]
+    Invalid { path: String, problem: String },
+}
+
+pub(crate) fn invalid(path: &std::path::Path, problem: impl Into<String>) -> SceneError {
+    SceneError::Invalid { path: path.display().to_string(), problem: problem.into() }
+}
