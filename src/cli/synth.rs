@@ -1,18 +1,61 @@
 //! `topogs synth SPEC.json --out DIR`: generate a synthetic room dataset with ground truth.
 
 use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::scene::synthetic::{self, SceneSpec};
+use anyhow::Context;
 
 /// Generate a synthetic room (images, depth/normal/mask priors, exact ground truth) from a
-/// scene spec such as assets/scenes/demo_room.json, written as a dataset folder.
+/// scene spec, written as a dataset folder that every other command reads.
+///
+/// Examples:
+///   topogs synth assets/scenes/l_room.json --out data/l_room
+///   topogs synth demo --out data/demo        (the built-in demo room)
 #[derive(clap::Args, Debug)]
 pub struct SynthArgs {
-    /// Scene spec JSON (see DESIGN section 4), or `demo` for the built-in demo room.
+    /// Scene spec JSON (format: DESIGN section 4 / README), or the name of a built-in scene:
+    /// demo, demo_room, l_room, cluttered.
     pub spec: String,
-    /// Output dataset folder (created; existing files are overwritten).
+    /// Output dataset folder (created; files of the same name are replaced).
     #[arg(long)]
     pub out: PathBuf,
 }
 
-pub fn run(_args: SynthArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not yet")
+pub fn run(args: SynthArgs) -> anyhow::Result<()> {
+    let spec = match SceneSpec::builtin(&args.spec) {
+        Some(s) if !std::path::Path::new(&args.spec).exists() => s,
+        _ => SceneSpec::load(std::path::Path::new(&args.spec))?,
+    };
+    let bar = crate::progress::spinner(&format!("rendering {}", spec.name));
+    let t0 = Instant::now();
+    let dataset = synthetic::generate(&spec)?;
+    let t_gen = t0.elapsed().as_secs_f64();
+    bar.set_message(format!("writing {}", args.out.display()));
+    let t1 = Instant::now();
+    dataset
+        .save(&args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    bar.finish_and_clear();
+    let gt = dataset
+        .gt
+        .as_ref()
+        .expect("synthetic scenes carry ground truth");
+    let k = dataset.views[0].camera.intrinsics;
+    println!(
+        "{}: {} views at {}x{}, ground truth {} planes, {} edges, {} vertices",
+        spec.name,
+        dataset.views.len(),
+        k.width,
+        k.height,
+        gt.model.planes.len(),
+        gt.model.edges.len(),
+        gt.model.vertices.len()
+    );
+    println!(
+        "generated in {t_gen:.2} s (render, priors, ground truth), written in {:.2} s to {}",
+        t1.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
 }

@@ -42,3 +42,255 @@ pub struct Dataset {
     pub views: Vec<View>,
     pub gt: Option<GroundTruth>,
 }
+
+impl Dataset {
+    /// The built-in demo room, generated in memory.
+    pub fn demo() -> Result<Dataset, super::SceneError> {
+        super::synthetic::generate(
+            &super::synthetic::SceneSpec::builtin("demo_room").expect("demo spec is built in"),
+        )
+    }
+}
+
+/// A frame as a format loader describes it, before its image and priors are read.
+#[derive(Clone, Debug)]
+pub struct FrameRef {
+    pub name: String,
+    pub image_path: PathBuf,
+    pub camera: super::Camera,
+    pub priors: super::priors::PriorPaths,
+}
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use super::{colmap, invalid, nerfstudio, priors, SceneError};
+use crate::io;
+
+/// Refuse images whose decoded size would exhaust memory before trying to decode them.
+const MAX_PIXELS: usize = 64 << 20;
+
+impl Dataset {
+    /// `demo` (the built-in room, in memory), a scene spec `.json` (generated in memory), or a
+    /// dataset folder (nerfstudio `transforms.json` or COLMAP `sparse/0`).
+    pub fn open(arg: &str) -> Result<Dataset, SceneError> {
+        if arg == "demo" {
+            return Dataset::demo();
+        }
+        let path = Path::new(arg);
+        if path.is_file() && path.extension().is_some_and(|e| e == "json") {
+            if path.file_name().is_some_and(|n| n == "transforms.json") {
+                return Dataset::load(path.parent().unwrap_or(Path::new(".")));
+            }
+            let spec = super::synthetic::SceneSpec::load(path)?;
+            return super::synthetic::generate(&spec);
+        }
+        Dataset::load(path)
+    }
+
+    /// Reads a dataset folder, its priors and its `gt/` if present, validating sizes and poses.
+    pub fn load(root: &Path) -> Result<Dataset, SceneError> {
+        if !root.is_dir() {
+            return Err(invalid(root, "no such dataset folder"));
+        }
+        let transforms = root.join("transforms.json");
+        let sparse = root.join("sparse").join("0");
+        let frames = if transforms.is_file() {
+            nerfstudio::read(&transforms)?
+        } else if sparse.is_dir() {
+            colmap::read(root, &sparse)?
+        } else {
+            return Err(invalid(
+                root,
+                "not a dataset: expected transforms.json (nerfstudio) or sparse/0/ (COLMAP) in this folder",
+            ));
+        };
+        let views: Vec<View> = frames
+            .into_par_iter()
+            .map(|f| load_view(root, f))
+            .collect::<Result<_, _>>()?;
+        let gt = load_gt(root, &views)?;
+        let name = root
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| "dataset".into());
+        Ok(Dataset {
+            name,
+            root: Some(root.to_path_buf()),
+            views,
+            gt,
+        })
+    }
+
+    /// Writes the dataset as a folder that `load` reads back: `transforms.json`, `images/`,
+    /// priors by stem, and `gt/` when ground truth is present.
+    pub fn save(&self, root: &Path) -> Result<(), SceneError> {
+        io::create_dir_all(&root.join("images"))?;
+        self.views
+            .par_iter()
+            .try_for_each(|v| -> Result<(), SceneError> {
+                let (w, h) = v.image.dimensions();
+                io::write_rgb8_png(
+                    &root.join("images").join(format!("{}.png", v.name)),
+                    w,
+                    h,
+                    v.image.as_raw(),
+                )?;
+                priors::write_view_priors(root, v)
+            })?;
+        nerfstudio::write(&root.join("transforms.json"), self)?;
+        if let Some(gt) = &self.gt {
+            let g = root.join("gt");
+            io::create_dir_all(&g.join("planes"))?;
+            gt.model.save(&g.join("model.json"))?;
+            if let Some(mesh) = &gt.mesh {
+                mesh.save_ply(&g.join("mesh.ply"))?;
+            }
+            for (v, ids) in self.views.iter().zip(&gt.plane_ids) {
+                if let Some(ids) = ids {
+                    // Stored as id + 1 so that 0 can mean "no surface".
+                    let px: Vec<u16> = ids
+                        .iter()
+                        .map(|&p| (p + 1).clamp(0, 65535) as u16)
+                        .collect();
+                    let (w, h) = v.image.dimensions();
+                    io::write_gray16_png(
+                        &g.join("planes").join(format!("{}.png", v.name)),
+                        w,
+                        h,
+                        &px,
+                    )?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Axis-aligned bounds of the camera centres and, when present, the ground-truth geometry.
+    pub fn bounds(&self) -> (glam::DVec3, glam::DVec3) {
+        let mut lo = glam::DVec3::splat(f64::INFINITY);
+        let mut hi = glam::DVec3::splat(f64::NEG_INFINITY);
+        let mut add = |p: glam::DVec3| {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        };
+        for v in &self.views {
+            add(v.camera.center());
+            // Depth priors reach the surfaces the cameras see.
+            if let Some(d) = &v.depth {
+                let k = v.camera.intrinsics;
+                for (i, z) in d.iter().enumerate().step_by(97) {
+                    if *z > 0.0 {
+                        let px = glam::DVec2::new(
+                            (i % k.width as usize) as f64 + 0.5,
+                            (i / k.width as usize) as f64 + 0.5,
+                        );
+                        let (o, dir) = v.camera.ray_world(px);
+                        add(o + dir * *z as f64);
+                    }
+                }
+            }
+        }
+        if let Some(gt) = &self.gt {
+            for v in &gt.model.vertices {
+                add(v.position.into());
+            }
+        }
+        (lo, hi)
+    }
+}
+
+fn load_view(root: &Path, f: FrameRef) -> Result<View, SceneError> {
+    let k = f.camera.intrinsics;
+    if k.pixel_count() > MAX_PIXELS {
+        return Err(invalid(
+            &f.image_path,
+            format!(
+                "{}x{} is too large (limit {} pixels)",
+                k.width, k.height, MAX_PIXELS
+            ),
+        ));
+    }
+    if !f.image_path.is_file() {
+        return Err(invalid(&f.image_path, "image file is missing"));
+    }
+    let image = io::read_rgb8(&f.image_path)?;
+    if image.dimensions() != (k.width, k.height) {
+        return Err(invalid(
+            &f.image_path,
+            format!(
+                "expected {}x{} (from the camera intrinsics), found {}x{}",
+                k.width,
+                k.height,
+                image.width(),
+                image.height()
+            ),
+        ));
+    }
+    let size = (k.width, k.height);
+    let p = priors::PriorPaths::find(root, &f.name, f.priors);
+    Ok(View {
+        depth: p
+            .depth
+            .as_deref()
+            .map(|p| priors::read_depth(p, size))
+            .transpose()?,
+        normals: p
+            .normals
+            .as_deref()
+            .map(|p| priors::read_normals(p, size))
+            .transpose()?,
+        mask: p
+            .mask
+            .as_deref()
+            .map(|p| priors::read_mask(p, size))
+            .transpose()?,
+        name: f.name,
+        image_path: Some(f.image_path),
+        camera: f.camera,
+        image,
+    })
+}
+
+fn load_gt(root: &Path, views: &[View]) -> Result<Option<GroundTruth>, SceneError> {
+    let g = root.join("gt");
+    let model_path = g.join("model.json");
+    if !model_path.is_file() {
+        return Ok(None);
+    }
+    let model = StructuredModel::load(&model_path)?;
+    let mesh_path = g.join("mesh.ply");
+    let mesh = if mesh_path.is_file() {
+        Some(PlaneMesh::load_ply(&mesh_path)?)
+    } else {
+        None
+    };
+    let plane_ids = views
+        .iter()
+        .map(|v| {
+            let p = g.join("planes").join(format!("{}.png", v.name));
+            if !p.is_file() {
+                return Ok(None);
+            }
+            let (w, h, px) = io::read_gray16(&p)?;
+            if (w, h) != v.image.dimensions() {
+                return Err(invalid(
+                    &p,
+                    format!(
+                        "plane-id image is {w}x{h}, its view is {}x{}",
+                        v.image.width(),
+                        v.image.height()
+                    ),
+                ));
+            }
+            Ok(Some(px.into_iter().map(|x| x as i32 - 1).collect()))
+        })
+        .collect::<Result<_, SceneError>>()?;
+    Ok(Some(GroundTruth {
+        model,
+        mesh,
+        plane_ids,
+    }))
+}

@@ -19,10 +19,15 @@ use crate::io::IoError;
 pub enum SceneError {
     #[error(transparent)]
     Io(#[from] IoError),
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
     #[error("{path}: {problem}")]
     Invalid { path: String, problem: String },
 }
 
 pub(crate) fn invalid(path: &std::path::Path, problem: impl Into<String>) -> SceneError {
-    SceneError::Invalid { path: path.display().to_string(), problem: problem.into() }
+    SceneError::Invalid {
+        path: path.display().to_string(),
+        problem: problem.into(),
+    }
 }

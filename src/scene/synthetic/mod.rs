@@ -1,0 +1,105 @@
+//! The synthetic scene generator, the built-in default dataset: a room with boxes from a scene
+//! spec, cameras placed inside it, a CPU ray caster for images and exact buffers, priors that
+//! imitate monocular networks and SAM, and exact ground truth (`StructuredModel`, mesh, per-view
+//! plane ids). Produces an ordinary `Dataset`, so every later stage treats it like real data.
+
+pub mod cameras;
+pub mod noise;
+pub mod render;
+pub mod spec;
+pub mod texture;
+pub mod truth;
+pub mod world;
+
+use glam::DVec3;
+use image::RgbImage;
+use rayon::prelude::*;
+
+pub use render::Render;
+pub use spec::SceneSpec;
+
+use crate::model::mesh::PlaneMesh;
+use crate::scene::{Dataset, GroundTruth, SceneError, View};
+
+/// A generated scene: the dataset as a loader would return it, plus the exact per-view buffers
+/// (true depth and normals) that tests compare against.
+pub struct Synthetic {
+    pub dataset: Dataset,
+    pub exact: Vec<Render>,
+    pub world: world::World,
+}
+
+/// Generates the dataset of a spec (validated first).
+pub fn generate(spec: &SceneSpec) -> Result<Dataset, SceneError> {
+    Ok(generate_full(spec)?.dataset)
+}
+
+pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
+    spec.validate().map_err(|p| SceneError::Invalid {
+        path: format!("scene spec '{}'", spec.name),
+        problem: p,
+    })?;
+    let world = world::World::build(spec);
+    let truth = truth::build(&world);
+    let cams = cameras::place(spec, &world);
+    if cams.len() < spec.cameras.count {
+        return Err(SceneError::Invalid {
+            path: format!("scene spec '{}'", spec.name),
+            problem: format!(
+                "could place only {} of {} cameras inside the room and outside every box",
+                cams.len(),
+                spec.cameras.count
+            ),
+        });
+    }
+    let c = cameras::interior_center(&world);
+    let light = DVec3::new(c.x, c.y, 0.9 * world.height);
+    // Views render in parallel inside; priors per view are cheap and seeded per view.
+    let exact: Vec<Render> = cams
+        .iter()
+        .map(|cam| render::render(&world, &truth, cam, light))
+        .collect();
+    let views: Vec<View> = cams
+        .par_iter()
+        .zip(exact.par_iter())
+        .enumerate()
+        .map(|(i, (cam, r))| {
+            let p = noise::make(
+                r,
+                cam,
+                &spec.priors,
+                &truth.plane_is_wall,
+                spec.seed.wrapping_mul(1000) + i as u64,
+            );
+            let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
+            let image = RgbImage::from_raw(w, h, r.rgb.iter().flatten().copied().collect())
+                .expect("sized buffer");
+            View {
+                name: format!("frame_{i:04}"),
+                image_path: None,
+                camera: *cam,
+                image,
+                depth: Some(p.depth),
+                normals: Some(p.normals),
+                mask: Some(p.mask),
+            }
+        })
+        .collect();
+    let mesh = PlaneMesh::from_model(&truth.model);
+    let gt = GroundTruth {
+        plane_ids: exact.iter().map(|r| Some(r.plane.clone())).collect(),
+        model: truth.model,
+        mesh: Some(mesh),
+    };
+    let dataset = Dataset {
+        name: spec.name.clone(),
+        root: None,
+        views,
+        gt: Some(gt),
+    };
+    Ok(Synthetic {
+        dataset,
+        exact,
+        world,
+    })
+}

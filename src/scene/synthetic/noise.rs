@@ -1,0 +1,182 @@
+//! Priors that imitate what a monocular depth/normal network and a SAM-like segmenter give,
+//! made from the exact render: depth with a per-view scale error, a smooth low-frequency warp,
+//! per-pixel noise and blurred depth edges; normals with angular noise; instance masks from the
+//! true plane ids with jittered boundaries and per-view arbitrary labels (optionally all walls in
+//! one label, so that init must split them by normal).
+
+use glam::{DMat3, DVec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr_lite::normal;
+
+use super::render::Render;
+use super::spec::PriorSpec;
+use super::texture::value_noise;
+use crate::scene::Camera;
+
+/// Standard normal samples by Box-Muller (kept local: one function does not justify a crate).
+mod rand_distr_lite {
+    use rand::Rng;
+    pub fn normal(rng: &mut impl Rng) -> f64 {
+        let u1: f64 = rng.random::<f64>().max(1e-300);
+        let u2: f64 = rng.random();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+pub struct Priors {
+    pub depth: Vec<f32>,
+    pub normals: Vec<[f32; 3]>,
+    pub mask: Vec<u16>,
+}
+
+pub fn make(
+    render: &Render,
+    camera: &Camera,
+    spec: &PriorSpec,
+    plane_is_wall: &[bool],
+    seed: u64,
+) -> Priors {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (
+        camera.intrinsics.width as usize,
+        camera.intrinsics.height as usize,
+    );
+    Priors {
+        depth: depth_prior(render, w, h, spec, &mut rng),
+        normals: normal_prior(render, camera, spec, &mut rng),
+        mask: mask_prior(render, w, h, spec, plane_is_wall, &mut rng),
+    }
+}
+
+fn depth_prior(r: &Render, w: usize, h: usize, spec: &PriorSpec, rng: &mut ChaCha8Rng) -> Vec<f32> {
+    let scale = 1.0 + spec.depth_scale_jitter * normal(rng).clamp(-2.5, 2.5);
+    let seed: i64 = rng.random_range(0..1 << 30);
+    let blurred = blur_edges(&r.depth, w, h, spec.depth_edge_blur_px as usize);
+    (0..w * h)
+        .map(|i| {
+            let z = blurred[i] as f64;
+            if z <= 0.0 {
+                return 0.0;
+            }
+            let (x, y) = ((i % w) as f64 / w as f64, (i / w) as f64 / h as f64);
+            // Two octaves over the image: a warp that bends planes without breaking them.
+            let warp = (value_noise(glam::DVec2::new(x, y) * 1.5, seed) - 0.5) * 2.0
+                + 0.5 * (value_noise(glam::DVec2::new(x, y) * 3.0, seed + 1) - 0.5);
+            let noisy =
+                z * scale * (1.0 + spec.depth_warp * warp) * (1.0 + spec.depth_noise * normal(rng));
+            noisy.max(0.0) as f32
+        })
+        .collect()
+}
+
+/// Averages depth over a window where it jumps, as networks smear object boundaries.
+fn blur_edges(depth: &[f32], w: usize, h: usize, radius: usize) -> Vec<f32> {
+    if radius == 0 {
+        return depth.to_vec();
+    }
+    let at = |x: usize, y: usize| depth[y * w + x];
+    let mut out = depth.to_vec();
+    for y in 0..h {
+        for x in 0..w {
+            let z = at(x, y);
+            let (x0, x1, y0, y1) = (
+                x.saturating_sub(radius),
+                (x + radius).min(w - 1),
+                y.saturating_sub(radius),
+                (y + radius).min(h - 1),
+            );
+            let mut jump = false;
+            let (mut sum, mut n) = (0.0f64, 0usize);
+            for yy in y0..=y1 {
+                for xx in x0..=x1 {
+                    let v = at(xx, yy);
+                    if v > 0.0 {
+                        jump |= (v - z).abs() > 0.05 * z.max(v);
+                        sum += v as f64;
+                        n += 1;
+                    }
+                }
+            }
+            if jump && n > 0 {
+                out[y * w + x] = (sum / n as f64) as f32;
+            }
+        }
+    }
+    out
+}
+
+fn normal_prior(
+    r: &Render,
+    camera: &Camera,
+    spec: &PriorSpec,
+    rng: &mut ChaCha8Rng,
+) -> Vec<[f32; 3]> {
+    let sigma = spec.normal_noise_deg.to_radians();
+    let rot: DMat3 = camera.rotation;
+    r.normal
+        .iter()
+        .map(|n| {
+            if *n == DVec3::ZERO {
+                return [0.0; 3];
+            }
+            let c = rot * *n;
+            // Isotropic angular noise: a tangent perturbation of std sigma per axis / sqrt 2.
+            let noise = DVec3::new(normal(rng), normal(rng), normal(rng))
+                * (sigma / std::f64::consts::SQRT_2);
+            let t = noise - c * noise.dot(c);
+            let m = (c + t).normalize();
+            [m.x as f32, m.y as f32, m.z as f32]
+        })
+        .collect()
+}
+
+fn mask_prior(
+    r: &Render,
+    w: usize,
+    h: usize,
+    spec: &PriorSpec,
+    plane_is_wall: &[bool],
+    rng: &mut ChaCha8Rng,
+) -> Vec<u16> {
+    let amp = spec.mask_boundary_jitter_px;
+    let (sx, sy): (i64, i64) = (rng.random_range(0..1 << 30), rng.random_range(0..1 << 30));
+    let merged = |p: i32| -> i64 {
+        if p < 0 {
+            -1
+        } else if spec.merge_walls_in_masks
+            && plane_is_wall.get(p as usize).copied().unwrap_or(false)
+        {
+            // One shared label for every wall, kept apart from real plane ids.
+            i64::MAX
+        } else {
+            p as i64
+        }
+    };
+    let mut labels: Vec<i64> = Vec::new();
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            // A smooth displacement field moves boundaries by up to `amp` pixels, coherently
+            // along them, as a segmenter's mask edge wobbles.
+            let q = glam::DVec2::new(x, y) / 6.0;
+            let dx = (value_noise(q, sx) - 0.5) * 2.0 * amp;
+            let dy = (value_noise(q, sy) - 0.5) * 2.0 * amp;
+            let (xs, ys) = (
+                (x + dx).round().clamp(0.0, w as f64 - 1.0) as usize,
+                (y + dy).round().clamp(0.0, h as f64 - 1.0) as usize,
+            );
+            let l = merged(r.plane[ys * w + xs]);
+            if l < 0 {
+                return 0;
+            }
+            // Labels are numbered per view in order of appearance: a segmenter knows nothing of
+            // plane identity across views.
+            let k = labels.iter().position(|&v| v == l).unwrap_or_else(|| {
+                labels.push(l);
+                labels.len() - 1
+            });
+            (k + 1) as u16
+        })
+        .collect()
+}

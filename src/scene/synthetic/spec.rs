@@ -1,0 +1,373 @@
+//! The scene spec (DESIGN section 4): a room footprint and height, boxes, materials, the camera
+//! layout and the prior noise. Parsing refuses unknown fields by name; `validate` refuses
+//! geometry the generator cannot make sense of (a footprint that is not a simple polygon, boxes
+//! outside the room or inside each other).
+
+use std::path::Path;
+
+use geo::{Area, BooleanOps, Coord, LineString, Polygon};
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::io;
+use crate::scene::{invalid, SceneError};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    pub name: String,
+    #[serde(default)]
+    pub seed: u64,
+    pub room: RoomSpec,
+    #[serde(default)]
+    pub boxes: Vec<BoxSpec>,
+    #[serde(default)]
+    pub materials: MaterialSpec,
+    pub cameras: CameraSpec,
+    #[serde(default)]
+    pub priors: PriorSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoomSpec {
+    /// Floor outline (x, y) in metres, any simple polygon, either orientation.
+    pub footprint: Vec<[f64; 2]>,
+    pub height: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Centre of the box's footprint (x, y).
+    pub center: [f64; 2],
+    /// Extent along its own x and y (before yaw) and its height.
+    pub size: [f64; 3],
+    /// Height of the bottom face; 0 stands on the floor.
+    #[serde(default)]
+    pub z: f64,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// Material of this box; defaults to `materials.boxes`.
+    #[serde(default)]
+    pub material: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    pub walls: String,
+    pub floor: String,
+    pub ceiling: String,
+    pub boxes: String,
+    /// Indices of walls (footprint edge i runs from point i to i+1) rendered without texture.
+    #[serde(default)]
+    pub plain_walls: Vec<usize>,
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec {
+            walls: "plaster".into(),
+            floor: "wood".into(),
+            ceiling: "plain".into(),
+            boxes: "random".into(),
+            plain_walls: Vec::new(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub count: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Horizontal field of view.
+    pub fov_deg: f64,
+    #[serde(default = "default_height_range")]
+    pub height_range: [f64; 2],
+    /// `orbit` (a ring around the room looking across it) or `random`.
+    #[serde(default = "default_layout")]
+    pub layout: String,
+}
+
+fn default_height_range() -> [f64; 2] {
+    [1.2, 1.8]
+}
+fn default_layout() -> String {
+    "orbit".into()
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PriorSpec {
+    /// Per-pixel depth noise, relative to depth (0.01 = 1%).
+    pub depth_noise: f64,
+    /// Standard deviation of each view's depth scale error.
+    pub depth_scale_jitter: f64,
+    /// Amplitude of the smooth low-frequency relative depth warp.
+    pub depth_warp: f64,
+    /// Radius (px) over which depth discontinuities are blurred, as monocular networks do.
+    pub depth_edge_blur_px: u32,
+    pub normal_noise_deg: f64,
+    pub mask_boundary_jitter_px: f64,
+    /// Give all room walls of a view one mask label, as SAM often does.
+    pub merge_walls_in_masks: bool,
+}
+
+impl Default for PriorSpec {
+    fn default() -> Self {
+        PriorSpec {
+            depth_noise: 0.01,
+            depth_scale_jitter: 0.03,
+            depth_warp: 0.02,
+            depth_edge_blur_px: 1,
+            normal_noise_deg: 4.0,
+            mask_boundary_jitter_px: 1.0,
+            merge_walls_in_masks: false,
+        }
+    }
+}
+
+/// The built-in scenes, compiled in so that `demo` works from any folder.
+const BUILTIN: &[(&str, &str)] = &[
+    (
+        "demo_room",
+        include_str!("../../../assets/scenes/demo_room.json"),
+    ),
+    ("l_room", include_str!("../../../assets/scenes/l_room.json")),
+    (
+        "cluttered",
+        include_str!("../../../assets/scenes/cluttered.json"),
+    ),
+];
+
+pub const MATERIALS: &[&str] = &[
+    "plaster", "wood", "plain", "checker", "brick", "fabric", "random",
+];
+
+impl SceneSpec {
+    pub fn builtin_names() -> Vec<&'static str> {
+        BUILTIN.iter().map(|(n, _)| *n).collect()
+    }
+
+    /// One of the scenes in `assets/scenes/` by name (`demo` is `demo_room`).
+    pub fn builtin(name: &str) -> Option<SceneSpec> {
+        let name = if name == "demo" { "demo_room" } else { name };
+        let text = BUILTIN.iter().find(|(n, _)| *n == name)?.1;
+        Some(serde_json::from_str(text).expect("built-in scene specs are valid"))
+    }
+
+    pub fn load(path: &Path) -> Result<SceneSpec, SceneError> {
+        let spec: SceneSpec = io::read_json(path)?;
+        spec.validate().map_err(|p| invalid(path, p))?;
+        Ok(spec)
+    }
+
+    pub fn footprint(&self) -> Vec<DVec2> {
+        self.room
+            .footprint
+            .iter()
+            .map(|p| DVec2::from(*p))
+            .collect()
+    }
+
+    /// Checks everything the generator relies on; the message names the offending part.
+    pub fn validate(&self) -> Result<(), String> {
+        let fp = self.footprint();
+        if fp.len() < 3 {
+            return Err("room.footprint needs at least 3 points".into());
+        }
+        if fp.iter().any(|p| !p.is_finite()) || !self.room.height.is_finite() {
+            return Err("room has a non-finite coordinate".into());
+        }
+        if let Some((i, j)) = first_self_intersection(&fp) {
+            return Err(format!(
+                "room.footprint is not a simple polygon: edge {i} crosses edge {j}"
+            ));
+        }
+        let room = ring_polygon(&fp);
+        if room.unsigned_area() < 1e-3 {
+            return Err("room.footprint has no area".into());
+        }
+        if !(self.room.height > 0.2 && self.room.height < 100.0) {
+            return Err(format!(
+                "room.height {} is out of range (0.2 to 100 m)",
+                self.room.height
+            ));
+        }
+        for (name, m) in [
+            ("walls", &self.materials.walls),
+            ("floor", &self.materials.floor),
+            ("ceiling", &self.materials.ceiling),
+            ("boxes", &self.materials.boxes),
+        ] {
+            check_material(m).map_err(|e| format!("materials.{name}: {e}"))?;
+        }
+        if let Some(w) = self.materials.plain_walls.iter().find(|&&w| w >= fp.len()) {
+            return Err(format!(
+                "materials.plain_walls names wall {w}, the room has {}",
+                fp.len()
+            ));
+        }
+        let footprints: Vec<Polygon<f64>> = self
+            .boxes
+            .iter()
+            .map(|b| ring_polygon(&box_corners(b)))
+            .collect();
+        for (i, b) in self.boxes.iter().enumerate() {
+            let ok =
+                b.size.iter().all(|s| s.is_finite() && *s > 0.01) && b.z.is_finite() && b.z >= 0.0;
+            if !ok {
+                return Err(format!(
+                    "boxes[{i}]: sizes must be over 1 cm and z at least 0"
+                ));
+            }
+            if b.z + b.size[2] > self.room.height + 1e-9 {
+                return Err(format!("boxes[{i}] reaches above the ceiling"));
+            }
+            if let Some(m) = &b.material {
+                check_material(m).map_err(|e| format!("boxes[{i}].material: {e}"))?;
+            }
+            let outside = footprints[i].difference(&room).unsigned_area();
+            if outside > 1e-9 {
+                return Err(format!(
+                    "boxes[{i}] sticks out of the room by {outside:.3} m^2"
+                ));
+            }
+            for j in 0..i {
+                let (a, c) = (&self.boxes[j], b);
+                let z_overlap = (a.z + a.size[2]).min(c.z + c.size[2]) - a.z.max(c.z);
+                if z_overlap > 1e-9
+                    && footprints[i].intersection(&footprints[j]).unsigned_area() > 1e-9
+                {
+                    return Err(format!("boxes[{j}] and boxes[{i}] overlap"));
+                }
+            }
+        }
+        let c = &self.cameras;
+        if c.count == 0 || c.count > 2000 {
+            return Err(format!(
+                "cameras.count {} is out of range (1 to 2000)",
+                c.count
+            ));
+        }
+        if !(8..=4096).contains(&c.width) || !(8..=4096).contains(&c.height) {
+            return Err(format!(
+                "cameras: {}x{} is out of range (8 to 4096 per side)",
+                c.width, c.height
+            ));
+        }
+        if !(c.fov_deg > 10.0 && c.fov_deg < 170.0) {
+            return Err(format!(
+                "cameras.fov_deg {} is out of range (10 to 170)",
+                c.fov_deg
+            ));
+        }
+        let [lo, hi] = c.height_range;
+        if !(lo > 0.0 && lo <= hi && hi < self.room.height) {
+            return Err("cameras.height_range must lie between the floor and the ceiling".into());
+        }
+        if c.layout != "orbit" && c.layout != "random" {
+            return Err(format!(
+                "cameras.layout '{}' is unknown (use orbit or random)",
+                c.layout
+            ));
+        }
+        let p = &self.priors;
+        let finite = [
+            p.depth_noise,
+            p.depth_scale_jitter,
+            p.depth_warp,
+            p.normal_noise_deg,
+            p.mask_boundary_jitter_px,
+        ];
+        if finite.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err("priors: noise levels must be finite and non-negative".into());
+        }
+        Ok(())
+    }
+}
+
+fn check_material(m: &str) -> Result<(), String> {
+    if MATERIALS.contains(&m) {
+        Ok(())
+    } else {
+        Err(format!(
+            "unknown material '{m}' (known: {})",
+            MATERIALS.join(", ")
+        ))
+    }
+}
+
+/// The four footprint corners of a box, counter-clockwise.
+pub fn box_corners(b: &BoxSpec) -> Vec<DVec2> {
+    let (s, c) = b.yaw_deg.to_radians().sin_cos();
+    let (hx, hy) = (0.5 * b.size[0], 0.5 * b.size[1]);
+    [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+        .iter()
+        .map(|&(x, y)| DVec2::new(b.center[0] + c * x - s * y, b.center[1] + s * x + c * y))
+        .collect()
+}
+
+/// Signed area of a plan-view ring (counter-clockwise positive).
+pub fn signed_area(ring: &[DVec2]) -> f64 {
+    crate::model::geometry::shoelace(ring)
+}
+
+pub fn ring_polygon(ring: &[DVec2]) -> Polygon<f64> {
+    Polygon::new(
+        LineString::from(
+            ring.iter()
+                .map(|p| Coord { x: p.x, y: p.y })
+                .collect::<Vec<_>>(),
+        ),
+        vec![],
+    )
+}
+
+/// The first pair of non-adjacent footprint edges that touch or cross, if any.
+fn first_self_intersection(ring: &[DVec2]) -> Option<(usize, usize)> {
+    let n = ring.len();
+    let seg = |i: usize| (ring[i], ring[(i + 1) % n]);
+    for i in 0..n {
+        let (a, b) = seg(i);
+        if (b - a).length() < 1e-9 {
+            return Some((i, i));
+        }
+        for j in i + 1..n {
+            if j == i + 1 || (i == 0 && j == n - 1) {
+                continue;
+            }
+            let (c, d) = seg(j);
+            if segments_touch(a, b, c, d) {
+                return Some((i, j));
+            }
+        }
+    }
+    None
+}
+
+fn segments_touch(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
+    let orient = |p: DVec2, q: DVec2, r: DVec2| (q - p).perp_dot(r - p);
+    let on = |p: DVec2, q: DVec2, r: DVec2| {
+        r.x >= p.x.min(q.x) - 1e-12
+            && r.x <= p.x.max(q.x) + 1e-12
+            && r.y >= p.y.min(q.y) - 1e-12
+            && r.y <= p.y.max(q.y) + 1e-12
+    };
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
+        return true;
+    }
+    (o1.abs() < 1e-12 && on(a, b, c))
+        || (o2.abs() < 1e-12 && on(a, b, d))
+        || (o3.abs() < 1e-12 && on(c, d, a))
+        || (o4.abs() < 1e-12 && on(c, d, b))
+}
