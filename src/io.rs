@@ -43,9 +43,16 @@ pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
     let text = fs::read_to_string(path).map_err(os(path))?;
-    serde_json::from_str(&text).map_err(|e| IoError::Json {
-        path: show(path),
-        message: e.to_string(),
+    serde_json::from_str(&text).map_err(|e| {
+        // Python's json module writes NaN and Infinity, which JSON does not have: say so.
+        let hint = ["NaN", "Infinity"]
+            .iter()
+            .find(|w| text.contains(*w))
+            .map(|w| format!(" ({w} is not a number in JSON)"));
+        IoError::Json {
+            path: show(path),
+            message: format!("{e}{}", hint.unwrap_or_default()),
+        }
     })
 }
 

@@ -27,6 +27,8 @@ pub struct Synthetic {
     pub dataset: Dataset,
     pub exact: Vec<Render>,
     pub world: world::World,
+    /// For each world face, the model planes its visible part became.
+    pub planes_from_face: Vec<Vec<usize>>,
 }
 
 /// Generates the dataset of a spec (validated first).
@@ -88,7 +90,7 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
     let mesh = PlaneMesh::from_model(&truth.model);
     let gt = GroundTruth {
         plane_ids: exact.iter().map(|r| Some(r.plane.clone())).collect(),
-        model: truth.model,
+        model: truth.model.clone(),
         mesh: Some(mesh),
     };
     let dataset = Dataset {
@@ -101,5 +103,6 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
         dataset,
         exact,
         world,
+        planes_from_face: truth.planes_from_face,
     })
 }

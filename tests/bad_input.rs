@@ -1,0 +1,257 @@
+//! Broken inputs give a non-zero exit and one line naming the file and the problem, never a
+//! panic. Each case starts from a small valid dataset and breaks one thing.
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+use std::process::Command;
+
+use topogs::scene::{colmap, synthetic, Dataset};
+
+fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap();
+    f(&mut v);
+    fs::write(path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+fn matrix(root: &Path) -> std::path::PathBuf {
+    root.join("transforms.json")
+}
+
+type Break = fn(&Path);
+
+/// (case name, how to break the dataset, command arguments with DIR for the folder, words the
+/// error must contain).
+fn cases() -> Vec<(
+    &'static str,
+    Break,
+    &'static [&'static str],
+    &'static [&'static str],
+)> {
+    vec![
+        (
+            "missing transforms.json",
+            |d| fs::remove_file(matrix(d)).unwrap(),
+            &["info", "DIR"],
+            &["not a dataset", "transforms.json"],
+        ),
+        (
+            "malformed JSON",
+            |d| fs::write(matrix(d), "{\"frames\": [").unwrap(),
+            &["info", "DIR"],
+            &["transforms.json", "malformed JSON"],
+        ),
+        (
+            "frame names a missing image",
+            |d| fs::remove_file(d.join("images/frame_0001.png")).unwrap(),
+            &["info", "DIR"],
+            &["frame_0001.png", "missing"],
+        ),
+        (
+            "truncated PNG",
+            |d| {
+                let p = d.join("images/frame_0000.png");
+                let b = fs::read(&p).unwrap();
+                fs::write(&p, &b[..b.len() / 2]).unwrap();
+            },
+            &["info", "DIR"],
+            &["frame_0000.png", "corrupt"],
+        ),
+        (
+            "image size differs from intrinsics",
+            |d| edit_json(&matrix(d), |v| v["frames"][0]["w"] = 40.into()),
+            &["info", "DIR"],
+            &["frame_0000.png", "expected 40x24"],
+        ),
+        (
+            "NaN in a pose",
+            |d| {
+                let t = fs::read_to_string(matrix(d)).unwrap();
+                let at =
+                    t.find("\"transform_matrix\": [").unwrap() + "\"transform_matrix\": [".len();
+                let rest = &t[at..];
+                let num_start = at + rest.find(|c: char| c == '-' || c.is_ascii_digit()).unwrap();
+                let num_end = num_start + t[num_start..].find([',', ']']).unwrap();
+                fs::write(
+                    matrix(d),
+                    format!("{}NaN{}", &t[..num_start], &t[num_end..]),
+                )
+                .unwrap();
+            },
+            &["info", "DIR"],
+            &["transforms.json", "NaN"],
+        ),
+        (
+            "rotation that is not a rotation",
+            |d| {
+                edit_json(&matrix(d), |v| {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            let x = v["frames"][1]["transform_matrix"][r][c].as_f64().unwrap();
+                            v["frames"][1]["transform_matrix"][r][c] = (2.0 * x).into();
+                        }
+                    }
+                })
+            },
+            &["info", "DIR"],
+            &["transforms.json", "frame 1", "not a rotation"],
+        ),
+        (
+            "depth map of the wrong size",
+            |d| {
+                topogs::io::write_gray16_png(&d.join("depth/frame_0001.png"), 16, 12, &[1000; 192])
+                    .unwrap();
+            },
+            &["info", "DIR"],
+            &["depth/frame_0001.png", "16x12", "32x24"],
+        ),
+        (
+            "unknown COLMAP camera model",
+            |d| {
+                let ds = Dataset::load(d).unwrap();
+                fs::remove_file(matrix(d)).unwrap();
+                let sparse = d.join("sparse/0");
+                colmap::write_text(&sparse, &ds).unwrap();
+                let cams = fs::read_to_string(sparse.join("cameras.txt"))
+                    .unwrap()
+                    .replace("PINHOLE", "OPENCV_FISHEYE");
+                fs::write(sparse.join("cameras.txt"), cams).unwrap();
+            },
+            &["info", "DIR"],
+            &["cameras.txt", "OPENCV_FISHEYE", "not supported"],
+        ),
+        (
+            "truncated COLMAP binary",
+            |d| {
+                let ds = Dataset::load(d).unwrap();
+                fs::remove_file(matrix(d)).unwrap();
+                let sparse = d.join("sparse/0");
+                colmap::write_binary(&sparse, &ds).unwrap();
+                let b = fs::read(sparse.join("images.bin")).unwrap();
+                fs::write(sparse.join("images.bin"), &b[..b.len() - 20]).unwrap();
+            },
+            &["info", "DIR"],
+            &["images.bin", "truncated"],
+        ),
+        (
+            "empty frame list",
+            |d| edit_json(&matrix(d), |v| v["frames"] = serde_json::json!([])),
+            &["info", "DIR"],
+            &["transforms.json", "frame list is empty"],
+        ),
+        (
+            "huge image size",
+            |d| edit_json(&matrix(d), |v| v["frames"][0]["w"] = 1_000_000.into()),
+            &["info", "DIR"],
+            &["transforms.json", "1000000"],
+        ),
+        (
+            "missing dataset folder",
+            |d| fs::remove_dir_all(d).unwrap(),
+            &["info", "DIR"],
+            &["no such dataset folder"],
+        ),
+        (
+            "scene spec with an unknown field",
+            |d| {
+                let mut spec = serde_json::to_value(
+                    topogs::scene::synthetic::SceneSpec::builtin("demo_room").unwrap(),
+                )
+                .unwrap();
+                spec["room"]["colour"] = "red".into();
+                fs::write(d.join("spec.json"), spec.to_string()).unwrap();
+            },
+            &["synth", "DIR/spec.json", "--out", "DIR/out"],
+            &["spec.json", "unknown field `colour`"],
+        ),
+        (
+            "footprint that is not a simple polygon",
+            |d| {
+                let mut spec = serde_json::to_value(
+                    topogs::scene::synthetic::SceneSpec::builtin("demo_room").unwrap(),
+                )
+                .unwrap();
+                spec["room"]["footprint"] = serde_json::json!([[0, 0], [5, 4], [5, 0], [0, 4]]);
+                spec["boxes"] = serde_json::json!([]);
+                fs::write(d.join("spec.json"), spec.to_string()).unwrap();
+            },
+            &["synth", "DIR/spec.json", "--out", "DIR/out"],
+            &["spec.json", "not a simple polygon"],
+        ),
+        (
+            "colour image as a mask",
+            |d| {
+                topogs::io::write_rgb8_png(
+                    &d.join("masks/frame_0000.png"),
+                    32,
+                    24,
+                    &[7; 32 * 24 * 3],
+                )
+                .unwrap()
+            },
+            &["info", "DIR"],
+            &["masks/frame_0000.png", "single-channel"],
+        ),
+    ]
+}
+
+#[test]
+fn every_broken_dataset_is_refused_with_a_one_line_error_naming_the_file() {
+    let base = tempfile::tempdir().unwrap();
+    let spec = common::small_spec("demo_room", 2, 32, 24);
+    synthetic::generate(&spec)
+        .unwrap()
+        .save(base.path())
+        .unwrap();
+    assert!(
+        Dataset::load(base.path()).is_ok(),
+        "the unbroken dataset must load"
+    );
+    let all = cases();
+    assert!(all.len() >= 12);
+    for (name, breaker, args, words) in all {
+        let work = tempfile::tempdir().unwrap();
+        let dir = work.path().join("ds");
+        copy_dir(base.path(), &dir);
+        breaker(&dir);
+        let args: Vec<String> = args
+            .iter()
+            .map(|a| a.replace("DIR", dir.to_str().unwrap()))
+            .collect();
+        let out = Command::new(env!("CARGO_BIN_EXE_topogs"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success(),
+            "{name}: expected failure, got success"
+        );
+        assert!(!stderr.contains("panicked"), "{name}: panicked: {stderr}");
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{name}: expected one line, got {stderr}");
+        assert!(lines[0].starts_with("error: "), "{name}: {stderr}");
+        for w in words {
+            assert!(
+                lines[0].contains(w),
+                "{name}: error lacks '{w}': {}",
+                lines[0]
+            );
+        }
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    fs::create_dir_all(to).unwrap();
+    for e in fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
