@@ -4,6 +4,7 @@
 //! modules and where each equation of the paper lives).
 
 pub mod cli;
+pub mod init;
 pub mod io;
 pub mod model;
 pub mod progress;

@@ -1,0 +1,439 @@
+//! Geometry and topology initialization (paper section 3.1): from a dataset with depth (and
+//! optionally normal and mask) priors to per-view planar regions, global world-space planes
+//! and the 2D adjacency graph with its corners, as an `InitResult` (see `result` for what each
+//! later stage reads from it). Stages, one file each: `segment` (masks or `felzenszwalb`, then
+//! `meanshift` on normals, components), `plane_fit` (Eq. 1, RANSAC), `associate` (cross-view
+//! identity, depth scale, refit), `adjacency` (B_ij, lines, corners), `overlay` (pictures),
+//! `gt_report` (checks against synthetic ground truth). This module only sequences them.
+
+pub mod adjacency;
+pub mod associate;
+pub mod felzenszwalb;
+pub mod gt_report;
+pub mod meanshift;
+pub mod normals;
+pub mod overlay;
+pub mod params;
+pub mod plane_fit;
+pub mod result;
+pub mod segment;
+mod unionfind;
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use glam::DVec3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+pub use params::InitParams;
+pub use result::*;
+
+use crate::scene::{Camera, Dataset, View};
+use associate::{LocalPlane, ViewGeom};
+use plane_fit::Moments;
+
+#[derive(Debug, thiserror::Error)]
+pub enum InitError {
+    #[error(
+        "dataset {dataset}: no view has a depth prior; initialization needs one per view, next to \
+         the images and matched by file stem: depth/<stem>.png (16-bit, millimetres, 0 = unknown) \
+         or depth/<stem>.npy (float32 HxW, metres); normals/<stem>.npy (float32 HxWx3, camera \
+         frame) and masks/<stem>.png (16-bit instance labels) are optional"
+    )]
+    NoDepthPriors { dataset: String },
+    #[error(
+        "dataset {dataset}: no view has a usable depth prior ({skipped} skipped, see the warnings)"
+    )]
+    NoUsableViews { dataset: String, skipped: usize },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitStage {
+    /// Segmentation and per-region plane fits, one step per view.
+    Views,
+    /// Cross-view association (one step).
+    Associate,
+    /// Adjacency and corners, one step per view.
+    Adjacency,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InitProgress {
+    pub stage: InitStage,
+    pub done: usize,
+    pub total: usize,
+}
+
+/// One view's priors as the stage uses them: depth with NaN and negatives turned into 0
+/// (unknown), normals as unit vectors (estimated from depth when the view has none).
+pub struct ViewInput<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub camera: Camera,
+    pub depth: Vec<f32>,
+    pub normals: Vec<DVec3>,
+    pub mask: Option<&'a [u16]>,
+    /// Interleaved RGB, or empty when colour is not to be used.
+    pub rgb: &'a [u8],
+}
+
+impl ViewInput<'_> {
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// Per-view output of the first stage.
+struct ViewStage<'a> {
+    input: ViewInput<'a>,
+    seg: segment::Segmentation,
+    fits: Vec<Option<plane_fit::RegionFit>>,
+    /// Back-projected points of each region, in the order of its pixels (fit inliers index them).
+    points: Vec<Vec<DVec3>>,
+}
+
+/// Runs the whole stage. `progress` is called from worker threads as steps finish.
+pub fn run(
+    dataset: &Dataset,
+    params: &InitParams,
+    progress: &(dyn Fn(InitProgress) + Sync),
+) -> Result<InitResult, InitError> {
+    if dataset.views.iter().all(|v| v.depth.is_none()) {
+        return Err(InitError::NoDepthPriors {
+            dataset: dataset.name.clone(),
+        });
+    }
+    let total = dataset.views.len();
+    let done = AtomicUsize::new(0);
+    let stages: Vec<Result<ViewStage, String>> = dataset
+        .views
+        .par_iter()
+        .enumerate()
+        .map(|(i, view)| {
+            let r = prepare(view).map(|input| fit_view(i, input, params));
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(InitProgress {
+                stage: InitStage::Views,
+                done: n,
+                total,
+            });
+            r
+        })
+        .collect();
+    let warnings: Vec<String> = stages
+        .iter()
+        .zip(&dataset.views)
+        .filter_map(|(s, v)| {
+            s.as_ref()
+                .err()
+                .map(|e| format!("view {}: {e}; skipped", v.name))
+        })
+        .collect();
+    if warnings.len() == total {
+        return Err(InitError::NoUsableViews {
+            dataset: dataset.name.clone(),
+            skipped: total,
+        });
+    }
+
+    let (locals, local_of_region) = local_planes(&stages, params);
+    let dummy_labels: Vec<i32> = Vec::new();
+    let geoms: Vec<ViewGeom> = stages
+        .iter()
+        .zip(&dataset.views)
+        .map(|(s, v)| match s {
+            Ok(s) => ViewGeom {
+                camera: &s.input.camera,
+                labels: &s.seg.labels,
+                depth: &s.input.depth,
+            },
+            Err(_) => ViewGeom {
+                camera: &v.camera,
+                labels: &dummy_labels,
+                depth: &[],
+            },
+        })
+        .collect();
+    let assoc = associate::associate(&locals, &geoms, params);
+    progress(InitProgress {
+        stage: InitStage::Associate,
+        done: 1,
+        total: 1,
+    });
+
+    let done = AtomicUsize::new(0);
+    let mut views: Vec<ViewInit> = stages
+        .par_iter()
+        .zip(&dataset.views)
+        .enumerate()
+        .map(|(i, (s, v))| {
+            let out = match s {
+                Ok(s) => view_result(i, v, s, &local_of_region[i], &locals, &assoc, params),
+                Err(e) => ViewInit {
+                    view: i,
+                    name: v.name.clone(),
+                    width: v.camera.intrinsics.width,
+                    height: v.camera.intrinsics.height,
+                    skipped: Some(e.clone()),
+                    depth_scale: 1.0,
+                    ..Default::default()
+                },
+            };
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(InitProgress {
+                stage: InitStage::Adjacency,
+                done: n,
+                total,
+            });
+            out
+        })
+        .collect();
+    let adjacencies = adjacency::aggregate(&mut views);
+    let planes = global_planes(&assoc, &locals);
+    Ok(InitResult {
+        views,
+        planes,
+        adjacencies,
+        warnings,
+    })
+}
+
+/// The view's priors made uniform, or why it cannot be used.
+fn prepare(view: &View) -> Result<ViewInput<'_>, String> {
+    let k = view.camera.intrinsics;
+    let n = k.pixel_count();
+    let Some(depth) = &view.depth else {
+        return Err("no depth prior".into());
+    };
+    if depth.len() != n {
+        return Err(format!(
+            "depth prior has {} values, expected {}x{}",
+            depth.len(),
+            k.width,
+            k.height
+        ));
+    }
+    let depth: Vec<f32> = depth
+        .iter()
+        .map(|&d| if d.is_finite() && d > 0.0 { d } else { 0.0 })
+        .collect();
+    let known = depth.iter().filter(|&&d| d > 0.0).count();
+    if known == 0 {
+        return Err("depth prior is all zero (unknown)".into());
+    }
+    let normals = match &view.normals {
+        Some(ns) if ns.len() == n => ns
+            .iter()
+            .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64).normalize_or_zero())
+            .collect(),
+        _ => normals::from_depth(&view.camera, &depth),
+    };
+    let mask = view.mask.as_deref().filter(|m| m.len() == n);
+    let rgb: &[u8] = view.image.as_raw();
+    let rgb = if rgb.len() == 3 * n { rgb } else { &[] };
+    Ok(ViewInput {
+        width: k.width,
+        height: k.height,
+        camera: view.camera,
+        depth,
+        normals,
+        mask,
+        rgb,
+    })
+}
+
+fn fit_view<'a>(view: usize, input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
+    let seg = segment::segment(&input, params);
+    let w = input.width;
+    let center = input.camera.center();
+    let mut points = Vec::with_capacity(seg.regions.len());
+    let fits = seg
+        .regions
+        .iter()
+        .enumerate()
+        .map(|(r, region)| {
+            let mut pts = Vec::with_capacity(region.pixels.len());
+            let mut depths = Vec::with_capacity(region.pixels.len());
+            for &p in &region.pixels {
+                let z = input.depth[p as usize] as f64;
+                pts.push(plane_fit::back_project(&input.camera, p % w, p / w, z));
+                depths.push(z);
+            }
+            let seed = params.seed ^ ((view as u64) << 32) ^ r as u64;
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let fit = plane_fit::fit_region(&pts, &depths, center, params, &mut rng);
+            points.push(pts);
+            fit
+        })
+        .collect();
+    ViewStage {
+        input,
+        seg,
+        fits,
+        points,
+    }
+}
+
+/// Local planes of all planar regions, and per view the local index of each region.
+fn local_planes(
+    stages: &[Result<ViewStage, String>],
+    params: &InitParams,
+) -> (Vec<LocalPlane>, Vec<Vec<Option<usize>>>) {
+    let mut locals = Vec::new();
+    let mut local_of_region = Vec::new();
+    for (v, s) in stages.iter().enumerate() {
+        let Ok(s) = s else {
+            local_of_region.push(Vec::new());
+            continue;
+        };
+        let mut of_region = vec![None; s.seg.regions.len()];
+        for (r, fit) in s.fits.iter().enumerate() {
+            let Some(fit) = fit
+                .as_ref()
+                .filter(|f| f.inlier_ratio >= params.min_inlier_ratio)
+            else {
+                continue;
+            };
+            let mut moments = Moments::default();
+            for &i in &fit.inliers {
+                moments.add(s.points[r][i as usize], 1.0);
+            }
+            let step = (fit.inliers.len() / 200).max(1);
+            let samples = fit
+                .inliers
+                .iter()
+                .step_by(step)
+                .map(|&i| s.points[r][i as usize])
+                .collect();
+            of_region[r] = Some(locals.len());
+            locals.push(LocalPlane {
+                view: v,
+                region: r,
+                normal: fit.normal,
+                d: fit.d,
+                moments,
+                samples,
+                pixels: s.seg.regions[r].pixels.len(),
+            });
+        }
+        local_of_region.push(of_region);
+    }
+    (locals, local_of_region)
+}
+
+fn view_result(
+    i: usize,
+    view: &View,
+    s: &ViewStage,
+    local_of_region: &[Option<usize>],
+    locals: &[LocalPlane],
+    assoc: &associate::Association,
+    params: &InitParams,
+) -> ViewInit {
+    let w = s.input.width as usize;
+    let plane_of = |r: usize| local_of_region[r].map(|l| assoc.global_from_local[l]);
+    let regions: Vec<Region> = s
+        .seg
+        .regions
+        .iter()
+        .enumerate()
+        .map(|(r, reg)| {
+            let n = reg.pixels.len() as f64;
+            let sum = reg.pixels.iter().fold([0.0, 0.0], |a, &p| {
+                [
+                    a[0] + (p as usize % w) as f64 + 0.5,
+                    a[1] + (p as usize / w) as f64 + 0.5,
+                ]
+            });
+            let fit = s.fits[r].as_ref();
+            Region {
+                pixels: reg.pixels.len(),
+                centroid: [sum[0] / n, sum[1] / n],
+                segment: reg.segment,
+                plane: plane_of(r),
+                local_plane: fit.map(|f| PlaneParams {
+                    normal: f.normal.to_array(),
+                    d: f.d,
+                }),
+                inlier_ratio: fit.map_or(0.0, |f| f.inlier_ratio),
+            }
+        })
+        .collect();
+    let planes: Vec<Option<adjacency::RegionPlane>> = (0..regions.len())
+        .map(|r| {
+            let l = local_of_region[r]?;
+            Some(adjacency::RegionPlane {
+                global: assoc.global_from_local[l],
+                normal: locals[l].normal,
+                d: locals[l].d,
+            })
+        })
+        .collect();
+    let observations =
+        adjacency::view_observations(&s.seg.labels, &s.input.camera, &planes, params);
+    let corners = adjacency::find_corners(&observations, params.corner_radius_px);
+    ViewInit {
+        view: i,
+        name: view.name.clone(),
+        width: s.input.width,
+        height: s.input.height,
+        skipped: None,
+        labels: s.seg.labels.clone(),
+        regions,
+        observations,
+        corners,
+        depth_scale: assoc.depth_scale[i],
+    }
+}
+
+fn global_planes(assoc: &associate::Association, locals: &[LocalPlane]) -> Vec<GlobalPlane> {
+    assoc
+        .planes
+        .iter()
+        .enumerate()
+        .map(|(id, g)| {
+            let mut views: Vec<usize> = g.members.iter().map(|&m| locals[m].view).collect();
+            views.sort_unstable();
+            views.dedup();
+            GlobalPlane {
+                id,
+                normal: g.normal.to_array(),
+                d: g.d,
+                views,
+                pixels: g.members.iter().map(|&m| locals[m].pixels).sum(),
+                rms_m: g.rms_m,
+                regions: g
+                    .members
+                    .iter()
+                    .map(|&m| RegionRef {
+                        view: locals[m].view,
+                        region: locals[m].region,
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+pub(crate) mod tests_support {
+    use super::*;
+    use crate::scene::Intrinsics;
+
+    /// A fronto-parallel view of a wall at `depth`, normals facing the camera, no mask.
+    pub fn flat_view(width: u32, height: u32, depth: f32) -> ViewInput<'static> {
+        let k = Intrinsics::from_fov(width, height, 70.0);
+        let camera = Camera::new(k, glam::DMat4::IDENTITY);
+        let n = (width * height) as usize;
+        ViewInput {
+            width,
+            height,
+            camera,
+            depth: vec![depth; n],
+            normals: vec![-DVec3::Z; n],
+            mask: None,
+            rgb: &[],
+        }
+    }
+}

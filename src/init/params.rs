@@ -1,0 +1,117 @@
+//! Every threshold of the initialization stage, as one serde struct with documented defaults.
+//! Distances are in metres, angles in degrees, image lengths in pixels of the view. The
+//! defaults are tuned on the built-in synthetic rooms (320x240 views, Metric3D-like noise:
+//! 1 cm depth noise, 3% per-view depth scale error, 4 degree normal noise); larger images need
+//! proportionally larger pixel thresholds, which is why the area threshold is a fraction.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitParams {
+    // --- Segmentation ---
+    /// Mean-shift bandwidth on the normal sphere. Must sit between the normal prior's noise
+    /// (a few degrees) and the smallest crease angle we want to split (box faces, walls: 90;
+    /// a yawed box against a wall: 15 and more), so 12 splits all of those.
+    pub mean_shift_bandwidth_deg: f64,
+    /// Cell size of the normal histogram that mean-shift runs on. Running on weighted cells
+    /// instead of pixels makes it O(cells^2) per mask rather than O(pixels^2).
+    pub normal_bin_deg: f64,
+    pub mean_shift_max_iters: usize,
+    /// Regions smaller than this fraction of the view's pixels are dropped (label -1).
+    pub min_region_frac: f64,
+    /// Neighbouring pixels whose depths differ by more than this fraction of the nearer
+    /// depth are not connected: a jump means an occlusion boundary, not the same surface. A
+    /// floor seen at a grazing angle changes depth by a few percent per pixel, hence 8%.
+    pub depth_jump_rel: f64,
+    /// Built-in segmentation (used when a view has no masks): Felzenszwalb-Huttenlocher
+    /// scale parameter k, in units of edge weight x pixels. Larger gives bigger segments.
+    pub fh_k: f64,
+    /// Weight of a normal difference in the FH edge weight, per radian.
+    pub fh_normal_weight: f64,
+    /// Weight of a relative depth jump in the FH edge weight (a jump of 10% costs 1.0 at 10).
+    pub fh_depth_weight: f64,
+    /// Weight of the RGB distance (0..1, Euclidean over 255) in the FH edge weight. Low,
+    /// because textured materials vary in colour inside one plane.
+    pub fh_colour_weight: f64,
+
+    // --- World-space plane fitting ---
+    pub ransac_iters: usize,
+    /// RANSAC inlier threshold at zero depth, metres.
+    pub ransac_threshold_m: f64,
+    /// Growth of the RANSAC threshold with depth (metres per metre): depth priors get worse
+    /// with distance, so a fixed threshold would call far planes non-planar.
+    pub ransac_threshold_per_m: f64,
+    /// At most this many points score each hypothesis (a random subset of the region).
+    pub ransac_max_points: usize,
+    /// A region whose RANSAC inlier share is below this is non-planar and gets no plane.
+    pub min_inlier_ratio: f64,
+    pub seed: u64,
+
+    // --- Cross-view association ---
+    /// Two per-view planes may be one surface only if their normals are this close.
+    pub assoc_angle_deg: f64,
+    /// Offset tolerance between per-view planes before depth-scale correction: a constant
+    /// plus a share of the camera-to-plane distance, since a per-view depth scale error of
+    /// s shifts the plane by s times that distance.
+    pub assoc_offset_m: f64,
+    pub assoc_offset_rel: f64,
+    /// Share of one region's points that, projected into the other view where visible, must
+    /// land on the other region (the larger of the two directions is used).
+    pub assoc_min_overlap: f64,
+    /// Estimate one depth scale per view from the planes it shares with others, then refit.
+    pub estimate_depth_scale: bool,
+    /// After scale correction, a member whose plane is further than this from its group's
+    /// refit plane (metres, at its points) is split off again: merging two different planes
+    /// is worse than two ids for one, since plane control merges later.
+    pub assoc_refine_offset_m: f64,
+
+    // --- Adjacency ---
+    /// Pixels of region i within this many pixels (along an axis) of region j are boundary
+    /// pixels of the pair; more than 1 bridges the thin gaps left by dropped slivers.
+    pub adjacency_gap_px: usize,
+    /// Pairs whose boundary's total-least-squares line residual is above this are dropped
+    /// (curved or noisy boundaries are not an intersection line).
+    pub line_max_rms_px: f64,
+    /// Pairs whose boundary spans less than this along its line are dropped.
+    pub min_contact_px: f64,
+    /// Pairs whose two fitted planes are further apart in depth along the boundary than this
+    /// share of the depth are dropped: an occlusion boundary, not a place where planes meet.
+    /// (An addition to the paper, which leaves these to the topology weight w_ij.)
+    pub max_plane_gap_rel: f64,
+    /// End points of different segments this close are one 2D corner.
+    pub corner_radius_px: f64,
+}
+
+impl Default for InitParams {
+    fn default() -> Self {
+        InitParams {
+            mean_shift_bandwidth_deg: 12.0,
+            normal_bin_deg: 2.0,
+            mean_shift_max_iters: 30,
+            min_region_frac: 0.002,
+            depth_jump_rel: 0.08,
+            fh_k: 300.0,
+            fh_normal_weight: 1.0,
+            fh_depth_weight: 10.0,
+            fh_colour_weight: 0.3,
+            ransac_iters: 128,
+            ransac_threshold_m: 0.02,
+            ransac_threshold_per_m: 0.01,
+            ransac_max_points: 1500,
+            min_inlier_ratio: 0.75,
+            seed: 0,
+            assoc_angle_deg: 6.0,
+            assoc_offset_m: 0.05,
+            assoc_offset_rel: 0.08,
+            assoc_min_overlap: 0.3,
+            estimate_depth_scale: true,
+            assoc_refine_offset_m: 0.08,
+            adjacency_gap_px: 2,
+            line_max_rms_px: 1.5,
+            min_contact_px: 15.0,
+            max_plane_gap_rel: 0.06,
+            corner_radius_px: 5.0,
+        }
+    }
+}
