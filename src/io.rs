@@ -13,7 +13,10 @@ use serde::Serialize;
 #[derive(Debug, thiserror::Error)]
 pub enum IoError {
     #[error("{path}: {source}")]
-    Os { path: String, source: std::io::Error },
+    Os {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path}: malformed JSON: {message}")]
     Json { path: String, message: String },
     #[error("{path}: {problem}")]
@@ -25,22 +28,37 @@ pub fn show(path: &Path) -> String {
 }
 
 fn os(path: &Path) -> impl FnOnce(std::io::Error) -> IoError + '_ {
-    move |source| IoError::Os { path: show(path), source }
+    move |source| IoError::Os {
+        path: show(path),
+        source,
+    }
 }
 
 pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
-    IoError::Format { path: show(path), problem: problem.into() }
+    IoError::Format {
+        path: show(path),
+        problem: problem.into(),
+    }
 }
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
     let text = fs::read_to_string(path).map_err(os(path))?;
-    serde_json::from_str(&text).map_err(|e| IoError::Json { path: show(path), message: e.to_string() })
+    serde_json::from_str(&text).map_err(|e| IoError::Json {
+        path: show(path),
+        message: e.to_string(),
+    })
 }
 
 /// Writes bytes so that `path` holds either its old content or all of the new, never a part.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
@@ -123,7 +141,10 @@ pub fn read_gray16(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
         }
         other => Err(format_err(
             path,
-            format!("expected a single-channel 16-bit PNG, found {:?}", other.color()),
+            format!(
+                "expected a single-channel 16-bit PNG, found {:?}",
+                other.color()
+            ),
         )),
     }
 }
@@ -136,9 +157,17 @@ pub struct NpyF32 {
 }
 
 pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<(), IoError> {
-    assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape does not match data");
+    assert_eq!(
+        shape.iter().product::<usize>(),
+        data.len(),
+        "npy shape does not match data"
+    );
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_txt = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let shape_txt = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_txt}, }}");
     // The header is padded so that the data starts on a 64-byte boundary (npy format 1.0).
     let unpadded = 10 + header.len() + 1;
@@ -165,9 +194,10 @@ fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
     }
     let (hlen, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => {
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
-        }
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
         v => return Err(format!("unsupported .npy version {v}")),
     };
     let header = bytes
@@ -175,26 +205,45 @@ fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
         .and_then(|h| std::str::from_utf8(h).ok())
         .ok_or("truncated .npy header")?;
     if !header.contains("'<f4'") {
-        return Err(format!("expected float32 little-endian ('<f4'), header is {}", header.trim()));
+        return Err(format!(
+            "expected float32 little-endian ('<f4'), header is {}",
+            header.trim()
+        ));
     }
     if header.contains("'fortran_order': True") {
         return Err("Fortran-ordered arrays are not supported".into());
     }
     let open = header.find("'shape':").ok_or("no shape in .npy header")?;
     let rest = &header[open..];
-    let (l, r) = (rest.find('(').ok_or("bad shape")?, rest.find(')').ok_or("bad shape")?);
+    let (l, r) = (
+        rest.find('(').ok_or("bad shape")?,
+        rest.find(')').ok_or("bad shape")?,
+    );
     let shape: Vec<usize> = rest[l + 1..r]
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape entry '{s}'")))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|_| format!("bad shape entry '{s}'"))
+        })
         .collect::<Result<_, _>>()?;
-    let count = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).ok_or("shape overflows")?;
+    let count = shape
+        .iter()
+        .try_fold(1usize, |a, &b| a.checked_mul(b))
+        .ok_or("shape overflows")?;
     let body = &bytes[start + hlen..];
     if body.len() != count.checked_mul(4).ok_or("shape overflows")? {
-        return Err(format!("shape {shape:?} needs {} bytes of data, file has {}", count * 4, body.len()));
+        return Err(format!(
+            "shape {shape:?} needs {} bytes of data, file has {}",
+            count * 4,
+            body.len()
+        ));
     }
-    let data = body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let data = body
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
     Ok(NpyF32 { shape, data })
 }
 
@@ -212,7 +261,11 @@ mod tests {
         assert_eq!(back.shape, vec![2, 4, 3]);
         assert_eq!(back.data, data);
         let raw = fs::read(&p).unwrap();
-        assert_eq!((raw.len() - 24 * 4) % 64, 0, "data must start 64-byte aligned");
+        assert_eq!(
+            (raw.len() - 24 * 4) % 64,
+            0,
+            "data must start 64-byte aligned"
+        );
     }
 
     #[test]

@@ -4,7 +4,9 @@
 //! modules and where each equation of the paper lives).
 
 pub mod cli;
+pub mod gpu;
 pub mod io;
 pub mod model;
 pub mod progress;
 pub mod scene;
+pub mod splat;

@@ -31,7 +31,13 @@ impl PlaneFrame {
         };
         let u = helper.cross(n).normalize();
         let v = n.cross(u);
-        PlaneFrame { normal: n, d, origin: -d * n, u, v }
+        PlaneFrame {
+            normal: n,
+            d,
+            origin: -d * n,
+            u,
+            v,
+        }
     }
 
     pub fn to_2d(&self, p: DVec3) -> DVec2 {
@@ -61,16 +67,18 @@ impl PlaneFrame {
                     .collect::<Vec<_>>(),
             )
         };
-        Polygon::new(ring(&poly.outer), poly.holes.iter().map(|h| ring(h)).collect())
+        Polygon::new(
+            ring(&poly.outer),
+            poly.holes.iter().map(|h| ring(h)).collect(),
+        )
     }
 
     pub fn from_geo(&self, poly: &Polygon<f64>) -> Polygon3 {
         let ring = |r: &LineString<f64>| {
-            let mut pts: Vec<[f64; 3]> = r
-                .0
-                .iter()
-                .map(|c| self.to_3d(DVec2::new(c.x, c.y)).to_array())
-                .collect();
+            let mut pts: Vec<[f64; 3]> =
+                r.0.iter()
+                    .map(|c| self.to_3d(DVec2::new(c.x, c.y)).to_array())
+                    .collect();
             // geo closes rings; the model stores them open.
             if pts.len() > 1 && pts.first() == pts.last() {
                 pts.pop();
@@ -154,8 +162,18 @@ mod tests {
     #[test]
     fn square_with_hole_has_the_right_area_and_triangles() {
         let f = PlaneFrame::new(DVec3::Z, 0.0);
-        let sq = |s: f64, o: f64| vec![[o, o, 0.0], [o + s, o, 0.0], [o + s, o + s, 0.0], [o, o + s, 0.0]];
-        let poly = Polygon3 { outer: sq(2.0, 0.0), holes: vec![sq(0.5, 0.5)] };
+        let sq = |s: f64, o: f64| {
+            vec![
+                [o, o, 0.0],
+                [o + s, o, 0.0],
+                [o + s, o + s, 0.0],
+                [o, o + s, 0.0],
+            ]
+        };
+        let poly = Polygon3 {
+            outer: sq(2.0, 0.0),
+            holes: vec![sq(0.5, 0.5)],
+        };
         assert!((f.polygon_area(&poly) - 3.75).abs() < 1e-12);
         let area: f64 = f
             .triangulate(&poly)

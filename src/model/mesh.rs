@@ -28,7 +28,11 @@ impl PlaneMesh {
             for poly in &plane.polygons {
                 for [a, b, c] in frame.triangulate(poly) {
                     // Faces are wound so that their geometric normal is the plane normal.
-                    let (b, c) = if (b - a).cross(c - a).dot(frame.normal) < 0.0 { (c, b) } else { (b, c) };
+                    let (b, c) = if (b - a).cross(c - a).dot(frame.normal) < 0.0 {
+                        (c, b)
+                    } else {
+                        (b, c)
+                    };
                     let base = mesh.positions.len() as u32;
                     mesh.positions.extend([a, b, c]);
                     mesh.triangles.push([base, base + 1, base + 2]);
@@ -78,14 +82,18 @@ impl PlaneMesh {
 
     /// Reads the layout `save_ply` writes (and nothing looser: this is our own GT file).
     pub fn load_ply(path: &Path) -> Result<Self, IoError> {
-        let bytes = std::fs::read(path).map_err(|source| IoError::Os { path: io::show(path), source })?;
+        let bytes = std::fs::read(path).map_err(|source| IoError::Os {
+            path: io::show(path),
+            source,
+        })?;
         let end = b"end_header\n";
         let hend = bytes
             .windows(end.len())
             .position(|w| w == end)
             .ok_or_else(|| format_err(path, "not a PLY file (no end_header)"))?
             + end.len();
-        let header = std::str::from_utf8(&bytes[..hend]).map_err(|_| format_err(path, "PLY header is not text"))?;
+        let header = std::str::from_utf8(&bytes[..hend])
+            .map_err(|_| format_err(path, "PLY header is not text"))?;
         if !header.starts_with("ply\n") || !header.contains("format binary_little_endian 1.0") {
             return Err(format_err(path, "expected a binary little-endian PLY"));
         }
@@ -97,9 +105,18 @@ impl PlaneMesh {
                 .ok_or_else(|| format_err(path, format!("PLY has no element {name}")))
         };
         let (nv, nf) = (count("vertex")?, count("face")?);
-        let need = nv.checked_mul(24).and_then(|v| nf.checked_mul(17).map(|f| v + f));
+        let need = nv
+            .checked_mul(24)
+            .and_then(|v| nf.checked_mul(17).map(|f| v + f));
         if need != Some(bytes.len() - hend) {
-            return Err(format_err(path, format!("PLY body has {} bytes, header implies {:?}", bytes.len() - hend, need)));
+            return Err(format_err(
+                path,
+                format!(
+                    "PLY body has {} bytes, header implies {:?}",
+                    bytes.len() - hend,
+                    need
+                ),
+            ));
         }
         let mut at = hend;
         let f64_at = |at: &mut usize| {
@@ -109,7 +126,11 @@ impl PlaneMesh {
         };
         let mut mesh = PlaneMesh::default();
         for _ in 0..nv {
-            mesh.positions.push(DVec3::new(f64_at(&mut at), f64_at(&mut at), f64_at(&mut at)));
+            mesh.positions.push(DVec3::new(
+                f64_at(&mut at),
+                f64_at(&mut at),
+                f64_at(&mut at),
+            ));
         }
         let i32_at = |at: &mut usize| {
             let v = i32::from_le_bytes(bytes[*at..*at + 4].try_into().unwrap());

@@ -93,18 +93,27 @@ impl StructuredModel {
         for p in &self.planes {
             let n = glam::DVec3::from(p.normal);
             if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
-                return Err(format!("plane {} has a non-unit or non-finite normal", p.id));
+                return Err(format!(
+                    "plane {} has a non-unit or non-finite normal",
+                    p.id
+                ));
             }
         }
         for e in &self.edges {
             for v in e.vertices {
                 if self.vertex_index(v).is_none() {
-                    return Err(format!("edge {} names vertex {v}, which does not exist", e.id));
+                    return Err(format!(
+                        "edge {} names vertex {v}, which does not exist",
+                        e.id
+                    ));
                 }
             }
             for p in e.planes {
                 if self.plane_index(p).is_none() {
-                    return Err(format!("edge {} names plane {p}, which does not exist", e.id));
+                    return Err(format!(
+                        "edge {} names plane {p}, which does not exist",
+                        e.id
+                    ));
                 }
             }
         }
@@ -114,7 +123,10 @@ impl StructuredModel {
             }
             for p in &v.planes {
                 if self.plane_index(*p).is_none() {
-                    return Err(format!("vertex {} names plane {p}, which does not exist", v.id));
+                    return Err(format!(
+                        "vertex {} names plane {p}, which does not exist",
+                        v.id
+                    ));
                 }
             }
         }

@@ -18,7 +18,14 @@ impl Intrinsics {
     /// A centred camera with the given horizontal field of view.
     pub fn from_fov(width: u32, height: u32, fov_x_deg: f64) -> Self {
         let fx = 0.5 * width as f64 / (0.5 * fov_x_deg.to_radians()).tan();
-        Intrinsics { width, height, fx, fy: fx, cx: 0.5 * width as f64, cy: 0.5 * height as f64 }
+        Intrinsics {
+            width,
+            height,
+            fx,
+            fy: fx,
+            cx: 0.5 * width as f64,
+            cy: 0.5 * height as f64,
+        }
     }
 
     pub fn pixel_count(&self) -> usize {
@@ -51,7 +58,11 @@ impl Camera {
         let y = z.cross(x);
         // Rows of R are the camera axes in world coordinates.
         let rotation = DMat3::from_cols(x, y, z).transpose();
-        Camera { intrinsics, rotation, translation: -(rotation * eye) }
+        Camera {
+            intrinsics,
+            rotation,
+            translation: -(rotation * eye),
+        }
     }
 
     pub fn world_to_camera(&self) -> DMat4 {
@@ -82,7 +93,10 @@ impl Camera {
             return None;
         }
         let k = &self.intrinsics;
-        Some((DVec2::new(k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy), c.z))
+        Some((
+            DVec2::new(k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy),
+            c.z,
+        ))
     }
 
     /// Camera-frame direction through a pixel position, with z = 1.
@@ -93,7 +107,10 @@ impl Camera {
 
     /// World-space ray (origin, direction with camera z = 1) through a pixel position.
     pub fn ray_world(&self, pixel: DVec2) -> (DVec3, DVec3) {
-        (self.center(), self.rotation.transpose() * self.ray_camera(pixel))
+        (
+            self.center(),
+            self.rotation.transpose() * self.ray_camera(pixel),
+        )
     }
 
     /// Checks that the pose is finite and its rotation orthonormal with determinant +1.
@@ -102,7 +119,10 @@ impl Camera {
         if !(r.is_finite() && self.translation.is_finite()) {
             return Err("pose has a NaN or infinite entry".into());
         }
-        let err = (r * r.transpose() - DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let err = (r * r.transpose() - DMat3::IDENTITY)
+            .to_cols_array()
+            .iter()
+            .fold(0.0f64, |a, b| a.max(b.abs()));
         if err > 1e-4 || (r.determinant() - 1.0).abs() > 1e-4 {
             return Err(format!(
                 "pose rotation is not a rotation (|R R^T - I| = {err:.2e}, det = {:.4})",
@@ -124,7 +144,12 @@ mod tests {
     #[test]
     fn look_at_projects_the_target_to_the_principal_point() {
         let k = Intrinsics::from_fov(320, 240, 70.0);
-        let cam = Camera::look_at(k, DVec3::new(1.0, 2.0, 1.5), DVec3::new(4.0, 3.0, 1.0), DVec3::Z);
+        let cam = Camera::look_at(
+            k,
+            DVec3::new(1.0, 2.0, 1.5),
+            DVec3::new(4.0, 3.0, 1.0),
+            DVec3::Z,
+        );
         let (px, z) = cam.project(DVec3::new(4.0, 3.0, 1.0)).unwrap();
         assert!((px - DVec2::new(160.0, 120.0)).length() < 1e-9);
         assert!(z > 0.0);

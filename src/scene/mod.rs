@@ -24,5 +24,8 @@ pub enum SceneError {
 }
 
 pub(crate) fn invalid(path: &std::path::Path, problem: impl Into<String>) -> SceneError {
-    SceneError::Invalid { path: path.display().to_string(), problem: problem.into() }
+    SceneError::Invalid {
+        path: path.display().to_string(),
+        problem: problem.into(),
+    }
 }

@@ -1,0 +1,225 @@
+//! GPU device handling: adapter and device selection (headless, or wrapping a device that
+//! eframe/egui-wgpu created), the optional features the splat kernels can use and the fallback
+//! chosen for each, shader loading, and small buffer helpers. This module knows nothing about
+//! Gaussians; `splat` builds its pipelines on top of it.
+
+mod buffer;
+mod shader;
+
+pub use buffer::{read_buffer, GrowBuffer};
+pub use shader::{ShaderSource, CONSTANTS};
+
+use std::sync::Arc;
+
+/// Workgroup size of every one-dimensional kernel (one thread per element).
+pub const WORKGROUP_SIZE: u32 = 256;
+/// Side of the square screen tiles that the rasterizer works on (gsplat's 16).
+pub const TILE_SIZE: u32 = 16;
+/// Pixels per tile = threads per rasterizer workgroup = Gaussians per shared-memory batch.
+pub const TILE_PIXELS: u32 = TILE_SIZE * TILE_SIZE;
+/// Elements each thread of the scan kernels handles, so one scan workgroup covers 1024.
+pub const SCAN_PER_THREAD: u32 = 4;
+/// Bits per radix-sort pass (16 buckets).
+pub const RADIX_BITS: u32 = 4;
+/// Elements one radix-sort workgroup handles per pass (four rounds of 256).
+pub const SORT_BLOCK: u32 = 1024;
+
+/// Floats per Gaussian in the screen-space gradient accumulator (13 used, padded to 16).
+pub const GRAD2D_STRIDE: u32 = 16;
+
+/// Storage buffers a splat kernel binds at most; the WebGPU default of 8 is enough on purpose.
+pub const NEEDED_STORAGE_BUFFERS: u32 = 8;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "no GPU adapter found (install a Vulkan driver; on a machine without a GPU, Mesa's lavapipe: \
+         apt-get install mesa-vulkan-drivers libvulkan1): {0}"
+    )]
+    NoAdapter(String),
+    #[error("could not open the GPU device on {adapter}: {source}")]
+    Device {
+        adapter: String,
+        source: wgpu::RequestDeviceError,
+    },
+    #[error("{adapter} offers only {have} storage buffers per shader stage, the rasterizer needs {need}")]
+    Limits {
+        adapter: String,
+        have: u32,
+        need: u32,
+    },
+    #[error("GPU buffer read-back failed: {0}")]
+    Map(String),
+    #[error("GPU device lost or out of memory: {0}")]
+    Device2(String),
+}
+
+/// Which optional paths the kernels take on this device. Each `false` selects a fallback that
+/// every adapter supports, so the two settings of each give the same results (up to float
+/// atomic ordering).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GpuCaps {
+    /// Native `atomicAdd` on f32 in storage buffers; otherwise a compare-exchange loop on the bits.
+    pub float_atomics: bool,
+    /// Subgroup reductions before the per-Gaussian gradient atomics (one atomic per subgroup
+    /// instead of one per pixel); otherwise every pixel adds its own contribution.
+    pub subgroups: bool,
+    /// GPU timestamps for per-stage timings (benchmarks only).
+    pub timestamps: bool,
+}
+
+/// Caller's wishes for `GpuContext::headless`; tests use them to force the fallbacks.
+#[derive(Clone, Copy, Debug)]
+pub struct GpuOptions {
+    pub allow_float_atomics: bool,
+    pub allow_subgroups: bool,
+    pub allow_timestamps: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions {
+            allow_float_atomics: true,
+            allow_subgroups: true,
+            allow_timestamps: true,
+        }
+    }
+}
+
+/// A device and queue plus what they can do. Cheap to clone (everything is reference counted),
+/// so the trainer thread and the viewport can share one device.
+#[derive(Clone, Debug)]
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter_info: Arc<wgpu::AdapterInfo>,
+    pub caps: GpuCaps,
+}
+
+impl GpuContext {
+    /// Opens the first high-performance adapter without a window (CLI, tests, benches).
+    pub fn headless(opts: GpuOptions) -> Result<Self, GpuError> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let (features, limits) = Self::device_request(&adapter, opts)?;
+        let name = adapter.get_info().name;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("topogs"),
+            required_features: features,
+            required_limits: limits,
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|source| GpuError::Device {
+            adapter: name,
+            source,
+        })?;
+        Ok(Self::from_device(&adapter, device, queue))
+    }
+
+    /// The features and limits to ask for on `adapter`: the optional ones only where offered.
+    /// An app that creates its own device (eframe's `WgpuSetup`) should request exactly these
+    /// and then call [`GpuContext::from_device`].
+    pub fn device_request(
+        adapter: &wgpu::Adapter,
+        opts: GpuOptions,
+    ) -> Result<(wgpu::Features, wgpu::Limits), GpuError> {
+        let have = adapter.features();
+        let mut want = wgpu::Features::empty();
+        if opts.allow_float_atomics {
+            want |= wgpu::Features::SHADER_FLOAT32_ATOMIC;
+        }
+        if opts.allow_subgroups {
+            want |= wgpu::Features::SUBGROUP;
+        }
+        if opts.allow_timestamps {
+            want |= wgpu::Features::TIMESTAMP_QUERY;
+        }
+        let adapter_limits = adapter.limits();
+        if adapter_limits.max_storage_buffers_per_shader_stage < NEEDED_STORAGE_BUFFERS {
+            return Err(GpuError::Limits {
+                adapter: adapter.get_info().name,
+                have: adapter_limits.max_storage_buffers_per_shader_stage,
+                need: NEEDED_STORAGE_BUFFERS,
+            });
+        }
+        // Big scenes need big buffers (1M Gaussians of degree-3 SH is 192 MB), so take what the
+        // adapter allows rather than WebGPU's conservative defaults.
+        let limits = wgpu::Limits {
+            max_storage_buffer_binding_size: adapter_limits.max_storage_buffer_binding_size,
+            max_buffer_size: adapter_limits.max_buffer_size,
+            max_compute_workgroups_per_dimension: adapter_limits
+                .max_compute_workgroups_per_dimension,
+            ..wgpu::Limits::default()
+        };
+        Ok((want & have, limits))
+    }
+
+    /// Wraps a device that someone else opened (e.g. egui-wgpu's render state). The optional
+    /// paths follow the features that device was created with.
+    pub fn from_device(adapter: &wgpu::Adapter, device: wgpu::Device, queue: wgpu::Queue) -> Self {
+        let f = device.features();
+        let caps = GpuCaps {
+            float_atomics: f.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC),
+            subgroups: f.contains(wgpu::Features::SUBGROUP),
+            timestamps: f.contains(wgpu::Features::TIMESTAMP_QUERY),
+        };
+        let info = adapter.get_info();
+        log::info!(
+            "gpu: {} ({:?}, {:?}); float atomics: {}, subgroup reductions: {}, timestamps: {}",
+            info.name,
+            info.backend,
+            info.device_type,
+            if caps.float_atomics {
+                "native"
+            } else {
+                "compare-exchange loop"
+            },
+            if caps.subgroups {
+                "on"
+            } else {
+                "off (one atomic per pixel)"
+            },
+            caps.timestamps
+        );
+        GpuContext {
+            device,
+            queue,
+            adapter_info: Arc::new(info),
+            caps,
+        }
+    }
+
+    /// One line naming the adapter and the chosen paths, for benchmarks and `--verbose` output.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?}, {:?}), float atomics {}, subgroups {}, timestamps {}",
+            self.adapter_info.name,
+            self.adapter_info.backend,
+            self.adapter_info.device_type,
+            if self.caps.float_atomics {
+                "native"
+            } else {
+                "CAS loop"
+            },
+            self.caps.subgroups,
+            self.caps.timestamps
+        )
+    }
+
+    /// Blocks until all submitted work finished; a lost device becomes an error, not a panic.
+    pub fn wait(&self) -> Result<(), GpuError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| GpuError::Device2(e.to_string()))
+    }
+}

@@ -1,0 +1,200 @@
+//! The rasterizer's compute pipelines (built once per device), the uniform structs that mirror
+//! the WGSL ones, a per-call arena of uniform slots, and the binding and dispatch helpers. The
+//! order in which stages run lives in `rasterizer.rs`, the sort in `sort.rs`.
+
+use crate::gpu::{GpuContext, ShaderSource, WORKGROUP_SIZE};
+
+macro_rules! stage {
+    ($name:literal, $float_add:expr) => {
+        ShaderSource {
+            name: $name,
+            source: include_str!(concat!("../../shaders/", $name, ".wgsl")),
+            uses_float_add: $float_add,
+        }
+    };
+}
+
+/// Mirrors `struct Frame` in `shaders/common.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct FrameUniform {
+    pub viewmat: [[f32; 4]; 4],
+    pub cam_pos: [f32; 4],
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub width: u32,
+    pub height: u32,
+    pub tiles_x: u32,
+    pub tiles_y: u32,
+    pub num_gaussians: u32,
+    pub sh_degree: u32,
+    pub sh_coeffs: u32,
+    pub normal_feature: u32,
+    pub near: f32,
+    pub far: f32,
+    pub num_isect: u32,
+    pub _pad: u32,
+}
+
+/// Mirrors `ScanParams` (scan.wgsl) and, with `shift`/`num_blocks`, `SortParams` (sort.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct PassParams {
+    pub n: u32,
+    pub shift: u32,
+    pub num_blocks: u32,
+    pub _pad: u32,
+}
+
+pub(crate) struct Pipelines {
+    pub project: wgpu::ComputePipeline,
+    pub depth_keys: wgpu::ComputePipeline,
+    pub gather_counts: wgpu::ComputePipeline,
+    pub emit: wgpu::ComputePipeline,
+    pub tile_ranges: wgpu::ComputePipeline,
+    pub rasterize: wgpu::ComputePipeline,
+    pub rasterize_backward: wgpu::ComputePipeline,
+    pub project_backward: wgpu::ComputePipeline,
+    pub scan_blocks: wgpu::ComputePipeline,
+    pub add_block_sums: wgpu::ComputePipeline,
+    pub sort_count: wgpu::ComputePipeline,
+    pub sort_scatter: wgpu::ComputePipeline,
+}
+
+impl Pipelines {
+    pub fn new(ctx: &GpuContext) -> Self {
+        let project = stage!("project", false);
+        let prepare = stage!("prepare", false);
+        let emit = stage!("emit", false);
+        let scan = stage!("scan", false);
+        let sort = stage!("sort", false);
+        Pipelines {
+            project: project.pipeline(ctx, "main"),
+            depth_keys: prepare.pipeline(ctx, "depth_keys"),
+            gather_counts: emit.pipeline(ctx, "gather_counts"),
+            emit: emit.pipeline(ctx, "emit"),
+            tile_ranges: stage!("tile_ranges", false).pipeline(ctx, "main"),
+            rasterize: stage!("rasterize", false).pipeline(ctx, "main"),
+            rasterize_backward: stage!("rasterize_backward", true).pipeline(ctx, "main"),
+            project_backward: stage!("project_backward", false).pipeline(ctx, "main"),
+            scan_blocks: scan.pipeline(ctx, "scan_blocks"),
+            add_block_sums: scan.pipeline(ctx, "add_block_sums"),
+            sort_count: sort.pipeline(ctx, "count"),
+            sort_scatter: sort.pipeline(ctx, "scatter"),
+        }
+    }
+}
+
+/// Uniform values for one call, each in its own 256-byte slot of one buffer (the largest
+/// offset alignment WebGPU allows), written to the GPU once before each submit.
+pub(crate) struct ParamArena {
+    pub buffer: wgpu::Buffer,
+    data: Vec<u8>,
+}
+
+const SLOT: usize = 256;
+const SLOTS: usize = 1024;
+
+impl ParamArena {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("params"),
+            size: (SLOT * SLOTS) as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        ParamArena {
+            buffer,
+            data: Vec::new(),
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.data.clear();
+    }
+
+    /// Stores `value` and returns the binding of its slot.
+    pub fn push<T: bytemuck::Pod>(&mut self, value: &T) -> (u64, u64) {
+        let offset = self.data.len();
+        assert!(
+            offset / SLOT < SLOTS,
+            "uniform arena overflow: more than {SLOTS} dispatches in one call"
+        );
+        let bytes = bytemuck::bytes_of(value);
+        self.data.extend_from_slice(bytes);
+        self.data.resize(offset + SLOT, 0);
+        (offset as u64, bytes.len() as u64)
+    }
+
+    pub fn flush(&self, queue: &wgpu::Queue) {
+        if !self.data.is_empty() {
+            queue.write_buffer(&self.buffer, 0, &self.data);
+        }
+    }
+
+    pub fn binding(&self, slot: (u64, u64)) -> wgpu::BindingResource<'_> {
+        wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: &self.buffer,
+            offset: slot.0,
+            size: wgpu::BufferSize::new(slot.1),
+        })
+    }
+}
+
+/// A bind group for group 0 of `pipeline` from (binding, buffer) pairs; the uniform slot, if
+/// any, is binding 0.
+pub(crate) fn bind(
+    ctx: &GpuContext,
+    pipeline: &wgpu::ComputePipeline,
+    arena: &ParamArena,
+    slot: (u64, u64),
+    buffers: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
+    let mut entries = vec![wgpu::BindGroupEntry {
+        binding: 0,
+        resource: arena.binding(slot),
+    }];
+    entries.extend(buffers.iter().map(|(b, buf)| wgpu::BindGroupEntry {
+        binding: *b,
+        resource: buf.as_entire_binding(),
+    }));
+    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
+    })
+}
+
+/// Workgroup counts for `groups` workgroups, folded into a second dimension past the 65535
+/// per-dimension limit (kernels linearise with `num_workgroups.x`).
+pub(crate) fn grid(groups: u32) -> (u32, u32) {
+    if groups <= 65535 {
+        (groups.max(1), 1)
+    } else {
+        (65535, groups.div_ceil(65535))
+    }
+}
+
+/// Runs `pipeline` with one thread per element of `threads`.
+pub(crate) fn dispatch_threads(
+    pass: &mut wgpu::ComputePass,
+    pipeline: &wgpu::ComputePipeline,
+    bg: &wgpu::BindGroup,
+    threads: u32,
+) {
+    dispatch_groups(pass, pipeline, bg, threads.div_ceil(WORKGROUP_SIZE));
+}
+
+pub(crate) fn dispatch_groups(
+    pass: &mut wgpu::ComputePass,
+    pipeline: &wgpu::ComputePipeline,
+    bg: &wgpu::BindGroup,
+    groups: u32,
+) {
+    let (x, y) = grid(groups);
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bg, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}

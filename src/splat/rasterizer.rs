@@ -1,0 +1,543 @@
+//! The rasterizer's host side: the order of the stages (projection, depth sort, tile counts,
+//! emission, tile sort, tile ranges, compositing; backward compositing and backward
+//! projection), buffer sizing, and the optional per-stage GPU timestamps.
+
+use super::kernels::{
+    bind, dispatch_groups, dispatch_threads, FrameUniform, ParamArena, Pipelines,
+};
+use super::sort::{bits_for, radix_sort, scan, SortScratch};
+use super::{
+    GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions, IMAGE_CHANNELS,
+};
+use crate::gpu::{read_buffer, GpuContext, GrowBuffer, GRAD2D_STRIDE, TILE_SIZE};
+use crate::scene::Camera;
+
+/// A forward pass's result. `image` is the rasterizer's own buffer ([H*W][8] f32, see
+/// [`IMAGE_CHANNELS`]), valid until the next `forward`.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    pub width: u32,
+    pub height: u32,
+    pub image: wgpu::Buffer,
+    /// (tile, Gaussian) pairs this view produced.
+    pub num_intersections: u32,
+}
+
+/// A forward pass's images on the CPU, row-major, HxWxC.
+#[derive(Clone, Debug, Default)]
+pub struct RenderImages {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<f32>,
+    pub depth: Vec<f32>,
+    pub normal: Vec<f32>,
+    pub alpha: Vec<f32>,
+}
+
+impl RenderOutput {
+    pub fn read(&self, ctx: &GpuContext) -> Result<RenderImages, RasterError> {
+        let p = (self.width * self.height) as usize;
+        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&read_buffer(
+            ctx,
+            &self.image,
+            0,
+            (4 * IMAGE_CHANNELS * p) as u64,
+        )?);
+        let mut out = RenderImages {
+            width: self.width,
+            height: self.height,
+            ..Default::default()
+        };
+        for px in raw.chunks_exact(IMAGE_CHANNELS) {
+            out.rgb.extend_from_slice(&px[0..3]);
+            out.depth.push(px[3]);
+            out.normal.extend_from_slice(&px[4..7]);
+            out.alpha.push(px[7]);
+        }
+        Ok(out)
+    }
+}
+
+/// GPU time per stage of the last forward and backward, in milliseconds.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StageTimes {
+    pub projection: f64,
+    pub sort: f64,
+    pub forward: f64,
+    pub backward: f64,
+}
+
+struct Frame {
+    uniform: FrameUniform,
+    tiles: (u32, u32),
+    isect_in_b: bool,
+}
+
+struct Timer {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    period_ns: f64,
+}
+
+const QUERIES: u32 = 10;
+
+/// See the module documentation of [`crate::splat`] for how to drive it.
+pub struct Rasterizer {
+    ctx: GpuContext,
+    p: Pipelines,
+    arena: ParamArena,
+    scratch: SortScratch,
+    projected: GrowBuffer,
+    tiles_hit: GrowBuffer,
+    depth_a: (GrowBuffer, GrowBuffer),
+    depth_b: (GrowBuffer, GrowBuffer),
+    hits_in_depth_order: GrowBuffer,
+    isect_a: (GrowBuffer, GrowBuffer),
+    isect_b: (GrowBuffer, GrowBuffer),
+    tile_ranges: GrowBuffer,
+    image: GrowBuffer,
+    raster_state: GrowBuffer,
+    grad2d: GrowBuffer,
+    frame: Option<Frame>,
+    timer: Option<Timer>,
+}
+
+fn pair(device: &wgpu::Device, label: &'static str) -> (GrowBuffer, GrowBuffer) {
+    (
+        GrowBuffer::storage(device, label),
+        GrowBuffer::storage(device, label),
+    )
+}
+
+impl Rasterizer {
+    pub fn new(ctx: &GpuContext) -> Self {
+        let d = &ctx.device;
+        Rasterizer {
+            ctx: ctx.clone(),
+            p: Pipelines::new(ctx),
+            arena: ParamArena::new(d),
+            scratch: SortScratch::new(d),
+            projected: GrowBuffer::storage(d, "projected"),
+            tiles_hit: GrowBuffer::storage(d, "tiles_hit"),
+            depth_a: pair(d, "depth sort a"),
+            depth_b: pair(d, "depth sort b"),
+            hits_in_depth_order: GrowBuffer::storage(d, "hits_in_depth_order"),
+            isect_a: pair(d, "tile sort a"),
+            isect_b: pair(d, "tile sort b"),
+            tile_ranges: GrowBuffer::storage(d, "tile_ranges"),
+            image: GrowBuffer::storage(d, "image"),
+            raster_state: GrowBuffer::storage(d, "raster_state"),
+            grad2d: GrowBuffer::storage(d, "grad2d"),
+            frame: None,
+            timer: None,
+        }
+    }
+
+    /// Turns per-stage GPU timestamps on (where the device has them); see [`Self::stage_times`].
+    pub fn set_profiling(&mut self, on: bool) {
+        self.timer = (on && self.ctx.caps.timestamps).then(|| Timer {
+            queries: self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("stage timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: QUERIES,
+            }),
+            resolve: self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: 8 * QUERIES as u64,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+            period_ns: self.ctx.queue.get_timestamp_period() as f64,
+        });
+    }
+
+    fn pass<'e>(
+        &self,
+        enc: &'e mut wgpu::CommandEncoder,
+        label: &'static str,
+        query: u32,
+    ) -> wgpu::ComputePass<'e> {
+        let timestamp_writes = self
+            .timer
+            .as_ref()
+            .map(|t| wgpu::ComputePassTimestampWrites {
+                query_set: &t.queries,
+                beginning_of_pass_write_index: Some(2 * query),
+                end_of_pass_write_index: Some(2 * query + 1),
+            });
+        enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(label),
+            timestamp_writes,
+        })
+    }
+
+    /// Renders `gaussians` from `camera`. Blocks once, for the intersection count.
+    pub fn forward(
+        &mut self,
+        gaussians: &GaussianBuffers,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<RenderOutput, RasterError> {
+        let k = &camera.intrinsics;
+        if k.width == 0
+            || k.height == 0
+            || !(k.fx > 0.0 && k.fy > 0.0)
+            || !camera.rotation.is_finite()
+            || !camera.translation.is_finite()
+        {
+            return Err(RasterError::Camera(format!(
+                "{}x{} image, fx {}, fy {}, or a non-finite pose",
+                k.width, k.height, k.fx, k.fy
+            )));
+        }
+        let n = gaussians.count;
+        let tiles = (k.width.div_ceil(TILE_SIZE), k.height.div_ceil(TILE_SIZE));
+        let num_tiles = tiles.0 * tiles.1;
+        let pixels = (k.width * k.height) as u64;
+        let view = camera.world_to_camera().as_mat4();
+        let center = camera.center().as_vec3();
+        let mut uniform = FrameUniform {
+            viewmat: view.to_cols_array_2d(),
+            cam_pos: [center.x, center.y, center.z, 1.0],
+            fx: k.fx as f32,
+            fy: k.fy as f32,
+            cx: k.cx as f32,
+            cy: k.cy as f32,
+            width: k.width,
+            height: k.height,
+            tiles_x: tiles.0,
+            tiles_y: tiles.1,
+            num_gaussians: n,
+            sh_degree: opts.sh_degree.min(gaussians.sh_degree),
+            sh_coeffs: super::sh_coeffs(gaussians.sh_degree) as u32,
+            normal_feature: (opts.normals == NormalMode::Feature) as u32,
+            near: opts.near,
+            far: opts.far,
+            num_isect: 0,
+            _pad: 0,
+        };
+        let d = &self.ctx.device;
+        let n64 = n as u64;
+        self.projected.ensure(d, 64 * n64);
+        self.tiles_hit.ensure(d, 4 * (n64 + 1));
+        self.hits_in_depth_order.ensure(d, 4 * (n64 + 1));
+        for b in [
+            &mut self.depth_a.0,
+            &mut self.depth_a.1,
+            &mut self.depth_b.0,
+            &mut self.depth_b.1,
+        ] {
+            b.ensure(d, 4 * n64);
+        }
+        self.tile_ranges.ensure(d, 8 * num_tiles as u64);
+        self.image.ensure(d, 4 * IMAGE_CHANNELS as u64 * pixels);
+        self.raster_state.ensure(d, 8 * pixels);
+        self.scratch.reserve(d, n + 1);
+
+        // Part 1: project, sort by depth, count tiles in depth order, scan; read the total.
+        self.arena.reset();
+        let fslot = self.arena.push(&uniform);
+        let ctx = &self.ctx;
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("forward 1"),
+        });
+        {
+            let mut pass = self.pass(&mut enc, "project", 0);
+            let bg = bind(
+                ctx,
+                &self.p.project,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &gaussians.means),
+                    (2, &gaussians.quats),
+                    (3, &gaussians.log_scales),
+                    (4, &gaussians.logit_opacities),
+                    (5, &gaussians.sh),
+                    (6, &gaussians.feature_normals),
+                    (7, &self.projected.buffer),
+                    (8, &self.tiles_hit.buffer),
+                ],
+            );
+            dispatch_threads(&mut pass, &self.p.project, &bg, n + 1);
+        }
+        let depth_in_b;
+        {
+            let mut pass = self.pass(&mut enc, "depth sort", 1);
+            let bg = bind(
+                ctx,
+                &self.p.depth_keys,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &self.projected.buffer),
+                    (2, &self.tiles_hit.buffer),
+                    (3, &self.depth_a.0.buffer),
+                    (4, &self.depth_a.1.buffer),
+                ],
+            );
+            dispatch_threads(&mut pass, &self.p.depth_keys, &bg, n);
+            depth_in_b = radix_sort(
+                ctx,
+                &mut pass,
+                &self.p,
+                &mut self.arena,
+                &self.scratch,
+                (&self.depth_a.0.buffer, &self.depth_a.1.buffer),
+                (&self.depth_b.0.buffer, &self.depth_b.1.buffer),
+                n,
+                32,
+            );
+            let sorted_ids = if depth_in_b {
+                &self.depth_b.1.buffer
+            } else {
+                &self.depth_a.1.buffer
+            };
+            let bg = bind(
+                ctx,
+                &self.p.gather_counts,
+                &self.arena,
+                fslot,
+                &[
+                    (2, &self.tiles_hit.buffer),
+                    (3, sorted_ids),
+                    (4, &self.hits_in_depth_order.buffer),
+                ],
+            );
+            dispatch_threads(&mut pass, &self.p.gather_counts, &bg, n + 1);
+            scan(
+                ctx,
+                &mut pass,
+                &self.p,
+                &mut self.arena,
+                &self.scratch,
+                &self.hits_in_depth_order.buffer,
+                n + 1,
+            );
+        }
+        self.arena.flush(&ctx.queue);
+        ctx.queue.submit([enc.finish()]);
+        let total = read_buffer(ctx, &self.hits_in_depth_order.buffer, 4 * n64, 4)?;
+        let m = u32::from_le_bytes([total[0], total[1], total[2], total[3]]);
+        uniform.num_isect = m;
+
+        // Part 2: emit (tile, Gaussian) pairs, sort by tile, find tile ranges, composite.
+        for b in [
+            &mut self.isect_a.0,
+            &mut self.isect_a.1,
+            &mut self.isect_b.0,
+            &mut self.isect_b.1,
+        ] {
+            b.ensure(d, 4 * m as u64);
+        }
+        self.scratch.reserve(d, m);
+        self.arena.reset();
+        let fslot = self.arena.push(&uniform);
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("forward 2"),
+        });
+        enc.clear_buffer(&self.tile_ranges.buffer, 0, None);
+        let isect_in_b;
+        {
+            let mut pass = self.pass(&mut enc, "tile sort", 2);
+            let sorted_ids = if depth_in_b {
+                &self.depth_b.1.buffer
+            } else {
+                &self.depth_a.1.buffer
+            };
+            let bg = bind(
+                ctx,
+                &self.p.emit,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &self.projected.buffer),
+                    (2, &self.tiles_hit.buffer),
+                    (3, sorted_ids),
+                    (4, &self.hits_in_depth_order.buffer),
+                    (5, &self.isect_a.0.buffer),
+                    (6, &self.isect_a.1.buffer),
+                ],
+            );
+            dispatch_threads(&mut pass, &self.p.emit, &bg, n);
+            isect_in_b = radix_sort(
+                ctx,
+                &mut pass,
+                &self.p,
+                &mut self.arena,
+                &self.scratch,
+                (&self.isect_a.0.buffer, &self.isect_a.1.buffer),
+                (&self.isect_b.0.buffer, &self.isect_b.1.buffer),
+                m,
+                bits_for(num_tiles),
+            );
+            let isect = if isect_in_b {
+                &self.isect_b
+            } else {
+                &self.isect_a
+            };
+            if m > 0 {
+                let bg = bind(
+                    ctx,
+                    &self.p.tile_ranges,
+                    &self.arena,
+                    fslot,
+                    &[(1, &isect.0.buffer), (2, &self.tile_ranges.buffer)],
+                );
+                dispatch_threads(&mut pass, &self.p.tile_ranges, &bg, m);
+            }
+        }
+        {
+            let mut pass = self.pass(&mut enc, "rasterize", 3);
+            let isect = if isect_in_b {
+                &self.isect_b
+            } else {
+                &self.isect_a
+            };
+            let bg = bind(
+                ctx,
+                &self.p.rasterize,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &self.tile_ranges.buffer),
+                    (2, &isect.1.buffer),
+                    (3, &self.projected.buffer),
+                    (4, &self.image.buffer),
+                    (5, &self.raster_state.buffer),
+                ],
+            );
+            pass.set_pipeline(&self.p.rasterize);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(tiles.0, tiles.1, 1);
+        }
+        self.arena.flush(&ctx.queue);
+        ctx.queue.submit([enc.finish()]);
+        self.frame = Some(Frame {
+            uniform,
+            tiles,
+            isect_in_b,
+        });
+        Ok(RenderOutput {
+            width: k.width,
+            height: k.height,
+            image: self.image.buffer.clone(),
+            num_intersections: m,
+        })
+    }
+
+    /// Gradients of the loss whose image gradient is `upstream` ([H*W][8] f32, the layout of
+    /// the forward image) with respect to every parameter, written into `grads`; the
+    /// densification statistics in `grads` accumulate. Uses the last `forward`'s lists, so it
+    /// must follow the forward of the same view and Gaussians. Does not block.
+    pub fn backward(
+        &mut self,
+        gaussians: &GaussianBuffers,
+        upstream: &wgpu::Buffer,
+        grads: &GaussianGrads,
+    ) -> Result<(), RasterError> {
+        let frame = self.frame.as_ref().ok_or(RasterError::NoForward("view"))?;
+        if frame.uniform.num_gaussians != gaussians.count
+            || grads.layout.count != gaussians.count as usize
+        {
+            return Err(RasterError::NoForward("Gaussians"));
+        }
+        let pixels = (frame.uniform.width * frame.uniform.height) as u64;
+        let need = 4 * IMAGE_CHANNELS as u64 * pixels;
+        if upstream.size() < need {
+            return Err(RasterError::Upstream {
+                have: upstream.size(),
+                need,
+            });
+        }
+        let n = gaussians.count;
+        let d = &self.ctx.device;
+        self.grad2d.ensure(d, 4 * GRAD2D_STRIDE as u64 * n as u64);
+        self.arena.reset();
+        let fslot = self.arena.push(&frame.uniform);
+        let ctx = &self.ctx;
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("backward"),
+        });
+        enc.clear_buffer(&self.grad2d.buffer, 0, None);
+        {
+            let mut pass = self.pass(&mut enc, "backward", 4);
+            let isect = if frame.isect_in_b {
+                &self.isect_b
+            } else {
+                &self.isect_a
+            };
+            let bg = bind(
+                ctx,
+                &self.p.rasterize_backward,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &self.tile_ranges.buffer),
+                    (2, &isect.1.buffer),
+                    (3, &self.projected.buffer),
+                    (4, &self.image.buffer),
+                    (5, &self.raster_state.buffer),
+                    (6, upstream),
+                    (7, &self.grad2d.buffer),
+                ],
+            );
+            pass.set_pipeline(&self.p.rasterize_backward);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(frame.tiles.0, frame.tiles.1, 1);
+            let bg = bind(
+                ctx,
+                &self.p.project_backward,
+                &self.arena,
+                fslot,
+                &[
+                    (1, &gaussians.means),
+                    (2, &gaussians.quats),
+                    (3, &gaussians.log_scales),
+                    (4, &gaussians.sh),
+                    (5, &self.projected.buffer),
+                    (6, &self.grad2d.buffer),
+                    (7, &grads.buffer),
+                    (8, &grads.densify),
+                ],
+            );
+            dispatch_groups(
+                &mut pass,
+                &self.p.project_backward,
+                &bg,
+                n.div_ceil(crate::gpu::WORKGROUP_SIZE),
+            );
+        }
+        self.arena.flush(&ctx.queue);
+        ctx.queue.submit([enc.finish()]);
+        Ok(())
+    }
+
+    /// GPU times of the stages of the last forward and backward (None without timestamps or
+    /// profiling). Blocks.
+    pub fn stage_times(&self) -> Result<Option<StageTimes>, RasterError> {
+        let Some(t) = &self.timer else {
+            return Ok(None);
+        };
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        enc.resolve_query_set(&t.queries, 0..QUERIES, &t.resolve, 0);
+        self.ctx.queue.submit([enc.finish()]);
+        let raw: Vec<u64> = bytemuck::pod_collect_to_vec(&read_buffer(
+            &self.ctx,
+            &t.resolve,
+            0,
+            8 * QUERIES as u64,
+        )?);
+        let ms = |q: usize| raw[2 * q + 1].saturating_sub(raw[2 * q]) as f64 * t.period_ns * 1e-6;
+        Ok(Some(StageTimes {
+            projection: ms(0),
+            sort: ms(1) + ms(2),
+            forward: ms(3),
+            backward: ms(4),
+        }))
+    }
+
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+}

@@ -1,0 +1,129 @@
+//! GPU exclusive scan and stable LSD radix sort (host side: buffer sizing and the sequence of
+//! dispatches; the kernels are `shaders/scan.wgsl` and `shaders/sort.wgsl`).
+
+use super::kernels::{bind, dispatch_groups, ParamArena, PassParams, Pipelines};
+use crate::gpu::{GpuContext, GrowBuffer, RADIX_BITS, SCAN_PER_THREAD, SORT_BLOCK, WORKGROUP_SIZE};
+
+const SCAN_BLOCK: u32 = WORKGROUP_SIZE * SCAN_PER_THREAD;
+const BUCKETS: u32 = 1 << RADIX_BITS;
+
+/// Scratch buffers of the scan and the sort, grown on demand and reused.
+pub(crate) struct SortScratch {
+    /// Block sums of each scan level (level k scans level k-1's sums).
+    levels: Vec<GrowBuffer>,
+    hist: GrowBuffer,
+}
+
+impl SortScratch {
+    pub fn new(device: &wgpu::Device) -> Self {
+        SortScratch {
+            levels: (0..4)
+                .map(|_| GrowBuffer::storage(device, "scan block sums"))
+                .collect(),
+            hist: GrowBuffer::storage(device, "radix histogram"),
+        }
+    }
+
+    /// Sizes everything for scans of up to `n` elements and sorts of up to `n` keys. Must run
+    /// before bind groups are made, as growth replaces buffers.
+    pub fn reserve(&mut self, device: &wgpu::Device, n: u32) {
+        let mut len = n.max(1);
+        for level in &mut self.levels {
+            len = len.div_ceil(SCAN_BLOCK);
+            level.ensure(device, 4 * len as u64);
+        }
+        let hist_len = BUCKETS * n.max(1).div_ceil(SORT_BLOCK);
+        self.hist.ensure(device, 4 * hist_len as u64);
+        let mut len = hist_len;
+        for level in &mut self.levels {
+            len = len.div_ceil(SCAN_BLOCK);
+            level.ensure(device, 4 * len as u64);
+        }
+    }
+}
+
+/// Records an in-place exclusive scan of the first `n` u32 of `data`.
+pub(crate) fn scan(
+    ctx: &GpuContext,
+    pass: &mut wgpu::ComputePass,
+    p: &Pipelines,
+    arena: &mut ParamArena,
+    scratch: &SortScratch,
+    data: &wgpu::Buffer,
+    n: u32,
+) {
+    scan_level(ctx, pass, p, arena, &scratch.levels, data, n);
+}
+
+fn scan_level(
+    ctx: &GpuContext,
+    pass: &mut wgpu::ComputePass,
+    p: &Pipelines,
+    arena: &mut ParamArena,
+    levels: &[GrowBuffer],
+    data: &wgpu::Buffer,
+    n: u32,
+) {
+    let blocks = n.div_ceil(SCAN_BLOCK);
+    assert!(!levels.is_empty(), "scan of {n} elements needs more levels");
+    let slot = arena.push(&PassParams {
+        n,
+        ..Default::default()
+    });
+    let sums = &levels[0].buffer;
+    let bg = bind(ctx, &p.scan_blocks, arena, slot, &[(1, data), (2, sums)]);
+    dispatch_groups(pass, &p.scan_blocks, &bg, blocks);
+    if blocks > 1 {
+        scan_level(ctx, pass, p, arena, &levels[1..], sums, blocks);
+        let bg = bind(ctx, &p.add_block_sums, arena, slot, &[(1, data), (2, sums)]);
+        dispatch_groups(pass, &p.add_block_sums, &bg, blocks);
+    }
+}
+
+/// Records a stable sort of `n` (key, value) pairs by the low `bits` bits of the key,
+/// ping-ponging between the `a` and `b` buffers. Returns true when the result is in `b`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn radix_sort(
+    ctx: &GpuContext,
+    pass: &mut wgpu::ComputePass,
+    p: &Pipelines,
+    arena: &mut ParamArena,
+    scratch: &SortScratch,
+    a: (&wgpu::Buffer, &wgpu::Buffer),
+    b: (&wgpu::Buffer, &wgpu::Buffer),
+    n: u32,
+    bits: u32,
+) -> bool {
+    let passes = bits.div_ceil(RADIX_BITS);
+    let num_blocks = n.div_ceil(SORT_BLOCK);
+    if n == 0 {
+        return false;
+    }
+    for k in 0..passes {
+        let (src, dst) = if k % 2 == 0 { (a, b) } else { (b, a) };
+        let slot = arena.push(&PassParams {
+            n,
+            shift: k * RADIX_BITS,
+            num_blocks,
+            _pad: 0,
+        });
+        let hist = &scratch.hist.buffer;
+        let bg = bind(ctx, &p.sort_count, arena, slot, &[(1, src.0), (5, hist)]);
+        dispatch_groups(pass, &p.sort_count, &bg, num_blocks);
+        scan(ctx, pass, p, arena, scratch, hist, BUCKETS * num_blocks);
+        let bg = bind(
+            ctx,
+            &p.sort_scatter,
+            arena,
+            slot,
+            &[(1, src.0), (2, src.1), (3, dst.0), (4, dst.1), (5, hist)],
+        );
+        dispatch_groups(pass, &p.sort_scatter, &bg, num_blocks);
+    }
+    passes % 2 == 1
+}
+
+/// Bits needed to represent every value below `n`.
+pub(crate) fn bits_for(n: u32) -> u32 {
+    32 - n.saturating_sub(1).leading_zeros()
+}
