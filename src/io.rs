@@ -43,9 +43,16 @@ pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
     let text = fs::read_to_string(path).map_err(os(path))?;
-    serde_json::from_str(&text).map_err(|e| IoError::Json {
-        path: show(path),
-        message: e.to_string(),
+    serde_json::from_str(&text).map_err(|e| {
+        // Python's json module writes NaN and Infinity, which JSON does not have: say so.
+        let hint = ["NaN", "Infinity"]
+            .iter()
+            .find(|w| text.contains(*w))
+            .map(|w| format!(" ({w} is not a number in JSON)"));
+        IoError::Json {
+            path: show(path),
+            message: format!("{e}{}", hint.unwrap_or_default()),
+        }
     })
 }
 
@@ -106,8 +113,8 @@ pub fn write_rgb8_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
 }
 
 pub fn write_gray16_png(path: &Path, width: u32, height: u32, v: &[u16]) -> Result<(), IoError> {
-    // PNG stores 16-bit samples big-endian.
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
+    // The encoder takes native-endian samples and writes PNG's big-endian itself.
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
     encode_png(path, width, height, image::ExtendedColorType::L16, &bytes)
 }
 

@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod gpu;
+pub mod init;
 pub mod io;
 pub mod model;
 pub mod progress;

@@ -19,6 +19,8 @@ use crate::io::IoError;
 pub enum SceneError {
     #[error(transparent)]
     Io(#[from] IoError),
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
     #[error("{path}: {problem}")]
     Invalid { path: String, problem: String },
 }
