@@ -4,9 +4,9 @@
 //! 1e-3 relative + 1e-6 absolute. Normals are free inputs in gsplat's reference, so these tests
 //! run the rasterizer in `NormalMode::Feature`.
 
-mod common;
+mod raster_common;
 
-use common::*;
+use raster_common::*;
 use topogs::splat::{GaussianBuffers, GaussianGrads, NormalMode, Rasterizer, RenderOptions, SH_C0};
 
 fn opts() -> RenderOptions {

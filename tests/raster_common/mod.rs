@@ -170,12 +170,22 @@ pub fn assert_close(what: &str, got: &[f64], want: &[f64], rel: f64, abs: f64) {
     let mut worst = (0usize, 0.0f64);
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let excess = (g - w).abs() - (abs + rel * w.abs());
-        if !(excess <= worst.1) || g.is_nan() {
-            worst = (i, excess.max(f64::MIN_POSITIVE));
-            if g.is_nan() {
-                worst.1 = f64::INFINITY;
-            }
+        // NaN counts as the worst possible miss.
+        let excess = if excess.is_nan() { f64::INFINITY } else { excess };
+        if excess > worst.1 {
+            worst = (i, excess);
         }
+    }
+    if std::env::var("RASTER_DEBUG").is_ok() {
+        let bad: Vec<usize> = (0..got.len())
+            .filter(|&i| (got[i] - want[i]).abs() > abs + rel * want[i].abs())
+            .collect();
+        eprintln!(
+            "{what}: {} bad of {}: {:?}",
+            bad.len(),
+            got.len(),
+            &bad[..bad.len().min(20)]
+        );
     }
     assert!(
         worst.1 <= 0.0,
@@ -204,8 +214,11 @@ pub fn random_scene(
     let k = Intrinsics::from_fov(width, height, 60.0);
     let cam = Camera::look_at(
         k,
-        DVec3::new(0.1, -3.0, 0.2),
-        DVec3::new(0.0, 0.0, 0.0),
+        // Near the origin: f32 world coordinates of splats next to the lens then keep their
+        // precision (3 m away, camera-space z of a splat 1 cm from the lens would cancel to
+        // 1e-4 relative error in any f32 rasterizer).
+        DVec3::new(0.01, -0.02, 0.015),
+        DVec3::new(0.0, 3.0, 0.0),
         DVec3::Z,
     );
     let coeffs = ((sh_degree + 1) * (sh_degree + 1)) as usize;
@@ -214,18 +227,27 @@ pub fn random_scene(
         ..Default::default()
     };
     for i in 0..n {
-        // Mostly in a box around the target; a few close to the camera (near plane at 0.01).
-        let mean = if i % 37 == 0 {
-            let c = cam.center();
-            [
-                c.x as f32 + rng.random_range(-0.05..0.05),
-                c.y as f32 + rng.random_range(-0.03..0.05),
-                c.z as f32 + rng.random_range(-0.05..0.05),
-            ]
+        // Mostly in a box around the target. Every 37th sits on the near plane (camera z
+        // 0.005 to 0.015, near = 0.01): small enough (a few mm) that its footprint stays tens
+        // of pixels, because a centimetre splat 2 cm from the lens is so ill-conditioned in
+        // f32 (conic determinant cancelling to 1e-3) that no f32 rasterizer, gsplat's CUDA one
+        // included, reproduces its f64 gradient to 1e-3.
+        let near = i % 37 == 0;
+        let mean = if near {
+            let eye = cam.center();
+            let forward = (DVec3::new(0.0, 3.0, 0.0) - eye).normalize();
+            let p = eye
+                + forward * rng.random_range(0.005..0.015)
+                + DVec3::new(
+                    rng.random_range(-0.004..0.004),
+                    0.0,
+                    rng.random_range(-0.003..0.003),
+                );
+            [p.x as f32, p.y as f32, p.z as f32]
         } else {
             [
                 rng.random_range(-2.2..2.2),
-                rng.random_range(-1.5..1.5),
+                rng.random_range(1.5..4.5),
                 rng.random_range(-1.6..1.6),
             ]
         };
@@ -236,7 +258,11 @@ pub fn random_scene(
             rng.random_range(-1.0..1.0),
             rng.random_range(-1.0..1.0),
         ]);
-        let base: f32 = rng.random_range(-3.5..-1.8);
+        let base: f32 = if near {
+            -6.5
+        } else {
+            rng.random_range(-3.5..-1.8)
+        };
         let flat = if i % 3 == 0 { -4.0 } else { 0.0 };
         g.log_scales.push([
             base + rng.random_range(-0.4..0.4),
@@ -250,4 +276,23 @@ pub fn random_scene(
         }
     }
     (g, cam)
+}
+
+/// Like [`assert_close`] for gradients stored `dim` per Gaussian, with the relative part taken
+/// against the norm of each Gaussian's `dim`-vector: a component that is small only because
+/// its vector points elsewhere carries the f32 rounding of the whole vector (camera-space
+/// depth gradients, for one, cancel in world axes).
+pub fn assert_close_vec(what: &str, got: &[f64], want: &[f64], dim: usize, rel: f64, abs: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.chunks(dim).zip(want.chunks(dim)).enumerate() {
+        let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for c in 0..g.len() {
+            let ok = (g[c] - w[c]).abs() <= abs + rel * norm;
+            assert!(
+                ok,
+                "{what}: Gaussian {i} component {c} is {} but should be {} (tolerance {rel} x |{norm:.3e}| + {abs})",
+                g[c], w[c]
+            );
+        }
+    }
 }

@@ -547,10 +547,10 @@ fn project_backward(
     let v_rgb = v.color * mask;
     let basis = sh_basis(dir);
     let mut v_dir = DVec3::ZERO;
-    for kk in 0..sh_coeffs(deg) {
+    for (kk, bk) in basis.iter().enumerate().take(sh_coeffs(deg)) {
         let o = (g * coeffs + kk) * 3;
         let c = DVec3::new(p.sh[o], p.sh[o + 1], p.sh[o + 2]);
-        let vk = basis[kk] * v_rgb;
+        let vk = *bk * v_rgb;
         out.sh[o..o + 3].copy_from_slice(&vk.to_array());
         v_dir += c.dot(v_rgb) * sh_basis_grad(dir, kk);
     }
@@ -646,4 +646,44 @@ fn project_backward(
             + 2.0 * y * (e(1, 2) + e(2, 1)),
     );
     out.quats[g] = (v_qn - qn * qn.dot(v_qn)) / geo.qlen;
+}
+
+/// Pixels where some Gaussian sits within relative distance `eps` of one of the cutoffs (the
+/// 1/255 alpha threshold, the 0.999 clamp, the 1e-4 transmittance stop). There f32 and f64
+/// may legitimately take different branches, so comparisons leave those pixels out (forward)
+/// or give them no loss (backward).
+pub fn ambiguous_pixels(p: &Params, cam: &Camera, opts: &RenderOptions, eps: f64) -> Vec<bool> {
+    let proj = project(p, cam, opts);
+    let lists = pixel_lists(&proj, cam);
+    let near = |v: f64, edge: f64| (v / edge - 1.0).abs() < eps;
+    lists
+        .iter()
+        .enumerate()
+        .map(|(pix, list)| {
+            let pixel = pixel_centre(cam, pix);
+            let mut t = 1.0;
+            for &g in list {
+                let pr = proj[g].as_ref().unwrap();
+                let d = pixel - pr.xy;
+                let [a, b, c] = pr.conic;
+                let sigma = 0.5 * (a * d.x * d.x + c * d.y * d.y) + b * d.x * d.y;
+                let raw = pr.opacity * (-sigma).exp();
+                if near(raw, 1.0 / 255.0) || near(raw, 0.999) {
+                    return true;
+                }
+                let Some((alpha, ..)) = alpha_at(pr, pixel) else {
+                    continue;
+                };
+                let next_t = t * (1.0 - alpha);
+                if near(next_t, 1e-4) {
+                    return true;
+                }
+                if next_t <= 1e-4 {
+                    break;
+                }
+                t = next_t;
+            }
+            false
+        })
+        .collect()
 }

@@ -1,0 +1,174 @@
+//! The GPU rasterizer against the f64 CPU reference on random scenes: thousands of Gaussians,
+//! image sizes that are not multiples of the 16-pixel tile, splats straddling tile borders, the
+//! image border and the near plane, SH degrees 1 and 3, the shortest-axis normals whose
+//! gradient reaches the rotation, and both atomic paths. Tolerances as for gsplat's oracle:
+//! forward 1e-4 absolute (expected depth 1e-4 relative where alpha > 0.5), gradients 1e-3
+//! relative + 1e-6 absolute, the relative part against the norm of each Gaussian's gradient of
+//! that parameter (a mean's gradient is a 3-vector; its smallest world component is f32 noise
+//! of the whole). Pixels where a Gaussian sits within 2e-4 (relative) of a cutoff
+//! are left out (forward) or carry no loss (backward): there f32 and f64 may take different
+//! branches, which is a property of the cutoffs, not an error (the oracle README says the
+//! same of gradients there).
+
+mod raster_common;
+
+use raster_common::reference::{ambiguous_pixels, backward, render, Params};
+use raster_common::*;
+use topogs::gpu::{GpuContext, GpuOptions};
+use topogs::splat::{GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderOptions};
+
+fn compare(
+    ctx: &GpuContext,
+    g: &HostGaussians,
+    cam: &topogs::scene::Camera,
+    opts: &RenderOptions,
+    seed: u64,
+) {
+    let p = Params::from_host(g);
+    let want = render(&p, cam, opts);
+    let mut r = Rasterizer::new(ctx);
+    let buf = GaussianBuffers::upload(ctx, g);
+    let out = r.forward(&buf, cam, opts).unwrap();
+    assert!(out.num_intersections > 0);
+    let img = out.read(ctx).unwrap();
+    let skip = ambiguous_pixels(&p, cam, opts, 2e-4);
+    assert!(
+        skip.iter().filter(|s| **s).count() * 50 < skip.len(),
+        "too many ambiguous pixels"
+    );
+    // Keeps channel values of the unambiguous pixels (and, for depth, the opaque ones).
+    let keep = |v: &[f64], c: usize, opaque_only: bool| -> Vec<f64> {
+        v.chunks_exact(c)
+            .zip(skip.iter().zip(&want.alpha))
+            .filter(|(_, (s, a))| !**s && (!opaque_only || **a > 0.5))
+            .flat_map(|(x, _)| x.iter().copied())
+            .collect()
+    };
+    assert_close(
+        "rgb",
+        &keep(&f64s(&img.rgb), 3, false),
+        &keep(&want.rgb, 3, false),
+        0.0,
+        1e-4,
+    );
+    assert_close(
+        "normal",
+        &keep(&f64s(&img.normal), 3, false),
+        &keep(&want.normal, 3, false),
+        0.0,
+        1e-4,
+    );
+    assert_close(
+        "alpha",
+        &keep(&f64s(&img.alpha), 1, false),
+        &keep(&want.alpha, 1, false),
+        0.0,
+        1e-4,
+    );
+    let want_depth = keep(&want.depth, 1, true);
+    assert!(want_depth.len() > 50, "scene too sparse to test depth");
+    assert_close(
+        "expected depth",
+        &keep(&f64s(&img.depth), 1, true),
+        &want_depth,
+        1e-4,
+        0.0,
+    );
+
+    let k = &cam.intrinsics;
+    let mut u = random_upstream(k.pixel_count(), seed);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let want = backward(&p, cam, opts, &u);
+    let grads = GaussianGrads::new(ctx, &buf);
+    r.backward(&buf, &upload_upstream(ctx, &u), &grads).unwrap();
+    let got = grads.read(ctx).unwrap();
+    let (rel, abs) = (1e-3, 1e-6);
+    let w3 = |v: &[glam::DVec3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
+    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+    assert_close_vec("grad means", &g3(&got.means), &w3(&want.means), 3, rel, abs);
+    let q: Vec<f64> = got.quats.iter().flatten().map(|&x| x as f64).collect();
+    assert_close_vec(
+        "grad quats",
+        &q,
+        &want
+            .quats
+            .iter()
+            .flat_map(|x| x.to_array())
+            .collect::<Vec<_>>(),
+        4,
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad log scales",
+        &g3(&got.log_scales),
+        &w3(&want.log_scales),
+        3,
+        rel,
+        abs,
+    );
+    assert_close(
+        "grad logit opacities",
+        &f64s(&got.logit_opacities),
+        &want.logit_opacities,
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad sh",
+        &f64s(&got.sh),
+        &want.sh,
+        3 * g.coeffs(),
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad normals",
+        &g3(&got.normals),
+        &w3(&want.normals),
+        3,
+        rel,
+        abs,
+    );
+}
+
+#[test]
+fn gpu_matches_reference_on_random_scenes_with_sh_degree_3() {
+    let ctx = gpu();
+    for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
+        let (g, cam) = random_scene(3000, w, h, 3, seed);
+        compare(&ctx, &g, &cam, &RenderOptions::default(), seed);
+    }
+}
+
+#[test]
+fn gpu_matches_reference_with_a_lower_active_sh_degree() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(2000, 77, 119, 3, 3);
+    compare(
+        &ctx,
+        &g,
+        &cam,
+        &RenderOptions {
+            sh_degree: 1,
+            ..Default::default()
+        },
+        3,
+    );
+}
+
+#[test]
+fn fallback_paths_without_float_atomics_or_subgroups_match_reference() {
+    let ctx = gpu_with(GpuOptions {
+        allow_float_atomics: false,
+        allow_subgroups: false,
+        allow_timestamps: false,
+    });
+    assert!(!ctx.caps.float_atomics && !ctx.caps.subgroups);
+    let (g, cam) = random_scene(2000, 99, 73, 1, 4);
+    compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
+}
