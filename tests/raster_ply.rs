@@ -10,8 +10,7 @@ use topogs::splat::ply::{read_ply, write_ply};
 
 fn err_of(path: &Path) -> String {
     read_ply(path)
-        .err()
-        .expect("a malformed PLY must be rejected")
+        .expect_err("a malformed PLY must be rejected")
         .to_string()
 }
 

@@ -74,7 +74,7 @@ fn forward_is_deterministic() {
 fn rasterizer_is_reused_across_growing_and_shrinking_scenes() {
     let ctx = gpu();
     let mut r = Rasterizer::new(&ctx);
-    let mut fresh = |g: &HostGaussians, cam| render(&mut Rasterizer::new(&ctx), &ctx, g, cam);
+    let fresh = |g: &HostGaussians, cam| render(&mut Rasterizer::new(&ctx), &ctx, g, cam);
     let (small, cam_s) = random_scene(100, 40, 30, 0, 13);
     let (big, cam_b) = random_scene(3000, 120, 90, 2, 14);
     let reused: Vec<Vec<f32>> = [(&small, &cam_s), (&big, &cam_b), (&small, &cam_s)]

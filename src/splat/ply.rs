@@ -262,7 +262,7 @@ pub fn read_ply(path: &Path) -> Result<PlyGaussians, IoError> {
     }
 
     let mut g = HostGaussians {
-        sh_degree: degree as u32,
+        sh_degree: degree,
         ..Default::default()
     };
     let k = coeffs - 1;
