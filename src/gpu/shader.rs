@@ -25,17 +25,19 @@ const COMMON: &str = include_str!("../../shaders/common.wgsl");
 // so one lane pays for the atomics; called in uniform control flow by every pixel.
 const ACCUMULATE_SUBGROUP: &str = "
 fn accumulate_grads(li: u32, base: u32, contrib: bool, a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: f32) {
-    let sa = subgroupAdd(a);
-    let sb = subgroupAdd(b);
-    let sc = subgroupAdd(c);
-    let sd = subgroupAdd(d);
-    let any_contrib = subgroupAny(contrib);
-    // The first active lane adds for the whole subgroup.
-    if any_contrib && subgroupBroadcastFirst(li) == li {
-        grad_add(base, sa.x); grad_add(base + 1u, sa.y); grad_add(base + 2u, sa.z); grad_add(base + 3u, sa.w);
-        grad_add(base + 4u, sb.x); grad_add(base + 5u, sb.y); grad_add(base + 6u, sb.z); grad_add(base + 7u, sb.w);
-        grad_add(base + 8u, sc.x); grad_add(base + 9u, sc.y); grad_add(base + 10u, sc.z); grad_add(base + 11u, sc.w);
-        grad_add(base + 12u, sd);
+    // Subgroup-uniform branch: most subgroups of a tile miss most splats, and skip the sums.
+    if subgroupAny(contrib) {
+        let sa = subgroupAdd(a);
+        let sb = subgroupAdd(b);
+        let sc = subgroupAdd(c);
+        let sd = subgroupAdd(d);
+        // The first active lane adds for the whole subgroup.
+        if subgroupBroadcastFirst(li) == li {
+            grad_add(base, sa.x); grad_add(base + 1u, sa.y); grad_add(base + 2u, sa.z); grad_add(base + 3u, sa.w);
+            grad_add(base + 4u, sb.x); grad_add(base + 5u, sb.y); grad_add(base + 6u, sb.z); grad_add(base + 7u, sb.w);
+            grad_add(base + 8u, sc.x); grad_add(base + 9u, sc.y); grad_add(base + 10u, sc.z); grad_add(base + 11u, sc.w);
+            grad_add(base + 12u, sd);
+        }
     }
 }
 ";
