@@ -60,7 +60,15 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn main() {
-    let ctx = match GpuContext::headless(GpuOptions::default()) {
+    // TOPOGS_BENCH_FALLBACK=1 measures the paths for adapters without float atomics and
+    // subgroups.
+    let fallback = std::env::var_os("TOPOGS_BENCH_FALLBACK").is_some();
+    let opts = GpuOptions {
+        allow_float_atomics: !fallback,
+        allow_subgroups: !fallback,
+        allow_timestamps: true,
+    };
+    let ctx = match GpuContext::headless(opts) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("raster bench: {e}");

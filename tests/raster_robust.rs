@@ -146,3 +146,23 @@ fn densification_statistics_accumulate_per_view_until_reset() {
         );
     }
 }
+
+#[test]
+fn an_empty_scene_renders_transparent_and_has_no_gradients() {
+    let ctx = gpu();
+    let mut r = Rasterizer::new(&ctx);
+    let (_, cam) = random_scene(0, 40, 24, 0, 17);
+    let buf = GaussianBuffers::upload(&ctx, &HostGaussians::default());
+    let out = r.forward(&buf, &cam, &RenderOptions::default()).unwrap();
+    assert_eq!(out.num_intersections, 0);
+    let img = out.read(&ctx).unwrap();
+    assert!(img.alpha.iter().chain(&img.rgb).all(|v| *v == 0.0));
+    let grads = GaussianGrads::new(&ctx, &buf);
+    r.backward(
+        &buf,
+        &upload_upstream(&ctx, &random_upstream(40 * 24, 17)),
+        &grads,
+    )
+    .unwrap();
+    assert!(grads.read(&ctx).unwrap().means.is_empty());
+}
