@@ -3,6 +3,8 @@
 //! of repeated runs after warm-up, wall clock including the wait for the GPU. With GPU
 //! timestamps the share of projection, sorting (depth sort, tile emission and tile sort),
 //! forward compositing and backward is printed too. Numbers are printed, never asserted.
+//! `TOPOGS_BENCH_FALLBACK=1` measures the compare-exchange, no-subgroup paths instead,
+//! `TOPOGS_BENCH_NO_SUBGROUPS=1` native float atomics without subgroup reductions.
 
 use std::time::Instant;
 
@@ -63,9 +65,10 @@ fn main() {
     // TOPOGS_BENCH_FALLBACK=1 measures the paths for adapters without float atomics and
     // subgroups.
     let fallback = std::env::var_os("TOPOGS_BENCH_FALLBACK").is_some();
+    let no_subgroups = std::env::var_os("TOPOGS_BENCH_NO_SUBGROUPS").is_some();
     let opts = GpuOptions {
         allow_float_atomics: !fallback,
-        allow_subgroups: !fallback,
+        allow_subgroups: !fallback && !no_subgroups,
         allow_timestamps: true,
     };
     let ctx = match GpuContext::headless(opts) {

@@ -51,7 +51,7 @@ pub enum GpuError {
     #[error("GPU buffer read-back failed: {0}")]
     Map(String),
     #[error("GPU device lost or out of memory: {0}")]
-    Device2(String),
+    Lost(String),
 }
 
 /// Which optional paths the kernels take on this device. Each `false` selects a fallback that
@@ -220,6 +220,6 @@ impl GpuContext {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
-            .map_err(|e| GpuError::Device2(e.to_string()))
+            .map_err(|e| GpuError::Lost(e.to_string()))
     }
 }
