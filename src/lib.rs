@@ -4,6 +4,7 @@
 //! modules and where each equation of the paper lives).
 
 pub mod cli;
+pub mod eval;
 pub mod io;
 pub mod model;
 pub mod progress;
