@@ -3,14 +3,33 @@
 //! completeness, Chamfer distance, precision, recall and F-score. Also owns the k-d tree wrapper
 //! that the planar and segmentation metrics reuse. Sampling lives in `sampling`.
 
+use glam::DVec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
+
+use crate::model::geometry::PlaneFrame;
 
 /// A k-d tree over a fixed point set (kiddo's immutable tree: the fastest for build-once,
 /// query-many, which is all evaluation does).
 pub struct PointIndex {
-    tree: ImmutableKdTree<f64, 3>,
+    kind: IndexKind,
 }
+
+enum IndexKind {
+    Solid(ImmutableKdTree<f64, 3>),
+    /// Points that all lie on one plane. For them the nearest point in 3D is the nearest point
+    /// to the query's projection in plane coordinates (the height above the plane is the same
+    /// for all), and a 2D search stays cheap however far the query is from the plane, where a
+    /// 3D search visits every point within that distance: thousands for a missing wall.
+    Flat {
+        frame: PlaneFrame,
+        tree: ImmutableKdTree<f64, 2>,
+        points: Vec<[f64; 3]>,
+    },
+}
+
+/// Points farther than this from the plane they were drawn on make a set count as not flat.
+const FLAT_TOLERANCE: f64 = 1e-6;
 
 impl PointIndex {
     /// None for an empty point set, which has no nearest neighbour to offer.
@@ -19,19 +38,61 @@ impl PointIndex {
             return None;
         }
         // Construction fails only for an empty input or more than u32::MAX points.
-        ImmutableKdTree::new_from_slice(points)
-            .ok()
-            .map(|tree| PointIndex { tree })
+        let tree = ImmutableKdTree::new_from_slice(points).ok()?;
+        Some(PointIndex {
+            kind: IndexKind::Solid(tree),
+        })
+    }
+
+    /// An index for points drawn on the plane n . x + d = 0: the fast planar search when they
+    /// do lie on it, the general one otherwise. Results are the same either way.
+    pub fn on_plane(points: &[[f64; 3]], normal: DVec3, d: f64) -> Option<Self> {
+        let frame = PlaneFrame::new(normal, d);
+        let flat = points
+            .iter()
+            .all(|p| frame.distance(DVec3::from(*p)).abs() <= FLAT_TOLERANCE);
+        if !flat || points.is_empty() {
+            return Self::new(points);
+        }
+        let projected: Vec<[f64; 2]> = points
+            .iter()
+            .map(|p| frame.to_2d(DVec3::from(*p)).to_array())
+            .collect();
+        let tree = ImmutableKdTree::new_from_slice(&projected).ok()?;
+        Some(PointIndex {
+            kind: IndexKind::Flat {
+                frame,
+                tree,
+                points: points.to_vec(),
+            },
+        })
     }
 
     /// (distance, index of the nearest indexed point).
     pub fn nearest(&self, query: &[f64; 3]) -> (f64, usize) {
-        let hit = self
-            .tree
-            .query(query)
-            .nearest_one::<SquaredEuclidean<f64>>()
-            .execute();
-        (hit.distance.sqrt(), hit.item as usize)
+        match &self.kind {
+            IndexKind::Solid(tree) => {
+                let hit = tree
+                    .query(query)
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
+                (hit.distance.sqrt(), hit.item as usize)
+            }
+            IndexKind::Flat {
+                frame,
+                tree,
+                points,
+            } => {
+                let q = DVec3::from(*query);
+                let hit = tree
+                    .query(&frame.to_2d(q).to_array())
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
+                let k = hit.item as usize;
+                // The distance is measured in 3D so that a point's own copy reads exactly 0.
+                (q.distance(DVec3::from(points[k])), k)
+            }
+        }
     }
 }
 
@@ -133,6 +194,38 @@ mod tests {
         let (d, i) = index.nearest(&[3.2, 4.1, 0.5]);
         assert_eq!(grid[i], [3.0, 4.0, 0.0]);
         assert!((d - (0.04f64 + 0.01 + 0.25).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_planar_search_finds_the_same_neighbours_as_the_general_one() {
+        // Points on the tilted plane through (0, 0, 1) with normal (0, 0.6, 0.8).
+        let n = DVec3::new(0.0, 0.6, 0.8);
+        let frame = PlaneFrame::new(n, -0.8);
+        let points: Vec<[f64; 3]> = (0..400)
+            .map(|k| {
+                frame
+                    .to_3d(glam::DVec2::new(
+                        (k % 20) as f64 * 0.1,
+                        (k / 20) as f64 * 0.13,
+                    ))
+                    .to_array()
+            })
+            .collect();
+        let flat = PointIndex::on_plane(&points, n, -0.8).unwrap();
+        let solid = PointIndex::new(&points).unwrap();
+        assert!(matches!(flat.kind, IndexKind::Flat { .. }));
+        for q in [[0.3, 0.2, 1.5], [-2.0, 4.0, -1.0], [0.95, 1.1, 0.2]] {
+            let (a, b) = (flat.nearest(&q), solid.nearest(&q));
+            assert!((a.0 - b.0).abs() < 1e-12, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn points_off_the_plane_fall_back_to_the_general_search() {
+        let index =
+            PointIndex::on_plane(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.1]], DVec3::Z, 0.0).unwrap();
+        assert!(matches!(index.kind, IndexKind::Solid(_)));
+        assert_eq!(index.nearest(&[1.0, 0.0, 0.2]).1, 1);
     }
 
     #[test]

@@ -190,17 +190,24 @@ pub fn evaluate_timed(
     );
     t.geometry = clock.lap();
 
-    let pred_planes: BTreeMap<u32, (DVec3, f64)> = pred
-        .planes
-        .iter()
-        .map(|p| (p.id as u32, (DVec3::from(p.normal), p.d)))
-        .collect();
+    let table = |m: &StructuredModel| -> planar::PlaneTable {
+        m.planes
+            .iter()
+            .map(|p| (p.id as u32, (DVec3::from(p.normal), p.d)))
+            .collect()
+    };
     let planar_params = planar::PlanarParams {
         top_planes: params.top_planes,
         min_pred_points: params.planar_min_points,
         max_dist: params.max_dist,
     };
-    let planar = planar::planar_scores(&pred_cloud, &gt_cloud, &pred_planes, &planar_params);
+    let planar = planar::planar_scores(
+        &pred_cloud,
+        &gt_cloud,
+        &table(pred),
+        &table(gt_model),
+        &planar_params,
+    );
     t.planar = clock.lap();
 
     // Each GT point takes the plane id of its nearest predicted point (None: no prediction).

@@ -61,12 +61,17 @@ impl PredPlane {
     }
 }
 
-/// `pred_planes` maps a predicted plane id to its (normal, d), used only to skip planes that
-/// cannot win; the result is the same without it, only slower.
+/// Plane equations (normal, d) by plane id, of the planes the clouds were drawn on.
+pub type PlaneTable = BTreeMap<u32, (DVec3, f64)>;
+
+/// `pred_planes` and `gt_planes` give each plane id's (normal, d); they only make the search
+/// faster (bounds to skip planes that cannot win, planar nearest-neighbour searches), the
+/// result is the same without them.
 pub fn planar_scores(
     pred: &SampledCloud,
     gt: &SampledCloud,
-    pred_planes: &BTreeMap<u32, (DVec3, f64)>,
+    pred_planes: &PlaneTable,
+    gt_planes: &PlaneTable,
     params: &PlanarParams,
 ) -> PlanarScores {
     let pred_groups: Vec<PredPlane> = group(pred)
@@ -93,7 +98,15 @@ pub fn planar_scores(
 
     let matches: Vec<PlaneMatch> = gt_groups
         .iter()
-        .map(|(id, pts)| match_plane(*id, pts, &pred_groups, params.max_dist))
+        .map(|(id, pts)| {
+            match_plane(
+                *id,
+                pts,
+                gt_planes.get(id).copied(),
+                &pred_groups,
+                params.max_dist,
+            )
+        })
         .collect();
     let total: usize = matches.iter().map(|m| m.gt_points).sum();
     let weighted = |f: fn(&PlaneMatch) -> f64| {
@@ -119,6 +132,7 @@ pub fn planar_scores(
 fn match_plane(
     gt_id: u32,
     gt_points: &[[f64; 3]],
+    gt_plane: Option<(DVec3, f64)>,
     preds: &[PredPlane],
     max_dist: f64,
 ) -> PlaneMatch {
@@ -159,13 +173,20 @@ fn match_plane(
     let Some((fidelity, k)) = best else {
         return no_match;
     };
-    let gt_index = PointIndex::new(gt_points);
+    let gt_index = index_for(gt_points, gt_plane);
     let accuracy = mean(&nearest_all(gt_index.as_ref(), &preds[k].points, max_dist).distances);
     PlaneMatch {
         pred_plane: Some(preds[k].id),
         fidelity,
         accuracy,
         ..no_match
+    }
+}
+
+fn index_for(points: &[[f64; 3]], plane: Option<(DVec3, f64)>) -> Option<PointIndex> {
+    match plane {
+        Some((n, d)) => PointIndex::on_plane(points, n, d),
+        None => PointIndex::new(points),
     }
 }
 
@@ -219,7 +240,7 @@ mod tests {
         let gt = patch(0, 1.0, 0.0, 11);
         // Plane 5 lies 2 cm above the GT patch, plane 6 lies 30 cm above.
         let pred = join(patch(5, 1.0, 0.02, 11), patch(6, 1.0, 0.3, 11));
-        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &PARAMS);
+        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
         assert_eq!(s.matches[0].pred_plane, Some(5));
         assert!((s.fidelity - 0.02).abs() < 1e-12 && (s.accuracy - 0.02).abs() < 1e-12);
     }
@@ -229,8 +250,9 @@ mod tests {
         let gt = join(patch(0, 1.0, 0.0, 11), patch(1, 0.5, 0.6, 11));
         let pred = join(patch(5, 1.0, 0.02, 11), patch(6, 1.0, 0.55, 11));
         let planes = BTreeMap::from([(5, (DVec3::Z, -0.02)), (6, (DVec3::Z, -0.55))]);
-        let with = planar_scores(&pred, &gt, &planes, &PARAMS);
-        let without = planar_scores(&pred, &gt, &BTreeMap::new(), &PARAMS);
+        let gt_planes = BTreeMap::from([(0, (DVec3::Z, 0.0)), (1, (DVec3::Z, -0.6))]);
+        let with = planar_scores(&pred, &gt, &planes, &gt_planes, &PARAMS);
+        let without = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
         assert_eq!(with, without);
     }
 
@@ -242,7 +264,13 @@ mod tests {
         right.points.iter_mut().for_each(|p| p[0] += 1.0);
         let mut pred = patch(9, 2.0, 0.0, 21);
         pred.points.iter_mut().for_each(|p| p[2] = 0.01);
-        let s = planar_scores(&pred, &join(left, right), &BTreeMap::new(), &PARAMS);
+        let s = planar_scores(
+            &pred,
+            &join(left, right),
+            &BTreeMap::new(),
+            &BTreeMap::new(),
+            &PARAMS,
+        );
         assert!(s.matches.iter().all(|m| m.pred_plane == Some(9)));
     }
 
@@ -255,6 +283,7 @@ mod tests {
             &pred,
             &join(big.clone(), small.clone()),
             &BTreeMap::new(),
+            &BTreeMap::new(),
             &PlanarParams {
                 top_planes: 1,
                 ..PARAMS
@@ -262,7 +291,13 @@ mod tests {
         );
         assert_eq!(one.matches.len(), 1);
         assert_eq!(one.matches[0].gt_plane, 0);
-        let both = planar_scores(&pred, &join(big, small), &BTreeMap::new(), &PARAMS);
+        let both = planar_scores(
+            &pred,
+            &join(big, small),
+            &BTreeMap::new(),
+            &BTreeMap::new(),
+            &PARAMS,
+        );
         let expected = (0.1 * 441.0 + 0.2 * 121.0) / 562.0;
         assert!(
             (both.fidelity - expected).abs() < 1e-9,
@@ -276,7 +311,7 @@ mod tests {
         let gt = patch(0, 1.0, 0.0, 11);
         // A 4x4 = 16-point plane exactly on the GT is too small; the 2 cm plane wins.
         let pred = join(patch(5, 1.0, 0.0, 4), patch(6, 1.0, 0.02, 11));
-        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &PARAMS);
+        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
         assert_eq!(s.matches[0].pred_plane, Some(6));
     }
 }
