@@ -3,11 +3,12 @@
 //! quality on the 20 largest GT planes, segmentation (VOI, RI, SC) and topology F-scores. This
 //! file holds the parameters, the `Metrics` that `metrics.json` serializes and the function
 //! that runs the stages in order; each stage is its own file (`sampling`, `geometry`, `planar`,
-//! `segmentation`, `topology`) and `report` formats tables. The protocol is written down in
+//! `segmentation`, `topology`, with the searches in `nearest`) and `report` formats tables. The protocol is written down in
 //! docs/METRICS.md. Reconstruction (init, train, assemble) is not called from here: `bench`
 //! drives it and hands the resulting model to `evaluate_ground_truth`.
 
 pub mod geometry;
+pub mod nearest;
 pub mod planar;
 pub mod report;
 pub mod sampling;
@@ -178,10 +179,17 @@ pub fn evaluate_timed(
     }
     t.sampling = clock.lap();
 
-    let pred_index = geometry::PointIndex::new(&pred_cloud.points);
-    let gt_index = geometry::PointIndex::new(&gt_cloud.points);
-    let pred_to_gt = geometry::nearest_all(gt_index.as_ref(), &pred_cloud.points, params.max_dist);
-    let gt_to_pred = geometry::nearest_all(pred_index.as_ref(), &gt_cloud.points, params.max_dist);
+    let table = |m: &StructuredModel| -> nearest::PlaneTable {
+        m.planes
+            .iter()
+            .map(|p| (p.id as u32, (DVec3::from(p.normal), p.d)))
+            .collect()
+    };
+    let (pred_planes, gt_planes) = (table(pred), table(gt_model));
+    let pred_index = nearest::SurfaceIndex::new(&pred_cloud, &pred_planes);
+    let gt_index = nearest::SurfaceIndex::new(&gt_cloud, &gt_planes);
+    let pred_to_gt = nearest::nearest_all(gt_index.as_ref(), &pred_cloud.points, params.max_dist);
+    let gt_to_pred = nearest::nearest_all(pred_index.as_ref(), &gt_cloud.points, params.max_dist);
     let geo = geometry::scores(
         &pred_to_gt.distances,
         &gt_to_pred.distances,
@@ -190,12 +198,6 @@ pub fn evaluate_timed(
     );
     t.geometry = clock.lap();
 
-    let table = |m: &StructuredModel| -> planar::PlaneTable {
-        m.planes
-            .iter()
-            .map(|p| (p.id as u32, (DVec3::from(p.normal), p.d)))
-            .collect()
-    };
     let planar_params = planar::PlanarParams {
         top_planes: params.top_planes,
         min_pred_points: params.planar_min_points,
@@ -204,8 +206,8 @@ pub fn evaluate_timed(
     let planar = planar::planar_scores(
         &pred_cloud,
         &gt_cloud,
-        &table(pred),
-        &table(gt_model),
+        &pred_planes,
+        &gt_planes,
         &planar_params,
     );
     t.planar = clock.lap();

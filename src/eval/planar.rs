@@ -2,15 +2,14 @@
 //! the K ground-truth planes with the most sampled points are each matched, not one-to-one, to
 //! the predicted plane whose points are closest on average (fidelity = that mean GT-to-pred
 //! distance), accuracy is the matched plane's mean pred-to-GT distance, and all three numbers
-//! are averaged with the GT plane's point count as weight. Works on the clouds `sampling` drew;
-//! whole-scene distances belong to `geometry`.
-
-use std::collections::BTreeMap;
+//! are averaged with the GT plane's point count as weight. Works on the clouds `sampling` drew,
+//! with the searches of `nearest`; whole-scene distances belong to `geometry`.
 
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::geometry::{mean, nearest_all, PointIndex};
+use super::geometry::mean;
+use super::nearest::{nearest_all, plane_groups, PlaneGroup, PlaneTable};
 use super::sampling::SampledCloud;
 
 /// The planar scores in metres, with the per-plane matches that produced them.
@@ -40,30 +39,6 @@ pub struct PlanarParams {
     pub max_dist: f64,
 }
 
-/// One predicted plane's points, its k-d tree, and what bounds distances to it from below.
-struct PredPlane {
-    id: u32,
-    points: Vec<[f64; 3]>,
-    index: PointIndex,
-    lo: DVec3,
-    hi: DVec3,
-    /// n . x + d of the model plane the points were drawn on, when known.
-    plane: Option<(DVec3, f64)>,
-}
-
-impl PredPlane {
-    /// A lower bound of the distance from x to any of the plane's points: they all lie in the
-    /// bounding box and on the plane, so neither distance can exceed the true one.
-    fn lower_bound(&self, x: DVec3) -> f64 {
-        let outside = (self.lo - x).max(x - self.hi).max(DVec3::ZERO).length();
-        let off_plane = self.plane.map_or(0.0, |(n, d)| (n.dot(x) + d).abs());
-        outside.max(off_plane)
-    }
-}
-
-/// Plane equations (normal, d) by plane id, of the planes the clouds were drawn on.
-pub type PlaneTable = BTreeMap<u32, (DVec3, f64)>;
-
 /// `pred_planes` and `gt_planes` give each plane id's (normal, d); they only make the search
 /// faster (bounds to skip planes that cannot win, planar nearest-neighbour searches), the
 /// result is the same without them.
@@ -74,39 +49,22 @@ pub fn planar_scores(
     gt_planes: &PlaneTable,
     params: &PlanarParams,
 ) -> PlanarScores {
-    let pred_groups: Vec<PredPlane> = group(pred)
+    let preds: Vec<PlaneGroup> = plane_groups(pred, pred_planes)
         .into_iter()
-        .filter(|(_, pts)| pts.len() >= params.min_pred_points)
-        .filter_map(|(id, points)| {
-            let index = PointIndex::new(&points)?;
-            let (lo, hi) = bounds(&points);
-            Some(PredPlane {
-                id,
-                index,
-                lo,
-                hi,
-                plane: pred_planes.get(&id).copied(),
-                points,
-            })
-        })
+        .map(|(g, _)| g)
+        .filter(|g| g.points.len() >= params.min_pred_points)
         .collect();
-
-    let mut gt_groups: Vec<(u32, Vec<[f64; 3]>)> = group(gt).into_iter().collect();
+    let mut gts: Vec<PlaneGroup> = plane_groups(gt, gt_planes)
+        .into_iter()
+        .map(|(g, _)| g)
+        .collect();
     // Largest first; ties by id so that the choice of the K planes is deterministic.
-    gt_groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(&b.0)));
-    gt_groups.truncate(params.top_planes);
+    gts.sort_by(|a, b| b.points.len().cmp(&a.points.len()).then(a.id.cmp(&b.id)));
+    gts.truncate(params.top_planes);
 
-    let matches: Vec<PlaneMatch> = gt_groups
+    let matches: Vec<PlaneMatch> = gts
         .iter()
-        .map(|(id, pts)| {
-            match_plane(
-                *id,
-                pts,
-                gt_planes.get(id).copied(),
-                &pred_groups,
-                params.max_dist,
-            )
-        })
+        .map(|g| match_plane(g, &preds, params.max_dist))
         .collect();
     let total: usize = matches.iter().map(|m| m.gt_points).sum();
     let weighted = |f: fn(&PlaneMatch) -> f64| {
@@ -129,81 +87,70 @@ pub fn planar_scores(
     }
 }
 
-fn match_plane(
-    gt_id: u32,
-    gt_points: &[[f64; 3]],
-    gt_plane: Option<(DVec3, f64)>,
-    preds: &[PredPlane],
-    max_dist: f64,
-) -> PlaneMatch {
+/// GT points per block of the exact search: big enough to use both cores, small enough that
+/// a losing candidate is dropped after a fraction of its points.
+const BLOCK: usize = 4096;
+
+fn match_plane(gt: &PlaneGroup, preds: &[PlaneGroup], max_dist: f64) -> PlaneMatch {
     let no_match = PlaneMatch {
-        gt_plane: gt_id,
+        gt_plane: gt.id,
         pred_plane: None,
-        gt_points: gt_points.len(),
+        gt_points: gt.points.len(),
         fidelity: max_dist,
         accuracy: max_dist,
     };
-    // Mean lower bounds first (cheap, parallel over candidates), then exact distances in
-    // increasing order of bound until no remaining candidate can beat the best: the argmin is
-    // the same as trying every plane, which is what AirPlanes does on a GPU.
+    let n = gt.points.len() as f64;
+    // Sums of per-point lower bounds first (cheap), then exact distances in increasing order
+    // of bound until no remaining candidate can beat the best. A candidate is also dropped
+    // part-way once its exact sum so far plus the bounds of its remaining points exceeds the
+    // best sum. The argmin is that of trying every plane in full, as AirPlanes does on a GPU.
+    let bounds = |p: &PlaneGroup, pts: &[[f64; 3]]| -> f64 {
+        pts.iter()
+            .map(|x| p.lower_bound(DVec3::from(*x)).min(max_dist))
+            .sum()
+    };
     let mut order: Vec<(f64, usize)> = preds
         .par_iter()
         .enumerate()
-        .map(|(k, p)| {
-            let lb: f64 = gt_points
-                .iter()
-                .map(|x| p.lower_bound(DVec3::from(*x)).min(max_dist))
-                .sum();
-            (lb / gt_points.len() as f64, k)
-        })
+        .map(|(k, p)| (bounds(p, &gt.points), k))
         .collect();
     order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    // The small slack keeps rounding in the bounds from dropping an exact tie.
+    let slack = 1e-9 * n;
     let mut best: Option<(f64, usize)> = None;
-    for (lb, k) in order {
-        // The small slack keeps rounding in the bound from skipping an exact tie.
-        if best.is_some_and(|(c, _)| lb - 1e-9 > c) {
+    for (bound_sum, k) in order {
+        if best.is_some_and(|(b, _)| bound_sum - slack > b) {
             break;
         }
-        let completion = mean(&nearest_all(Some(&preds[k].index), gt_points, max_dist).distances);
+        let mut exact = 0.0;
+        let mut remaining = bound_sum;
+        let mut dropped = false;
+        for block in gt.points.chunks(BLOCK) {
+            exact += nearest_all(Some(&preds[k].index), block, max_dist)
+                .distances
+                .iter()
+                .sum::<f64>();
+            remaining -= bounds(&preds[k], block);
+            if best.is_some_and(|(b, _)| exact + remaining - slack > b) {
+                dropped = true;
+                break;
+            }
+        }
         // Ties go to the lower index, as a plain loop with a strict `<` would choose.
-        if best.is_none_or(|(c, j)| completion < c || (completion == c && k < j)) {
-            best = Some((completion, k));
+        if !dropped && best.is_none_or(|(b, j)| exact < b || (exact == b && k < j)) {
+            best = Some((exact, k));
         }
     }
-    let Some((fidelity, k)) = best else {
+    let Some((sum, k)) = best else {
         return no_match;
     };
-    let gt_index = index_for(gt_points, gt_plane);
-    let accuracy = mean(&nearest_all(gt_index.as_ref(), &preds[k].points, max_dist).distances);
+    let accuracy = mean(&nearest_all(Some(&gt.index), &preds[k].points, max_dist).distances);
     PlaneMatch {
         pred_plane: Some(preds[k].id),
-        fidelity,
+        fidelity: sum / n,
         accuracy,
         ..no_match
     }
-}
-
-fn index_for(points: &[[f64; 3]], plane: Option<(DVec3, f64)>) -> Option<PointIndex> {
-    match plane {
-        Some((n, d)) => PointIndex::on_plane(points, n, d),
-        None => PointIndex::new(points),
-    }
-}
-
-fn group(cloud: &SampledCloud) -> BTreeMap<u32, Vec<[f64; 3]>> {
-    let mut groups: BTreeMap<u32, Vec<[f64; 3]>> = BTreeMap::new();
-    for (p, id) in cloud.points.iter().zip(&cloud.plane_ids) {
-        groups.entry(*id).or_default().push(*p);
-    }
-    groups
-}
-
-fn bounds(points: &[[f64; 3]]) -> (DVec3, DVec3) {
-    points
-        .iter()
-        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(DVec3::from(*p)), hi.max(DVec3::from(*p)))
-        })
 }
 
 #[cfg(test)]
@@ -240,7 +187,7 @@ mod tests {
         let gt = patch(0, 1.0, 0.0, 11);
         // Plane 5 lies 2 cm above the GT patch, plane 6 lies 30 cm above.
         let pred = join(patch(5, 1.0, 0.02, 11), patch(6, 1.0, 0.3, 11));
-        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
+        let s = planar_scores(&pred, &gt, &PlaneTable::new(), &PlaneTable::new(), &PARAMS);
         assert_eq!(s.matches[0].pred_plane, Some(5));
         assert!((s.fidelity - 0.02).abs() < 1e-12 && (s.accuracy - 0.02).abs() < 1e-12);
     }
@@ -249,10 +196,10 @@ mod tests {
     fn plane_bounds_do_not_change_the_match() {
         let gt = join(patch(0, 1.0, 0.0, 11), patch(1, 0.5, 0.6, 11));
         let pred = join(patch(5, 1.0, 0.02, 11), patch(6, 1.0, 0.55, 11));
-        let planes = BTreeMap::from([(5, (DVec3::Z, -0.02)), (6, (DVec3::Z, -0.55))]);
-        let gt_planes = BTreeMap::from([(0, (DVec3::Z, 0.0)), (1, (DVec3::Z, -0.6))]);
+        let planes = PlaneTable::from([(5, (DVec3::Z, -0.02)), (6, (DVec3::Z, -0.55))]);
+        let gt_planes = PlaneTable::from([(0, (DVec3::Z, 0.0)), (1, (DVec3::Z, -0.6))]);
         let with = planar_scores(&pred, &gt, &planes, &gt_planes, &PARAMS);
-        let without = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
+        let without = planar_scores(&pred, &gt, &PlaneTable::new(), &PlaneTable::new(), &PARAMS);
         assert_eq!(with, without);
     }
 
@@ -267,8 +214,8 @@ mod tests {
         let s = planar_scores(
             &pred,
             &join(left, right),
-            &BTreeMap::new(),
-            &BTreeMap::new(),
+            &PlaneTable::new(),
+            &PlaneTable::new(),
             &PARAMS,
         );
         assert!(s.matches.iter().all(|m| m.pred_plane == Some(9)));
@@ -282,8 +229,8 @@ mod tests {
         let one = planar_scores(
             &pred,
             &join(big.clone(), small.clone()),
-            &BTreeMap::new(),
-            &BTreeMap::new(),
+            &PlaneTable::new(),
+            &PlaneTable::new(),
             &PlanarParams {
                 top_planes: 1,
                 ..PARAMS
@@ -294,8 +241,8 @@ mod tests {
         let both = planar_scores(
             &pred,
             &join(big, small),
-            &BTreeMap::new(),
-            &BTreeMap::new(),
+            &PlaneTable::new(),
+            &PlaneTable::new(),
             &PARAMS,
         );
         let expected = (0.1 * 441.0 + 0.2 * 121.0) / 562.0;
@@ -311,7 +258,7 @@ mod tests {
         let gt = patch(0, 1.0, 0.0, 11);
         // A 4x4 = 16-point plane exactly on the GT is too small; the 2 cm plane wins.
         let pred = join(patch(5, 1.0, 0.0, 4), patch(6, 1.0, 0.02, 11));
-        let s = planar_scores(&pred, &gt, &BTreeMap::new(), &BTreeMap::new(), &PARAMS);
+        let s = planar_scores(&pred, &gt, &PlaneTable::new(), &PlaneTable::new(), &PARAMS);
         assert_eq!(s.matches[0].pred_plane, Some(6));
     }
 }
