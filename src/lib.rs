@@ -6,6 +6,7 @@
 pub mod cli;
 pub mod gpu;
 pub mod init;
+pub mod eval;
 pub mod io;
 pub mod model;
 pub mod progress;

@@ -2,6 +2,7 @@
 //! call the library and turn its errors into one-line messages (`anyhow` lives here, at the
 //! edge); no pipeline logic lives in this module.
 
+mod eval;
 mod info;
 mod render;
 mod synth;
@@ -27,6 +28,7 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
     Render(render::RenderArgs),
+    Eval(eval::EvalArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -35,6 +37,7 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
+        Command::Eval(a) => eval::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
