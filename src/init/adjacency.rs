@@ -157,14 +157,18 @@ pub fn view_observations(
         if pi.global == pj.global {
             continue;
         }
+        // Keep the part of the shared boundary where the two planes meet: a box face borders
+        // the floor both along its foot (contact) and along its sides (occlusion), and only
+        // the foot is on their intersection line.
+        let pixels: Vec<u32> = pixels
+            .into_iter()
+            .filter(|&p| plane_gap(camera, pixel_centre(p, w), pi, pj) <= params.max_plane_gap_rel)
+            .collect();
         let centres: Vec<DVec2> = pixels.iter().map(|&p| pixel_centre(p, w)).collect();
         let Some(line) = fit_line(&centres) else {
             continue;
         };
         if line.rms > params.line_max_rms_px || line.length() < params.min_contact_px {
-            continue;
-        }
-        if plane_gap(camera, &centres, pi, pj) > params.max_plane_gap_rel {
             continue;
         }
         let ends = line.endpoints();
@@ -192,23 +196,16 @@ fn pixel_centre(p: u32, w: usize) -> DVec2 {
     DVec2::new((p as usize % w) as f64 + 0.5, (p as usize / w) as f64 + 0.5)
 }
 
-/// Median over (a subsample of) the boundary of |D_i - D_j| / min(D_i, D_j), the plane depths.
-fn plane_gap(camera: &Camera, centres: &[DVec2], a: RegionPlane, b: RegionPlane) -> f64 {
-    let step = (centres.len() / 64).max(1);
-    let mut gaps: Vec<f64> = centres
-        .iter()
-        .step_by(step)
-        .filter_map(|&c| {
-            let za = plane_depth(camera, c, a.normal, a.d)?;
-            let zb = plane_depth(camera, c, b.normal, b.d)?;
-            Some((za - zb).abs() / za.min(zb))
-        })
-        .collect();
-    if gaps.is_empty() {
-        return f64::INFINITY;
+/// |D_i - D_j| / min(D_i, D_j) at one pixel, D the two planes' depths (infinite where a ray
+/// misses one of them).
+fn plane_gap(camera: &Camera, pixel: DVec2, a: RegionPlane, b: RegionPlane) -> f64 {
+    match (
+        plane_depth(camera, pixel, a.normal, a.d),
+        plane_depth(camera, pixel, b.normal, b.d),
+    ) {
+        (Some(za), Some(zb)) => (za - zb).abs() / za.min(zb),
+        _ => f64::INFINITY,
     }
-    let mid = gaps.len() / 2;
-    *gaps.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// 2D corners: clusters of end points from at least two different segments, joined when

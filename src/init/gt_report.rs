@@ -1,1 +1,258 @@
-//! placeholder
+//! How well an `InitResult` matches a dataset's ground truth (issue 4's acceptance numbers,
+//! printed by `topogs init` and asserted by the scene tests). Definitions:
+//! - a GT plane counts when it covers at least `min_coverage` of some view's pixels;
+//! - it is recovered when some global plane is within `max_angle_deg` and `max_offset_m`;
+//! - its errors are measured to the global plane that holds most of its pixels (pixel vote
+//!   over all views), so a wrong or missing plane shows up in the medians too;
+//! - a GT edge is visible when, in some view, its two planes share at least
+//!   `min_contact_px` 4-neighbour pixel pairs in the GT plane-id image;
+//! - each global plane stands for the GT plane holding most of its pixels; an adjacency is
+//!   true when its two planes stand for the two planes of a GT edge; recall is over visible
+//!   GT edges, precision over all adjacencies.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::InitResult;
+use crate::scene::GroundTruth;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GtCriteria {
+    pub min_coverage: f64,
+    pub max_angle_deg: f64,
+    pub max_offset_m: f64,
+    pub min_contact_px: usize,
+}
+
+impl Default for GtCriteria {
+    fn default() -> Self {
+        GtCriteria {
+            min_coverage: 0.01,
+            max_angle_deg: 5.0,
+            max_offset_m: 0.05,
+            min_contact_px: 15,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GtReport {
+    pub gt_planes: usize,
+    pub recovered: usize,
+    pub recovery: f64,
+    pub median_normal_error_deg: f64,
+    pub median_offset_error_m: f64,
+    pub gt_edges_visible: usize,
+    pub gt_edges_found: usize,
+    pub recall: f64,
+    pub adjacencies: usize,
+    pub adjacencies_true: usize,
+    pub precision: f64,
+    /// GT plane ids that count but were not recovered.
+    pub missed_planes: Vec<usize>,
+    /// Visible GT edges (plane pairs) not found.
+    pub missed_edges: Vec<[usize; 2]>,
+    /// Adjacencies (as GT plane pairs they stand for, -1 for none) that are no GT edge.
+    pub false_adjacencies: Vec<[i64; 2]>,
+}
+
+impl std::fmt::Display for GtReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "planes recovered {}/{} ({:.0}%), median normal error {:.2} deg, median offset error {:.1} cm; \
+             adjacency recall {}/{} ({:.0}%), precision {}/{} ({:.0}%)",
+            self.recovered,
+            self.gt_planes,
+            100.0 * self.recovery,
+            self.median_normal_error_deg,
+            100.0 * self.median_offset_error_m,
+            self.gt_edges_found,
+            self.gt_edges_visible,
+            100.0 * self.recall,
+            self.adjacencies_true,
+            self.adjacencies,
+            100.0 * self.precision
+        )
+    }
+}
+
+pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) -> GtReport {
+    let index_from_id: BTreeMap<usize, usize> = gt
+        .model
+        .planes
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.id, i))
+        .collect();
+    let n_gt = gt.model.planes.len();
+    // votes[g][k]: pixels of global plane g on GT plane k.
+    let mut votes: Vec<BTreeMap<usize, usize>> = vec![BTreeMap::new(); result.planes.len()];
+    let mut coverage = vec![0f64; n_gt];
+    let mut visible_pairs: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    for (v, ids) in gt.plane_ids.iter().enumerate() {
+        let Some(ids) = ids else { continue };
+        let gt_index = |p: usize| -> Option<usize> {
+            let id = ids[p];
+            (id >= 0)
+                .then(|| index_from_id.get(&(id as usize)).copied())
+                .flatten()
+        };
+        let mut counts = vec![0usize; n_gt];
+        for p in 0..ids.len() {
+            if let Some(k) = gt_index(p) {
+                counts[k] += 1;
+            }
+        }
+        for k in 0..n_gt {
+            coverage[k] = coverage[k].max(counts[k] as f64 / ids.len() as f64);
+        }
+        let mut pairs: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+        let w = result.views.get(v).map_or(0, |vi| vi.width as usize);
+        if w > 0 {
+            for p in 0..ids.len() {
+                for q in [p + 1, p + w] {
+                    if q >= ids.len() || (q == p + 1 && q % w == 0) {
+                        continue;
+                    }
+                    if let (Some(a), Some(b)) = (gt_index(p), gt_index(q)) {
+                        if a != b {
+                            *pairs.entry((a.min(b), a.max(b))).or_default() += 1;
+                        }
+                    }
+                }
+            }
+        }
+        for (pair, c) in pairs {
+            let e = visible_pairs.entry(pair).or_default();
+            *e = (*e).max(c);
+        }
+        if let Some(vi) = result.views.get(v).filter(|vi| vi.skipped.is_none()) {
+            for (p, &r) in vi.labels.iter().enumerate() {
+                if r < 0 {
+                    continue;
+                }
+                if let (Some(g), Some(k)) = (vi.regions[r as usize].plane, gt_index(p)) {
+                    *votes[g].entry(k).or_default() += 1;
+                }
+            }
+        }
+    }
+
+    let gt_plane = |k: usize| {
+        let p = &gt.model.planes[k];
+        (DVec3::from(p.normal).normalize(), p.d)
+    };
+    let errors = |k: usize, g: usize| {
+        let (n, d) = gt_plane(k);
+        let (mut m, mut e) = (DVec3::from(result.planes[g].normal), result.planes[g].d);
+        if m.dot(n) < 0.0 {
+            (m, e) = (-m, -e);
+        }
+        (m.dot(n).clamp(-1.0, 1.0).acos().to_degrees(), (e - d).abs())
+    };
+    let counted: Vec<usize> = (0..n_gt)
+        .filter(|&k| coverage[k] >= criteria.min_coverage)
+        .collect();
+    let mut report = GtReport {
+        gt_planes: counted.len(),
+        ..Default::default()
+    };
+    let (mut normal_errors, mut offset_errors) = (Vec::new(), Vec::new());
+    for &k in &counted {
+        let ok = (0..result.planes.len()).any(|g| {
+            let (a, o) = errors(k, g);
+            a <= criteria.max_angle_deg && o <= criteria.max_offset_m
+        });
+        if ok {
+            report.recovered += 1;
+        } else {
+            report.missed_planes.push(gt.model.planes[k].id);
+        }
+        let best = (0..result.planes.len()).max_by_key(|&g| votes[g].get(&k).copied().unwrap_or(0));
+        if let Some(g) = best.filter(|&g| votes[g].get(&k).is_some_and(|&c| c > 0)) {
+            let (a, o) = errors(k, g);
+            normal_errors.push(a);
+            offset_errors.push(o);
+        } else {
+            normal_errors.push(180.0);
+            offset_errors.push(f64::INFINITY);
+        }
+    }
+    report.recovery = ratio(report.recovered, report.gt_planes);
+    report.median_normal_error_deg = median(&mut normal_errors);
+    report.median_offset_error_m = median(&mut offset_errors);
+
+    let gt_edges: BTreeSet<(usize, usize)> = gt
+        .model
+        .edges
+        .iter()
+        .filter_map(|e| {
+            let (a, b) = (
+                *index_from_id.get(&e.planes[0])?,
+                *index_from_id.get(&e.planes[1])?,
+            );
+            Some((a.min(b), a.max(b)))
+        })
+        .collect();
+    let visible: BTreeSet<(usize, usize)> = gt_edges
+        .iter()
+        .copied()
+        .filter(|pair| {
+            visible_pairs
+                .get(pair)
+                .is_some_and(|&c| c >= criteria.min_contact_px)
+        })
+        .collect();
+    let stands_for: Vec<Option<usize>> = votes
+        .iter()
+        .map(|v| v.iter().max_by_key(|(_, &c)| c).map(|(&k, _)| k))
+        .collect();
+    let mut found: BTreeSet<(usize, usize)> = BTreeSet::new();
+    for a in &result.adjacencies {
+        let (x, y) = (stands_for[a.planes[0]], stands_for[a.planes[1]]);
+        match (x, y) {
+            (Some(x), Some(y)) if x != y && gt_edges.contains(&(x.min(y), x.max(y))) => {
+                report.adjacencies_true += 1;
+                found.insert((x.min(y), x.max(y)));
+            }
+            _ => {
+                let id = |k: Option<usize>| k.map_or(-1, |k| gt.model.planes[k].id as i64);
+                report.false_adjacencies.push([id(x), id(y)]);
+            }
+        }
+    }
+    report.adjacencies = result.adjacencies.len();
+    report.precision = ratio(report.adjacencies_true, report.adjacencies);
+    report.gt_edges_visible = visible.len();
+    report.gt_edges_found = visible.intersection(&found).count();
+    report.recall = ratio(report.gt_edges_found, report.gt_edges_visible);
+    report.missed_edges = visible
+        .difference(&found)
+        .map(|&(a, b)| [gt.model.planes[a].id, gt.model.planes[b].id])
+        .collect();
+    report
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        1.0
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}

@@ -75,9 +75,11 @@ pub struct InitParams {
     pub line_max_rms_px: f64,
     /// Pairs whose boundary spans less than this along its line are dropped.
     pub min_contact_px: f64,
-    /// Pairs whose two fitted planes are further apart in depth along the boundary than this
-    /// share of the depth are dropped: an occlusion boundary, not a place where planes meet.
-    /// (An addition to the paper, which leaves these to the topology weight w_ij.)
+    /// Boundary pixels where the two regions' planes are further apart in depth than this share
+    /// of the depth are left out of B_ij: there the boundary is an occlusion, not the place
+    /// where the planes meet. A pair that is all occlusion then fails the length test. (An
+    /// addition to the paper, which leaves occlusions to the topology weight w_ij; without it
+    /// a box face's foot and its sides make one bent boundary that the line test drops.)
     pub max_plane_gap_rel: f64,
     /// End points of different segments this close are one 2D corner.
     pub corner_radius_px: f64,
