@@ -65,7 +65,8 @@ fn histogram(normals: &[DVec3], cell: f64) -> Vec<(DVec3, f64)> {
     let mut bins: HashMap<[i32; 3], (DVec3, f64)> = HashMap::new();
     for n in normals {
         let len = n.length();
-        if !(len > 0.5) {
+        // NaN lengths fail the comparison and are skipped too.
+        if len.is_nan() || len <= 0.5 {
             continue;
         }
         let n = *n / len;

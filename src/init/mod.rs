@@ -8,6 +8,7 @@
 
 pub mod adjacency;
 pub mod associate;
+pub mod depth_field;
 pub mod felzenszwalb;
 pub mod gt_report;
 pub mod meanshift;
@@ -137,30 +138,21 @@ pub fn run(
         });
     }
 
-    let (locals, local_of_region) = local_planes(&stages, params);
-    let dummy_labels: Vec<i32> = Vec::new();
-    let geoms: Vec<ViewGeom> = stages
-        .iter()
-        .zip(&dataset.views)
-        .map(|(s, v)| match s {
-            Ok(s) => ViewGeom {
-                camera: &s.input.camera,
-                labels: &s.seg.labels,
-                depth: &s.input.depth,
-            },
-            Err(_) => ViewGeom {
-                camera: &v.camera,
-                labels: &dummy_labels,
-                depth: &[],
-            },
-        })
-        .collect();
-    let assoc = associate::associate(&locals, &geoms, params);
-    progress(InitProgress {
-        stage: InitStage::Associate,
-        done: 1,
-        total: 1,
-    });
+    let mut stages = stages;
+    let (mut locals, mut local_of_region) = local_planes(&stages, params);
+    let mut assoc = associate::associate(&locals, &geoms(&stages, dataset), params);
+    if params.depth_correction {
+        let scales = correct_depth(&mut stages, &local_of_region, &locals, &assoc, params);
+        (locals, local_of_region) = local_planes(&stages, params);
+        let second = InitParams {
+            estimate_depth_scale: false,
+            assoc_offset_rel: params.assoc_offset_rel_corrected,
+            ..params.clone()
+        };
+        assoc = associate::associate(&locals, &geoms(&stages, dataset), &second);
+        assoc.depth_scale = scales;
+    }
+    progress(InitProgress { stage: InitStage::Associate, done: 1, total: 1 });
 
     let done = AtomicUsize::new(0);
     let mut views: Vec<ViewInit> = stages
@@ -243,8 +235,26 @@ fn prepare(view: &View) -> Result<ViewInput<'_>, String> {
     })
 }
 
+fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> Vec<ViewGeom<'a>> {
+    stages
+        .iter()
+        .zip(&dataset.views)
+        .map(|(s, v)| match s {
+            Ok(s) => ViewGeom { camera: &s.input.camera, labels: &s.seg.labels, depth: &s.input.depth },
+            Err(_) => ViewGeom { camera: &v.camera, labels: &[], depth: &[] },
+        })
+        .collect()
+}
+
 fn fit_view<'a>(view: usize, input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
     let seg = segment::segment(&input, params);
+    let (fits, points) = fit_regions(view, &input, &seg, params);
+    ViewStage { input, seg, fits, points }
+}
+
+type RegionFits = (Vec<Option<plane_fit::RegionFit>>, Vec<Vec<DVec3>>);
+
+fn fit_regions(view: usize, input: &ViewInput, seg: &segment::Segmentation, params: &InitParams) -> RegionFits {
     let w = input.width;
     let center = input.camera.center();
     let mut points = Vec::with_capacity(seg.regions.len());
@@ -267,12 +277,64 @@ fn fit_view<'a>(view: usize, input: ViewInput<'a>, params: &InitParams) -> ViewS
             fit
         })
         .collect();
-    ViewStage {
-        input,
-        seg,
-        fits,
-        points,
-    }
+    (fits, points)
+}
+
+/// Multiplies each view's depth prior by its `depth_field` fitted to the first association's
+/// multi-view planes and refits its regions. Returns the per-view overall scale (the factor
+/// the prior was too large by); a view without enough shared planes keeps its first scale.
+fn correct_depth(
+    stages: &mut [Result<ViewStage, String>],
+    local_of_region: &[Vec<Option<usize>>],
+    locals: &[LocalPlane],
+    assoc: &associate::Association,
+    params: &InitParams,
+) -> Vec<f64> {
+    let shared: Vec<bool> = assoc
+        .planes
+        .iter()
+        .map(|g| g.members.iter().any(|&m| locals[m].view != locals[g.members[0]].view))
+        .collect();
+    stages
+        .par_iter_mut()
+        .enumerate()
+        .map(|(v, s)| {
+            let Ok(s) = s else { return 1.0 };
+            let (w, h) = (s.input.width as usize, s.input.height as usize);
+            let centre = |p: usize| glam::DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+            let mut samples = Vec::new();
+            for (r, region) in s.seg.regions.iter().enumerate() {
+                let (Some(l), Some(fit)) = (local_of_region[v][r], s.fits[r].as_ref()) else { continue };
+                let g = assoc.global_from_local[l];
+                if !shared[g] {
+                    continue;
+                }
+                let plane = &assoc.planes[g];
+                for &i in fit.inliers.iter().step_by(2) {
+                    let p = region.pixels[i as usize] as usize;
+                    if let Some(z) = plane_fit::plane_depth(&s.input.camera, centre(p), plane.normal, plane.d) {
+                        samples.push((centre(p), z / s.input.depth[p] as f64));
+                    }
+                }
+            }
+            let [gx, gy] = params.depth_field_grid;
+            let fitted = depth_field::fit(&samples, w as f64, h as f64, (gx, gy), params.depth_field_smoothness, 200);
+            let field = fitted.unwrap_or_else(|| depth_field::DepthField {
+                nx: 2,
+                ny: 2,
+                width: w as f64,
+                height: h as f64,
+                values: vec![1.0 / assoc.depth_scale[v]; 4],
+            });
+            for (p, z) in s.input.depth.iter_mut().enumerate() {
+                if *z > 0.0 {
+                    *z = (*z as f64 * field.at(centre(p))) as f32;
+                }
+            }
+            (s.fits, s.points) = fit_regions(v, &s.input, &s.seg, params);
+            1.0 / field.median()
+        })
+        .collect()
 }
 
 /// Local planes of all planar regions, and per view the local index of each region.

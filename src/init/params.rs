@@ -65,6 +65,16 @@ pub struct InitParams {
     /// refit plane (metres, at its points) is split off again: merging two different planes
     /// is worse than two ids for one, since plane control merges later.
     pub assoc_refine_offset_m: f64,
+    /// Fit a smooth per-view depth correction to the associated planes, then refit and
+    /// associate again on the corrected depth (see `depth_field`).
+    pub depth_correction: bool,
+    /// Nodes of the correction grid across the image (x, y): the priors' warp varies over
+    /// about a third of the image, so 6 x 5 follows it without fitting noise.
+    pub depth_field_grid: [usize; 2],
+    /// Weight of neighbouring nodes' difference against the data (per sample and node).
+    pub depth_field_smoothness: f64,
+    /// `assoc_offset_rel` for the second association, on corrected depth.
+    pub assoc_offset_rel_corrected: f64,
 
     // --- Adjacency ---
     /// Pixels of region i within this many pixels (along an axis) of region j are boundary
@@ -109,6 +119,10 @@ impl Default for InitParams {
             assoc_min_overlap: 0.3,
             estimate_depth_scale: true,
             assoc_refine_offset_m: 0.08,
+            depth_correction: true,
+            depth_field_grid: [6, 5],
+            depth_field_smoothness: 0.05,
+            assoc_offset_rel_corrected: 0.03,
             adjacency_gap_px: 2,
             line_max_rms_px: 1.5,
             min_contact_px: 15.0,

@@ -139,15 +139,15 @@ pub fn symmetric_eigen(m: DMat3) -> ([f64; 3], DMat3) {
             let s = t * c;
             // a <- J^T a J with the rotation in the (p, q) plane; a is stored by columns, and
             // symmetric, so rows and columns are interchangeable.
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
+            for row in a.iter_mut() {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
+            let (ap, aq) = (a[p], a[q]);
             for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
+                a[p][k] = c * ap[k] - s * aq[k];
+                a[q][k] = s * ap[k] + c * aq[k];
             }
             for row in v.iter_mut() {
                 let (vp, vq) = (row[p], row[q]);
@@ -353,9 +353,9 @@ mod tests {
     fn symmetric_eigen_diagonalizes() {
         let m = DMat3::from_cols_array(&[4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 1.0]);
         let (vals, vecs) = symmetric_eigen(m);
-        for i in 0..3 {
+        for (i, value) in vals.iter().enumerate() {
             let v = vecs.col(i);
-            assert!((m * v - v * vals[i]).length() < 1e-9);
+            assert!((m * v - v * *value).length() < 1e-9);
         }
     }
 }
