@@ -261,7 +261,7 @@ fn estimate_depth_scales(
     let measured =
         |m: usize, n: DVec3| n.dot(views[locals[m].view].camera.center()) + locals[m].d_along(n);
     let mut offsets = vec![0.0; shared.len()];
-    for _ in 0..30 {
+    for _ in 0..500 {
         for (k, (members, n)) in shared.iter().enumerate() {
             let (mut num, mut den) = (0.0, 0.0);
             for &m in *members {
@@ -288,7 +288,27 @@ fn estimate_depth_scales(
             }
         }
     }
+    normalize_scales(&mut scale);
     scale
+}
+
+/// Divides the scales by their geometric mean. Camera baselines fix the common scale only
+/// weakly (on the synthetic rooms the estimates came out 1-2% low together, which moved far
+/// walls by 6 cm), while a monocular prior's scale errors average out over many views; so
+/// the views' scales are relative, and on average the prior is taken as metric.
+pub fn normalize_scales(scale: &mut [f64]) {
+    let logs: Vec<f64> = scale
+        .iter()
+        .filter(|s| **s != 1.0)
+        .map(|s| s.ln())
+        .collect();
+    if logs.len() < 2 {
+        return;
+    }
+    let mean = (logs.iter().sum::<f64>() / logs.len() as f64).exp();
+    for s in scale.iter_mut() {
+        *s /= mean;
+    }
 }
 
 impl LocalPlane {

@@ -24,13 +24,17 @@ impl DepthField {
     pub fn at(&self, pixel: DVec2) -> f64 {
         let (i, j, fx, fy) = self.cell(pixel);
         let v = |a: usize, b: usize| self.values[b * self.nx + a];
-        (1.0 - fy) * ((1.0 - fx) * v(i, j) + fx * v(i + 1, j)) + fy * ((1.0 - fx) * v(i, j + 1) + fx * v(i + 1, j + 1))
+        (1.0 - fy) * ((1.0 - fx) * v(i, j) + fx * v(i + 1, j))
+            + fy * ((1.0 - fx) * v(i, j + 1) + fx * v(i + 1, j + 1))
     }
 
     fn cell(&self, pixel: DVec2) -> (usize, usize, f64, f64) {
         let gx = (pixel.x / self.width).clamp(0.0, 1.0) * (self.nx - 1) as f64;
         let gy = (pixel.y / self.height).clamp(0.0, 1.0) * (self.ny - 1) as f64;
-        let (i, j) = ((gx as usize).min(self.nx - 2), (gy as usize).min(self.ny - 2));
+        let (i, j) = (
+            (gx as usize).min(self.nx - 2),
+            (gy as usize).min(self.ny - 2),
+        );
         (i, j, gx - i as f64, gy - j as f64)
     }
 
@@ -62,7 +66,13 @@ pub fn fit(
     let median = ratios[ratios.len() / 2];
     let (nx, ny) = (grid.0.max(2), grid.1.max(2));
     let n = nx * ny;
-    let mut field = DepthField { nx, ny, width, height, values: vec![median; n] };
+    let mut field = DepthField {
+        nx,
+        ny,
+        width,
+        height,
+        values: vec![median; n],
+    };
     let mut ata = vec![0.0; n * n];
     let mut atb = vec![0.0; n];
     let mut used = 0usize;
@@ -96,7 +106,10 @@ pub fn fit(
             let a = j * nx + i;
             ata[a * n + a] += ridge;
             atb[a] += ridge * median;
-            for b in [(i + 1 < nx).then(|| a + 1), (j + 1 < ny).then(|| a + nx)].into_iter().flatten() {
+            for b in [(i + 1 < nx).then(|| a + 1), (j + 1 < ny).then(|| a + nx)]
+                .into_iter()
+                .flatten()
+            {
                 ata[a * n + a] += lambda;
                 ata[b * n + b] += lambda;
                 ata[a * n + b] -= lambda;
@@ -111,7 +124,8 @@ pub fn fit(
 /// Gaussian elimination with partial pivoting on a dense n x n system (n is tens).
 fn solve(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     for col in 0..n {
-        let pivot = (col..n).max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs()))?;
+        let pivot =
+            (col..n).max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs()))?;
         if a[pivot * n + col].abs() < 1e-12 {
             return None;
         }
@@ -148,12 +162,25 @@ mod tests {
         let truth = |p: DVec2| 0.97 + 0.04 * p.x / 320.0 - 0.02 * p.y / 240.0;
         let samples: Vec<(DVec2, f64)> = (0..240)
             .step_by(3)
-            .flat_map(|y| (0..320).step_by(3).map(move |x| DVec2::new(x as f64 + 0.5, y as f64 + 0.5)))
+            .flat_map(|y| {
+                (0..320)
+                    .step_by(3)
+                    .map(move |x| DVec2::new(x as f64 + 0.5, y as f64 + 0.5))
+            })
             .map(|p| (p, truth(p)))
             .collect();
         let f = fit(&samples, 320.0, 240.0, (6, 5), 0.05, 100).unwrap();
-        for p in [DVec2::new(10.0, 10.0), DVec2::new(160.0, 120.0), DVec2::new(310.0, 230.0)] {
-            assert!((f.at(p) - truth(p)).abs() < 2e-3, "at {p}: {} vs {}", f.at(p), truth(p));
+        for p in [
+            DVec2::new(10.0, 10.0),
+            DVec2::new(160.0, 120.0),
+            DVec2::new(310.0, 230.0),
+        ] {
+            assert!(
+                (f.at(p) - truth(p)).abs() < 2e-3,
+                "at {p}: {} vs {}",
+                f.at(p),
+                truth(p)
+            );
         }
     }
 

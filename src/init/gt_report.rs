@@ -1,11 +1,15 @@
 //! How well an `InitResult` matches a dataset's ground truth (issue 4's acceptance numbers,
 //! printed by `topogs init` and asserted by the scene tests). Definitions:
 //! - a GT plane counts when it covers at least `min_coverage` of some view's pixels;
-//! - it is recovered when some global plane is within `max_angle_deg` and `max_offset_m`;
+//! - it is recovered when some global plane is within `max_angle_deg` and `max_offset_m`,
+//!   the offset measured at the GT plane (the distance from the mean of its polygon vertices
+//!   to the estimated plane), not at the world origin, where a 1 degree tilt of a wall 5 m
+//!   away from the origin would already count as 9 cm;
 //! - its errors are measured to the global plane that holds most of its pixels (pixel vote
 //!   over all views), so a wrong or missing plane shows up in the medians too;
 //! - a GT edge is visible when, in some view, its two planes share at least
-//!   `min_contact_px` 4-neighbour pixel pairs in the GT plane-id image;
+//!   `min_contact_px` 4-neighbour pixel pairs in the GT plane-id image and each covers at
+//!   least `min_edge_plane_coverage` of that view (`recall_any_size` drops that condition);
 //! - each global plane stands for the GT plane holding most of its pixels; an adjacency is
 //!   true when its two planes stand for the two planes of a GT edge; recall is over visible
 //!   GT edges, precision over all adjacencies.
@@ -24,6 +28,9 @@ pub struct GtCriteria {
     pub max_angle_deg: f64,
     pub max_offset_m: f64,
     pub min_contact_px: usize,
+    /// In the view where an edge counts as visible, both its planes cover this share of it:
+    /// a face of a few dozen pixels cannot be segmented (init drops regions under 0.2%).
+    pub min_edge_plane_coverage: f64,
 }
 
 impl Default for GtCriteria {
@@ -33,6 +40,7 @@ impl Default for GtCriteria {
             max_angle_deg: 5.0,
             max_offset_m: 0.05,
             min_contact_px: 15,
+            min_edge_plane_coverage: 0.005,
         }
     }
 }
@@ -47,6 +55,9 @@ pub struct GtReport {
     pub gt_edges_visible: usize,
     pub gt_edges_found: usize,
     pub recall: f64,
+    /// The same without the size condition on the two planes (tiny faces included).
+    pub gt_edges_visible_any_size: usize,
+    pub recall_any_size: f64,
     pub adjacencies: usize,
     pub adjacencies_true: usize,
     pub precision: f64,
@@ -63,7 +74,7 @@ impl std::fmt::Display for GtReport {
         write!(
             f,
             "planes recovered {}/{} ({:.0}%), median normal error {:.2} deg, median offset error {:.1} cm; \
-             adjacency recall {}/{} ({:.0}%), precision {}/{} ({:.0}%)",
+             adjacency recall {}/{} ({:.0}%; {:.0}% of all {} contacts), precision {}/{} ({:.0}%)",
             self.recovered,
             self.gt_planes,
             100.0 * self.recovery,
@@ -72,6 +83,8 @@ impl std::fmt::Display for GtReport {
             self.gt_edges_found,
             self.gt_edges_visible,
             100.0 * self.recall,
+            100.0 * self.recall_any_size,
+            self.gt_edges_visible_any_size,
             self.adjacencies_true,
             self.adjacencies,
             100.0 * self.precision
@@ -92,6 +105,7 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
     let mut votes: Vec<BTreeMap<usize, usize>> = vec![BTreeMap::new(); result.planes.len()];
     let mut coverage = vec![0f64; n_gt];
     let mut visible_pairs: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    let mut visible_any: BTreeMap<(usize, usize), usize> = BTreeMap::new();
     for (v, ids) in gt.plane_ids.iter().enumerate() {
         let Some(ids) = ids else { continue };
         let gt_index = |p: usize| -> Option<usize> {
@@ -125,9 +139,15 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
                 }
             }
         }
-        for (pair, c) in pairs {
-            let e = visible_pairs.entry(pair).or_default();
+        let big =
+            |k: usize| counts[k] as f64 >= criteria.min_edge_plane_coverage * ids.len() as f64;
+        for ((a, b), c) in pairs {
+            let e = visible_any.entry((a, b)).or_default();
             *e = (*e).max(c);
+            if big(a) && big(b) {
+                let e = visible_pairs.entry((a, b)).or_default();
+                *e = (*e).max(c);
+            }
         }
         if let Some(vi) = result.views.get(v).filter(|vi| vi.skipped.is_none()) {
             for (p, &r) in vi.labels.iter().enumerate() {
@@ -141,17 +161,15 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
         }
     }
 
-    let gt_plane = |k: usize| {
-        let p = &gt.model.planes[k];
-        (DVec3::from(p.normal).normalize(), p.d)
-    };
+    let anchor: Vec<DVec3> = gt.model.planes.iter().map(plane_anchor).collect();
     let errors = |k: usize, g: usize| {
-        let (n, d) = gt_plane(k);
-        let (mut m, mut e) = (DVec3::from(result.planes[g].normal), result.planes[g].d);
-        if m.dot(n) < 0.0 {
-            (m, e) = (-m, -e);
-        }
-        (m.dot(n).clamp(-1.0, 1.0).acos().to_degrees(), (e - d).abs())
+        let n = DVec3::from(gt.model.planes[k].normal).normalize();
+        let (m, e) = (DVec3::from(result.planes[g].normal), result.planes[g].d);
+        // Both face the cameras, so a flipped normal is a 180 degree error, not a match.
+        (
+            m.dot(n).clamp(-1.0, 1.0).acos().to_degrees(),
+            (m.dot(anchor[k]) + e).abs(),
+        )
     };
     let counted: Vec<usize> = (0..n_gt)
         .filter(|&k| coverage[k] >= criteria.min_coverage)
@@ -197,15 +215,15 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
             Some((a.min(b), a.max(b)))
         })
         .collect();
-    let visible: BTreeSet<(usize, usize)> = gt_edges
-        .iter()
-        .copied()
-        .filter(|pair| {
-            visible_pairs
-                .get(pair)
-                .is_some_and(|&c| c >= criteria.min_contact_px)
-        })
-        .collect();
+    let seen = |map: &BTreeMap<(usize, usize), usize>| -> BTreeSet<(usize, usize)> {
+        gt_edges
+            .iter()
+            .copied()
+            .filter(|pair| map.get(pair).is_some_and(|&c| c >= criteria.min_contact_px))
+            .collect()
+    };
+    let visible = seen(&visible_pairs);
+    let visible_any = seen(&visible_any);
     let stands_for: Vec<Option<usize>> = votes
         .iter()
         .map(|v| v.iter().max_by_key(|(_, &c)| c).map(|(&k, _)| k))
@@ -229,11 +247,28 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
     report.gt_edges_visible = visible.len();
     report.gt_edges_found = visible.intersection(&found).count();
     report.recall = ratio(report.gt_edges_found, report.gt_edges_visible);
+    report.gt_edges_visible_any_size = visible_any.len();
+    report.recall_any_size = ratio(visible_any.intersection(&found).count(), visible_any.len());
     report.missed_edges = visible
         .difference(&found)
         .map(|&(a, b)| [gt.model.planes[a].id, gt.model.planes[b].id])
         .collect();
     report
+}
+
+/// A point on the GT plane where it is: the mean of its polygons' outer vertices (the point
+/// nearest the origin when it has no polygons).
+fn plane_anchor(p: &crate::model::ModelPlane) -> DVec3 {
+    let pts: Vec<DVec3> = p
+        .polygons
+        .iter()
+        .flat_map(|poly| poly.outer.iter().map(|&v| DVec3::from(v)))
+        .collect();
+    if pts.is_empty() {
+        -p.d * DVec3::from(p.normal)
+    } else {
+        pts.iter().copied().sum::<DVec3>() / pts.len() as f64
+    }
 }
 
 fn ratio(a: usize, b: usize) -> f64 {

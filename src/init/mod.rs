@@ -152,7 +152,11 @@ pub fn run(
         assoc = associate::associate(&locals, &geoms(&stages, dataset), &second);
         assoc.depth_scale = scales;
     }
-    progress(InitProgress { stage: InitStage::Associate, done: 1, total: 1 });
+    progress(InitProgress {
+        stage: InitStage::Associate,
+        done: 1,
+        total: 1,
+    });
 
     let done = AtomicUsize::new(0);
     let mut views: Vec<ViewInit> = stages
@@ -240,8 +244,16 @@ fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> V
         .iter()
         .zip(&dataset.views)
         .map(|(s, v)| match s {
-            Ok(s) => ViewGeom { camera: &s.input.camera, labels: &s.seg.labels, depth: &s.input.depth },
-            Err(_) => ViewGeom { camera: &v.camera, labels: &[], depth: &[] },
+            Ok(s) => ViewGeom {
+                camera: &s.input.camera,
+                labels: &s.seg.labels,
+                depth: &s.input.depth,
+            },
+            Err(_) => ViewGeom {
+                camera: &v.camera,
+                labels: &[],
+                depth: &[],
+            },
         })
         .collect()
 }
@@ -249,12 +261,22 @@ fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> V
 fn fit_view<'a>(view: usize, input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
     let seg = segment::segment(&input, params);
     let (fits, points) = fit_regions(view, &input, &seg, params);
-    ViewStage { input, seg, fits, points }
+    ViewStage {
+        input,
+        seg,
+        fits,
+        points,
+    }
 }
 
 type RegionFits = (Vec<Option<plane_fit::RegionFit>>, Vec<Vec<DVec3>>);
 
-fn fit_regions(view: usize, input: &ViewInput, seg: &segment::Segmentation, params: &InitParams) -> RegionFits {
+fn fit_regions(
+    view: usize,
+    input: &ViewInput,
+    seg: &segment::Segmentation,
+    params: &InitParams,
+) -> RegionFits {
     let w = input.width;
     let center = input.camera.center();
     let mut points = Vec::with_capacity(seg.regions.len());
@@ -293,18 +315,24 @@ fn correct_depth(
     let shared: Vec<bool> = assoc
         .planes
         .iter()
-        .map(|g| g.members.iter().any(|&m| locals[m].view != locals[g.members[0]].view))
+        .map(|g| {
+            g.members
+                .iter()
+                .any(|&m| locals[m].view != locals[g.members[0]].view)
+        })
         .collect();
-    stages
-        .par_iter_mut()
+    let mut fields: Vec<Option<depth_field::DepthField>> = stages
+        .par_iter()
         .enumerate()
         .map(|(v, s)| {
-            let Ok(s) = s else { return 1.0 };
+            let Ok(s) = s else { return None };
             let (w, h) = (s.input.width as usize, s.input.height as usize);
             let centre = |p: usize| glam::DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
             let mut samples = Vec::new();
             for (r, region) in s.seg.regions.iter().enumerate() {
-                let (Some(l), Some(fit)) = (local_of_region[v][r], s.fits[r].as_ref()) else { continue };
+                let (Some(l), Some(fit)) = (local_of_region[v][r], s.fits[r].as_ref()) else {
+                    continue;
+                };
                 let g = assoc.global_from_local[l];
                 if !shared[g] {
                     continue;
@@ -312,29 +340,61 @@ fn correct_depth(
                 let plane = &assoc.planes[g];
                 for &i in fit.inliers.iter().step_by(2) {
                     let p = region.pixels[i as usize] as usize;
-                    if let Some(z) = plane_fit::plane_depth(&s.input.camera, centre(p), plane.normal, plane.d) {
+                    if let Some(z) =
+                        plane_fit::plane_depth(&s.input.camera, centre(p), plane.normal, plane.d)
+                    {
                         samples.push((centre(p), z / s.input.depth[p] as f64));
                     }
                 }
             }
             let [gx, gy] = params.depth_field_grid;
-            let fitted = depth_field::fit(&samples, w as f64, h as f64, (gx, gy), params.depth_field_smoothness, 200);
-            let field = fitted.unwrap_or_else(|| depth_field::DepthField {
+            let fitted = depth_field::fit(
+                &samples,
+                w as f64,
+                h as f64,
+                (gx, gy),
+                params.depth_field_smoothness,
+                200,
+            );
+            Some(fitted.unwrap_or_else(|| depth_field::DepthField {
                 nx: 2,
                 ny: 2,
                 width: w as f64,
                 height: h as f64,
                 values: vec![1.0 / assoc.depth_scale[v]; 4],
-            });
+            }))
+        })
+        .collect();
+    // The same anchoring as for the first pass's scales (see `normalize_scales`).
+    let mut scales: Vec<f64> = fields
+        .iter()
+        .map(|f| f.as_ref().map_or(1.0, |f| 1.0 / f.median()))
+        .collect();
+    let before = scales.clone();
+    associate::normalize_scales(&mut scales);
+    for (f, (b, a)) in fields.iter_mut().zip(before.iter().zip(&scales)) {
+        if let Some(f) = f {
+            f.values.iter_mut().for_each(|x| *x *= b / a);
+        }
+    }
+    stages
+        .par_iter_mut()
+        .zip(fields)
+        .enumerate()
+        .for_each(|(v, (s, field))| {
+            let (Ok(s), Some(field)) = (s, field) else {
+                return;
+            };
+            let w = s.input.width as usize;
             for (p, z) in s.input.depth.iter_mut().enumerate() {
                 if *z > 0.0 {
-                    *z = (*z as f64 * field.at(centre(p))) as f32;
+                    let centre = glam::DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+                    *z = (*z as f64 * field.at(centre)) as f32;
                 }
             }
             (s.fits, s.points) = fit_regions(v, &s.input, &s.seg, params);
-            1.0 / field.median()
-        })
-        .collect()
+        });
+    scales
 }
 
 /// Local planes of all planar regions, and per view the local index of each region.
