@@ -1,10 +1,9 @@
-//! How initialization treats the priors it is given: masks that merge walls, no masks at all,
-//! views without usable depth, and datasets without any depth prior.
+//! How initialization treats the priors it is given: masks that merge walls, views without
+//! usable depth, and datasets without any depth prior (no masks at all: `init_scenes`).
 
 use std::collections::BTreeMap;
 
 use glam::DVec3;
-use topogs::init::gt_report::{evaluate, GtCriteria};
 use topogs::init::{self, InitError, InitParams};
 use topogs::scene::synthetic::{generate, SceneSpec};
 use topogs::scene::Dataset;
@@ -85,27 +84,6 @@ fn walls_that_share_one_mask_come_out_as_separate_planes() {
             p.normal, p.d
         );
     }
-}
-
-#[test]
-fn without_masks_the_built_in_segmentation_keeps_adjacency_recall() {
-    let mut ds = demo_room();
-    for v in &mut ds.views {
-        v.mask = None;
-    }
-    let result = init::run(&ds, &InitParams::default(), &|_| {}).expect("init runs");
-    let report = evaluate(
-        &result,
-        ds.gt.as_ref().expect("ground truth"),
-        &GtCriteria::default(),
-    );
-    eprintln!("demo_room without masks: {report}");
-    assert!(
-        report.recall >= 0.75,
-        "recall {}/{}",
-        report.gt_edges_found,
-        report.gt_edges_visible
-    );
 }
 
 #[test]
