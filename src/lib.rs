@@ -4,8 +4,10 @@
 //! modules and where each equation of the paper lives).
 
 pub mod cli;
+pub mod gpu;
 pub mod init;
 pub mod io;
 pub mod model;
 pub mod progress;
 pub mod scene;
+pub mod splat;
