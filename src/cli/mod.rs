@@ -5,6 +5,7 @@
 mod eval;
 mod info;
 mod render;
+mod init;
 mod synth;
 
 use std::process::ExitCode;
@@ -29,6 +30,7 @@ pub enum Command {
     Info(info::InfoArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
+    Init(init::InitArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -38,6 +40,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Init(a) => init::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
