@@ -3,6 +3,7 @@
 //! photometric, geometric and topological losses (see `docs/ARCHITECTURE.md` for the map of
 //! modules and where each equation of the paper lives).
 
+pub mod assemble;
 pub mod cli;
 pub mod init;
 pub mod io;
