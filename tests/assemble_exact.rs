@@ -1,58 +1,145 @@
-//! Exact recovery: fed the ground-truth planes and the adjacency observations of the
-//! ground-truth plane-id images, assembly reproduces the ground-truth model.
+//! Exact recovery: fed the ground-truth planes and ground-truth adjacency observations
+//! (`assemble::testing::exact_init`), assembly reproduces the ground-truth model: every
+//! observed vertex and edge within 1 mm, no extra ones, each fully bounded plane's area within
+//! 1%. Ground-truth elements that no view observes (box faces turned to a wall, corners behind
+//! boxes) cannot be recovered by any method; they are counted, printed and excluded, and the
+//! pieces assembly builds of a partly observed edge must lie on that edge (their open ends
+//! within a few pixel footprints of it).
 
 mod assemble_support;
 
 use assemble_support::*;
-use topogs::assemble::Decisions;
+use topogs::assemble::{Decisions, Gap};
+
+const TOL: f64 = 1e-3;
+/// How far an open end may overrun its (unobserved) GT edge: a few pixel footprints.
+const OPEN_END_OVERRUN: f64 = 0.05;
 
 fn check_exact_recovery(name: &str, views: usize) {
     let ex = exact(name, views);
     let asm = ex.assemble(&Decisions::new());
-    let m = &asm.model;
-    let gt = &ex.gt;
+    let (m, gt) = (&asm.model, &ex.gt);
+    let obs = observed(&ex.dataset, &ex.init);
+    let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
     println!(
-        "{name}: assembled {} planes, {} edges, {} vertices; GT {} planes, {} edges, {} vertices; gaps {}",
-        m.planes.len(), m.edges.len(), m.vertices.len(),
-        gt.planes.len(), gt.edges.len(), gt.vertices.len(), asm.gaps.len()
+        "{name} ({views} views): GT {} planes, {} edges, {} vertices; observed {} planes, {} \
+         edges, {} vertices (excluded as never observed: {} planes, {} edges, {} vertices); \
+         assembled {} planes with area, {} edges, {} vertices, {} gaps",
+        gt.planes.len(),
+        gt.edges.len(),
+        gt.vertices.len(),
+        count(&obs.planes),
+        count(&obs.edges),
+        count(&obs.vertices),
+        gt.planes.len() - count(&obs.planes),
+        gt.edges.len() - count(&obs.edges),
+        gt.vertices.len() - count(&obs.vertices),
+        (0..m.planes.len())
+            .filter(|&i| m.plane_area(i) > 0.0)
+            .count(),
+        m.edges.len(),
+        m.vertices.len(),
+        asm.gaps.len()
     );
-    let gv = match_vertices(gt, m, 1e-3);
-    let ge = match_edges(gt, m, 1e-3);
-    let mv = match_vertices(m, gt, 1e-3);
-    let me = match_edges(m, gt, 1e-3);
+    let mut failures = Vec::new();
+    // Every observed GT vertex and edge is in the model.
+    let gv = match_vertices(gt, m, TOL);
     for (i, x) in gv.iter().enumerate() {
-        if x.is_none() {
-            println!("  GT vertex {i} {:?} planes {:?} unmatched", gt.vertices[i].position, gt.vertices[i].planes);
+        if obs.vertices[i] && x.is_none() {
+            failures.push(format!(
+                "GT vertex {i} {:?} {:?} missing",
+                gt.vertices[i].position, gt.vertices[i].planes
+            ));
         }
     }
+    let ge = match_edges(gt, m, TOL);
     for (i, x) in ge.iter().enumerate() {
-        if x.is_none() {
-            let e = &gt.edges[i];
-            println!("  GT edge {i} planes {:?} {:?} unmatched", e.planes, edge_ends(gt, i));
+        if obs.edges[i] && x.is_none() {
+            failures.push(format!(
+                "GT edge {i} {:?} {:?} missing",
+                gt.edges[i].planes,
+                edge_ends(gt, i)
+            ));
         }
     }
+    // Nothing else: a model vertex is a GT vertex, or an open end on an unobserved GT edge; a
+    // model edge is a GT edge, or a piece of an unobserved one.
+    let mv = match_vertices(m, gt, TOL);
+    let me = match_edges(m, gt, TOL);
+    let mut partial_vertices = 0;
     for (i, x) in mv.iter().enumerate() {
-        if x.is_none() {
-            println!("  extra vertex {i} {:?} planes {:?}", m.vertices[i].position, m.vertices[i].planes);
+        let p = m.vertices[i].position.into();
+        match x {
+            Some(k) if obs.vertices[*k] => {}
+            _ if m.vertices[i].planes.len() == 2
+                && (0..gt.edges.len())
+                    .any(|e| !obs.edges[e] && near_gt_edge(gt, e, p, TOL, OPEN_END_OVERRUN)) =>
+            {
+                partial_vertices += 1
+            }
+            _ => failures.push(format!(
+                "extra vertex {i} {:?} {:?}",
+                m.vertices[i].position, m.vertices[i].planes
+            )),
         }
     }
+    let mut partial_edges = 0;
     for (i, x) in me.iter().enumerate() {
-        if x.is_none() {
-            println!("  extra edge {i} planes {:?} {:?}", m.edges[i].planes, edge_ends(m, i));
+        let [a, b] = edge_ends(m, i);
+        match x {
+            Some(k) if obs.edges[*k] => {}
+            _ if (0..gt.edges.len()).any(|e| {
+                !obs.edges[e]
+                    && gt.edges[e].planes == m.edges[i].planes
+                    && near_gt_edge(gt, e, a, TOL, OPEN_END_OVERRUN)
+                    && near_gt_edge(gt, e, b, TOL, OPEN_END_OVERRUN)
+            }) =>
+            {
+                partial_edges += 1
+            }
+            _ => failures.push(format!(
+                "extra edge {i} {:?} {:?}",
+                m.edges[i].planes,
+                [a, b]
+            )),
         }
     }
+    // Areas of the planes whose whole boundary was observed.
+    let mut bounded = 0;
     for i in 0..gt.planes.len() {
+        let all_seen = gt
+            .edges
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.planes.contains(&i))
+            .all(|(k, _)| obs.edges[k]);
         let (a, b) = (gt.plane_area(i), m.plane_area(i));
-        if (a - b).abs() > 0.01 * a {
-            println!("  plane {i} area gt {a:.4} got {b:.4}");
+        if obs.planes[i] && all_seen {
+            bounded += 1;
+            if (a - b).abs() > 0.01 * a {
+                failures.push(format!("plane {i} area {b:.4} m2, GT {a:.4} m2"));
+            }
+        } else {
+            println!("  plane {i} not fully observed (excluded from the area check): area {b:.4} m2, GT {a:.4} m2");
         }
     }
-    for g in &asm.gaps {
-        println!("  gap {g:?}");
-    }
-    for r in asm.adjacencies.iter().filter(|r| !r.kept) {
-        println!("  dropped {:?} mu {:?} {:?}", r.planes, r.median_mu_px, r.verdict);
-    }
+    let open = asm
+        .gaps
+        .iter()
+        .filter(|g| matches!(g, Gap::OpenEnd { .. }))
+        .count();
+    println!(
+        "  {partial_edges} edge pieces and {partial_vertices} vertices lie on unobserved GT \
+         edges; {open} open edge ends reported as gaps; {bounded} planes area-checked"
+    );
+    assert!(failures.is_empty(), "{name}:\n{}", failures.join("\n"));
+    assert_eq!(
+        gv.iter()
+            .zip(&obs.vertices)
+            .filter(|(x, o)| x.is_some() && **o)
+            .count(),
+        count(&obs.vertices)
+    );
 }
 
 #[test]
@@ -62,27 +149,16 @@ fn demo_room_is_recovered_exactly_from_exact_input() {
 
 #[test]
 #[ignore]
-fn diagnose_corners() {
-    let ex = exact("demo_room", 24);
-    let asm = ex.assemble(&Decisions::new());
-    for r in asm.adjacencies.iter() {
-        println!("adj {:?} mu {:?} {:?} views {:?}", r.planes, r.median_mu_px, r.verdict, r.views);
-    }
-    let (a, b, c3) = (0usize, 15usize, 16usize);
-    let gv = ex.gt.vertices.iter().find(|v| v.planes == vec![a, b, c3]).unwrap().position;
-    for v in &ex.init.views {
-        if v.skipped.is_some() { continue; }
-        let proj = ex.cameras[v.view].project(gv.into());
-        for c in &v.corners {
-            if c.planes.iter().filter(|p| [a, b, c3].contains(p)).count() >= 2 {
-                let pairs: Vec<_> = c.ends.iter().map(|e| v.observations[e.observation].planes).collect();
-                println!("view {} corner {:?} planes {:?} pairs {:?} gt proj {:?}", v.view, c.position, c.planes, pairs, proj);
-            }
-        }
-        for o in &v.observations {
-            if [a, b, c3].contains(&o.planes[0]) && [a, b, c3].contains(&o.planes[1]) {
-                println!("view {} obs {:?} ends {:?} len {:.1} n {} gt proj {:?}", v.view, o.planes, o.endpoints, o.length_px, o.boundary.len(), proj);
-            }
-        }
-    }
+fn demo_room_more_views() {
+    check_exact_recovery("demo_room", 60);
+}
+
+#[test]
+fn l_room_is_recovered_exactly_from_exact_input() {
+    check_exact_recovery("l_room", 28);
+}
+
+#[test]
+fn cluttered_is_recovered_exactly_from_exact_input() {
+    check_exact_recovery("cluttered", 30);
 }

@@ -102,9 +102,7 @@ impl Decisions {
         for (k, e) in file.decisions.iter().enumerate() {
             let [a, b] = e.planes;
             if a == b {
-                return Err(invalid(format!(
-                    "decision {k} pairs plane {a} with itself"
-                )));
+                return Err(invalid(format!("decision {k} pairs plane {a} with itself")));
             }
             if let Some(first) = seen.insert(key(a, b), k) {
                 return Err(invalid(format!(

@@ -48,8 +48,14 @@ fn region_polygons(view: &ViewInit) -> BTreeMap<usize, MultiPolygon<f64>> {
             }
             if r >= 0 {
                 let rect = Rect::new(
-                    Coord { x: start as f64, y: y as f64 },
-                    Coord { x: x as f64, y: (y + 1) as f64 },
+                    Coord {
+                        x: start as f64,
+                        y: y as f64,
+                    },
+                    Coord {
+                        x: x as f64,
+                        y: (y + 1) as f64,
+                    },
                 );
                 runs.entry(r as usize).or_default().push(rect.to_polygon());
             }
@@ -60,7 +66,10 @@ fn region_polygons(view: &ViewInit) -> BTreeMap<usize, MultiPolygon<f64>> {
         .collect()
 }
 
-fn map_ring(ring: &LineString<f64>, f: &impl Fn(DVec2) -> Option<DVec2>) -> Option<LineString<f64>> {
+fn map_ring(
+    ring: &LineString<f64>,
+    f: &impl Fn(DVec2) -> Option<DVec2>,
+) -> Option<LineString<f64>> {
     ring.0
         .iter()
         .map(|c| f(DVec2::new(c.x, c.y)).map(|q| Coord { x: q.x, y: q.y }))
@@ -88,13 +97,18 @@ pub fn fused_region(
                 continue;
             }
             let Some(mp) = polys.get(&r) else { continue };
-            let inset = mp.buffer(-params.contour_inset_px).simplify(params.simplify_px);
+            let inset = mp
+                .buffer(-params.contour_inset_px)
+                .simplify(params.simplify_px);
             for p in inset.0 {
                 let Some(outer) = map_ring(p.exterior(), &to_plane) else {
                     continue;
                 };
-                let holes: Vec<LineString<f64>> =
-                    p.interiors().iter().filter_map(|h| map_ring(h, &to_plane)).collect();
+                let holes: Vec<LineString<f64>> = p
+                    .interiors()
+                    .iter()
+                    .filter_map(|h| map_ring(h, &to_plane))
+                    .collect();
                 pieces.push(Polygon::new(outer, holes));
             }
         }
@@ -157,7 +171,10 @@ fn enclosed_faces(pos: &BTreeMap<usize, DVec2>, edges: &[[usize; 2]]) -> Vec<Vec
             loop {
                 visited.insert((u, v));
                 let around = &order[&v];
-                let k = around.iter().position(|&n| n == u).expect("symmetric graph");
+                let k = around
+                    .iter()
+                    .position(|&n| n == u)
+                    .expect("symmetric graph");
                 // The next edge clockwise from the way back keeps the face on the left.
                 let w = around[(k + around.len() - 1) % around.len()];
                 (u, v) = (v, w);
@@ -179,7 +196,10 @@ fn ring_polygon(ring: &[usize], pos: &BTreeMap<usize, DVec2>) -> Polygon<f64> {
     Polygon::new(
         LineString::from(
             ring.iter()
-                .map(|i| Coord { x: pos[i].x, y: pos[i].y })
+                .map(|i| Coord {
+                    x: pos[i].x,
+                    y: pos[i].y,
+                })
                 .collect::<Vec<_>>(),
         ),
         vec![],
@@ -253,7 +273,11 @@ pub fn plane_boundary(
     for piece in fused.difference(&all).0 {
         let area = piece.unsigned_area();
         let perimeter = Euclidean.length(piece.exterior())
-            + piece.interiors().iter().map(|h| Euclidean.length(h)).sum::<f64>();
+            + piece
+                .interiors()
+                .iter()
+                .map(|h| Euclidean.length(h))
+                .sum::<f64>();
         // Thin leftovers along an enclosed face are the contours' disagreement with the edges,
         // not surface that the edges missed.
         if area >= params.min_piece_m2 && 2.0 * area / perimeter.max(1e-12) >= params.sliver_m {
@@ -341,7 +365,17 @@ mod tests {
         for (i, x, y) in pts {
             pos.insert(i, DVec2::new(x, y));
         }
-        let edges = [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [2, 9]];
+        let edges = [
+            [0, 1],
+            [1, 2],
+            [2, 3],
+            [3, 0],
+            [4, 5],
+            [5, 6],
+            [6, 7],
+            [7, 4],
+            [2, 9],
+        ];
         pos.insert(9, DVec2::new(5.0, 5.0));
         let faces = enclosed_faces(&pos, &edges);
         assert_eq!(faces.len(), 2);
@@ -350,7 +384,14 @@ mod tests {
     #[test]
     fn two_squares_sharing_an_edge_give_two_faces() {
         let mut pos = BTreeMap::new();
-        for (i, x, y) in [(0, 0.0, 0.0), (1, 1.0, 0.0), (2, 2.0, 0.0), (3, 2.0, 1.0), (4, 1.0, 1.0), (5, 0.0, 1.0)] {
+        for (i, x, y) in [
+            (0, 0.0, 0.0),
+            (1, 1.0, 0.0),
+            (2, 2.0, 0.0),
+            (3, 2.0, 1.0),
+            (4, 1.0, 1.0),
+            (5, 0.0, 1.0),
+        ] {
             pos.insert(i, DVec2::new(x, y));
         }
         let edges = [[0, 1], [1, 2], [2, 3], [3, 4], [4, 5], [5, 0], [1, 4]];

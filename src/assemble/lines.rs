@@ -1,6 +1,6 @@
 //! Intersection geometry (paper 3.3, "Intersection Geometry Extraction"): analytic lines of the
-//! kept adjacencies, vertices where the lines of three mutually adjacent kept planes meet at a
-//! 2D corner that some view observed, and the finite segments of each line, cut at its
+//! kept adjacencies, vertices where two kept lines (three planes) meet at a 2D corner that some
+//! view observed, and the finite segments of each line, cut at its
 //! vertices or at the observed extent of its boundary. The extent is measured by
 //! back-projecting every B_ij pixel onto the 3D line (not from the TLS end points alone), so a
 //! boundary that an occluder interrupts in every view keeps its gap.
@@ -41,9 +41,10 @@ fn pair(a: usize, b: usize) -> Pair {
     (a.min(b), a.max(b))
 }
 
-/// Corner vertices: for every observed 2D corner, each triple of its planes whose three pairs
-/// are all kept, whose segments at the corner include at least two of those pairs, and whose
-/// three-plane point projects within `corner_tol_px` of the corner. Triples whose points fall
+/// Corner vertices: for every observed 2D corner, each triple of its planes of which at least
+/// two pairs are kept and have segments ending at the corner ("if two segments share a common
+/// corner, their 3D lines are deemed adjacent"), and whose three-plane point projects within
+/// `corner_tol_px` of the corner. Triples whose points fall
 /// within `vertex_merge_m` of each other are one vertex (four planes meeting at a point give
 /// four triples).
 pub fn corner_vertices(
@@ -71,15 +72,20 @@ pub fn corner_vertices(
                     for z in y + 1..ps.len() {
                         let t = [ps[x], ps[y], ps[z]];
                         let pairs = [pair(t[0], t[1]), pair(t[0], t[2]), pair(t[1], t[2])];
-                        if !pairs.iter().all(|p| kept.contains(p))
-                            || pairs.iter().filter(|p| at_corner.contains(p)).count() < 2
+                        // Two kept lines that end at one corner meet at the three planes'
+                        // point (the paper's rule); the third pair need not be observed.
+                        if pairs
+                            .iter()
+                            .filter(|p| kept.contains(p) && at_corner.contains(p))
+                            .count()
+                            < 2
                             || points.contains_key(&t)
                         {
                             continue;
                         }
-                        let Some(point) = three_plane_point(t.map(|i| {
-                            (DVec3::from(planes[i].normal), planes[i].d)
-                        })) else {
+                        let Some(point) = three_plane_point(
+                            t.map(|i| (DVec3::from(planes[i].normal), planes[i].d)),
+                        ) else {
                             continue;
                         };
                         let Some((px, _)) = camera.project(point) else {
@@ -98,7 +104,11 @@ pub fn corner_vertices(
 
 /// Single-linkage clusters of triple points; each cluster's position is the least-squares
 /// point of all its planes (exact when they do meet at one point).
-fn merge_points(planes: &[PlaneParams], points: Vec<([usize; 3], DVec3)>, radius: f64) -> Vec<Vertex> {
+fn merge_points(
+    planes: &[PlaneParams],
+    points: Vec<([usize; 3], DVec3)>,
+    radius: f64,
+) -> Vec<Vertex> {
     let n = points.len();
     let mut cluster_of: Vec<usize> = (0..n).collect();
     for a in 0..n {
@@ -124,8 +134,7 @@ fn merge_points(planes: &[PlaneParams], points: Vec<([usize; 3], DVec3)>, radius
             let mut ids: Vec<usize> = members.iter().flat_map(|&m| points[m].0).collect();
             ids.sort_unstable();
             ids.dedup();
-            let mean =
-                members.iter().map(|&m| points[m].1).sum::<DVec3>() / members.len() as f64;
+            let mean = members.iter().map(|&m| points[m].1).sum::<DVec3>() / members.len() as f64;
             Vertex {
                 position: least_squares_point(planes, &ids).unwrap_or(mean),
                 planes: ids,
@@ -258,7 +267,11 @@ fn line_segments(
             let tb = if matches!(eb, End::Vertex(_)) { hi } else { y };
             // Open pieces shorter than the snap distance are a vertex's overshoot or noise.
             let open = matches!(ea, End::Open(_)) || matches!(eb, End::Open(_));
-            let min = if open { params.snap_m.max(params.min_edge_m) } else { params.min_edge_m };
+            let min = if open {
+                params.snap_m.max(params.min_edge_m)
+            } else {
+                params.min_edge_m
+            };
             if tb - ta >= min {
                 out.push([ea, eb]);
             }
@@ -374,7 +387,9 @@ mod tests {
     fn a_line_without_vertices_keeps_its_observed_parts_with_open_ends() {
         let segs = line_segments(&[], &[(0.0, 1.0), (1.5, 1.52), (2.0, 3.0)], &params());
         assert_eq!(segs.len(), 2);
-        assert!(segs.iter().all(|s| matches!(s, [End::Open(_), End::Open(_)])));
+        assert!(segs
+            .iter()
+            .all(|s| matches!(s, [End::Open(_), End::Open(_)])));
     }
 
     #[test]

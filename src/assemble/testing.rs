@@ -45,9 +45,9 @@ pub fn exact_init(
     let planes = planes_of(&gt.model);
     let mut adjacent: BTreeMap<(usize, usize), Vec<[DVec3; 2]>> = BTreeMap::new();
     for e in &gt.model.edges {
-        let ends = e
-            .vertices
-            .map(|v| DVec3::from(gt.model.vertices[gt.model.vertex_index(v).unwrap_or(v)].position));
+        let ends = e.vertices.map(|v| {
+            DVec3::from(gt.model.vertices[gt.model.vertex_index(v).unwrap_or(v)].position)
+        });
         adjacent
             .entry((e.planes[0].min(e.planes[1]), e.planes[0].max(e.planes[1])))
             .or_default()
@@ -73,7 +73,11 @@ pub fn exact_init(
                 continue;
             }
         };
-        let mut present: Vec<usize> = ids.iter().filter(|&&p| p >= 0).map(|&p| p as usize).collect();
+        let mut present: Vec<usize> = ids
+            .iter()
+            .filter(|&&p| p >= 0)
+            .map(|&p| p as usize)
+            .collect();
         present.sort_unstable();
         present.dedup();
         let mut region_from_plane = vec![-1i32; planes.len()];
@@ -82,7 +86,13 @@ pub fn exact_init(
         }
         v.labels = ids
             .iter()
-            .map(|&p| if p >= 0 { region_from_plane[p as usize] } else { -1 })
+            .map(|&p| {
+                if p >= 0 {
+                    region_from_plane[p as usize]
+                } else {
+                    -1
+                }
+            })
             .collect();
         let mut sums = vec![(0usize, 0.0f64, 0.0f64); present.len()];
         for (k, &r) in v.labels.iter().enumerate() {
@@ -179,13 +189,14 @@ fn exact_observations(
                 if (l.x * c.x + l.y * c.y + l.z).abs() > params.adjacency_gap_px as f64 + 0.75 {
                     return false;
                 }
-                let own = planes[plane_from_region[view.labels[p[1] as usize * w + p[0] as usize] as usize]];
+                let own = planes
+                    [plane_from_region[view.labels[p[1] as usize * w + p[0] as usize] as usize]];
                 let (o, d) = camera.ray_world(c);
                 let n = DVec3::from(own.normal);
                 let s = -(n.dot(o) + own.d) / n.dot(d);
                 let x = o + s * d;
-                // A few pixel footprints: the contact is there, an occluded surface is not.
-                s > 0.0 && segments_distance(segments, x) < 0.02 * camera.to_camera(x).z
+                // About two pixel footprints: the contact is there, an occluded surface is not.
+                s > 0.0 && segments_distance(segments, x) < 0.01 * camera.to_camera(x).z
             })
             .collect();
         let centres: Vec<DVec2> = boundary.iter().map(|&p| pixel_centre(p)).collect();

@@ -22,11 +22,8 @@ pub struct Line3 {
 
 impl Line3 {
     pub fn of_planes(a: &PlaneParams, b: &PlaneParams) -> Option<Line3> {
-        two_plane_line(
-            (DVec3::from(a.normal), a.d),
-            (DVec3::from(b.normal), b.d),
-        )
-        .map(|(point, direction)| Line3 { point, direction })
+        two_plane_line((DVec3::from(a.normal), a.d), (DVec3::from(b.normal), b.d))
+            .map(|(point, direction)| Line3 { point, direction })
     }
 
     pub fn at(&self, t: f64) -> DVec3 {

@@ -84,3 +84,118 @@ pub fn match_edges(a: &StructuredModel, b: &StructuredModel, tol: f64) -> Vec<Op
         })
         .collect()
 }
+
+/// Which ground-truth elements the exact input observes. A vertex: some view has a 2D corner
+/// within 6 px of its projection where segments of at least two of its plane pairs end (what
+/// the paper needs to place a vertex). An edge: its pair has an adjacency observation (a
+/// contact long enough for initialization's filter), both its vertices are observed and every
+/// sample along it is seen in some view (the labels within 2 px of its projection include
+/// both planes). A plane: it has pixels.
+pub struct Observed {
+    pub vertices: Vec<bool>,
+    pub edges: Vec<bool>,
+    pub planes: Vec<bool>,
+}
+
+fn seen_in(ds: &Dataset, view: usize, x: DVec3, planes: &[usize], r: i64) -> bool {
+    let cam = &ds.views[view].camera;
+    let Some(ids) = ds.gt.as_ref().unwrap().plane_ids[view].as_ref() else {
+        return false;
+    };
+    let (w, h) = (cam.intrinsics.width as i64, cam.intrinsics.height as i64);
+    let Some((p, _)) = cam.project(x) else {
+        return false;
+    };
+    let (cx, cy) = (p.x.floor() as i64, p.y.floor() as i64);
+    if cx < 0 || cy < 0 || cx >= w || cy >= h {
+        return false;
+    }
+    planes.iter().all(|&pl| {
+        (-r..=r).any(|dy| {
+            (-r..=r).any(|dx| {
+                let (x, y) = (cx + dx, cy + dy);
+                x >= 0 && y >= 0 && x < w && y < h && ids[(y * w + x) as usize] == pl as i32
+            })
+        })
+    })
+}
+
+pub fn observed(ds: &Dataset, init: &InitResult) -> Observed {
+    let gt = &ds.gt.as_ref().unwrap().model;
+    let n = ds.views.len();
+    let vertices: Vec<bool> = gt
+        .vertices
+        .iter()
+        .map(|v| {
+            init.views.iter().any(|view| {
+                let Some((p, _)) = ds.views[view.view].camera.project(v.position.into()) else {
+                    return false;
+                };
+                view.corners.iter().any(|c| {
+                    let mut pairs: Vec<[usize; 2]> = c
+                        .ends
+                        .iter()
+                        .map(|e| view.observations[e.observation].planes)
+                        .filter(|pr| pr.iter().all(|x| v.planes.contains(x)))
+                        .map(|mut pr| {
+                            pr.sort_unstable();
+                            pr
+                        })
+                        .collect();
+                    pairs.sort_unstable();
+                    pairs.dedup();
+                    pairs.len() >= 2 && p.distance(glam::DVec2::from(c.position)) <= 6.0
+                })
+            })
+        })
+        .collect();
+    let edges = (0..gt.edges.len())
+        .map(|e| {
+            let ends_seen = gt.edges[e].vertices.iter().all(|&v| vertices[v]);
+            let mut pair = gt.edges[e].planes;
+            pair.sort_unstable();
+            let has_observation = init.adjacencies.iter().any(|a| a.planes == pair);
+            let [a, b] = edge_ends(gt, e);
+            ends_seen
+                && has_observation
+                && (1..20).all(|s| {
+                    let x = a.lerp(b, s as f64 / 20.0);
+                    (0..n).any(|k| seen_in(ds, k, x, &gt.edges[e].planes, 2))
+                })
+        })
+        .collect();
+    let planes = (0..gt.planes.len())
+        .map(|p| {
+            ds.gt
+                .as_ref()
+                .unwrap()
+                .plane_ids
+                .iter()
+                .flatten()
+                .any(|ids| ids.contains(&(p as i32)))
+        })
+        .collect();
+    Observed {
+        vertices,
+        edges,
+        planes,
+    }
+}
+
+/// Whether point x lies on GT edge e (within tol of the segment).
+pub fn on_gt_edge(gt: &StructuredModel, e: usize, x: DVec3, tol: f64) -> bool {
+    let [a, b] = edge_ends(gt, e);
+    let ab = b - a;
+    let t = ((x - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+    (a + t * ab).distance(x) <= tol
+}
+
+/// Whether x lies within tol of GT edge e's line and at most `overrun` beyond its ends: where
+/// an open end (no corner observed) may be, since its position is only as good as the pixels.
+pub fn near_gt_edge(gt: &StructuredModel, e: usize, x: DVec3, tol: f64, overrun: f64) -> bool {
+    let [a, b] = edge_ends(gt, e);
+    let len = a.distance(b);
+    let dir = (b - a) / len;
+    let t = (x - a).dot(dir);
+    (a + t * dir).distance(x) <= tol && t >= -overrun && t <= len + overrun
+}
