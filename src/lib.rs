@@ -5,9 +5,9 @@
 
 pub mod assemble;
 pub mod cli;
+pub mod eval;
 pub mod gpu;
 pub mod init;
-pub mod eval;
 pub mod io;
 pub mod model;
 pub mod progress;

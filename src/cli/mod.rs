@@ -4,8 +4,8 @@
 
 mod eval;
 mod info;
-mod render;
 mod init;
+mod render;
 mod synth;
 
 use std::process::ExitCode;
