@@ -11,3 +11,4 @@ pub mod model;
 pub mod progress;
 pub mod scene;
 pub mod splat;
+pub mod train;

@@ -1,0 +1,346 @@
+//! Plane-anchored Gaussian initialization (paper section 3.2, first paragraph): one Gaussian per
+//! grid pixel of each planar region, placed where the pixel's ray meets the region's current
+//! global plane (D_pi, not the noisy depth prior), flattened along the plane normal and
+//! coloured from the image; optionally free Gaussians from the depth prior where no plane is.
+//! It does not train anything.
+
+use glam::{DMat3, DQuat, DVec2, DVec3};
+
+use crate::init::InitResult;
+use crate::scene::{Camera, Dataset, View};
+use crate::splat::{sh_coeffs, HostGaussians, SH_C0};
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnchorParams {
+    /// Grid stride in pixels inside planar regions (the paper's "(H/4, W/4)" grid: 4).
+    pub stride_px: u32,
+    /// Grid stride for free Gaussians on pixels with no plane but a depth prior; 0: none.
+    pub free_stride_px: u32,
+    /// In-plane standard deviation as a share of the grid spacing on the plane: 0.7 overlaps
+    /// neighbours enough that the initial render has no holes, not so much that it blurs.
+    pub footprint: f64,
+    /// Smallest (normal) scale as a share of the in-plane one: flat, but not degenerate.
+    pub flat_ratio: f64,
+    /// Initial opacity (3DGS starts at 0.1; anchored Gaussians sit on a known surface, so
+    /// they start nearly opaque and the depth they render is that of the plane).
+    pub opacity: f64,
+    pub sh_degree: u32,
+    /// Upper bound on the count; a regular thinning keeps every k-th one beyond it.
+    pub max_gaussians: usize,
+}
+
+impl Default for AnchorParams {
+    fn default() -> Self {
+        AnchorParams {
+            stride_px: 4,
+            free_stride_px: 0,
+            footprint: 0.7,
+            flat_ratio: 0.02,
+            opacity: 0.9,
+            sh_degree: 3,
+            max_gaussians: 300_000,
+        }
+    }
+}
+
+/// Anchored Gaussians and the global plane of each (-1 for free Gaussians).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Anchored {
+    pub gaussians: HostGaussians,
+    pub plane_ids: Vec<i32>,
+}
+
+/// Where the ray through the centre of pixel `(x, y)` meets the plane n . X + d = 0: the world
+/// point and its camera z (D_pi), or None if the plane is behind or parallel to the ray.
+pub fn pixel_on_plane(camera: &Camera, x: u32, y: u32, n: DVec3, d: f64) -> Option<(DVec3, f64)> {
+    let (origin, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+    let denom = n.dot(dir);
+    if denom.abs() < 1e-9 {
+        return None;
+    }
+    // `dir` has camera z = 1, so the ray parameter is the camera depth.
+    let t = -(n.dot(origin) + d) / denom;
+    (t.is_finite() && t > 1e-3).then(|| (origin + dir * t, t))
+}
+
+/// A rotation whose third column is `n`: the Gaussian's shortest axis is the plane normal.
+fn frame_with_normal(n: DVec3) -> DQuat {
+    let helper = if n.z.abs() < 0.9 { DVec3::Z } else { DVec3::X };
+    let t1 = helper.cross(n).normalize();
+    let t2 = n.cross(t1);
+    DQuat::from_mat3(&DMat3::from_cols(t1, t2, n)).normalize()
+}
+
+struct Builder {
+    g: HostGaussians,
+    plane_ids: Vec<i32>,
+    coeffs: usize,
+}
+
+impl Builder {
+    fn push(
+        &mut self,
+        mean: DVec3,
+        rot: DQuat,
+        scales: DVec3,
+        opacity: f64,
+        rgb: [u8; 3],
+        plane: i32,
+    ) {
+        self.g.means.push(mean.as_vec3().to_array());
+        self.g
+            .quats
+            .push([rot.w as f32, rot.x as f32, rot.y as f32, rot.z as f32]);
+        self.g.log_scales.push([
+            scales.x.ln() as f32,
+            scales.y.ln() as f32,
+            scales.z.ln() as f32,
+        ]);
+        let o = opacity.clamp(1e-4, 1.0 - 1e-4);
+        self.g.logit_opacities.push((o / (1.0 - o)).ln() as f32);
+        for c in rgb {
+            self.g.sh.push((c as f32 / 255.0 - 0.5) / SH_C0);
+        }
+        let rest = (self.coeffs - 1) * 3;
+        self.g.sh.extend(std::iter::repeat_n(0.0, rest));
+        self.plane_ids.push(plane);
+    }
+}
+
+fn grid(view: &View, stride: u32) -> impl Iterator<Item = (u32, u32)> {
+    let (w, h) = (view.image.width(), view.image.height());
+    let s = stride.max(1);
+    (s / 2..h)
+        .step_by(s as usize)
+        .flat_map(move |y| (s / 2..w).step_by(s as usize).map(move |x| (x, y)))
+}
+
+/// Builds the anchored Gaussians of every non-skipped view (see the module documentation).
+pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorParams) -> Anchored {
+    let coeffs = sh_coeffs(params.sh_degree);
+    let mut b = Builder {
+        g: HostGaussians {
+            sh_degree: params.sh_degree,
+            ..Default::default()
+        },
+        plane_ids: Vec::new(),
+        coeffs,
+    };
+    for vi in &init.views {
+        let Some(view) = dataset.views.get(vi.view) else {
+            continue;
+        };
+        let (w, h) = (view.image.width(), view.image.height());
+        if vi.skipped.is_some() || vi.labels.len() != (w * h) as usize {
+            continue;
+        }
+        let cam = &view.camera;
+        let f = 0.5 * (cam.intrinsics.fx + cam.intrinsics.fy);
+        let plane_of = vi.plane_labels();
+        for (x, y) in grid(view, params.stride_px) {
+            let p = plane_of[(y * w + x) as usize];
+            let Some(plane) = (p >= 0).then(|| init.planes.get(p as usize)).flatten() else {
+                continue;
+            };
+            let n = DVec3::from_array(plane.normal).normalize();
+            let Some((mean, depth)) = pixel_on_plane(cam, x, y, n, plane.d) else {
+                continue;
+            };
+            // The grid spacing on the plane grows with depth and with the obliqueness of the
+            // view (1 / cos along the tilt; its square root as one isotropic compromise).
+            let (_, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            let cos = (n.dot(dir.normalize())).abs().max(0.2);
+            let s = params.footprint * params.stride_px as f64 * depth / f / cos.sqrt();
+            let scales = DVec3::new(s, s, s * params.flat_ratio);
+            let rgb = view.image.get_pixel(x, y).0;
+            b.push(mean, frame_with_normal(n), scales, params.opacity, rgb, p);
+        }
+        if params.free_stride_px == 0 {
+            continue;
+        }
+        let Some(depth) = view.depth.as_ref() else {
+            continue;
+        };
+        let scale_fix = if vi.depth_scale > 0.0 {
+            vi.depth_scale
+        } else {
+            1.0
+        };
+        for (x, y) in grid(view, params.free_stride_px) {
+            let i = (y * w + x) as usize;
+            let z = depth[i] as f64 / scale_fix;
+            if plane_of[i] >= 0 || !(z.is_finite() && z > 1e-3) {
+                continue;
+            }
+            let (origin, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            let s = params.footprint * params.free_stride_px as f64 * z / f;
+            let rgb = view.image.get_pixel(x, y).0;
+            b.push(
+                origin + dir * z,
+                DQuat::IDENTITY,
+                DVec3::splat(s),
+                params.opacity * 0.5,
+                rgb,
+                -1,
+            );
+        }
+    }
+    let n = b.plane_ids.len();
+    if n > params.max_gaussians && params.max_gaussians > 0 {
+        let old_from_new: Vec<usize> = (0..params.max_gaussians)
+            .map(|k| k * n / params.max_gaussians)
+            .collect();
+        b.plane_ids = old_from_new.iter().map(|&g| b.plane_ids[g]).collect();
+        b.g = b.g.select(&old_from_new);
+    }
+    Anchored {
+        gaussians: b.g,
+        plane_ids: b.plane_ids,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::{GlobalPlane, Region, ViewInit};
+    use crate::scene::{Intrinsics, View};
+    use glam::Vec3;
+
+    /// One 16x12 view looking down +y at a wall y = 3 (plane n = (0,-1,0), d = 3), every pixel
+    /// on region 0 of plane 0 except the left half of row 0.
+    fn wall_scene() -> (Dataset, InitResult) {
+        let k = Intrinsics::from_fov(16, 12, 60.0);
+        let cam = Camera::look_at(
+            k,
+            DVec3::new(0.0, 0.0, 1.0),
+            DVec3::new(0.0, 3.0, 1.0),
+            DVec3::Z,
+        );
+        let mut image = image::RgbImage::new(16, 12);
+        for (x, _, p) in image.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 16) as u8, 128, 200]);
+        }
+        let view = View {
+            name: "v0".into(),
+            image_path: None,
+            camera: cam,
+            image,
+            depth: None,
+            normals: None,
+            mask: None,
+        };
+        let mut labels = vec![0; 16 * 12];
+        labels[..8].fill(-1);
+        let init = InitResult {
+            views: vec![ViewInit {
+                view: 0,
+                name: "v0".into(),
+                width: 16,
+                height: 12,
+                labels,
+                regions: vec![Region {
+                    plane: Some(0),
+                    ..Default::default()
+                }],
+                depth_scale: 1.0,
+                ..Default::default()
+            }],
+            planes: vec![GlobalPlane {
+                id: 0,
+                normal: [0.0, -1.0, 0.0],
+                d: 3.0,
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let ds = Dataset {
+            name: "wall".into(),
+            root: None,
+            views: vec![view],
+            gt: None,
+        };
+        (ds, init)
+    }
+
+    #[test]
+    fn anchored_gaussians_lie_on_their_plane_flat_along_its_normal() {
+        let (ds, init) = wall_scene();
+        let a = anchored_gaussians(&ds, &init, &AnchorParams::default());
+        // Grid x, y in {2, 6, 10, 14} x {2, 6, 10}: 12 pixels, all planar.
+        assert_eq!(a.gaussians.len(), 12);
+        assert!(a.plane_ids.iter().all(|&p| p == 0));
+        for g in 0..a.gaussians.len() {
+            let m = Vec3::from_array(a.gaussians.means[g]);
+            assert!((m.y - 3.0).abs() < 1e-4, "mean {m} off the plane y = 3");
+            let [w, x, y, z] = a.gaussians.quats[g];
+            let q = glam::Quat::from_xyzw(x, y, z, w);
+            let axis = q * Vec3::Z;
+            assert!(
+                axis.y.abs() > 0.999,
+                "shortest axis {axis} is not the normal"
+            );
+            let s = a.gaussians.log_scales[g];
+            assert!(s[2] < s[0] - 3.0 && (s[0] - s[1]).abs() < 1e-6);
+            assert!(a.gaussians.is_valid(g));
+        }
+    }
+
+    #[test]
+    fn in_plane_scale_follows_the_pixel_footprint_times_the_stride() {
+        let (ds, init) = wall_scene();
+        let a = anchored_gaussians(&ds, &init, &AnchorParams::default());
+        let f = ds.views[0].camera.intrinsics.fx;
+        // The central ray is almost perpendicular to the wall at depth 3.
+        let expect = 0.7 * 4.0 * 3.0 / f;
+        let s = a.gaussians.log_scales[0][0].exp() as f64;
+        assert!(
+            (s / expect - 1.0).abs() < 0.15,
+            "scale {s}, footprint {expect}"
+        );
+    }
+
+    #[test]
+    fn colour_and_opacity_come_from_the_image_and_the_parameters() {
+        let (ds, init) = wall_scene();
+        let p = AnchorParams {
+            sh_degree: 1,
+            ..Default::default()
+        };
+        let a = anchored_gaussians(&ds, &init, &p);
+        assert_eq!(a.gaussians.sh.len(), a.gaussians.len() * 4 * 3);
+        // First Gaussian: pixel (2, 2), colour (32, 128, 200).
+        let dc = &a.gaussians.sh[0..3];
+        let rgb: Vec<f32> = dc.iter().map(|c| 0.5 + SH_C0 * c).collect();
+        assert!((rgb[0] - 32.0 / 255.0).abs() < 1e-5 && (rgb[2] - 200.0 / 255.0).abs() < 1e-5);
+        assert!(a.gaussians.sh[3..12].iter().all(|&c| c == 0.0));
+        let o = 1.0 / (1.0 + (-a.gaussians.logit_opacities[0]).exp());
+        assert!((o - 0.9).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_cap_thins_the_gaussians_and_keeps_their_plane_ids() {
+        let (ds, init) = wall_scene();
+        let p = AnchorParams {
+            stride_px: 1,
+            max_gaussians: 50,
+            ..Default::default()
+        };
+        let a = anchored_gaussians(&ds, &init, &p);
+        assert_eq!(a.gaussians.len(), 50);
+        assert_eq!(a.plane_ids.len(), 50);
+    }
+
+    #[test]
+    fn skipped_views_and_planes_behind_the_camera_give_no_gaussians() {
+        let (ds, mut init) = wall_scene();
+        init.planes[0].d = -3.0; // y = -3: behind the camera
+        assert!(anchored_gaussians(&ds, &init, &AnchorParams::default())
+            .gaussians
+            .is_empty());
+        let (ds, mut init) = wall_scene();
+        init.views[0].skipped = Some("no depth".into());
+        assert!(anchored_gaussians(&ds, &init, &AnchorParams::default())
+            .gaussians
+            .is_empty());
+    }
+}
