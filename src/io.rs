@@ -112,6 +112,10 @@ pub fn write_rgb8_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
     encode_png(path, width, height, image::ExtendedColorType::Rgb8, rgb)
 }
 
+pub fn write_rgba8_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<(), IoError> {
+    encode_png(path, width, height, image::ExtendedColorType::Rgba8, rgba)
+}
+
 pub fn write_gray16_png(path: &Path, width: u32, height: u32, v: &[u16]) -> Result<(), IoError> {
     // The encoder takes native-endian samples and writes PNG's big-endian itself.
     let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();

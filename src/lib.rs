@@ -3,6 +3,7 @@
 //! photometric, geometric and topological losses (see `docs/ARCHITECTURE.md` for the map of
 //! modules and where each equation of the paper lives).
 
+pub mod app;
 pub mod cli;
 pub mod gpu;
 pub mod init;

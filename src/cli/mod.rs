@@ -2,6 +2,7 @@
 //! call the library and turn its errors into one-line messages (`anyhow` lives here, at the
 //! edge); no pipeline logic lives in this module.
 
+mod gui;
 mod info;
 mod synth;
 
@@ -14,15 +15,19 @@ use clap::{Parser, Subcommand};
 ///
 /// DATASET arguments take a folder (nerfstudio transforms.json or COLMAP sparse/0, with optional
 /// depth/, normals/ and masks/ priors) or the word `demo` for the built-in demo room.
+///
+/// With no command, opens the desktop app on the demo room.
 #[derive(Parser, Debug)]
 #[command(name = "topogs", version, propagate_version = true)]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    Gui(gui::GuiArgs),
+    Screenshot(gui::ScreenshotArgs),
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
 }
@@ -30,8 +35,11 @@ pub enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Synth(a) => synth::run(a),
-        Command::Info(a) => info::run(a),
+        None => gui::run(gui::GuiArgs { path: None }),
+        Some(Command::Gui(a)) => gui::run(a),
+        Some(Command::Screenshot(a)) => gui::screenshot(a),
+        Some(Command::Synth(a)) => synth::run(a),
+        Some(Command::Info(a)) => info::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

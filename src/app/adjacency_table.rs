@@ -1,0 +1,167 @@
+//! The adjacency table: one row per global adjacency (a pair of planes seen touching), with its
+//! views, median mu_ij and w_ij under the current planes and the user's decision; sortable,
+//! filterable, with Accept / Reject / Auto per row and for the checked rows. Selection is
+//! shared with the inspector and the viewport through `ViewState::selected`.
+
+use std::collections::BTreeSet;
+
+use egui::{Color32, RichText};
+
+use super::document::{pair, Command, Decision, Document};
+use super::topology::{boundary_stats, projected_line, EdgeStats};
+use super::{UiAction, ViewState};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SortBy {
+    #[default]
+    Id,
+    Weight,
+    Mu,
+    Views,
+}
+
+#[derive(Default)]
+pub struct TableState {
+    pub sort: SortBy,
+    pub descending: bool,
+    pub filter: String,
+    pub checked: BTreeSet<usize>,
+}
+
+pub struct Row {
+    pub id: usize,
+    pub planes: [usize; 2],
+    pub views: usize,
+    pub stats: EdgeStats,
+    pub decision: Decision,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Statistics per adjacency: the median over its views of mu, sigma2 and w.
+pub fn rows(doc: &Document) -> Vec<Row> {
+    doc.init
+        .adjacencies
+        .iter()
+        .map(|a| {
+            let per_view: Vec<EdgeStats> = a
+                .observations
+                .iter()
+                .filter_map(|r| {
+                    let cam = &doc.dataset.views.get(r.view)?.camera;
+                    let line = projected_line(cam, &doc.init.planes[a.planes[0]], &doc.init.planes[a.planes[1]])?;
+                    Some(boundary_stats(doc.init.observation(*r), line))
+                })
+                .collect();
+            let stats = EdgeStats {
+                mu: median(per_view.iter().map(|s| s.mu).collect()),
+                sigma2: median(per_view.iter().map(|s| s.sigma2).collect()),
+                w: median(per_view.iter().map(|s| s.w).collect()),
+            };
+            let views: BTreeSet<usize> = a.observations.iter().map(|r| r.view).collect();
+            Row { id: a.id, planes: a.planes, views: views.len(), stats, decision: doc.decision(pair(a.planes[0], a.planes[1])) }
+        })
+        .collect()
+}
+
+fn decision_buttons(ui: &mut egui::Ui, current: Decision) -> Option<Decision> {
+    let mut out = None;
+    for (d, label, colour) in [
+        (Decision::Accept, "Accept", Color32::from_rgb(60, 200, 90)),
+        (Decision::Reject, "Reject", Color32::from_rgb(230, 70, 70)),
+        (Decision::Auto, "Auto", Color32::from_gray(190)),
+    ] {
+        let text = if current == d { RichText::new(label).strong().color(colour) } else { RichText::new(label) };
+        if ui.selectable_label(current == d, text).clicked() && current != d {
+            out = Some(d);
+        }
+    }
+    out
+}
+
+pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &mut Vec<UiAction>) {
+    let mut all = rows(doc);
+    let t = &mut view.table;
+    ui.horizontal(|ui| {
+        ui.label("Filter");
+        ui.add(egui::TextEdit::singleline(&mut t.filter).hint_text("plane id, or accept / reject / auto").desired_width(150.0));
+        ui.label("Sort");
+        for (s, label) in [(SortBy::Id, "id"), (SortBy::Weight, "w"), (SortBy::Mu, "mu"), (SortBy::Views, "views")] {
+            if ui.selectable_label(t.sort == s, label).clicked() {
+                if t.sort == s {
+                    t.descending = !t.descending;
+                } else {
+                    t.sort = s;
+                    t.descending = s != SortBy::Id;
+                }
+            }
+        }
+    });
+    let f = t.filter.trim().to_lowercase();
+    all.retain(|r| {
+        f.is_empty()
+            || match f.as_str() {
+                "accept" | "accepted" => r.decision == Decision::Accept,
+                "reject" | "rejected" => r.decision == Decision::Reject,
+                "auto" => r.decision == Decision::Auto,
+                _ => f.parse::<usize>().is_ok_and(|p| r.planes.contains(&p)),
+            }
+    });
+    let key = |r: &Row| match t.sort {
+        SortBy::Id => r.id as f64,
+        SortBy::Weight => r.stats.w,
+        SortBy::Mu => r.stats.mu,
+        SortBy::Views => r.views as f64,
+    };
+    all.sort_by(|a, b| {
+        let o = key(a).total_cmp(&key(b));
+        if t.descending { o.reverse() } else { o }
+    });
+    ui.horizontal(|ui| {
+        ui.label(format!("{} adjacencies, {} checked", all.len(), t.checked.len()));
+        for (d, label) in [(Decision::Accept, "Accept checked"), (Decision::Reject, "Reject checked"), (Decision::Auto, "Auto checked")] {
+            if ui.add_enabled(!t.checked.is_empty(), egui::Button::new(label)).clicked() {
+                let list = t.checked.iter().map(|&id| (doc.init.adjacencies[id].planes, d)).map(|(p, d)| (pair(p[0], p[1]), d)).collect();
+                actions.push(UiAction::Doc(Command::SetDecisions(list)));
+            }
+        }
+    });
+    egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| {
+        egui::Grid::new("adjacency-table").striped(true).num_columns(7).show(ui, |ui| {
+            for h in ["", "id", "planes", "views", "mu (px)", "w", "decision"] {
+                ui.label(RichText::new(h).strong());
+            }
+            ui.end_row();
+            for r in &all {
+                let mut on = t.checked.contains(&r.id);
+                if ui.checkbox(&mut on, "").changed() {
+                    if on {
+                        t.checked.insert(r.id);
+                    } else {
+                        t.checked.remove(&r.id);
+                    }
+                }
+                let selected = view.selected == Some(r.id);
+                if ui.selectable_label(selected, format!("#{}", r.id)).clicked() {
+                    actions.push(UiAction::Select(if selected { None } else { Some(r.id) }));
+                }
+                ui.label(format!("{} - {}", r.planes[0], r.planes[1]));
+                ui.label(r.views.to_string());
+                ui.label(format!("{:.2}", r.stats.mu));
+                ui.label(format!("{:.3}", r.stats.w));
+                ui.horizontal(|ui| {
+                    if let Some(d) = decision_buttons(ui, r.decision) {
+                        actions.push(UiAction::Doc(Command::SetDecisions(vec![(pair(r.planes[0], r.planes[1]), d)])));
+                    }
+                });
+                ui.end_row();
+            }
+        });
+    });
+}

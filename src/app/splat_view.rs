@@ -1,0 +1,246 @@
+//! The viewport's GPU side: an `egui_wgpu` paint callback that renders the Gaussians with the
+//! project's rasterizer into its own buffer and presents that buffer in the viewport rect with a
+//! small blit pipeline (no texture upload per frame). Re-renders only when the camera, the
+//! Gaussians or the mode changed; otherwise the last image is presented again.
+
+use std::sync::Arc;
+
+use egui_wgpu::wgpu;
+use wgpu::util::DeviceExt;
+
+use crate::gpu::GpuContext;
+use crate::scene::Camera;
+use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, RenderOptions, RenderOutput};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RenderMode {
+    #[default]
+    Colour,
+    Depth,
+    Normal,
+    PlaneId,
+}
+
+impl RenderMode {
+    pub const ALL: [RenderMode; 4] = [RenderMode::Colour, RenderMode::Depth, RenderMode::Normal, RenderMode::PlaneId];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            RenderMode::Colour => "Colour",
+            RenderMode::Depth => "Depth",
+            RenderMode::Normal => "Normal",
+            RenderMode::PlaneId => "Plane id",
+        }
+    }
+}
+
+/// The Gaussians a viewport shows, versioned so the GPU copy is refreshed only on change.
+pub struct SplatScene {
+    pub generation: u64,
+    pub gaussians: HostGaussians,
+    /// The same Gaussians coloured by plane, for the plane-id mode.
+    pub by_plane: HostGaussians,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct BlitUniform {
+    width: u32,
+    height: u32,
+    mode: u32,
+    srgb_target: u32,
+    depth_near: f32,
+    depth_far: f32,
+    pad: [f32; 2],
+}
+
+/// Lives in egui-wgpu's callback resources: one per app.
+pub struct ViewportGpu {
+    ctx: GpuContext,
+    raster: Rasterizer,
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    uniform: wgpu::Buffer,
+    srgb_target: bool,
+    uploaded: Option<(u64, bool, GaussianBuffers)>,
+    last: Option<(RenderKey, RenderOutput, wgpu::BindGroup)>,
+    pub last_error: Option<String>,
+    pub frames_rendered: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct RenderKey {
+    generation: u64,
+    by_plane: bool,
+    view: [f32; 16],
+    size: (u32, u32),
+    fx: f32,
+}
+
+impl ViewportGpu {
+    pub fn new(ctx: GpuContext, target_format: wgpu::TextureFormat) -> Self {
+        let device = &ctx.device;
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("viewport blit"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/viewport_blit.wgsl").into()),
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty,
+            count: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("viewport blit"),
+            entries: &[
+                entry(0, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }),
+                entry(
+                    1,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("viewport blit"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("viewport blit"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: target_format,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("viewport blit"),
+            contents: bytemuck::bytes_of(&BlitUniform::zeroed()),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let raster = Rasterizer::new(&ctx);
+        ViewportGpu {
+            raster,
+            pipeline,
+            layout,
+            uniform,
+            srgb_target: target_format.is_srgb(),
+            ctx,
+            uploaded: None,
+            last: None,
+            last_error: None,
+            frames_rendered: 0,
+        }
+    }
+
+    fn render(&mut self, scene: &SplatScene, camera: &Camera, by_plane: bool) {
+        let k = camera.intrinsics;
+        let key = RenderKey {
+            generation: scene.generation,
+            by_plane,
+            view: camera.world_to_camera().as_mat4().to_cols_array(),
+            size: (k.width, k.height),
+            fx: k.fx as f32,
+        };
+        if self.last.as_ref().is_some_and(|(k, _, _)| *k == key) {
+            return;
+        }
+        let fresh = self.uploaded.as_ref().is_none_or(|(g, p, _)| *g != scene.generation || *p != by_plane);
+        if fresh {
+            let host = if by_plane { &scene.by_plane } else { &scene.gaussians };
+            self.uploaded = Some((scene.generation, by_plane, GaussianBuffers::upload(&self.ctx, host)));
+        }
+        let buffers = &self.uploaded.as_ref().expect("uploaded above").2;
+        match self.raster.forward(buffers, camera, &RenderOptions::default()) {
+            Ok(out) => {
+                let bind = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("viewport blit"),
+                    layout: &self.layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: out.image.as_entire_binding() },
+                    ],
+                });
+                self.last = Some((key, out, bind));
+                self.last_error = None;
+                self.frames_rendered += 1;
+            }
+            Err(e) => self.last_error = Some(e.to_string()),
+        }
+    }
+}
+
+use bytemuck::Zeroable;
+
+/// One frame's request: what to draw and from where.
+pub struct SplatCallback {
+    pub scene: Arc<SplatScene>,
+    pub camera: Camera,
+    pub mode: RenderMode,
+    pub depth_range: (f32, f32),
+}
+
+impl egui_wgpu::CallbackTrait for SplatCallback {
+    fn prepare(
+        &self,
+        _device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        _screen: &egui_wgpu::ScreenDescriptor,
+        _encoder: &mut wgpu::CommandEncoder,
+        resources: &mut egui_wgpu::CallbackResources,
+    ) -> Vec<wgpu::CommandBuffer> {
+        let Some(gpu) = resources.get_mut::<ViewportGpu>() else { return Vec::new() };
+        gpu.render(&self.scene, &self.camera, self.mode == RenderMode::PlaneId);
+        let k = self.camera.intrinsics;
+        let mode = match self.mode {
+            RenderMode::Colour | RenderMode::PlaneId => 0,
+            RenderMode::Depth => 1,
+            RenderMode::Normal => 2,
+        };
+        let u = BlitUniform {
+            width: k.width,
+            height: k.height,
+            mode,
+            srgb_target: gpu.srgb_target as u32,
+            depth_near: self.depth_range.0,
+            depth_far: self.depth_range.1,
+            pad: [0.0; 2],
+        };
+        queue.write_buffer(&gpu.uniform, 0, bytemuck::bytes_of(&u));
+        Vec::new()
+    }
+
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        render_pass: &mut wgpu::RenderPass<'static>,
+        resources: &egui_wgpu::CallbackResources,
+    ) {
+        let Some(gpu) = resources.get::<ViewportGpu>() else { return };
+        let Some((_, _, bind)) = &gpu.last else { return };
+        render_pass.set_pipeline(&gpu.pipeline);
+        render_pass.set_bind_group(0, bind, &[]);
+        render_pass.draw(0..3, 0..1);
+    }
+}

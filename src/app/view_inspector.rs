@@ -1,0 +1,179 @@
+//! The view inspector: one input image with its topology overlays: regions coloured by global
+//! plane, the 2D adjacency graph (nodes at region centroids, edges coloured by w_ij; accepted
+//! solid green, rejected dashed red, auto by weight), and for the selected adjacency its
+//! boundary pixels B_ij and the projected intersection line l_ij of the current planes.
+//! Hovering an edge shows mu, sigma2, w and the views that see it; clicking selects it.
+
+use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle, TextureOptions};
+use glam::DVec2;
+
+use super::document::{pair, Decision, Document};
+use super::topology::{boundary_stats, projected_line};
+use super::{plane_colour, UiAction, ViewState};
+
+/// Image textures of the shown view, made once per view selection.
+pub struct InspectorTextures {
+    pub view: usize,
+    pub image: TextureHandle,
+    pub regions: TextureHandle,
+}
+
+fn textures(ctx: &egui::Context, doc: &Document, view: usize) -> InspectorTextures {
+    let v = &doc.dataset.views[view];
+    let (w, h) = (v.image.width() as usize, v.image.height() as usize);
+    let image = ColorImage::from_rgb([w, h], v.image.as_raw());
+    let vi = &doc.init.views[view];
+    let mut regions = ColorImage::new([w, h], vec![Color32::TRANSPARENT; w * h]);
+    for (i, &r) in vi.labels.iter().enumerate() {
+        if r >= 0 {
+            if let Some(p) = vi.regions[r as usize].plane {
+                let c = plane_colour(p);
+                regions.pixels[i] = Color32::from_rgba_unmultiplied(c.r(), c.g(), c.b(), 110);
+            }
+        }
+    }
+    InspectorTextures {
+        view,
+        image: ctx.load_texture(format!("view-{view}"), image, TextureOptions::NEAREST),
+        regions: ctx.load_texture(format!("regions-{view}"), regions, TextureOptions::NEAREST),
+    }
+}
+
+/// Colour for an edge of weight w in [0, 1]: red (poor fit) to green (good fit).
+fn weight_colour(w: f64) -> Color32 {
+    let t = w.clamp(0.0, 1.0) as f32;
+    Color32::from_rgb((230.0 * (1.0 - t) + 40.0 * t) as u8, (60.0 * (1.0 - t) + 210.0 * t) as u8, 70)
+}
+
+fn dashed(a: Pos2, b: Pos2, stroke: Stroke) -> Vec<Shape> {
+    Shape::dashed_line(&[a, b], stroke, 6.0, 4.0)
+}
+
+pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &mut Vec<UiAction>) {
+    if doc.dataset.views.is_empty() {
+        ui.label("No views.");
+        return;
+    }
+    ui.horizontal(|ui| {
+        ui.label("View");
+        let mut v = view.view;
+        let names = |i: usize| format!("{} ({i})", doc.dataset.views[i].name);
+        egui::ComboBox::from_id_salt("view-select").selected_text(names(v)).show_ui(ui, |ui| {
+            for i in 0..doc.dataset.views.len() {
+                ui.selectable_value(&mut v, i, names(i));
+            }
+        });
+        if ui.button("<").clicked() && v > 0 {
+            v -= 1;
+        }
+        if ui.button(">").clicked() && v + 1 < doc.dataset.views.len() {
+            v += 1;
+        }
+        if v != view.view {
+            actions.push(UiAction::SelectView(v));
+        }
+        if ui.button("Snap viewport").on_hover_text("Put the 3D viewport at this camera").clicked() {
+            actions.push(UiAction::SnapToView(view.view));
+        }
+        ui.checkbox(&mut view.show_regions, "regions");
+    });
+    if view.inspector.as_ref().is_none_or(|t| t.view != view.view) {
+        view.inspector = Some(textures(ui.ctx(), doc, view.view));
+    }
+    let tex = view.inspector.as_ref().expect("made above");
+    let vi = &doc.init.views[view.view];
+    let cam = doc.dataset.views[view.view].camera;
+    let (w, h) = (cam.intrinsics.width as f32, cam.intrinsics.height as f32);
+    let avail = ui.available_size();
+    let scale = (avail.x / w).min((avail.y - 4.0).max(50.0) / h).max(0.2);
+    let (response, painter) = ui.allocate_painter(egui::vec2(w * scale, h * scale), Sense::click());
+    let rect = response.rect;
+    let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
+    painter.image(tex.image.id(), rect, uv, Color32::WHITE);
+    if view.show_regions {
+        painter.image(tex.regions.id(), rect, uv, Color32::WHITE);
+    }
+    let to_screen = |p: DVec2| rect.min + egui::vec2(p.x as f32 * scale, p.y as f32 * scale);
+    let centroid = |r: usize| to_screen(DVec2::from(vi.regions[r].centroid));
+    // Graph edges first, nodes on top.
+    let hover = response.hover_pos();
+    let mut hovered: Option<(usize, f32)> = None;
+    for obs in &vi.observations {
+        let (a, b) = (centroid(obs.regions[0]), centroid(obs.regions[1]));
+        let planes = (&doc.init.planes[obs.planes[0]], &doc.init.planes[obs.planes[1]]);
+        let stats = projected_line(&cam, planes.0, planes.1).map(|l| boundary_stats(obs, l)).unwrap_or_default();
+        let decision = doc.decision(pair(obs.planes[0], obs.planes[1]));
+        let selected = view.selected == Some(obs.adjacency);
+        let width = if selected { 4.0 } else { 2.0 };
+        match decision {
+            Decision::Accept => {
+                painter.line_segment([a, b], Stroke::new(width + 1.0, Color32::from_rgb(60, 220, 90)));
+            }
+            Decision::Reject => painter.extend(dashed(a, b, Stroke::new(width, Color32::from_rgb(240, 60, 60)))),
+            Decision::Auto => {
+                painter.line_segment([a, b], Stroke::new(width, weight_colour(stats.w)));
+            }
+        }
+        if let Some(hp) = hover {
+            let d = egui::emath::Rect::from_two_pos(a, b).expand(6.0).contains(hp).then(|| {
+                let ab = b - a;
+                let t = ((hp - a).dot(ab) / ab.length_sq().max(1e-6)).clamp(0.0, 1.0);
+                (a + ab * t - hp).length()
+            });
+            if let Some(d) = d.filter(|d| *d < 6.0) {
+                if hovered.is_none_or(|(_, best)| d < best) {
+                    hovered = Some((obs.adjacency, d));
+                }
+            }
+        }
+    }
+    for r in vi.regions.iter().filter(|r| r.plane.is_some()) {
+        let c = plane_colour(r.plane.unwrap_or(0));
+        painter.circle(to_screen(DVec2::from(r.centroid)), 4.0, c, Stroke::new(1.0, Color32::BLACK));
+    }
+    for c in &vi.corners {
+        painter.circle_stroke(to_screen(DVec2::from(c.position)), 5.0, Stroke::new(1.5, Color32::YELLOW));
+    }
+    if let Some(sel) = view.selected {
+        for obs in vi.observations.iter().filter(|o| o.adjacency == sel) {
+            for q in &obs.boundary {
+                let p = to_screen(DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5));
+                painter.circle_filled(p, (scale * 0.5).max(1.0), Color32::from_rgb(255, 240, 80));
+            }
+            let planes = (&doc.init.planes[obs.planes[0]], &doc.init.planes[obs.planes[1]]);
+            if let Some((p, d)) = projected_line(&cam, planes.0, planes.1) {
+                let far = (w + h) as f64 * 2.0;
+                let (a, b) = (to_screen(p - d * far), to_screen(p + d * far));
+                painter.with_clip_rect(rect).line_segment([a, b], Stroke::new(2.0, Color32::from_rgb(255, 80, 200)));
+            }
+        }
+    }
+    if let Some((adj, _)) = hovered {
+        let a = &doc.init.adjacencies[adj];
+        let lines: Vec<String> = a
+            .observations
+            .iter()
+            .filter(|r| r.view == view.view)
+            .map(|r| {
+                let obs = doc.init.observation(*r);
+                let s = projected_line(&cam, &doc.init.planes[a.planes[0]], &doc.init.planes[a.planes[1]])
+                    .map(|l| boundary_stats(obs, l))
+                    .unwrap_or_default();
+                format!("mu {:.2} px   sigma2 {:.2}   w {:.3}", s.mu, s.sigma2, s.w)
+            })
+            .collect();
+        let views: Vec<String> = a.observations.iter().map(|r| r.view.to_string()).collect();
+        response.clone().on_hover_ui_at_pointer(|ui| {
+            ui.label(format!("planes {} - {}", a.planes[0], a.planes[1]));
+            for l in &lines {
+                ui.label(l);
+            }
+            ui.label(format!("seen in views {}", views.join(", ")));
+        });
+        if response.clicked() {
+            actions.push(UiAction::Select(Some(adj)));
+        }
+    } else if response.clicked() {
+        actions.push(UiAction::Select(None));
+    }
+}
