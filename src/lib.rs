@@ -12,6 +12,7 @@ pub mod init;
 pub mod io;
 pub mod model;
 pub mod progress;
+pub mod project;
 pub mod scene;
 pub mod splat;
 pub mod train;

@@ -4,11 +4,12 @@
 //! `model.json` when a model was assembled. Every file is written atomically, and the folder's
 //! `project.json` last, so an interrupted save leaves the previous project readable.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::assemble::decisions::DecisionError;
+use crate::assemble::Decisions;
 use crate::init::InitResult;
 use crate::io::{self, IoError};
 use crate::model::StructuredModel;
@@ -21,6 +22,8 @@ pub enum ProjectError {
     Io(#[from] IoError),
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
+    #[error(transparent)]
+    Decisions(#[from] DecisionError),
     #[error("{path}: {problem}")]
     Invalid { path: String, problem: String },
 }
@@ -34,34 +37,12 @@ pub struct ProjectFile {
     pub written_by: String,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DecisionValue {
-    #[default]
-    Auto,
-    Accept,
-    Reject,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DecisionEntry {
-    pub planes: [usize; 2],
-    pub decision: DecisionValue,
-}
-
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DecisionsFile {
-    pub decisions: Vec<DecisionEntry>,
-}
-
 /// Everything a project folder holds, in memory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Project {
     pub dataset: String,
     pub init: InitResult,
-    pub decisions: BTreeMap<[usize; 2], DecisionValue>,
+    pub decisions: Decisions,
     pub model: Option<StructuredModel>,
 }
 
@@ -73,10 +54,7 @@ impl Project {
     pub fn save(&self, dir: &Path) -> Result<(), ProjectError> {
         io::create_dir_all(dir)?;
         io::write_json_atomic(&dir.join("init.json"), &self.init)?;
-        let decisions = DecisionsFile {
-            decisions: self.decisions.iter().map(|(p, d)| DecisionEntry { planes: *p, decision: *d }).collect(),
-        };
-        io::write_json_atomic(&dir.join("decisions.json"), &decisions)?;
+        self.decisions.save(&dir.join("decisions.json"))?;
         let model_path = dir.join("model.json");
         match &self.model {
             Some(m) => m.save(&model_path)?,
@@ -100,25 +78,39 @@ impl Project {
         if pf.version != 1 {
             return Err(ProjectError::Invalid {
                 path: io::show(&pf_path),
-                problem: format!("project version {} is not supported (this is version 1)", pf.version),
+                problem: format!(
+                    "project version {} is not supported (this is version 1)",
+                    pf.version
+                ),
             });
         }
         let init: InitResult = io::read_json(&dir.join("init.json"))?;
         let dpath = dir.join("decisions.json");
-        let df: DecisionsFile = if dpath.is_file() { io::read_json(&dpath)? } else { DecisionsFile::default() };
-        let mut decisions = BTreeMap::new();
-        for e in df.decisions {
-            let p = [e.planes[0].min(e.planes[1]), e.planes[0].max(e.planes[1])];
-            if p[1] >= init.planes.len() || p[0] == p[1] {
-                return Err(ProjectError::Invalid {
-                    path: io::show(&dpath),
-                    problem: format!("decision names planes {:?}; the project has planes 0 to {}", e.planes, init.planes.len().saturating_sub(1)),
-                });
-            }
-            decisions.insert(p, e.decision);
+        let decisions = if dpath.is_file() {
+            Decisions::load(&dpath)?
+        } else {
+            Decisions::new()
+        };
+        if let Some(((a, b), _)) = decisions.iter().find(|((_, b), _)| *b >= init.planes.len()) {
+            return Err(ProjectError::Invalid {
+                path: io::show(&dpath),
+                problem: format!(
+                    "a decision names planes [{a}, {b}]; the project has {} planes",
+                    init.planes.len()
+                ),
+            });
         }
         let mpath = dir.join("model.json");
-        let model = if mpath.is_file() { Some(StructuredModel::load(&mpath)?) } else { None };
-        Ok(Project { dataset: pf.dataset, init, decisions, model })
+        let model = if mpath.is_file() {
+            Some(StructuredModel::load(&mpath)?)
+        } else {
+            None
+        };
+        Ok(Project {
+            dataset: pf.dataset,
+            init,
+            decisions,
+            model,
+        })
     }
 }

@@ -108,3 +108,97 @@ fn a_dataset_that_fails_to_load_shows_the_error_and_keeps_the_scene() {
         "the error is visible in the UI"
     );
 }
+
+/// Assembles through the UI's Assemble button and waits for the worker.
+fn press_assemble(h: &mut egui_kittest::Harness<'static, topogs::app::TopoApp>) {
+    h.get_by_label("Assemble").click();
+    h.run_steps(2);
+    topogs::app::screenshot::wait_idle(h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+}
+
+fn has_edge(m: &topogs::model::StructuredModel, planes: [usize; 2]) -> bool {
+    m.edges
+        .iter()
+        .any(|e| [e.planes[0].min(e.planes[1]), e.planes[0].max(e.planes[1])] == planes)
+}
+
+#[test]
+fn rejecting_an_adjacency_and_assembling_removes_its_edge_and_undo_brings_it_back() {
+    let mut h = harness("demo", SIZE);
+    press_assemble(&mut h);
+    let model = h
+        .state()
+        .document()
+        .unwrap()
+        .model
+        .clone()
+        .expect("a model after Assemble");
+    let first = model.edges.first().expect("the demo model has edges");
+    let planes = [
+        first.planes[0].min(first.planes[1]),
+        first.planes[0].max(first.planes[1]),
+    ];
+    h.snapshot("assembled_model");
+    // Reject that pair in the table (filter to it so its row is the only one), then assemble.
+    let id = h
+        .state()
+        .document()
+        .unwrap()
+        .init
+        .adjacencies
+        .iter()
+        .find(|a| a.planes == planes)
+        .expect("the edge's adjacency")
+        .id;
+    h.state_mut().view_state().table.checked.insert(id);
+    h.get_by_label("Reject checked").click();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().document().unwrap().decision(planes),
+        Decision::Reject
+    );
+    press_assemble(&mut h);
+    assert!(
+        !has_edge(
+            h.state().document().unwrap().model.as_ref().unwrap(),
+            planes
+        ),
+        "the rejected pair's edge is gone"
+    );
+    // Undo the new model: the previous one, with the edge, is back.
+    h.state_mut().apply(UiAction::Undo);
+    h.run_steps(1);
+    assert!(has_edge(
+        h.state().document().unwrap().model.as_ref().unwrap(),
+        planes
+    ));
+}
+
+#[test]
+fn saving_then_opening_a_project_restores_decisions_and_model() {
+    let mut h = harness("demo", SIZE);
+    let planes = h.state().document().unwrap().init.adjacencies[1].planes;
+    h.state_mut()
+        .apply(UiAction::Doc(topogs::app::document::Command::SetDecisions(
+            vec![(planes, Decision::Reject)],
+        )));
+    press_assemble(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    h.state_mut()
+        .apply(UiAction::SaveProject(dir.path().to_path_buf()));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let (model, init) = {
+        let d = h.state().document().unwrap();
+        (d.model.clone().unwrap(), d.init.clone())
+    };
+    let mut h2 = harness(dir.path().to_str().unwrap(), SIZE);
+    let d2 = h2.state().document().expect("the project opens");
+    assert_eq!(d2.decision(planes), Decision::Reject);
+    assert!(
+        d2.model.as_ref() == Some(&model),
+        "the saved model comes back"
+    );
+    assert!(d2.init == init, "the saved initialization comes back");
+    h2.run_steps(1);
+}

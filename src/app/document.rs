@@ -3,22 +3,11 @@
 //! and `Document::apply` is the one place that changes it, recording the inverse of each command
 //! so that undo and redo are a matter of replaying inverses.
 
-use std::collections::BTreeMap;
-
 use crate::init::InitResult;
 use crate::model::StructuredModel;
 use crate::scene::Dataset;
 
-/// What the user decided about one adjacency (a pair of global planes).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Decision {
-    /// Verification decides.
-    #[default]
-    Auto,
-    Accept,
-    Reject,
-}
+pub use crate::assemble::{Decision, Decisions};
 
 /// A plane pair, smaller id first: the key that decisions survive re-assembly under.
 pub type PlanePair = [usize; 2];
@@ -35,9 +24,12 @@ pub enum Command {
 }
 
 pub struct Document {
+    /// What the document was opened from (a dataset folder, a scene spec or `demo`), which a
+    /// saved project refers to.
+    pub source: String,
     pub dataset: Dataset,
     pub init: InitResult,
-    pub decisions: BTreeMap<PlanePair, Decision>,
+    pub decisions: Decisions,
     pub model: Option<StructuredModel>,
     undo: Vec<Command>,
     redo: Vec<Command>,
@@ -46,9 +38,10 @@ pub struct Document {
 impl Document {
     pub fn new(dataset: Dataset, init: InitResult) -> Self {
         Document {
+            source: String::new(),
             dataset,
             init,
-            decisions: BTreeMap::new(),
+            decisions: Decisions::new(),
             model: None,
             undo: Vec::new(),
             redo: Vec::new(),
@@ -56,7 +49,7 @@ impl Document {
     }
 
     pub fn decision(&self, p: PlanePair) -> Decision {
-        self.decisions.get(&p).copied().unwrap_or_default()
+        self.decisions.get(p[0], p[1])
     }
 
     /// Applies a command and returns its inverse.
@@ -65,11 +58,7 @@ impl Document {
             Command::SetDecisions(list) => {
                 let inverse = list.iter().map(|(p, _)| (*p, self.decision(*p))).collect();
                 for (p, d) in list {
-                    if d == Decision::Auto {
-                        self.decisions.remove(&p);
-                    } else {
-                        self.decisions.insert(p, d);
-                    }
+                    self.decisions.set(p[0], p[1], d);
                 }
                 Command::SetDecisions(inverse)
             }

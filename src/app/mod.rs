@@ -36,6 +36,10 @@ pub enum UiAction {
     SelectView(usize),
     SnapToView(usize),
     Open(String),
+    /// Assemble the model with the current planes and decisions (runs on a worker thread).
+    Assemble,
+    SaveProject(std::path::PathBuf),
+    ExportModelJson(std::path::PathBuf),
 }
 
 /// The state of the view, not of the document: selection, camera, panels.
@@ -77,9 +81,15 @@ struct Loaded {
     scene: SplatScene,
 }
 
-struct Loading {
+enum JobResult {
+    Loaded(Result<Box<Loaded>, String>),
+    Assembled(Result<Box<crate::assemble::Assembly>, String>),
+}
+
+/// Work that takes longer than a frame, running on its own thread.
+struct Job {
     what: String,
-    rx: Receiver<Result<Loaded, String>>,
+    rx: Receiver<JobResult>,
     started: std::time::Instant,
 }
 
@@ -87,8 +97,10 @@ pub struct TopoApp {
     doc: Option<Document>,
     view: ViewState,
     scene: Option<Arc<SplatScene>>,
-    loading: Option<Loading>,
+    loading: Option<Job>,
     error: Option<String>,
+    /// What the last assembly reported beyond the model (gaps, warnings), for the status bar.
+    assembly_note: Option<String>,
     generation: u64,
 }
 
@@ -118,12 +130,50 @@ fn scene_for(doc: &Document, generation: u64) -> SplatScene {
     }
 }
 
+/// Opens a saved project (a folder with project.json) or a dataset, which is initialized.
 fn load(arg: String, generation: u64) -> Result<Loaded, String> {
-    let dataset = Dataset::open(&arg).map_err(|e| e.to_string())?;
-    let init = init::run(&dataset, &InitParams::default(), &|_| {}).map_err(|e| e.to_string())?;
-    let doc = Document::new(dataset, init);
+    let path = std::path::Path::new(&arg);
+    let doc = if crate::project::is_project(path) {
+        let p = crate::project::Project::load(path).map_err(|e| e.to_string())?;
+        let dataset = Dataset::open(&p.dataset).map_err(|e| e.to_string())?;
+        let mut doc = Document::new(dataset, p.init);
+        doc.decisions = p.decisions;
+        doc.model = p.model;
+        doc.source = arg.clone();
+        doc
+    } else {
+        let dataset = Dataset::open(&arg).map_err(|e| e.to_string())?;
+        let init =
+            init::run(&dataset, &InitParams::default(), &|_| {}).map_err(|e| e.to_string())?;
+        let mut doc = Document::new(dataset, init);
+        doc.source = if arg == "demo" || !path.exists() {
+            arg.clone()
+        } else {
+            absolute(path)
+        };
+        doc
+    };
     let scene = scene_for(&doc, generation);
     Ok(Loaded { doc, scene })
+}
+
+fn absolute(p: &std::path::Path) -> String {
+    std::fs::canonicalize(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+/// The current planes of a document in assembly's terms.
+pub fn current_planes(doc: &Document) -> Vec<crate::init::PlaneParams> {
+    doc.init
+        .planes
+        .iter()
+        .map(|p| crate::init::PlaneParams {
+            normal: p.normal,
+            d: p.d,
+        })
+        .collect()
 }
 
 /// The wgpu device set-up for the app, the headless screenshot and the UI tests: the same
@@ -166,6 +216,7 @@ impl TopoApp {
             scene: None,
             loading: None,
             error: None,
+            assembly_note: None,
             generation: 0,
         };
         if !has_gpu {
@@ -198,19 +249,77 @@ impl TopoApp {
         let generation = self.generation;
         let what = arg.clone();
         std::thread::spawn(move || {
-            let _ = tx.send(load(arg, generation));
+            let _ = tx.send(JobResult::Loaded(load(arg, generation).map(Box::new)));
         });
-        self.loading = Some(Loading {
-            what,
+        self.loading = Some(Job {
+            what: format!("Loading and initializing {what}"),
             rx,
             started: std::time::Instant::now(),
         });
     }
 
+    fn start_assembly(&mut self) {
+        let Some(doc) = &self.doc else { return };
+        if self.loading.is_some() {
+            return;
+        }
+        let planes = current_planes(doc);
+        let init = doc.init.clone();
+        let cameras: Vec<crate::scene::Camera> =
+            doc.dataset.views.iter().map(|v| v.camera).collect();
+        let decisions = doc.decisions.clone();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let r = crate::assemble::assemble(
+                &planes,
+                &init,
+                &cameras,
+                &decisions,
+                &Default::default(),
+            );
+            let _ = tx.send(JobResult::Assembled(
+                r.map(Box::new).map_err(|e| e.to_string()),
+            ));
+        });
+        self.loading = Some(Job {
+            what: "Assembling".into(),
+            rx,
+            started: std::time::Instant::now(),
+        });
+    }
+
+    fn save_project(&mut self, dir: &std::path::Path) {
+        let Some(doc) = &self.doc else { return };
+        let p = crate::project::Project {
+            dataset: doc.source.clone(),
+            init: doc.init.clone(),
+            decisions: doc.decisions.clone(),
+            model: doc.model.clone(),
+        };
+        match p.save(dir) {
+            Ok(()) => self.error = None,
+            Err(e) => self.error = Some(format!("could not save the project: {e}")),
+        }
+    }
+
     fn poll_loading(&mut self) {
         let Some(l) = &self.loading else { return };
         match l.rx.try_recv() {
-            Ok(Ok(loaded)) => {
+            Ok(JobResult::Assembled(Ok(a))) => {
+                let gaps = a.gaps.len();
+                self.assembly_note = Some(format!("{gaps} gaps reported"));
+                if let Some(d) = &mut self.doc {
+                    d.apply(Command::SetModel(Some(Box::new(a.model))));
+                }
+                self.error = None;
+                self.loading = None;
+            }
+            Ok(JobResult::Assembled(Err(e))) => {
+                self.error = Some(format!("assembly failed: {e}"));
+                self.loading = None;
+            }
+            Ok(JobResult::Loaded(Ok(loaded))) => {
+                let loaded = *loaded;
                 let (lo, hi) = loaded.doc.dataset.bounds();
                 self.view = ViewState {
                     orbit: OrbitCamera::framing(lo, hi),
@@ -222,8 +331,11 @@ impl TopoApp {
                 self.loading = None;
             }
             // A failed load keeps the previous scene open and says why.
-            Ok(Err(e)) => {
-                self.error = Some(format!("could not open {}: {e}", l.what));
+            Ok(JobResult::Loaded(Err(e))) => {
+                self.error = Some(format!(
+                    "could not open {}: {e}",
+                    l.what.trim_start_matches("Loading and initializing ")
+                ));
                 self.loading = None;
             }
             Err(mpsc::TryRecvError::Empty) => {}
@@ -262,6 +374,15 @@ impl TopoApp {
                 }
             }
             UiAction::Open(path) => self.open(path),
+            UiAction::Assemble => self.start_assembly(),
+            UiAction::SaveProject(dir) => self.save_project(&dir),
+            UiAction::ExportModelJson(path) => {
+                if let Some(m) = self.doc.as_ref().and_then(|d| d.model.as_ref()) {
+                    if let Err(e) = m.save(&path) {
+                        self.error = Some(format!("could not export: {e}"));
+                    }
+                }
+            }
         }
     }
 
@@ -276,6 +397,32 @@ impl TopoApp {
                 }
                 if ui.button("Open demo room").clicked() {
                     actions.push(UiAction::Open("demo".into()));
+                    ui.close();
+                }
+                ui.separator();
+                if ui
+                    .add_enabled(self.doc.is_some(), egui::Button::new("Save project..."))
+                    .clicked()
+                {
+                    if let Some(p) = rfd::FileDialog::new()
+                        .set_title("Save project into folder")
+                        .pick_folder()
+                    {
+                        actions.push(UiAction::SaveProject(p));
+                    }
+                    ui.close();
+                }
+                let has_model = self.doc.as_ref().is_some_and(|d| d.model.is_some());
+                if ui
+                    .add_enabled(has_model, egui::Button::new("Export model.json..."))
+                    .clicked()
+                {
+                    if let Some(p) = rfd::FileDialog::new()
+                        .set_file_name("model.json")
+                        .save_file()
+                    {
+                        actions.push(UiAction::ExportModelJson(p));
+                    }
                     ui.close();
                 }
             });
@@ -306,6 +453,17 @@ impl TopoApp {
             ui.toggle_value(&mut self.view.overlays.frusta, "Cameras");
             ui.toggle_value(&mut self.view.overlays.lines, "Lines");
             ui.toggle_value(&mut self.view.overlays.model, "Model");
+            ui.separator();
+            let busy = self.loading.is_some() || self.doc.is_none();
+            if ui
+                .add_enabled(!busy, egui::Button::new("Assemble"))
+                .on_hover_text(
+                    "Build the connected model from the current planes and your decisions",
+                )
+                .clicked()
+            {
+                actions.push(UiAction::Assemble);
+            }
         });
     }
 
@@ -330,6 +488,19 @@ impl TopoApp {
                 if let Some(s) = &self.scene {
                     ui.separator();
                     ui.label(format!("{} Gaussians", s.gaussians.len()));
+                }
+                if let Some(m) = &d.model {
+                    ui.separator();
+                    ui.label(format!(
+                        "model: {} planes, {} edges, {} vertices{}",
+                        m.planes.len(),
+                        m.edges.len(),
+                        m.vertices.len(),
+                        self.assembly_note
+                            .as_ref()
+                            .map(|n| format!(", {n}"))
+                            .unwrap_or_default()
+                    ));
                 }
             }
             if let Some(e) = &self.error {
