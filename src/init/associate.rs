@@ -190,7 +190,9 @@ fn overlap(a: &LocalPlane, b: &LocalPlane, views: &[ViewGeom]) -> f64 {
             continue;
         }
         counted += 1;
-        if v.labels[p] == b.region as i32 {
+        // A hit needs the depths to agree too: where b's view sees its surface well behind
+        // this point, the two are parallel planes one behind the other, not one plane.
+        if v.labels[p] == b.region as i32 && (z / seen - 1.0).abs() <= 0.1 {
             hits += 1;
         }
     }
@@ -379,4 +381,167 @@ fn refit(
         rms_m,
         members,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Intrinsics;
+    use glam::DVec2;
+
+    struct TestView {
+        camera: Camera,
+        labels: Vec<i32>,
+        depth: Vec<f32>,
+    }
+
+    /// A view from `eye` looking along +x at the wall x = `wall_x`, which fills it (region
+    /// 0), with the depth prior `scale` times too large; and the wall's local plane.
+    fn wall_view(view: usize, eye: DVec3, wall_x: f64, scale: f64) -> (TestView, LocalPlane) {
+        let k = Intrinsics::from_fov(64, 48, 60.0);
+        let camera = Camera::look_at(k, eye, eye + DVec3::X, DVec3::Z);
+        let (mut depth, mut moments, mut samples) = (Vec::new(), Moments::default(), Vec::new());
+        for y in 0..48 {
+            for x in 0..64 {
+                let (origin, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+                let t = (wall_x - origin.x) / dir.x * scale;
+                depth.push(t as f32);
+                let p = origin + dir * t;
+                moments.add(p, 1.0);
+                if (x + y) % 7 == 0 {
+                    samples.push(p);
+                }
+            }
+        }
+        let (n, d, _) = moments.plane().unwrap();
+        let (normal, d) = orient(n, d, -DVec3::X);
+        let local = LocalPlane {
+            view,
+            region: 0,
+            normal,
+            d,
+            moments,
+            samples,
+            pixels: 64 * 48,
+        };
+        (
+            TestView {
+                camera,
+                labels: vec![0; 64 * 48],
+                depth,
+            },
+            local,
+        )
+    }
+
+    fn run(views: &[(TestView, LocalPlane)]) -> Association {
+        let geoms: Vec<ViewGeom> = views
+            .iter()
+            .map(|(v, _)| ViewGeom {
+                camera: &v.camera,
+                labels: &v.labels,
+                depth: &v.depth,
+            })
+            .collect();
+        let locals: Vec<LocalPlane> = views.iter().map(|(_, l)| l.clone()).collect();
+        associate(&locals, &geoms, &InitParams::default())
+    }
+
+    #[test]
+    fn two_views_of_one_wall_get_one_global_plane() {
+        let views = [
+            wall_view(0, DVec3::new(0.0, 0.0, 1.5), 3.0, 1.0),
+            wall_view(1, DVec3::new(1.0, 0.5, 1.4), 3.0, 1.0),
+        ];
+        let a = run(&views);
+        assert_eq!(a.planes.len(), 1);
+        assert_eq!(a.planes[0].members, vec![0, 1]);
+        let n = a.planes[0].normal;
+        assert!(
+            n.dot(-DVec3::X) > 0.9999 && (a.planes[0].d - 3.0).abs() < 1e-6,
+            "{n} {}",
+            a.planes[0].d
+        );
+    }
+
+    #[test]
+    fn parallel_walls_half_a_metre_apart_stay_two_planes() {
+        let views = [
+            wall_view(0, DVec3::new(0.0, 0.0, 1.5), 3.0, 1.0),
+            wall_view(1, DVec3::new(1.0, 0.5, 1.4), 3.5, 1.0),
+        ];
+        let a = run(&views);
+        assert_eq!(a.planes.len(), 2);
+        assert_ne!(a.global_from_local[0], a.global_from_local[1]);
+    }
+
+    #[test]
+    fn depth_scales_are_estimated_from_planes_seen_at_different_distances() {
+        // Three planes (floor z = 0, walls x = 4 and y = 3) seen from four places, each view's
+        // depth too large by its own factor; the factors' geometric mean is 1.
+        let truth = [1.04, 1.0 / 1.04, 0.97, 1.0 / 0.97];
+        let eyes = [
+            DVec3::new(0.5, 0.5, 1.2),
+            DVec3::new(2.5, 1.0, 1.8),
+            DVec3::new(1.0, 2.2, 1.5),
+            DVec3::new(3.0, 2.5, 1.3),
+        ];
+        let planes = [(DVec3::Z, 0.0), (-DVec3::X, 4.0), (-DVec3::Y, 3.0)];
+        let cameras: Vec<Camera> = eyes
+            .iter()
+            .map(|&e| {
+                Camera::look_at(
+                    Intrinsics::from_fov(64, 48, 60.0),
+                    e,
+                    DVec3::new(4.0, 3.0, 0.5),
+                    DVec3::Z,
+                )
+            })
+            .collect();
+        let mut locals = Vec::new();
+        let mut clusters = vec![Vec::new(); planes.len()];
+        for (v, (&eye, &s)) in eyes.iter().zip(&truth).enumerate() {
+            for (k, &(n, d)) in planes.iter().enumerate() {
+                let frame = crate::model::geometry::PlaneFrame::new(n, d);
+                let mut moments = Moments::default();
+                for i in 0..10 {
+                    for j in 0..10 {
+                        let p = frame.origin
+                            + frame.u * (i as f64 * 0.3 + 0.2)
+                            + frame.v * (j as f64 * 0.3 + 0.2);
+                        // Frames may point their axes outward; mirror back into the room.
+                        let p = p.abs();
+                        moments.add(eye + (p - eye) * s, 1.0);
+                    }
+                }
+                let (pn, pd, _) = moments.plane().unwrap();
+                let (normal, d) = orient(pn, pd, n);
+                clusters[k].push(locals.len());
+                locals.push(LocalPlane {
+                    view: v,
+                    region: k,
+                    normal,
+                    d,
+                    moments,
+                    samples: Vec::new(),
+                    pixels: 100,
+                });
+            }
+        }
+        let geoms: Vec<ViewGeom> = cameras
+            .iter()
+            .map(|c| ViewGeom {
+                camera: c,
+                labels: &[],
+                depth: &[],
+            })
+            .collect();
+        let scales = estimate_depth_scales(&locals, &clusters, &geoms);
+        for (est, t) in scales.iter().zip(&truth) {
+            assert!(
+                (est - t).abs() < 0.005,
+                "estimated {scales:?}, true {truth:?}"
+            );
+        }
+    }
 }

@@ -52,6 +52,8 @@ pub struct GtReport {
     pub recovery: f64,
     pub median_normal_error_deg: f64,
     pub median_offset_error_m: f64,
+    /// The same as |d_est - d_gt|, i.e. measured at the world origin (for comparison).
+    pub median_d_error_m: f64,
     pub gt_edges_visible: usize,
     pub gt_edges_found: usize,
     pub recall: f64,
@@ -73,13 +75,14 @@ impl std::fmt::Display for GtReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "planes recovered {}/{} ({:.0}%), median normal error {:.2} deg, median offset error {:.1} cm; \
+            "planes recovered {}/{} ({:.0}%), median normal error {:.2} deg, median offset error {:.1} cm (|d| {:.1} cm); \
              adjacency recall {}/{} ({:.0}%; {:.0}% of all {} contacts), precision {}/{} ({:.0}%)",
             self.recovered,
             self.gt_planes,
             100.0 * self.recovery,
             self.median_normal_error_deg,
             100.0 * self.median_offset_error_m,
+            100.0 * self.median_d_error_m,
             self.gt_edges_found,
             self.gt_edges_visible,
             100.0 * self.recall,
@@ -178,7 +181,7 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
         gt_planes: counted.len(),
         ..Default::default()
     };
-    let (mut normal_errors, mut offset_errors) = (Vec::new(), Vec::new());
+    let (mut normal_errors, mut offset_errors, mut d_errors) = (Vec::new(), Vec::new(), Vec::new());
     for &k in &counted {
         let ok = (0..result.planes.len()).any(|g| {
             let (a, o) = errors(k, g);
@@ -194,14 +197,17 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
             let (a, o) = errors(k, g);
             normal_errors.push(a);
             offset_errors.push(o);
+            d_errors.push((result.planes[g].d - gt.model.planes[k].d).abs());
         } else {
             normal_errors.push(180.0);
             offset_errors.push(f64::INFINITY);
+            d_errors.push(f64::INFINITY);
         }
     }
     report.recovery = ratio(report.recovered, report.gt_planes);
     report.median_normal_error_deg = median(&mut normal_errors);
     report.median_offset_error_m = median(&mut offset_errors);
+    report.median_d_error_m = median(&mut d_errors);
 
     let gt_edges: BTreeSet<(usize, usize)> = gt
         .model

@@ -90,8 +90,6 @@ struct ViewStage<'a> {
     input: ViewInput<'a>,
     seg: segment::Segmentation,
     fits: Vec<Option<plane_fit::RegionFit>>,
-    /// Back-projected points of each region, in the order of its pixels (fit inliers index them).
-    points: Vec<Vec<DVec3>>,
 }
 
 /// Runs the whole stage. `progress` is called from worker threads as steps finish.
@@ -258,18 +256,21 @@ fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> V
         .collect()
 }
 
-fn fit_view<'a>(view: usize, input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
+fn fit_view<'a>(view: usize, mut input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
     let seg = segment::segment(&input, params);
-    let (fits, points) = fit_regions(view, &input, &seg, params);
-    ViewStage {
-        input,
-        seg,
-        fits,
-        points,
-    }
+    // Normals are for segmentation only; at 24 bytes a pixel they are the largest buffer.
+    input.normals = Vec::new();
+    let fits = fit_regions(view, &input, &seg, params);
+    ViewStage { input, seg, fits }
 }
 
-type RegionFits = (Vec<Option<plane_fit::RegionFit>>, Vec<Vec<DVec3>>);
+type RegionFits = Vec<Option<plane_fit::RegionFit>>;
+
+/// Eq. 1 for one pixel of a view (row-major index).
+fn world_point(input: &ViewInput, p: u32) -> DVec3 {
+    let w = input.width;
+    plane_fit::back_project(&input.camera, p % w, p / w, input.depth[p as usize] as f64)
+}
 
 fn fit_regions(
     view: usize,
@@ -277,29 +278,26 @@ fn fit_regions(
     seg: &segment::Segmentation,
     params: &InitParams,
 ) -> RegionFits {
-    let w = input.width;
     let center = input.camera.center();
-    let mut points = Vec::with_capacity(seg.regions.len());
-    let fits = seg
-        .regions
+    seg.regions
         .iter()
         .enumerate()
         .map(|(r, region)| {
-            let mut pts = Vec::with_capacity(region.pixels.len());
-            let mut depths = Vec::with_capacity(region.pixels.len());
-            for &p in &region.pixels {
-                let z = input.depth[p as usize] as f64;
-                pts.push(plane_fit::back_project(&input.camera, p % w, p / w, z));
-                depths.push(z);
-            }
+            let pts: Vec<DVec3> = region
+                .pixels
+                .iter()
+                .map(|&p| world_point(input, p))
+                .collect();
+            let depths: Vec<f64> = region
+                .pixels
+                .iter()
+                .map(|&p| input.depth[p as usize] as f64)
+                .collect();
             let seed = params.seed ^ ((view as u64) << 32) ^ r as u64;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let fit = plane_fit::fit_region(&pts, &depths, center, params, &mut rng);
-            points.push(pts);
-            fit
+            plane_fit::fit_region(&pts, &depths, center, params, &mut rng)
         })
-        .collect();
-    (fits, points)
+        .collect()
 }
 
 /// Multiplies each view's depth prior by its `depth_field` fitted to the first association's
@@ -392,7 +390,7 @@ fn correct_depth(
                     *z = (*z as f64 * field.at(centre)) as f32;
                 }
             }
-            (s.fits, s.points) = fit_regions(v, &s.input, &s.seg, params);
+            s.fits = fit_regions(v, &s.input, &s.seg, params);
         });
     scales
 }
@@ -417,16 +415,18 @@ fn local_planes(
             else {
                 continue;
             };
+            let pixels = &s.seg.regions[r].pixels;
+            let point = |i: u32| world_point(&s.input, pixels[i as usize]);
             let mut moments = Moments::default();
             for &i in &fit.inliers {
-                moments.add(s.points[r][i as usize], 1.0);
+                moments.add(point(i), 1.0);
             }
             let step = (fit.inliers.len() / 200).max(1);
             let samples = fit
                 .inliers
                 .iter()
                 .step_by(step)
-                .map(|&i| s.points[r][i as usize])
+                .map(|&i| point(i))
                 .collect();
             of_region[r] = Some(locals.len());
             locals.push(LocalPlane {
