@@ -68,10 +68,6 @@ impl ShaderSource {
         for (name, value) in CONSTANTS {
             s.push_str(&format!("const {name}: u32 = {value}u;\n"));
         }
-        s.push_str(&format!(
-            "const HAS_SUBGROUPS: bool = {};\n",
-            caps.subgroups
-        ));
         s.push_str(COMMON);
         if self.uses_float_add {
             s.push_str(if caps.float_atomics {
