@@ -4,7 +4,8 @@
 // alpha into per-Gaussian gradients of the 2D mean, conic, opacity, colour, depth and normal,
 // and adds them into `grad_atomic` (GRAD2D_STRIDE floats per Gaussian). With subgroups the
 // pixels of a subgroup are summed first and one lane adds; `accumulate_grads` is supplied by
-// the loader for the path this device takes.
+// the loader for the path this device takes, as is `walk_end` (the last splat a pixel, or with
+// subgroups its whole subgroup, must visit).
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> tile_ranges: array<vec2<u32>>;
@@ -67,6 +68,7 @@ fn main(
     atomicMax(&s_max_end, end);
     let max_end = workgroupUniformLoad(&s_max_end);
 
+    let loop_end = walk_end(end);
     var t = t_final;
     var acc_rgb = vec3<f32>(0.0);
     var acc_d = 0.0;
@@ -86,7 +88,8 @@ fn main(
             s_id[li] = g;
         }
         workgroupBarrier();
-        let count = batch_end - batch_start;
+        // Splats past every end in this subgroup (or this pixel) are skipped, not walked.
+        let count = select(0u, min(batch_end, loop_end) - batch_start, loop_end > batch_start);
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             var contrib = false;

@@ -24,6 +24,10 @@ const COMMON: &str = include_str!("../../shaders/common.wgsl");
 // Gradients of one Gaussian from the pixels of a tile: with subgroups, summed over the subgroup
 // so one lane pays for the atomics; called in uniform control flow by every pixel.
 const ACCUMULATE_SUBGROUP: &str = "
+fn walk_end(end: u32) -> u32 {
+    return subgroupMax(end);
+}
+
 fn accumulate_grads(li: u32, base: u32, contrib: bool, a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: f32) {
     // Subgroup-uniform branch: most subgroups of a tile miss most splats, and skip the sums.
     if subgroupAny(contrib) {
@@ -43,6 +47,10 @@ fn accumulate_grads(li: u32, base: u32, contrib: bool, a: vec4<f32>, b: vec4<f32
 ";
 
 const ACCUMULATE_PLAIN: &str = "
+fn walk_end(end: u32) -> u32 {
+    return end;
+}
+
 fn accumulate_grads(li: u32, base: u32, contrib: bool, a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: f32) {
     if contrib {
         grad_add(base, a.x); grad_add(base + 1u, a.y); grad_add(base + 2u, a.z); grad_add(base + 3u, a.w);
