@@ -131,3 +131,28 @@ fn malformed_files_give_clear_errors() {
     let missing = dir.path().join("missing.ply");
     assert!(err_of(&missing).contains("missing.ply"));
 }
+
+/// Binary with mixed property types (uchar colours, a double, an int), as some tools write.
+#[test]
+fn binary_file_with_mixed_property_types_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mixed.ply");
+    let mut f = b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty double x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty float f_dc_0\nproperty float f_dc_1\nproperty float f_dc_2\nproperty float opacity\nproperty float scale_0\nproperty float scale_1\nproperty float scale_2\nproperty float rot_0\nproperty float rot_1\nproperty float rot_2\nproperty float rot_3\nproperty int plane_id\nend_header\n".to_vec();
+    for v in 0..2 {
+        f.extend_from_slice(&(v as f64 + 0.25).to_le_bytes());
+        for x in [2.0f32, 3.0] {
+            f.extend_from_slice(&x.to_le_bytes());
+        }
+        f.extend_from_slice(&[255, 0, 7]);
+        for x in [0.1f32, 0.2, 0.3, 1.5, -2.0, -2.5, -3.0, 0.0, 0.0, 1.0, 0.0] {
+            f.extend_from_slice(&x.to_le_bytes());
+        }
+        f.extend_from_slice(&(-4i32).to_le_bytes());
+    }
+    std::fs::write(&path, f).unwrap();
+    let g = read_ply(&path).unwrap().gaussians;
+    assert_eq!(g.means, vec![[0.25, 2.0, 3.0], [1.25, 2.0, 3.0]]);
+    assert_eq!(g.log_scales[1], [-2.0, -2.5, -3.0]);
+    assert_eq!(g.quats[0], [0.0, 0.0, 1.0, 0.0]);
+    assert_eq!(g.logit_opacities, vec![1.5, 1.5]);
+}
