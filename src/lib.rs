@@ -3,9 +3,11 @@
 //! photometric, geometric and topological losses (see `docs/ARCHITECTURE.md` for the map of
 //! modules and where each equation of the paper lives).
 
+pub mod assemble;
 pub mod cli;
 pub mod gpu;
 pub mod init;
+pub mod eval;
 pub mod io;
 pub mod model;
 pub mod progress;

@@ -2,8 +2,10 @@
 //! call the library and turn its errors into one-line messages (`anyhow` lives here, at the
 //! edge); no pipeline logic lives in this module.
 
+mod eval;
 mod info;
 mod render;
+mod init;
 mod synth;
 
 use std::process::ExitCode;
@@ -27,6 +29,8 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
     Render(render::RenderArgs),
+    Eval(eval::EvalArgs),
+    Init(init::InitArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -35,6 +39,8 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Init(a) => init::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
