@@ -3,9 +3,10 @@
 //! edge); no pipeline logic lives in this module.
 
 mod eval;
+mod gui;
 mod info;
-mod render;
 mod init;
+mod render;
 mod synth;
 
 use std::process::ExitCode;
@@ -17,30 +18,37 @@ use clap::{Parser, Subcommand};
 ///
 /// DATASET arguments take a folder (nerfstudio transforms.json or COLMAP sparse/0, with optional
 /// depth/, normals/ and masks/ priors) or the word `demo` for the built-in demo room.
+///
+/// With no command, opens the desktop app on the demo room.
 #[derive(Parser, Debug)]
 #[command(name = "topogs", version, propagate_version = true)]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    Gui(gui::GuiArgs),
+    Screenshot(gui::ScreenshotArgs),
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
+    Init(init::InitArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
-    Init(init::InitArgs),
 }
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Synth(a) => synth::run(a),
-        Command::Info(a) => info::run(a),
-        Command::Render(a) => render::run(a),
-        Command::Eval(a) => eval::run(a),
-        Command::Init(a) => init::run(a),
+        None => gui::run(gui::GuiArgs { path: None }),
+        Some(Command::Gui(a)) => gui::run(a),
+        Some(Command::Screenshot(a)) => gui::screenshot(a),
+        Some(Command::Synth(a)) => synth::run(a),
+        Some(Command::Info(a)) => info::run(a),
+        Some(Command::Init(a)) => init::run(a),
+        Some(Command::Render(a)) => render::run(a),
+        Some(Command::Eval(a)) => eval::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
