@@ -5,7 +5,10 @@
 
 pub mod cli;
 pub mod eval;
+pub mod gpu;
+pub mod init;
 pub mod io;
 pub mod model;
 pub mod progress;
 pub mod scene;
+pub mod splat;
