@@ -4,6 +4,8 @@
 
 mod eval;
 mod info;
+mod init;
+mod render;
 mod synth;
 
 use std::process::ExitCode;
@@ -26,7 +28,9 @@ pub struct Cli {
 pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
+    Render(render::RenderArgs),
     Eval(eval::EvalArgs),
+    Init(init::InitArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -34,7 +38,9 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
+        Command::Render(a) => render::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Init(a) => init::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
