@@ -5,6 +5,7 @@
 
 pub mod assemble;
 pub mod cli;
+pub mod export;
 pub mod gpu;
 pub mod init;
 pub mod io;

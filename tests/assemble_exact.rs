@@ -132,6 +132,21 @@ fn check_exact_recovery(name: &str, views: usize) {
         "  {partial_edges} edge pieces and {partial_vertices} vertices lie on unobserved GT \
          edges; {open} open edge ends reported as gaps; {bounded} planes area-checked"
     );
+    // Same counts: no GT vertex or edge is matched twice.
+    let mut hit: Vec<usize> = mv.iter().flatten().copied().collect();
+    let n = hit.len();
+    hit.sort_unstable();
+    hit.dedup();
+    if hit.len() != n {
+        failures.push(format!("{} model vertices duplicate a GT vertex", n - hit.len()));
+    }
+    let mut hit: Vec<usize> = me.iter().flatten().copied().collect();
+    let n = hit.len();
+    hit.sort_unstable();
+    hit.dedup();
+    if hit.len() != n {
+        failures.push(format!("{} model edges duplicate a GT edge", n - hit.len()));
+    }
     assert!(failures.is_empty(), "{name}:\n{}", failures.join("\n"));
     assert_eq!(
         gv.iter()
@@ -145,12 +160,6 @@ fn check_exact_recovery(name: &str, views: usize) {
 #[test]
 fn demo_room_is_recovered_exactly_from_exact_input() {
     check_exact_recovery("demo_room", 24);
-}
-
-#[test]
-#[ignore]
-fn demo_room_more_views() {
-    check_exact_recovery("demo_room", 60);
 }
 
 #[test]

@@ -9,6 +9,7 @@
 pub mod decisions;
 pub mod fusion;
 pub mod lines;
+pub mod state;
 pub mod testing;
 pub mod verify;
 

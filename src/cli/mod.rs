@@ -2,6 +2,7 @@
 //! call the library and turn its errors into one-line messages (`anyhow` lives here, at the
 //! edge); no pipeline logic lives in this module.
 
+mod assemble;
 mod info;
 mod synth;
 
@@ -25,6 +26,7 @@ pub struct Cli {
 pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
+    Assemble(assemble::AssembleArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -32,6 +34,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
+        Command::Assemble(a) => assemble::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

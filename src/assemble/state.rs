@@ -1,0 +1,64 @@
+//! `init_full.json`: what `topogs assemble STATE` reads until initialization's CLI and the
+//! trainer's checkpoints land: the full `InitResult` (labels, regions, B_ij, corners; the
+//! `init.json` summary lacks these), the cameras of its views, and optionally the current
+//! plane parameters (defaulting to the initial ones). One file, so that the three cannot come
+//! from different runs.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::init::{InitResult, PlaneParams};
+use crate::io::{self, IoError};
+use crate::scene::Camera;
+
+pub const STATE_FILE: &str = "init_full.json";
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AssembleState {
+    pub init: InitResult,
+    /// Camera of dataset view v at index v.
+    pub cameras: Vec<Camera>,
+    /// Current parameters of global plane i; the initial planes when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planes: Option<Vec<PlaneParams>>,
+}
+
+impl AssembleState {
+    pub fn planes(&self) -> Vec<PlaneParams> {
+        self.planes.clone().unwrap_or_else(|| {
+            self.init
+                .planes
+                .iter()
+                .map(|p| PlaneParams {
+                    normal: p.normal,
+                    d: p.d,
+                })
+                .collect()
+        })
+    }
+
+    /// Reads `dir/init_full.json`.
+    pub fn load(dir: &Path) -> Result<Self, IoError> {
+        let path = dir.join(STATE_FILE);
+        let state: AssembleState = io::read_json(&path)?;
+        if let Some(p) = &state.planes {
+            if p.len() != state.init.planes.len() {
+                return Err(io::format_err(
+                    &path,
+                    format!(
+                        "has {} planes but its initialization has {} global planes",
+                        p.len(),
+                        state.init.planes.len()
+                    ),
+                ));
+            }
+        }
+        Ok(state)
+    }
+
+    pub fn save(&self, dir: &Path) -> Result<(), IoError> {
+        io::write_json_atomic(&dir.join(STATE_FILE), self)
+    }
+}
