@@ -5,6 +5,7 @@
 
 pub mod assemble;
 pub mod cli;
+pub mod eval;
 pub mod export;
 pub mod gpu;
 pub mod init;
@@ -13,3 +14,4 @@ pub mod model;
 pub mod progress;
 pub mod scene;
 pub mod splat;
+pub mod train;

@@ -3,7 +3,10 @@
 //! edge); no pipeline logic lives in this module.
 
 mod assemble;
+mod eval;
 mod info;
+mod init;
+mod render;
 mod synth;
 
 use std::process::ExitCode;
@@ -27,6 +30,9 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
     Assemble(assemble::AssembleArgs),
+    Render(render::RenderArgs),
+    Eval(eval::EvalArgs),
+    Init(init::InitArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -35,6 +41,9 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
         Command::Assemble(a) => assemble::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Init(a) => init::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

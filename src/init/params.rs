@@ -65,6 +65,16 @@ pub struct InitParams {
     /// refit plane (metres, at its points) is split off again: merging two different planes
     /// is worse than two ids for one, since plane control merges later.
     pub assoc_refine_offset_m: f64,
+    /// Fit a smooth per-view depth correction to the associated planes, then refit and
+    /// associate again on the corrected depth (see `depth_field`).
+    pub depth_correction: bool,
+    /// Nodes of the correction grid across the image (x, y): the priors' warp varies over
+    /// about a third of the image, so 6 x 5 follows it without fitting noise.
+    pub depth_field_grid: [usize; 2],
+    /// Weight of neighbouring nodes' difference against the data (per sample and node).
+    pub depth_field_smoothness: f64,
+    /// `assoc_offset_rel` for the second association, on corrected depth.
+    pub assoc_offset_rel_corrected: f64,
 
     // --- Adjacency ---
     /// Pixels of region i within this many pixels (along an axis) of region j are boundary
@@ -75,9 +85,11 @@ pub struct InitParams {
     pub line_max_rms_px: f64,
     /// Pairs whose boundary spans less than this along its line are dropped.
     pub min_contact_px: f64,
-    /// Pairs whose two fitted planes are further apart in depth along the boundary than this
-    /// share of the depth are dropped: an occlusion boundary, not a place where planes meet.
-    /// (An addition to the paper, which leaves these to the topology weight w_ij.)
+    /// Boundary pixels where the two regions' planes are further apart in depth than this share
+    /// of the depth are left out of B_ij: there the boundary is an occlusion, not the place
+    /// where the planes meet. A pair that is all occlusion then fails the length test. (An
+    /// addition to the paper, which leaves occlusions to the topology weight w_ij; without it
+    /// a box face's foot and its sides make one bent boundary that the line test drops.)
     pub max_plane_gap_rel: f64,
     /// End points of different segments this close are one 2D corner.
     pub corner_radius_px: f64,
@@ -107,6 +119,10 @@ impl Default for InitParams {
             assoc_min_overlap: 0.3,
             estimate_depth_scale: true,
             assoc_refine_offset_m: 0.08,
+            depth_correction: true,
+            depth_field_grid: [6, 5],
+            depth_field_smoothness: 0.05,
+            assoc_offset_rel_corrected: 0.03,
             adjacency_gap_px: 2,
             line_max_rms_px: 1.5,
             min_contact_px: 15.0,
