@@ -7,6 +7,7 @@ pub mod app;
 pub mod assemble;
 pub mod cli;
 pub mod eval;
+pub mod export;
 pub mod gpu;
 pub mod init;
 pub mod io;

@@ -2,6 +2,7 @@
 //! call the library and turn its errors into one-line messages (`anyhow` lives here, at the
 //! edge); no pipeline logic lives in this module.
 
+mod assemble;
 mod eval;
 mod gui;
 mod info;
@@ -34,6 +35,7 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
     Init(init::InitArgs),
+    Assemble(assemble::AssembleArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
 }
@@ -49,6 +51,12 @@ pub fn main() -> ExitCode {
         Some(Command::Init(a)) => init::run(a),
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Eval(a)) => eval::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Assemble(a) => assemble::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Init(a) => init::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
