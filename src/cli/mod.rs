@@ -3,6 +3,7 @@
 //! edge); no pipeline logic lives in this module.
 
 mod info;
+mod reconstruct;
 mod synth;
 
 use std::process::ExitCode;
@@ -25,6 +26,7 @@ pub struct Cli {
 pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -32,6 +34,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Synth(a) => synth::run(a),
         Command::Info(a) => info::run(a),
+        Command::Reconstruct(a) => reconstruct::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

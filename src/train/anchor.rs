@@ -10,7 +10,8 @@ use crate::init::InitResult;
 use crate::scene::{Camera, Dataset, View};
 use crate::splat::{sh_coeffs, HostGaussians, SH_C0};
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct AnchorParams {
     /// Grid stride in pixels inside planar regions (the paper's "(H/4, W/4)" grid: 4).
     pub stride_px: u32,

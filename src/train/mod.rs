@@ -1,8 +1,42 @@
-//! Joint optimization (paper section 3.2): plane-anchored Gaussians, the losses L_rgb, L_scale,
-//! L_geo and L_topo, Adam, densification, the two-stage schedule and adaptive plane control,
-//! driven one step at a time by a `Trainer`. It reads an `InitResult` and renders through
-//! `splat`; it does not own the rasterizer, initialization or assembly.
+//! Joint optimization (paper section 3.2): plane-anchored Gaussians (`anchor`), the losses
+//! L_rgb (`image_loss`), L_geo (`geo`), L_topo (`topo`) and L_scale (in `trainer`), Adam
+//! (`adam`), the schedule and every weight (`config`), adaptive plane control (`planes`),
+//! checkpoints (`checkpoint`) and ground-truth metrics (`metrics`), driven one step at a time by
+//! a `Trainer`. It reads an `InitResult` and renders through `splat`; it does not own the
+//! rasterizer, initialization or assembly.
 
+pub mod adam;
 pub mod anchor;
+pub mod checkpoint;
+pub mod config;
+mod densify;
+pub mod geo;
+pub mod image_loss;
+pub mod metrics;
+pub mod planes;
+pub mod ply_out;
+pub mod topo;
+pub mod trainer;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
+pub use config::TrainConfig;
+pub use planes::PlaneState;
+pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, Trainer};
+
+use crate::gpu::GpuError;
+use crate::io::IoError;
+use crate::splat::RasterError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("dataset {0} has no views to train on")]
+    NoViews(String),
+    #[error(transparent)]
+    Raster(#[from] RasterError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Io(#[from] IoError),
+    #[error("{path}: not a usable checkpoint: {problem}")]
+    Checkpoint { path: String, problem: String },
+}

@@ -1,0 +1,165 @@
+//! Resumable checkpoints: `TOPOGSCK`, a little-endian u64 header length, a JSON header
+//! (configuration, iteration, planes, plane ids, plane Adam state), then the Gaussians and
+//! their Adam moments as raw little-endian f32 in a fixed order. Binary because a JSON array of
+//! a million Gaussians' SH would be ten times larger and slower to parse.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::adam::{Adam, Adam64};
+use super::planes::PlaneState;
+use super::trainer::GaussAdam;
+use super::{TrainConfig, TrainError, Trainer};
+use crate::gpu::GpuContext;
+use crate::init::InitResult;
+use crate::io;
+use crate::scene::Dataset;
+use crate::splat::{sh_coeffs, HostGaussians};
+
+const MAGIC: &[u8; 8] = b"TOPOGSCK";
+const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    version: u32,
+    config: TrainConfig,
+    iteration: u32,
+    count: usize,
+    sh_degree: u32,
+    planes: Vec<PlaneState>,
+    plane_ids: Vec<i32>,
+    plane_adam: Adam64,
+}
+
+fn bad(path: &Path, problem: impl Into<String>) -> TrainError {
+    TrainError::Checkpoint {
+        path: io::show(path),
+        problem: problem.into(),
+    }
+}
+
+impl Trainer {
+    /// Writes a checkpoint atomically.
+    pub fn save(&self, path: &Path) -> Result<(), TrainError> {
+        let h = Header {
+            version: VERSION,
+            config: self.config.clone(),
+            iteration: self.iteration,
+            count: self.host.len(),
+            sh_degree: self.host.sh_degree,
+            planes: self.planes.clone(),
+            plane_ids: self.plane_ids.clone(),
+            plane_adam: self.plane_adam.clone(),
+        };
+        let json = serde_json::to_vec(&h).map_err(|e| bad(path, e.to_string()))?;
+        let mut out = Vec::new();
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        out.extend_from_slice(&json);
+        let g = &self.host;
+        let a = &self.adam;
+        let sections: [&[f32]; 15] = [
+            bytemuck::cast_slice(&g.means),
+            bytemuck::cast_slice(&g.quats),
+            bytemuck::cast_slice(&g.log_scales),
+            &g.logit_opacities,
+            &g.sh,
+            &a.means.m,
+            &a.means.v,
+            &a.quats.m,
+            &a.quats.v,
+            &a.scales.m,
+            &a.scales.v,
+            &a.opacity.m,
+            &a.opacity.v,
+            &a.sh.m,
+            &a.sh.v,
+        ];
+        for s in sections {
+            for v in s {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        io::write_atomic(path, &out)?;
+        Ok(())
+    }
+
+    /// Resumes from a checkpoint written by [`Trainer::save`] for the same dataset and init.
+    pub fn load(
+        ctx: GpuContext,
+        dataset: &Dataset,
+        init: &InitResult,
+        path: &Path,
+    ) -> Result<Trainer, TrainError> {
+        let bytes = std::fs::read(path).map_err(|e| bad(path, e.to_string()))?;
+        if bytes.len() < 16 || &bytes[..8] != MAGIC {
+            return Err(bad(path, "missing the TOPOGSCK signature"));
+        }
+        let hl = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+        let json = bytes
+            .get(16..16 + hl)
+            .ok_or_else(|| bad(path, "truncated header"))?;
+        let h: Header = serde_json::from_slice(json).map_err(|e| bad(path, e.to_string()))?;
+        if h.version != VERSION {
+            return Err(bad(
+                path,
+                format!("version {}, this build reads {VERSION}", h.version),
+            ));
+        }
+        if h.planes.len() != init.planes.len() || h.plane_ids.len() != h.count {
+            return Err(bad(
+                path,
+                "written for another initialization (plane counts differ)",
+            ));
+        }
+        let n = h.count;
+        let k = 3 * sh_coeffs(h.sh_degree);
+        let widths = [3, 4, 3, 1, k, 3, 3, 4, 4, 3, 3, 1, 1, k, k];
+        let need: usize = widths.iter().sum::<usize>() * n * 4;
+        let blob = &bytes[16 + hl..];
+        if blob.len() != need {
+            return Err(bad(
+                path,
+                format!("{} data bytes, expected {need}", blob.len()),
+            ));
+        }
+        let mut off = 0;
+        let mut take = |w: usize| -> Vec<f32> {
+            let s = &blob[off..off + 4 * w * n];
+            off += 4 * w * n;
+            s.chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect()
+        };
+        let host = HostGaussians {
+            means: bytemuck::cast_slice(&take(3)).to_vec(),
+            quats: bytemuck::cast_slice(&take(4)).to_vec(),
+            log_scales: bytemuck::cast_slice(&take(3)).to_vec(),
+            logit_opacities: take(1),
+            sh: take(k),
+            sh_degree: h.sh_degree,
+        };
+        let mut moments = |w: usize| Adam {
+            width: w,
+            m: take(w),
+            v: take(w),
+        };
+        let adam = GaussAdam {
+            means: moments(3),
+            quats: moments(4),
+            scales: moments(3),
+            opacity: moments(1),
+            sh: moments(k),
+        };
+        let mut t = Trainer::new(ctx, dataset, init, h.config)?;
+        t.host = host;
+        t.adam = adam;
+        t.plane_ids = h.plane_ids;
+        t.planes = h.planes;
+        t.plane_adam = h.plane_adam;
+        t.iteration = h.iteration;
+        t.rebuild_buffers();
+        Ok(t)
+    }
+}

@@ -1,0 +1,163 @@
+//! Every weight, rate and count of the joint optimization, as one serde struct with the
+//! defaults documented next to each field. Counts are fractions of `iters`, so a quick run keeps
+//! the paper's shape (stage 2 starts at two thirds, plane control every third).
+
+use serde::{Deserialize, Serialize};
+
+use super::AnchorParams;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    /// Total iterations (the paper: 6000).
+    pub iters: u32,
+    pub seed: u64,
+    /// Every K-th view (index % K == 0) is held out of training; 0 keeps all.
+    pub holdout: usize,
+    /// L_topo in stage 2 (off: the paper's "w/o Topo").
+    pub topo: bool,
+    /// L_geo (off: "w/o Geom").
+    pub geo: bool,
+    /// Share of the run in stage 1 (paper: 4k of 6k).
+    pub stage1_fraction: f64,
+    /// D-SSIM share of L_rgb (3DGS: 0.2).
+    pub ssim_weight: f32,
+    /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
+    pub scale_weight: f32,
+    /// Weight of |D - D_pi| (metres) in L_geo: 1, so a centimetre costs about what a 1% colour
+    /// error does.
+    pub geo_depth_weight: f32,
+    /// Weight of |N - N_pi|_1 in L_geo.
+    pub geo_normal_weight: f32,
+    /// lambda_4: L_topo is in pixels; 0.02 per pixel makes a 5 px misalignment weigh about a
+    /// tenth of the photometric loss at its start.
+    pub topo_weight: f32,
+    /// tau of w_ij (paper: 50).
+    pub topo_tau: f64,
+    /// 3DGS learning rates; positions and plane offsets are multiplied by the scene extent.
+    pub lr_position: f32,
+    pub lr_position_final: f32,
+    pub lr_sh_dc: f32,
+    /// 3DGS: the DC rate / 20.
+    pub lr_sh_rest: f32,
+    pub lr_opacity: f32,
+    pub lr_scale: f32,
+    pub lr_rotation: f32,
+    /// Plane normal (per component, renormalised) and offset (times extent); decayed tenfold.
+    pub lr_plane_normal: f64,
+    pub lr_plane_offset: f64,
+    /// Densification window and period as shares of `iters` (3DGS: 500 to 15k every 100 of 30k).
+    pub densify_from: f64,
+    pub densify_until: f64,
+    pub densify_every: f64,
+    /// Threshold on the mean NDC gradient of the 2D mean. 3DGS uses 0.0002 for L_rgb alone;
+    /// here the 2D means also carry L_geo's depth and normal gradients (about four times
+    /// L_rgb's on the demo room at the start), and measured medians were 4e-4 (L_rgb only) and
+    /// 1.5e-3 (with L_geo) right after initialization, so 3DGS's value splits nearly every
+    /// Gaussian; 0.008 (about the 90th percentile then) densifies about a tenth.
+    pub densify_grad: f32,
+    /// Clone below / split above this share of the extent (3DGS: 0.01).
+    pub percent_dense: f32,
+    pub prune_opacity: f32,
+    pub max_gaussians: usize,
+    /// Plane control: merge two planes closer than this angle (degrees) and offset (share of
+    /// the extent) whose Gaussians overlap; prune planes holding fewer Gaussians than this.
+    pub merge_angle_deg: f64,
+    pub merge_offset: f64,
+    pub prune_min_gaussians: usize,
+    pub anchor: AnchorParams,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            iters: 6000,
+            seed: 0,
+            holdout: 8,
+            topo: true,
+            geo: true,
+            stage1_fraction: 2.0 / 3.0,
+            ssim_weight: 0.2,
+            scale_weight: 100.0,
+            geo_depth_weight: 1.0,
+            geo_normal_weight: 0.1,
+            topo_weight: 0.02,
+            topo_tau: 50.0,
+            lr_position: 1.6e-4,
+            lr_position_final: 1.6e-6,
+            lr_sh_dc: 2.5e-3,
+            lr_sh_rest: 2.5e-3 / 20.0,
+            lr_opacity: 0.05,
+            lr_scale: 5e-3,
+            lr_rotation: 1e-3,
+            lr_plane_normal: 5e-4,
+            lr_plane_offset: 2e-4,
+            densify_from: 0.05,
+            densify_until: 0.5,
+            densify_every: 1.0 / 60.0,
+            densify_grad: 8e-3,
+            percent_dense: 0.01,
+            prune_opacity: 0.005,
+            max_gaussians: 300_000,
+            merge_angle_deg: 5.0,
+            merge_offset: 0.02,
+            prune_min_gaussians: 8,
+            anchor: AnchorParams::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// First iteration of stage 2 (L_topo on).
+    pub fn stage2_start(&self) -> u32 {
+        (self.iters as f64 * self.stage1_fraction).round() as u32
+    }
+
+    /// Whether adaptive plane control runs after iteration `it` (every third of the run).
+    pub fn plane_control_at(&self, it: u32) -> bool {
+        let third = (self.iters / 3).max(1);
+        it > 0 && it % third == 0 && it < self.iters
+    }
+
+    /// Whether densification and pruning run after iteration `it`.
+    pub fn densify_at(&self, it: u32) -> bool {
+        let n = self.iters as f64;
+        // At least 10 steps of statistics per decision, so short runs do not split on noise.
+        let every = ((n * self.densify_every).round() as u32).max(10);
+        (it as f64) >= n * self.densify_from
+            && (it as f64) <= n * self.densify_until
+            && it % every == 0
+            && it > 0
+    }
+
+    /// Active SH degree at `it`: one more band every tenth of the run (3DGS: every 1000 of 30k).
+    pub fn sh_degree_at(&self, it: u32) -> u32 {
+        let step = (self.iters / 10).max(1);
+        (it / step).min(self.anchor.sh_degree)
+    }
+
+    /// Exponential decay from 1 to `final_ratio` over the run.
+    pub fn decay(&self, it: u32, final_ratio: f64) -> f64 {
+        let t = (it as f64 / self.iters.max(1) as f64).clamp(0.0, 1.0);
+        final_ratio.powf(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_follows_iters() {
+        let c = TrainConfig {
+            iters: 60,
+            ..Default::default()
+        };
+        assert_eq!(c.stage2_start(), 40);
+        assert!(c.plane_control_at(20) && c.plane_control_at(40) && !c.plane_control_at(60));
+        assert!(c.densify_at(10) && c.densify_at(30) && !c.densify_at(31) && !c.densify_at(3));
+        assert_eq!(c.sh_degree_at(0), 0);
+        assert_eq!(c.sh_degree_at(59), 3);
+        assert!((c.decay(60, 0.01) - 0.01).abs() < 1e-12);
+    }
+}

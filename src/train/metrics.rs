@@ -1,0 +1,155 @@
+//! Checks of a trainer's state against synthetic ground truth (`Dataset::gt`): held-out PSNR,
+//! depth errors of the render and of the planes on ground-truth planar pixels of held-out
+//! views, plane normal and offset errors (each plane matched to the ground-truth plane most of
+//! its pixels show), and the mean mu_ij over adjacencies that are ground-truth edges. The same
+//! function run before training gives the initialization's numbers.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::trainer::ray_plane_depth;
+use super::{TrainError, Trainer};
+use crate::scene::Dataset;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    pub psnr_heldout_db: Option<f64>,
+    /// Mean |rendered depth - true depth| (m) on true planar pixels of held-out views.
+    pub render_depth_error_m: Option<f64>,
+    /// Mean |D_pi - true depth| (m) on the same pixels where the view has a plane label.
+    pub plane_depth_error_m: Option<f64>,
+    pub plane_angle_error_deg: Option<f64>,
+    pub plane_offset_error_m: Option<f64>,
+    /// Mean mu_ij (px) over the adjacencies whose planes are a ground-truth edge.
+    pub topo_mu_gt_edges_px: Option<f64>,
+    pub gt_edge_adjacencies: usize,
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Ground-truth depth of view `v` (0 where no ground-truth plane).
+fn true_depth(ds: &Dataset, t: &Trainer, v: usize) -> Option<Vec<f32>> {
+    let gt = ds.gt.as_ref()?;
+    let ids = gt.plane_ids.get(v)?.as_ref()?;
+    let cam = t.camera(v);
+    let w = cam.intrinsics.width as usize;
+    let planes: HashMap<usize, (DVec3, f64)> = gt
+        .model
+        .planes
+        .iter()
+        .map(|p| (p.id, (DVec3::from_array(p.normal), p.d)))
+        .collect();
+    Some(
+        ids.iter()
+            .enumerate()
+            .map(|(i, &g)| {
+                let Some(&(n, d)) = (g >= 0).then(|| planes.get(&(g as usize))).flatten() else {
+                    return 0.0;
+                };
+                ray_plane_depth(cam, i % w, i / w, n, d).unwrap_or(0.0) as f32
+            })
+            .collect(),
+    )
+}
+
+/// Evaluates the trainer's current state (see the module documentation).
+pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError> {
+    let mut e = Evaluation {
+        psnr_heldout_db: mean(&t.heldout_psnr()?),
+        ..Default::default()
+    };
+    let Some(gt) = ds.gt.as_ref() else {
+        return Ok(e);
+    };
+    let (mut rd, mut pd) = (Vec::new(), Vec::new());
+    for v in t.eval_views().to_vec() {
+        let Some(truth) = true_depth(ds, t, v) else {
+            continue;
+        };
+        let img = t.render(v)?;
+        let dpi = t.plane_depth(v);
+        for i in 0..truth.len() {
+            if truth[i] <= 0.0 {
+                continue;
+            }
+            if img.alpha[i] > 0.5 {
+                rd.push((img.depth[i] - truth[i]).abs() as f64);
+            }
+            if dpi[i] > 0.0 {
+                pd.push((dpi[i] - truth[i]).abs() as f64);
+            }
+        }
+    }
+    e.render_depth_error_m = mean(&rd);
+    e.plane_depth_error_m = mean(&pd);
+    // Plane -> ground-truth plane by majority of labelled pixels over the training views.
+    let mut votes: HashMap<(usize, i32), usize> = HashMap::new();
+    for &v in t.train_views() {
+        let Some(Some(ids)) = gt.plane_ids.get(v) else {
+            continue;
+        };
+        for (p, &g) in t.resolved_labels(v).iter().zip(ids) {
+            if *p >= 0 && g >= 0 {
+                *votes.entry((*p as usize, g)).or_default() += 1;
+            }
+        }
+    }
+    let mut best: HashMap<usize, (i32, usize)> = HashMap::new();
+    for (&(p, g), &c) in &votes {
+        let b = best.entry(p).or_insert((g, 0));
+        if c > b.1 || (c == b.1 && g < b.0) {
+            *b = (g, c);
+        }
+    }
+    let gt_planes: HashMap<usize, (DVec3, f64)> = gt
+        .model
+        .planes
+        .iter()
+        .map(|p| (p.id, (DVec3::from_array(p.normal), p.d)))
+        .collect();
+    let (mut ang, mut off) = (Vec::new(), Vec::new());
+    for (p, s) in t.planes().iter().enumerate() {
+        let (Some(&(g, _)), true) = (best.get(&p), s.active) else {
+            continue;
+        };
+        let Some(&(gn, gd)) = gt_planes.get(&(g as usize)) else {
+            continue;
+        };
+        let (mut n, mut d) = (DVec3::from_array(s.normal), s.d);
+        if n.dot(gn) < 0.0 {
+            n = -n;
+            d = -d;
+        }
+        ang.push(n.dot(gn).clamp(-1.0, 1.0).acos().to_degrees());
+        off.push((d - gd).abs());
+    }
+    e.plane_angle_error_deg = mean(&ang);
+    e.plane_offset_error_m = mean(&off);
+    let edges: std::collections::HashSet<[usize; 2]> = gt
+        .model
+        .edges
+        .iter()
+        .map(|ed| {
+            [
+                ed.planes[0].min(ed.planes[1]),
+                ed.planes[0].max(ed.planes[1]),
+            ]
+        })
+        .collect();
+    let gt_id = |p: usize| best.get(&p).map(|b| b.0 as usize);
+    let mus: Vec<f64> = t
+        .adjacency_stats()
+        .iter()
+        .filter_map(|a| {
+            let (gi, gj) = (gt_id(a.planes[0])?, gt_id(a.planes[1])?);
+            edges.contains(&[gi.min(gj), gi.max(gj)]).then_some(a.mu)
+        })
+        .collect();
+    e.gt_edge_adjacencies = mus.len();
+    e.topo_mu_gt_edges_px = mean(&mus);
+    Ok(e)
+}

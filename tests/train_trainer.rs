@@ -1,0 +1,141 @@
+//! The trainer end to end on a small demo room (4 views at 96x72, tens of iterations, lavapipe
+//! on two cores): it lowers the photometric loss, keeps every parameter finite, reports
+//! snapshots, resumes from a checkpoint, and survives degenerate inputs.
+
+mod common;
+
+use topogs::gpu::{GpuContext, GpuOptions};
+use topogs::init::{self, InitParams, InitResult};
+use topogs::scene::synthetic;
+use topogs::scene::Dataset;
+use topogs::train::image_loss::rgb_loss;
+use topogs::train::{TrainConfig, Trainer};
+
+fn scene(views: usize) -> (Dataset, InitResult) {
+    let spec = common::small_spec("demo_room", views, 96, 72);
+    let ds = synthetic::generate(&spec).expect("demo room");
+    let init = init::run(&ds, &InitParams::default(), &|_| {}).expect("init");
+    (ds, init)
+}
+
+fn config(iters: u32) -> TrainConfig {
+    let mut c = TrainConfig {
+        iters,
+        holdout: 0,
+        ..Default::default()
+    };
+    c.anchor.sh_degree = 1;
+    c
+}
+
+fn ctx() -> GpuContext {
+    GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)")
+}
+
+fn rgb_of(t: &mut Trainer, ds: &Dataset, v: usize) -> f32 {
+    let img = t.render(v).unwrap();
+    let target: Vec<f32> = ds.views[v]
+        .image
+        .as_raw()
+        .iter()
+        .map(|&c| c as f32 / 255.0)
+        .collect();
+    rgb_loss(&img.rgb, &target, 96, 72, 0.2, None).loss
+}
+
+#[test]
+fn training_lowers_the_photometric_loss_and_keeps_parameters_finite() {
+    let (ds, init) = scene(4);
+    let mut t = Trainer::new(ctx(), &ds, &init, config(40)).unwrap();
+    assert!(!t.gaussians().is_empty());
+    let before: f32 = (0..4).map(|v| rgb_of(&mut t, &ds, v)).sum();
+    let mut stages = Vec::new();
+    while !t.done() {
+        let s = t.step().unwrap();
+        assert!(
+            s.losses.total.is_finite(),
+            "step {}: {:?}",
+            s.iteration,
+            s.losses
+        );
+        stages.push(s.stage);
+    }
+    let after: f32 = (0..4).map(|v| rgb_of(&mut t, &ds, v)).sum();
+    assert!(
+        after < before,
+        "L_rgb summed over the views: {before} -> {after}"
+    );
+    assert!(t.all_finite());
+    // Stage 2 starts at two thirds of the run.
+    assert_eq!(stages.iter().position(|&s| s == 2), Some(27));
+}
+
+#[test]
+fn snapshot_reports_planes_adjacencies_and_a_copy_of_the_gaussians() {
+    let (ds, init) = scene(4);
+    let mut t = Trainer::new(ctx(), &ds, &init, config(6)).unwrap();
+    t.step().unwrap();
+    let s = t.snapshot();
+    assert_eq!(s.iteration, 1);
+    assert_eq!(s.gaussians.len(), s.plane_ids.len());
+    assert_eq!(s.planes.len(), init.planes.len());
+    assert!(
+        !s.adjacencies.is_empty(),
+        "the demo room has adjacent walls"
+    );
+    for a in &s.adjacencies {
+        assert!(a.mu >= 0.0 && a.w > 0.0 && a.w <= 1.0);
+        assert!((a.w - (-(a.mu + a.sigma2) / 50.0).exp()).abs() < 0.2);
+    }
+}
+
+#[test]
+fn a_checkpoint_resumes_the_same_state() {
+    let (ds, init) = scene(4);
+    let mut t = Trainer::new(ctx(), &ds, &init, config(10)).unwrap();
+    for _ in 0..4 {
+        t.step().unwrap();
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ck.bin");
+    t.save(&path).unwrap();
+    let mut r = Trainer::load(ctx(), &ds, &init, &path).unwrap();
+    assert_eq!(r.iteration(), 4);
+    assert_eq!(r.gaussians(), t.gaussians());
+    assert_eq!(r.planes(), t.planes());
+    let (a, b) = (t.step().unwrap(), r.step().unwrap());
+    assert_eq!(a.view, b.view);
+    assert!((a.losses.rgb - b.losses.rgb).abs() < 1e-4);
+}
+
+#[test]
+fn a_truncated_checkpoint_is_a_clear_error() {
+    let (ds, init) = scene(1);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ck.bin");
+    std::fs::write(&path, b"TOPOGSCK\x05").unwrap();
+    let e = Trainer::load(ctx(), &ds, &init, &path)
+        .err()
+        .expect("an error");
+    assert!(e.to_string().contains("ck.bin"), "{e}");
+}
+
+#[test]
+fn one_view_and_a_view_without_planes_train_without_crashing() {
+    let (ds, init) = scene(1);
+    let mut t = Trainer::new(ctx(), &ds, &init, config(5)).unwrap();
+    while !t.done() {
+        t.step().unwrap();
+    }
+    assert!(t.all_finite());
+    let (ds, mut init) = scene(2);
+    for r in &mut init.views[1].regions {
+        r.plane = None;
+    }
+    init.views[1].observations.clear();
+    let mut t = Trainer::new(ctx(), &ds, &init, config(6)).unwrap();
+    while !t.done() {
+        t.step().unwrap();
+    }
+    assert!(t.all_finite());
+}
