@@ -116,7 +116,7 @@ impl TrainConfig {
     /// Whether adaptive plane control runs after iteration `it` (every third of the run).
     pub fn plane_control_at(&self, it: u32) -> bool {
         let third = (self.iters / 3).max(1);
-        it > 0 && it % third == 0 && it < self.iters
+        it > 0 && it.is_multiple_of(third) && it < self.iters
     }
 
     /// Whether densification and pruning run after iteration `it`.
@@ -126,7 +126,7 @@ impl TrainConfig {
         let every = ((n * self.densify_every).round() as u32).max(10);
         (it as f64) >= n * self.densify_from
             && (it as f64) <= n * self.densify_until
-            && it % every == 0
+            && it.is_multiple_of(every)
             && it > 0
     }
 

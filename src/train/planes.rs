@@ -112,9 +112,9 @@ pub fn control(
             report.merged.push([a, b]);
         }
     }
-    for p in 0..planes.len() {
-        if planes[p].active && count(plane_ids, p) < min_gaussians {
-            planes[p].active = false;
+    for (p, plane) in planes.iter_mut().enumerate() {
+        if plane.active && count(plane_ids, p) < min_gaussians {
+            plane.active = false;
             for q in plane_ids.iter_mut() {
                 if *q == p as i32 {
                     *q = -1;

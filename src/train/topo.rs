@@ -73,7 +73,7 @@ pub fn topo_term(
     let k_inv_t = k_matrix(cam).inverse().transpose();
     let l = k_inv_t * m;
     let norm = (l.x * l.x + l.y * l.y).sqrt();
-    if !(norm > 1e-12 * l.length().max(1e-300)) {
+    if norm.is_nan() || norm <= 1e-12 * l.length().max(1e-300) {
         return None;
     }
     let dist = |p: &[u32; 2]| {

@@ -586,7 +586,7 @@ impl Trainer {
             let a = &params[4 * k..4 * k + 4];
             let n = DVec3::new(a[0], a[1], a[2]);
             // Pruned and merged planes keep their last values; they take no part any more.
-            if !p.active || !(n.length() > 1e-6 && n.is_finite() && a[3].is_finite()) {
+            if !p.active || n.length() <= 1e-6 || !n.is_finite() || !a[3].is_finite() {
                 continue;
             }
             p.normal = n.normalize().to_array();
