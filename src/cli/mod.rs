@@ -8,6 +8,7 @@ mod gui;
 mod info;
 mod init;
 mod render;
+mod reconstruct;
 mod synth;
 
 use std::process::ExitCode;
@@ -38,6 +39,7 @@ pub enum Command {
     Assemble(assemble::AssembleArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -57,6 +59,7 @@ pub fn main() -> ExitCode {
         Command::Render(a) => render::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Init(a) => init::run(a),
+        Command::Reconstruct(a) => reconstruct::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
