@@ -7,8 +7,8 @@ mod eval;
 mod gui;
 mod info;
 mod init;
-mod render;
 mod reconstruct;
+mod render;
 mod synth;
 
 use std::process::ExitCode;
@@ -36,10 +36,10 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
     Init(init::InitArgs),
+    Reconstruct(reconstruct::ReconstructArgs),
     Assemble(assemble::AssembleArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
-    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -53,13 +53,8 @@ pub fn main() -> ExitCode {
         Some(Command::Init(a)) => init::run(a),
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Eval(a)) => eval::run(a),
-        Command::Synth(a) => synth::run(a),
-        Command::Info(a) => info::run(a),
-        Command::Assemble(a) => assemble::run(a),
-        Command::Render(a) => render::run(a),
-        Command::Eval(a) => eval::run(a),
-        Command::Init(a) => init::run(a),
-        Command::Reconstruct(a) => reconstruct::run(a),
+        Some(Command::Assemble(a)) => assemble::run(a),
+        Some(Command::Reconstruct(a)) => reconstruct::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
