@@ -52,9 +52,17 @@ fn segments_on_line(m: &StructuredModel, p: usize, l: &Line3) -> usize {
 fn rejecting_an_adjacency_removes_its_edge_and_its_trimming() {
     let ex = room();
     let auto = ex.assemble(&Decisions::new()).model;
-    let (a, b) = busiest_pair(&auto);
-    let line = Line3::of_planes(&ex.planes[a], &ex.planes[b]).unwrap();
-    assert!(segments_on_line(&auto, a, &line) > 0 && segments_on_line(&auto, b, &line) > 0);
+    // A pair whose edge bounds both planes' polygons (an enclosed face on each side).
+    let (a, b, line) = auto
+        .edges
+        .iter()
+        .find_map(|e| {
+            let [a, b] = e.planes;
+            let line = Line3::of_planes(&ex.planes[a], &ex.planes[b]).unwrap();
+            (segments_on_line(&auto, a, &line) > 0 && segments_on_line(&auto, b, &line) > 0)
+                .then_some((a, b, line))
+        })
+        .expect("some edge trims both of its planes");
 
     let mut d = Decisions::new();
     d.set(a, b, Decision::Reject);
@@ -63,17 +71,32 @@ fn rejecting_an_adjacency_removes_its_edge_and_its_trimming() {
     let report = asm.adjacencies.iter().find(|r| r.planes == [a, b]).unwrap();
     assert_eq!(report.verdict, Verdict::Rejected);
     assert!(!report.kept);
-    assert!(m.edges.iter().all(|e| e.planes != [a, b]), "edge on [{a}, {b}] survived");
+    assert!(
+        m.edges.iter().all(|e| e.planes != [a, b]),
+        "edge on [{a}, {b}] survived"
+    );
     // A vertex on both planes survives only where two other kept lines still meet at it.
     for (k, v) in m.vertices.iter().enumerate() {
         if v.planes.contains(&a) && v.planes.contains(&b) {
             let incident = m.edges.iter().filter(|e| e.vertices.contains(&k)).count();
-            assert!(incident >= 2, "vertex {k} {:?} kept by nothing else", v.planes);
+            assert!(
+                incident >= 2,
+                "vertex {k} {:?} kept by nothing else",
+                v.planes
+            );
         }
     }
     assert!(m.vertices.iter().all(|v| v.planes != vec![a, b]));
-    assert_eq!(segments_on_line(m, a, &line), 0, "plane {a} still trimmed by [{a}, {b}]");
-    assert_eq!(segments_on_line(m, b, &line), 0, "plane {b} still trimmed by [{a}, {b}]");
+    assert_eq!(
+        segments_on_line(m, a, &line),
+        0,
+        "plane {a} still trimmed by [{a}, {b}]"
+    );
+    assert_eq!(
+        segments_on_line(m, b, &line),
+        0,
+        "plane {b} still trimmed by [{a}, {b}]"
+    );
     assert!(m.plane_area(a) > 0.0 && m.plane_area(b) > 0.0);
     assert!(m.edges.len() < auto.edges.len());
 }
@@ -99,7 +122,10 @@ fn accept_keeps_an_adjacency_that_verification_drops() {
     };
     let run = |d: &Decisions| assemble(&ex.planes, &ex.init, &ex.cameras, d, &strict).unwrap();
     let none = run(&Decisions::new());
-    assert!(none.adjacencies.iter().all(|r| r.verdict == Verdict::HighResidual));
+    assert!(none
+        .adjacencies
+        .iter()
+        .all(|r| r.verdict == Verdict::HighResidual));
     assert!(none.model.edges.is_empty());
     let pair = ex.init.adjacencies[0].planes;
     let mut d = Decisions::new();
@@ -114,7 +140,10 @@ fn accept_keeps_an_adjacency_that_verification_drops() {
 #[test]
 fn assembly_is_deterministic() {
     let ex = room();
-    assert_eq!(ex.assemble(&Decisions::new()), ex.assemble(&Decisions::new()));
+    assert_eq!(
+        ex.assemble(&Decisions::new()),
+        ex.assemble(&Decisions::new())
+    );
 }
 
 #[test]
@@ -132,10 +161,19 @@ fn accepting_two_parallel_planes_is_refused_with_the_reason() {
         .unwrap();
     let mut d = Decisions::new();
     d.set(floor, ceiling, Decision::Accept);
-    let err = assemble(&ex.planes, &ex.init, &ex.cameras, &d, &AssembleParams::default())
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("cannot accept") && err.contains("degrees"), "{err}");
+    let err = assemble(
+        &ex.planes,
+        &ex.init,
+        &ex.cameras,
+        &d,
+        &AssembleParams::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("cannot accept") && err.contains("degrees"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -143,9 +181,15 @@ fn a_decision_naming_a_missing_plane_is_refused() {
     let ex = room();
     let mut d = Decisions::new();
     d.set(1, 999, Decision::Reject);
-    let err = assemble(&ex.planes, &ex.init, &ex.cameras, &d, &AssembleParams::default())
-        .unwrap_err()
-        .to_string();
+    let err = assemble(
+        &ex.planes,
+        &ex.init,
+        &ex.cameras,
+        &d,
+        &AssembleParams::default(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("plane 999, which does not exist"), "{err}");
 }
 
@@ -173,9 +217,18 @@ fn malformed_decision_files_are_refused_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     for (text, expect) in [
         ("{\"decisions\": [", "malformed JSON"),
-        ("{\"decisions\": [{\"planes\": [1, 2], \"decision\": \"maybe\"}]}", "unknown variant"),
-        ("{\"decisions\": [{\"planes\": [1], \"decision\": \"accept\"}]}", "malformed JSON"),
-        ("{\"decisions\": [{\"planes\": [2, 2], \"decision\": \"accept\"}]}", "with itself"),
+        (
+            "{\"decisions\": [{\"planes\": [1, 2], \"decision\": \"maybe\"}]}",
+            "unknown variant",
+        ),
+        (
+            "{\"decisions\": [{\"planes\": [1], \"decision\": \"accept\"}]}",
+            "malformed JSON",
+        ),
+        (
+            "{\"decisions\": [{\"planes\": [2, 2], \"decision\": \"accept\"}]}",
+            "with itself",
+        ),
         (
             "{\"decisions\": [{\"planes\": [1, 2], \"decision\": \"accept\"}, \
               {\"planes\": [2, 1], \"decision\": \"reject\"}]}",
@@ -185,6 +238,9 @@ fn malformed_decision_files_are_refused_naming_the_file() {
     ] {
         let p = write(dir.path(), text);
         let err = Decisions::load(&p).unwrap_err().to_string();
-        assert!(err.contains("decisions.json") && err.contains(expect), "{text}: {err}");
+        assert!(
+            err.contains("decisions.json") && err.contains(expect),
+            "{text}: {err}"
+        );
     }
 }

@@ -138,7 +138,10 @@ fn check_exact_recovery(name: &str, views: usize) {
     hit.sort_unstable();
     hit.dedup();
     if hit.len() != n {
-        failures.push(format!("{} model vertices duplicate a GT vertex", n - hit.len()));
+        failures.push(format!(
+            "{} model vertices duplicate a GT vertex",
+            n - hit.len()
+        ));
     }
     let mut hit: Vec<usize> = me.iter().flatten().copied().collect();
     let n = hit.len();

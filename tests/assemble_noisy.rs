@@ -19,17 +19,31 @@ fn initial_planes_of_demo_room_assemble_into_a_well_formed_model() {
     let planes: Vec<PlaneParams> = r
         .planes
         .iter()
-        .map(|p| PlaneParams { normal: p.normal, d: p.d })
+        .map(|p| PlaneParams {
+            normal: p.normal,
+            d: p.d,
+        })
         .collect();
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
-    let asm = assemble(&planes, &r, &cameras, &Decisions::new(), &AssembleParams::default()).unwrap();
+    let asm = assemble(
+        &planes,
+        &r,
+        &cameras,
+        &Decisions::new(),
+        &AssembleParams::default(),
+    )
+    .unwrap();
     let m = &asm.model;
     m.validate().unwrap();
     for e in &m.edges {
         let line = Line3::of_planes(&planes[e.planes[0]], &planes[e.planes[1]]).unwrap();
         for v in e.vertices {
             let x = DVec3::from(m.vertices[v].position);
-            assert!(line.distance(x) < 0.01, "edge {} end {v} off its line", e.id);
+            assert!(
+                line.distance(x) < 0.01,
+                "edge {} end {v} off its line",
+                e.id
+            );
         }
     }
     let near = |tol: f64| {
@@ -43,26 +57,35 @@ fn initial_planes_of_demo_room_assemble_into_a_well_formed_model() {
             .count()
     };
     let ends = |mm: &topogs::model::StructuredModel, e: usize| {
-        mm.edges[e].vertices.map(|v| DVec3::from(mm.vertices[v].position))
+        mm.edges[e]
+            .vertices
+            .map(|v| DVec3::from(mm.vertices[v].position))
     };
     let edges_matched = (0..gt.edges.len())
         .filter(|&g| {
             let [a, b] = ends(&gt, g);
             (0..m.edges.len()).any(|k| {
                 let [c, d] = ends(m, k);
-                (a.distance(c) < 0.1 && b.distance(d) < 0.1) || (a.distance(d) < 0.1 && b.distance(c) < 0.1)
+                (a.distance(c) < 0.1 && b.distance(d) < 0.1)
+                    || (a.distance(d) < 0.1 && b.distance(c) < 0.1)
             })
         })
         .count();
     let kept = asm.adjacencies.iter().filter(|a| a.kept).count();
-    let mus: Vec<f64> = asm.adjacencies.iter().filter_map(|a| a.median_mu_px).collect();
+    let mus: Vec<f64> = asm
+        .adjacencies
+        .iter()
+        .filter_map(|a| a.median_mu_px)
+        .collect();
     println!(
         "demo_room from init::run (noisy priors): {} planes ({} with polygons), {} edges, {} \
          vertices, {} gaps; GT {} planes, {} edges, {} vertices; GT vertices matched within 5 cm \
          {}, within 10 cm {}; GT edges matched (both ends within 10 cm) {}; adjacencies {} \
          observed, {kept} kept, median mu range {:.2}..{:.2} px",
         m.planes.len(),
-        (0..m.planes.len()).filter(|&i| m.plane_area(i) > 0.0).count(),
+        (0..m.planes.len())
+            .filter(|&i| m.plane_area(i) > 0.0)
+            .count(),
         m.edges.len(),
         m.vertices.len(),
         asm.gaps.len(),

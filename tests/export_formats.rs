@@ -68,7 +68,9 @@ fn glb_reads_back_with_the_same_planes_edges_and_vertices() {
             other => panic!("unexpected node kind {other}"),
         }
     }
-    let want_tris: usize = (0..m.planes.len()).map(|i| plane_triangles(&m, i).len()).sum();
+    let want_tris: usize = (0..m.planes.len())
+        .map(|i| plane_triangles(&m, i).len())
+        .sum();
     assert_eq!(
         (planes, edges, vertices, triangles),
         (m.planes.len(), m.edges.len(), m.vertices.len(), want_tris)
@@ -81,19 +83,30 @@ fn obj_loads_in_tobj_with_the_same_counts() {
     let m = model("l_room");
     let dir = tempfile::tempdir().unwrap();
     export_all(&m, dir.path()).unwrap();
-    let (models, materials) = tobj::load_obj(dir.path().join("model.obj"), &tobj::LoadOptions {
-        single_index: true,
-        triangulate: false,
-        ..Default::default()
-    })
+    let (models, materials) = tobj::load_obj(
+        dir.path().join("model.obj"),
+        &tobj::LoadOptions {
+            single_index: true,
+            triangulate: false,
+            ..Default::default()
+        },
+    )
     .expect("tobj reads model.obj");
     let materials = materials.expect("tobj reads model.mtl");
-    let planes: Vec<&tobj::Model> = models.iter().filter(|x| x.name.starts_with("plane_")).collect();
-    let edges = models.iter().find(|x| x.name == "edges").expect("edges object");
+    let planes: Vec<&tobj::Model> = models
+        .iter()
+        .filter(|x| x.name.starts_with("plane_"))
+        .collect();
+    let edges = models
+        .iter()
+        .find(|x| x.name == "edges")
+        .expect("edges object");
     assert_eq!(planes.len(), m.planes.len());
     assert_eq!(materials.len(), m.planes.len() + 1);
     let tris: usize = planes.iter().map(|p| p.mesh.indices.len() / 3).sum();
-    let want: usize = (0..m.planes.len()).map(|i| plane_triangles(&m, i).len()).sum();
+    let want: usize = (0..m.planes.len())
+        .map(|i| plane_triangles(&m, i).len())
+        .sum();
     assert_eq!(tris, want);
     // Lines are two-index faces; the edges object holds exactly the model vertices.
     assert_eq!(edges.mesh.indices.len(), 2 * m.edges.len());
@@ -106,7 +119,10 @@ fn model_json_round_trips() {
     let dir = tempfile::tempdir().unwrap();
     let written = export_all(&m, dir.path()).unwrap();
     assert_eq!(written.files.len(), 4);
-    assert_eq!(StructuredModel::load(&dir.path().join("model.json")).unwrap(), m);
+    assert_eq!(
+        StructuredModel::load(&dir.path().join("model.json")).unwrap(),
+        m
+    );
 }
 
 /// A folder that cannot be written even by root: a path below a regular file.
@@ -123,7 +139,10 @@ fn export_into_an_unwritable_folder_fails_cleanly() {
     let out = unwritable(dir.path());
     let err = export_all(&m, &out).unwrap_err().to_string();
     assert!(err.contains("model.json"), "{err}");
-    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names, vec![std::ffi::OsString::from("not_a_folder")]);
 }
 
@@ -167,4 +186,14 @@ fn a_failure_midway_leaves_complete_files_and_no_temporaries() {
     names.sort();
     assert_eq!(names, ["model.glb", "model.json", "model.mtl", "model.obj"]);
     assert!(gltf::Gltf::from_slice(&std::fs::read(dir.path().join("model.glb")).unwrap()).is_ok());
+}
+
+/// Leaves the cluttered room's model.glb where `.ci/run` hands it to the Khronos validator
+/// (`tests/gltf_validate.cjs`): target/tmp/export_sample/model.glb.
+#[test]
+fn writes_a_sample_glb_for_the_validator() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("export_sample");
+    std::fs::create_dir_all(&dir).unwrap();
+    export_all(&model("cluttered"), &dir).unwrap();
+    assert!(dir.join("model.glb").is_file());
 }

@@ -130,7 +130,9 @@ fn report(asm: &Assembly) -> serde_json::Value {
 fn print_summary(asm: &Assembly, gt: Option<&StructuredModel>) {
     let m = &asm.model;
     let kept = asm.adjacencies.iter().filter(|a| a.kept).count();
-    let bounded = (0..m.planes.len()).filter(|&i| m.plane_area(i) > 0.0).count();
+    let bounded = (0..m.planes.len())
+        .filter(|&i| m.plane_area(i) > 0.0)
+        .count();
     println!(
         "adjacencies {} observed, {kept} kept; model {} planes ({bounded} with polygons), {} \
          edges, {} vertices; {} gaps",

@@ -42,7 +42,11 @@ impl Builder {
     }
 
     fn vec3(&mut self, data: &[[f32; 3]]) -> usize {
-        let bytes: Vec<u8> = data.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
+        let bytes: Vec<u8> = data
+            .iter()
+            .flatten()
+            .flat_map(|c| c.to_le_bytes())
+            .collect();
         let view = self.view(&bytes, ARRAY_BUFFER);
         let mut min = [f32::INFINITY; 3];
         let mut max = [f32::NEG_INFINITY; 3];

@@ -12,14 +12,23 @@ use crate::model::StructuredModel;
 pub fn to_obj(model: &StructuredModel, mtl_name: &str) -> (String, String) {
     let mut obj = String::new();
     let mut mtl = String::new();
-    let _ = writeln!(obj, "# TopoGS Studio structured model: {} planes, {} edges, {} vertices",
-        model.planes.len(), model.edges.len(), model.vertices.len());
+    let _ = writeln!(
+        obj,
+        "# TopoGS Studio structured model: {} planes, {} edges, {} vertices",
+        model.planes.len(),
+        model.edges.len(),
+        model.vertices.len()
+    );
     let _ = writeln!(obj, "mtllib {mtl_name}");
     let mut next = 1usize;
     for (i, plane) in model.planes.iter().enumerate() {
         let tris = plane_triangles(model, i);
         let [r, g, b] = plane_colour(plane.id);
-        let _ = writeln!(mtl, "newmtl plane_{}\nKd {r:.4} {g:.4} {b:.4}\nd 1.0\n", plane.id);
+        let _ = writeln!(
+            mtl,
+            "newmtl plane_{}\nKd {r:.4} {g:.4} {b:.4}\nd 1.0\n",
+            plane.id
+        );
         if tris.is_empty() {
             continue;
         }
@@ -43,7 +52,9 @@ pub fn to_obj(model: &StructuredModel, mtl_name: &str) -> (String, String) {
             let _ = writeln!(obj, "v {x:.9} {y:.9} {z:.9}");
         }
         for e in &model.edges {
-            let [a, b] = e.vertices.map(|v| next + model.vertex_index(v).unwrap_or(0));
+            let [a, b] = e
+                .vertices
+                .map(|v| next + model.vertex_index(v).unwrap_or(0));
             let _ = writeln!(obj, "l {a} {b}");
         }
     }
