@@ -52,9 +52,17 @@ fn segments_on_line(m: &StructuredModel, p: usize, l: &Line3) -> usize {
 fn rejecting_an_adjacency_removes_its_edge_and_its_trimming() {
     let ex = room();
     let auto = ex.assemble(&Decisions::new()).model;
-    let (a, b) = busiest_pair(&auto);
-    let line = Line3::of_planes(&ex.planes[a], &ex.planes[b]).unwrap();
-    assert!(segments_on_line(&auto, a, &line) > 0 && segments_on_line(&auto, b, &line) > 0);
+    // A pair whose edge bounds both planes' polygons (an enclosed face on each side).
+    let (a, b, line) = auto
+        .edges
+        .iter()
+        .find_map(|e| {
+            let [a, b] = e.planes;
+            let line = Line3::of_planes(&ex.planes[a], &ex.planes[b]).unwrap();
+            (segments_on_line(&auto, a, &line) > 0 && segments_on_line(&auto, b, &line) > 0)
+                .then_some((a, b, line))
+        })
+        .expect("some edge trims both of its planes");
 
     let mut d = Decisions::new();
     d.set(a, b, Decision::Reject);

@@ -187,3 +187,13 @@ fn a_failure_midway_leaves_complete_files_and_no_temporaries() {
     assert_eq!(names, ["model.glb", "model.json", "model.mtl", "model.obj"]);
     assert!(gltf::Gltf::from_slice(&std::fs::read(dir.path().join("model.glb")).unwrap()).is_ok());
 }
+
+/// Leaves the cluttered room's model.glb where `.ci/run` hands it to the Khronos validator
+/// (`tests/gltf_validate.cjs`): target/tmp/export_sample/model.glb.
+#[test]
+fn writes_a_sample_glb_for_the_validator() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("export_sample");
+    std::fs::create_dir_all(&dir).unwrap();
+    export_all(&model("cluttered"), &dir).unwrap();
+    assert!(dir.join("model.glb").is_file());
+}
