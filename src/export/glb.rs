@@ -30,7 +30,7 @@ struct Builder {
 impl Builder {
     /// Appends a tightly packed view (4-byte aligned) and returns its index.
     fn view(&mut self, bytes: &[u8], target: u32) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -174,7 +174,7 @@ pub fn to_gltf(model: &StructuredModel) -> (Value, Vec<u8>) {
             })).collect::<Vec<_>>() }
         }));
     }
-    while b.bin.len() % 4 != 0 {
+    while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     let mut doc = json!({
@@ -197,7 +197,7 @@ pub fn to_gltf(model: &StructuredModel) -> (Value, Vec<u8>) {
 pub fn to_glb(model: &StructuredModel) -> Vec<u8> {
     let (doc, bin) = to_gltf(model);
     let mut json_bytes = serde_json::to_vec(&doc).expect("plain JSON");
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let mut total = 12 + 8 + json_bytes.len();
