@@ -3,6 +3,7 @@
 //! edge); no pipeline logic lives in this module.
 
 mod assemble;
+mod bench;
 mod eval;
 mod gui;
 mod info;
@@ -40,6 +41,7 @@ pub enum Command {
     Assemble(assemble::AssembleArgs),
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
+    Bench(bench::BenchArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -53,6 +55,7 @@ pub fn main() -> ExitCode {
         Some(Command::Init(a)) => init::run(a),
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Eval(a)) => eval::run(a),
+        Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Assemble(a)) => assemble::run(a),
         Some(Command::Reconstruct(a)) => reconstruct::run(a),
     };
