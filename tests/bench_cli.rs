@@ -12,10 +12,18 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    assert!(stdout.contains("Table 1") && stdout.contains("Table 2"), "{stdout}");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout.contains("Table 1") && stdout.contains("Table 2"),
+        "{stdout}"
+    );
     assert!(stdout.contains("demo_room / init"), "{stdout}");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let m = &v["demo_room"];
     let cd = m["chamfer_cm"].as_f64().unwrap();
     // The initial planes of the demo room are centimetres off, not metres.
