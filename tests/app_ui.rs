@@ -202,3 +202,31 @@ fn saving_then_opening_a_project_restores_decisions_and_model() {
     assert!(d2.init == init, "the saved initialization comes back");
     h2.run_steps(1);
 }
+
+#[test]
+fn exporting_from_the_app_writes_the_model_files_and_a_loadable_ply() {
+    let mut h = harness("demo", SIZE);
+    press_assemble(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    let model_dir = dir.path().join("model");
+    h.state_mut()
+        .apply(UiAction::ExportModel(model_dir.clone()));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    for f in ["model.json", "model.glb", "model.obj", "model.mtl"] {
+        assert!(
+            std::fs::metadata(model_dir.join(f)).is_ok_and(|m| m.len() > 0),
+            "{f} missing"
+        );
+    }
+    let ply = dir.path().join("gaussians.ply");
+    h.state_mut().apply(UiAction::ExportPly(ply.clone()));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let back = topogs::splat::ply::read_ply(&ply).expect("the PLY loads in the project's reader");
+    let expected = h.state().document().map(|_| ()).and(Some(()));
+    assert!(expected.is_some());
+    assert!(
+        back.gaussians.len() > 1000,
+        "{} Gaussians",
+        back.gaussians.len()
+    );
+}

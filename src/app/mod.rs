@@ -39,7 +39,10 @@ pub enum UiAction {
     /// Assemble the model with the current planes and decisions (runs on a worker thread).
     Assemble,
     SaveProject(std::path::PathBuf),
-    ExportModelJson(std::path::PathBuf),
+    /// Write model.json, model.glb and model.obj (+ .mtl) into a folder.
+    ExportModel(std::path::PathBuf),
+    /// Write the Gaussians as a standard 3DGS PLY with a `plane_id` property.
+    ExportPly(std::path::PathBuf),
 }
 
 /// The state of the view, not of the document: selection, camera, panels.
@@ -123,10 +126,12 @@ fn scene_for(doc: &Document, generation: u64) -> SplatScene {
             sh[ch] = (c[ch] as f32 / 255.0 - 0.5) / SH_C0;
         }
     }
+    let plane_ids = anchored.plane_ids.iter().map(|&p| p as f32).collect();
     SplatScene {
         generation,
         gaussians,
         by_plane,
+        plane_ids,
     }
 }
 
@@ -237,6 +242,11 @@ impl TopoApp {
 
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
+    }
+
+    /// Gaussians in the viewport (0 before anything is loaded).
+    pub fn gaussian_count(&self) -> usize {
+        self.scene.as_ref().map_or(0, |s| s.gaussians.len())
     }
 
     pub fn view_state(&mut self) -> &mut ViewState {
@@ -376,11 +386,24 @@ impl TopoApp {
             UiAction::Open(path) => self.open(path),
             UiAction::Assemble => self.start_assembly(),
             UiAction::SaveProject(dir) => self.save_project(&dir),
-            UiAction::ExportModelJson(path) => {
+            UiAction::ExportModel(dir) => {
                 if let Some(m) = self.doc.as_ref().and_then(|d| d.model.as_ref()) {
-                    if let Err(e) = m.save(&path) {
-                        self.error = Some(format!("could not export: {e}"));
-                    }
+                    let r = crate::io::create_dir_all(&dir)
+                        .map_err(|e| e.to_string())
+                        .and_then(|_| {
+                            crate::export::export_all(m, &dir).map_err(|e| e.to_string())
+                        });
+                    self.error = r.err().map(|e| format!("could not export: {e}"));
+                }
+            }
+            UiAction::ExportPly(path) => {
+                if let Some(s) = &self.scene {
+                    let r = crate::splat::ply::write_ply(
+                        &path,
+                        &s.gaussians,
+                        &[("plane_id", &s.plane_ids)],
+                    );
+                    self.error = r.err().map(|e| format!("could not export: {e}"));
                 }
             }
         }
@@ -414,14 +437,32 @@ impl TopoApp {
                 }
                 let has_model = self.doc.as_ref().is_some_and(|d| d.model.is_some());
                 if ui
-                    .add_enabled(has_model, egui::Button::new("Export model.json..."))
+                    .add_enabled(
+                        has_model,
+                        egui::Button::new("Export model (glb, obj, json)..."),
+                    )
                     .clicked()
                 {
                     if let Some(p) = rfd::FileDialog::new()
-                        .set_file_name("model.json")
+                        .set_title("Export the model into folder")
+                        .pick_folder()
+                    {
+                        actions.push(UiAction::ExportModel(p));
+                    }
+                    ui.close();
+                }
+                if ui
+                    .add_enabled(
+                        self.scene.is_some(),
+                        egui::Button::new("Export Gaussians (ply)..."),
+                    )
+                    .clicked()
+                {
+                    if let Some(p) = rfd::FileDialog::new()
+                        .set_file_name("gaussians.ply")
                         .save_file()
                     {
-                        actions.push(UiAction::ExportModelJson(p));
+                        actions.push(UiAction::ExportPly(p));
                     }
                     ui.close();
                 }

@@ -45,6 +45,8 @@ pub struct SplatScene {
     pub gaussians: HostGaussians,
     /// The same Gaussians coloured by plane, for the plane-id mode.
     pub by_plane: HostGaussians,
+    /// Each Gaussian's plane id (-1 for free ones), as the PLY export writes it.
+    pub plane_ids: Vec<f32>,
 }
 
 #[repr(C)]
