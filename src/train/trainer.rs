@@ -17,7 +17,7 @@ use super::config::TrainConfig;
 use super::geo::{geo_loss, GeoLoss};
 use super::image_loss::{psnr, rgb_loss};
 use super::planes::{control, resolve, ControlReport, PlaneState};
-use super::topo::{topo_term, Plane, PlaneGrad};
+use super::topo::{topo_term, Plane, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
 use crate::gpu::GpuContext;
 use crate::init::InitResult;
@@ -467,30 +467,36 @@ impl Trainer {
         Ok(stats)
     }
 
-    /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
-    fn topo_into(&self, v: usize, grads: &mut [PlaneGrad]) -> f64 {
-        let planes = self.current_planes();
-        let mut loss = 0.0;
-        let lam = self.config.topo_weight as f64;
-        for o in &self.views[v].observations {
-            let (Some(i), Some(j)) = (
-                resolve(&self.planes, o.planes[0]),
-                resolve(&self.planes, o.planes[1]),
-            ) else {
-                continue;
-            };
+    /// The topology term of each observation of view `v` whose two planes still exist and are
+    /// distinct (plane control may have merged them), with the planes' current indices.
+    fn view_topo_terms<'a>(
+        &'a self,
+        v: usize,
+        planes: &'a [Plane],
+    ) -> impl Iterator<Item = (&'a Observation, usize, usize, TopoTerm)> + 'a {
+        self.views[v].observations.iter().filter_map(move |o| {
+            let i = resolve(&self.planes, o.planes[0])?;
+            let j = resolve(&self.planes, o.planes[1])?;
             if i == j {
-                continue;
+                return None;
             }
-            let Some(term) = topo_term(
+            let t = topo_term(
                 &self.views[v].camera,
                 planes[i],
                 planes[j],
                 &o.boundary,
                 self.config.topo_tau,
-            ) else {
-                continue;
-            };
+            )?;
+            Some((o, i, j, t))
+        })
+    }
+
+    /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
+    fn topo_into(&self, v: usize, grads: &mut [PlaneGrad]) -> f64 {
+        let planes = self.current_planes();
+        let mut loss = 0.0;
+        let lam = self.config.topo_weight as f64;
+        for (_, i, j, term) in self.view_topo_terms(v, &planes) {
             loss += term.w * term.mu;
             let s = lam * term.w;
             grads[i] += PlaneGrad {
@@ -625,25 +631,7 @@ impl Trainer {
         let planes = self.current_planes();
         let mut by_id: std::collections::BTreeMap<usize, AdjacencyStats> = Default::default();
         for &v in &self.train_views {
-            for o in &self.views[v].observations {
-                let (Some(i), Some(j)) = (
-                    resolve(&self.planes, o.planes[0]),
-                    resolve(&self.planes, o.planes[1]),
-                ) else {
-                    continue;
-                };
-                if i == j {
-                    continue;
-                }
-                let Some(t) = topo_term(
-                    &self.views[v].camera,
-                    planes[i],
-                    planes[j],
-                    &o.boundary,
-                    self.config.topo_tau,
-                ) else {
-                    continue;
-                };
+            for (o, i, j, t) in self.view_topo_terms(v, &planes) {
                 let e = by_id.entry(o.adjacency).or_insert(AdjacencyStats {
                     id: o.adjacency,
                     planes: [i.min(j), i.max(j)],
