@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use egui::{Color32, RichText};
 
 use super::document::{pair, Command, Decision, Document};
-use super::topology::{boundary_stats, projected_line, EdgeStats};
+use super::topology::{edge_stats, EdgeStats};
 use super::{UiAction, ViewState};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -55,12 +55,12 @@ pub fn rows(doc: &Document) -> Vec<Row> {
                 .iter()
                 .filter_map(|r| {
                     let cam = &doc.dataset.views.get(r.view)?.camera;
-                    let line = projected_line(
+                    edge_stats(
                         cam,
                         &doc.init.planes[a.planes[0]],
                         &doc.init.planes[a.planes[1]],
-                    )?;
-                    Some(boundary_stats(doc.init.observation(*r), line))
+                        doc.init.observation(*r),
+                    )
                 })
                 .collect();
             let stats = EdgeStats {

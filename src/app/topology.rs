@@ -1,14 +1,16 @@
 //! What the app shows about each adjacency: the projected intersection line l_ij of the current
-//! planes in a view, and the statistics of its boundary pixels B_ij against it (mu_ij, the mean
-//! distance in pixels; sigma2_ij, its variance; w_ij = exp(-(mu + sigma2) / tau), paper Eq. 6).
+//! planes in a view, and mu_ij, sigma2_ij and w_ij of its boundary pixels B_ij, taken from the
+//! optimizer's own `train::topo::topo_term` so that the numbers on screen are the ones L_topo
+//! uses.
 
 use glam::{DVec2, DVec3};
 
 use crate::init::{AdjacencyObservation, GlobalPlane};
 use crate::model::geometry::two_plane_line;
 use crate::scene::Camera;
+use crate::train::topo::{topo_term, Plane};
 
-/// The paper's temperature for w_ij.
+/// The paper's temperature for w_ij (`TrainConfig::topo_tau`'s default).
 pub const TAU: f64 = 50.0;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -18,8 +20,8 @@ pub struct EdgeStats {
     pub w: f64,
 }
 
-/// The image line of the 3D intersection of two planes, as a point and unit direction, or None
-/// when the planes are parallel or the line is behind the camera.
+/// The image line of the 3D intersection of two planes, as a point and unit direction, for
+/// drawing; None when the planes are parallel or the line is behind the camera.
 pub fn projected_line(camera: &Camera, a: &GlobalPlane, b: &GlobalPlane) -> Option<(DVec2, DVec2)> {
     let (p, dir) = two_plane_line((DVec3::from(a.normal), a.d), (DVec3::from(b.normal), b.d))?;
     // Two points of the line in front of the camera: start from the point nearest the camera.
@@ -33,26 +35,21 @@ pub fn projected_line(camera: &Camera, a: &GlobalPlane, b: &GlobalPlane) -> Opti
     (d.length() > 1e-9).then(|| (q0, d.normalize()))
 }
 
-pub fn boundary_stats(obs: &AdjacencyObservation, line: (DVec2, DVec2)) -> EdgeStats {
-    let (p, d) = line;
-    let n = DVec2::new(-d.y, d.x);
-    let dist: Vec<f64> = obs
-        .boundary
-        .iter()
-        .map(|q| {
-            (DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5) - p)
-                .dot(n)
-                .abs()
-        })
-        .collect();
-    if dist.is_empty() {
-        return EdgeStats::default();
-    }
-    let mu = dist.iter().sum::<f64>() / dist.len() as f64;
-    let sigma2 = dist.iter().map(|x| (x - mu) * (x - mu)).sum::<f64>() / dist.len() as f64;
-    EdgeStats {
-        mu,
-        sigma2,
-        w: (-(mu + sigma2) / TAU).exp(),
-    }
+/// mu, sigma2 and w of an observation under two planes; None for parallel planes or no pixels.
+pub fn edge_stats(
+    camera: &Camera,
+    a: &GlobalPlane,
+    b: &GlobalPlane,
+    obs: &AdjacencyObservation,
+) -> Option<EdgeStats> {
+    let plane = |p: &GlobalPlane| Plane {
+        n: DVec3::from(p.normal),
+        d: p.d,
+    };
+    let t = topo_term(camera, plane(a), plane(b), &obs.boundary, TAU)?;
+    Some(EdgeStats {
+        mu: t.mu,
+        sigma2: t.sigma2,
+        w: t.w,
+    })
 }

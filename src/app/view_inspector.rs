@@ -8,7 +8,7 @@ use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle,
 use glam::DVec2;
 
 use super::document::{pair, Decision, Document};
-use super::topology::{boundary_stats, projected_line};
+use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
 
 /// Image textures of the shown view, made once per view selection.
@@ -113,9 +113,7 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             &doc.init.planes[obs.planes[0]],
             &doc.init.planes[obs.planes[1]],
         );
-        let stats = projected_line(&cam, planes.0, planes.1)
-            .map(|l| boundary_stats(obs, l))
-            .unwrap_or_default();
+        let stats = edge_stats(&cam, planes.0, planes.1, obs).unwrap_or_default();
         let decision = doc.decision(pair(obs.planes[0], obs.planes[1]));
         let selected = view.selected == Some(obs.adjacency);
         let width = if selected { 4.0 } else { 2.0 };
@@ -194,12 +192,12 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             .filter(|r| r.view == view.view)
             .map(|r| {
                 let obs = doc.init.observation(*r);
-                let s = projected_line(
+                let s = edge_stats(
                     &cam,
                     &doc.init.planes[a.planes[0]],
                     &doc.init.planes[a.planes[1]],
+                    obs,
                 )
-                .map(|l| boundary_stats(obs, l))
                 .unwrap_or_default();
                 format!("mu {:.2} px   sigma2 {:.2}   w {:.3}", s.mu, s.sigma2, s.w)
             })
