@@ -139,3 +139,41 @@ fn one_view_and_a_view_without_planes_train_without_crashing() {
     }
     assert!(t.all_finite());
 }
+
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    let (ds, init) = scene(3);
+    let run = || {
+        let mut t = Trainer::new(ctx(), &ds, &init, config(12)).unwrap();
+        let mut views = Vec::new();
+        while !t.done() {
+            views.push(t.step().unwrap().view);
+        }
+        (views, t.gaussians().clone(), t.planes().to_vec())
+    };
+    let (va, ga, pa) = run();
+    let (vb, gb, pb) = run();
+    assert_eq!(va, vb, "the view order follows the seed");
+    assert_eq!(ga.len(), gb.len());
+    // Float atomics may add in another order: equal up to rounding, not bit for bit.
+    let close = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= 1e-4 * (1.0 + x.abs()))
+    };
+    assert!(close(
+        bytemuck::cast_slice(&ga.means),
+        bytemuck::cast_slice(&gb.means)
+    ));
+    assert!(close(&ga.sh, &gb.sh));
+    assert!(close(&ga.logit_opacities, &gb.logit_opacities));
+    for (a, b) in pa.iter().zip(&pb) {
+        assert!(
+            (a.d - b.d).abs() < 1e-6,
+            "plane {} offset {} vs {}",
+            a.id,
+            a.d,
+            b.d
+        );
+    }
+}

@@ -72,10 +72,16 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     );
     let mut stage_seconds = [0.0f64; 2];
     let mut last = None;
+    let mut parts = crate::train::StepTimings::default();
     while !t.done() {
         let s0 = Instant::now();
         let s = t.step()?;
         stage_seconds[(s.stage - 1) as usize] += s0.elapsed().as_secs_f64();
+        parts.render += s.timings.render;
+        parts.losses += s.timings.losses;
+        parts.backward += s.timings.backward;
+        parts.update += s.timings.update;
+        parts.structure += s.timings.structure;
         bar.set_position(s.iteration as u64 + 1);
         bar.set_prefix(format!("stage {}", s.stage));
         bar.set_message(format!(
@@ -105,7 +111,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         "iterations": a.iters,
         "settings": config,
         "seconds": { "init": t_init, "train": t_train, "stage1": stage_seconds[0],
-                     "stage2": stage_seconds[1], "assemble": 0.0 },
+                     "stage2": stage_seconds[1], "assemble": 0.0, "step_parts": parts },
         "iterations_per_second": a.iters as f64 / t_train.max(1e-9),
         "final_losses": { "rgb": losses.rgb, "scale": losses.scale, "geo": losses.geo,
                           "topo": losses.topo },
@@ -123,6 +129,10 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         t_train,
         a.iters as f64 / t_train.max(1e-9),
         t.gaussians().len()
+    );
+    println!(
+        "step time: render {:.1} s, losses {:.1} s, backward {:.1} s, update {:.1} s, structure {:.1} s",
+        parts.render, parts.losses, parts.backward, parts.update, parts.structure
     );
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
     println!(

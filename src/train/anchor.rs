@@ -17,8 +17,11 @@ pub struct AnchorParams {
     pub stride_px: u32,
     /// Grid stride for free Gaussians on pixels with no plane but a depth prior; 0: none.
     pub free_stride_px: u32,
-    /// In-plane standard deviation as a share of the grid spacing on the plane: 0.7 overlaps
-    /// neighbours enough that the initial render has no holes, not so much that it blurs.
+    /// In-plane standard deviation as a share of the grid spacing on the plane: 0.6 overlaps
+    /// neighbours enough that the initial render has few holes. Wider ones bias the rendered
+    /// depth of a slanted plane toward the camera (front-to-back compositing lets the nearer
+    /// neighbour win): measured on the demo room's held-out views at the start, the median
+    /// depth error is 3.0 cm at 0.7 and 2.0 cm at 0.6, while 0.5 leaves holes (PSNR 20.7 dB).
     pub footprint: f64,
     /// Smallest (normal) scale as a share of the in-plane one: flat, but not degenerate.
     pub flat_ratio: f64,
@@ -26,6 +29,11 @@ pub struct AnchorParams {
     /// they start nearly opaque and the depth they render is that of the plane).
     pub opacity: f64,
     pub sh_degree: u32,
+    /// Several views sample the same wall: a sample is left out when one from a view that
+    /// samples the plane finer (its colour is sharper) lies within this share of its grid
+    /// spacing. 0.6 keeps a view's own grid whole on a frontal plane and about a third of
+    /// all views' samples on the demo room; 0 keeps every sample.
+    pub cell: f64,
     /// Upper bound on the count; a regular thinning keeps every k-th one beyond it.
     pub max_gaussians: usize,
 }
@@ -35,10 +43,11 @@ impl Default for AnchorParams {
         AnchorParams {
             stride_px: 4,
             free_stride_px: 0,
-            footprint: 0.7,
+            footprint: 0.6,
             flat_ratio: 0.02,
             opacity: 0.9,
             sh_degree: 3,
+            cell: 0.6,
             max_gaussians: 300_000,
         }
     }
@@ -70,6 +79,64 @@ fn frame_with_normal(n: DVec3) -> DQuat {
     let t1 = helper.cross(n).normalize();
     let t2 = n.cross(t1);
     DQuat::from_mat3(&DMat3::from_cols(t1, t2, n)).normalize()
+}
+
+/// A planar sample before the per-plane thinning: where, how far apart its view samples the
+/// plane there, and what it shows.
+struct Candidate {
+    mean: DVec3,
+    spacing: f64,
+    rgb: [u8; 3],
+    plane: usize,
+    /// Position in the input (view, row, column) order, which the output keeps.
+    order: usize,
+}
+
+/// The candidates left after the per-plane thinning (see `AnchorParams::cell`), in input
+/// order.
+fn thin_per_plane(cands: Vec<Candidate>, planes: &[DVec3], cell: f64) -> Vec<Candidate> {
+    if cell <= 0.0 {
+        return cands;
+    }
+    let mut by_plane: Vec<Vec<Candidate>> = (0..planes.len()).map(|_| Vec::new()).collect();
+    for c in cands {
+        by_plane[c.plane].push(c);
+    }
+    let mut out = Vec::new();
+    for (p, mut list) in by_plane.into_iter().enumerate() {
+        if list.is_empty() {
+            continue;
+        }
+        let mut sp: Vec<f64> = list.iter().map(|c| c.spacing).collect();
+        sp.sort_by(f64::total_cmp);
+        let size = (cell * sp[sp.len() / 2]).max(1e-6);
+        let frame = frame_with_normal(planes[p]);
+        let (t1, t2) = (frame * DVec3::X, frame * DVec3::Y);
+        // Stable sort: equal spacings keep the input (view, row, column) order.
+        list.sort_by(|a, b| a.spacing.total_cmp(&b.spacing));
+        // Finest first: a sample is dropped when a kept one lies within `cell` of its own
+        // spacing (a view's grid neighbours are a whole spacing apart, so a view never thins
+        // itself on a frontal plane; only other views' samples on the same spot go).
+        let mut kept: std::collections::HashMap<(i64, i64), Vec<glam::DVec2>> = Default::default();
+        for c in list {
+            let q = glam::DVec2::new(c.mean.dot(t1), c.mean.dot(t2));
+            let r = cell * c.spacing;
+            let k = (r / size).ceil() as i64;
+            let (cx, cy) = ((q.x / size).floor() as i64, (q.y / size).floor() as i64);
+            let near = (-k..=k).any(|dx| {
+                (-k..=k).any(|dy| {
+                    kept.get(&(cx + dx, cy + dy))
+                        .is_some_and(|v| v.iter().any(|o| o.distance(q) < r))
+                })
+            });
+            if !near {
+                kept.entry((cx, cy)).or_default().push(q);
+                out.push(c);
+            }
+        }
+    }
+    out.sort_by_key(|c| c.order);
+    out
 }
 
 struct Builder {
@@ -127,6 +194,9 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
         plane_ids: Vec::new(),
         coeffs,
     };
+    let mut cands = Vec::new();
+    // Free Gaussians go after the planar ones: (mean, scale, colour).
+    let mut free: Vec<(DVec3, f64, [u8; 3])> = Vec::new();
     for vi in &init.views {
         let Some(view) = dataset.views.get(vi.view) else {
             continue;
@@ -151,10 +221,13 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
             // view (1 / cos along the tilt; its square root as one isotropic compromise).
             let (_, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
             let cos = (n.dot(dir.normalize())).abs().max(0.2);
-            let s = params.footprint * params.stride_px as f64 * depth / f / cos.sqrt();
-            let scales = DVec3::new(s, s, s * params.flat_ratio);
-            let rgb = view.image.get_pixel(x, y).0;
-            b.push(mean, frame_with_normal(n), scales, params.opacity, rgb, p);
+            cands.push(Candidate {
+                mean,
+                spacing: params.stride_px as f64 * depth / f / cos.sqrt(),
+                rgb: view.image.get_pixel(x, y).0,
+                plane: p as usize,
+                order: cands.len(),
+            });
         }
         if params.free_stride_px == 0 {
             continue;
@@ -176,15 +249,36 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
             let (origin, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
             let s = params.footprint * params.free_stride_px as f64 * z / f;
             let rgb = view.image.get_pixel(x, y).0;
-            b.push(
-                origin + dir * z,
-                DQuat::IDENTITY,
-                DVec3::splat(s),
-                params.opacity * 0.5,
-                rgb,
-                -1,
-            );
+            free.push((origin + dir * z, s, rgb));
         }
+    }
+    let normals: Vec<DVec3> = init
+        .planes
+        .iter()
+        .map(|p| DVec3::from_array(p.normal).normalize())
+        .collect();
+    for c in thin_per_plane(cands, &normals, params.cell) {
+        let s = params.footprint * c.spacing;
+        let scales = DVec3::new(s, s, s * params.flat_ratio);
+        let n = normals[c.plane];
+        b.push(
+            c.mean,
+            frame_with_normal(n),
+            scales,
+            params.opacity,
+            c.rgb,
+            c.plane as i32,
+        );
+    }
+    for (mean, s, rgb) in free {
+        b.push(
+            mean,
+            DQuat::IDENTITY,
+            DVec3::splat(s),
+            params.opacity * 0.5,
+            rgb,
+            -1,
+        );
     }
     let n = b.plane_ids.len();
     if n > params.max_gaussians && params.max_gaussians > 0 {
@@ -292,7 +386,7 @@ mod tests {
         let a = anchored_gaussians(&ds, &init, &AnchorParams::default());
         let f = ds.views[0].camera.intrinsics.fx;
         // The central ray is almost perpendicular to the wall at depth 3.
-        let expect = 0.7 * 4.0 * 3.0 / f;
+        let expect = 0.6 * 4.0 * 3.0 / f;
         let s = a.gaussians.log_scales[0][0].exp() as f64;
         assert!(
             (s / expect - 1.0).abs() < 0.15,
@@ -343,5 +437,22 @@ mod tests {
         assert!(anchored_gaussians(&ds, &init, &AnchorParams::default())
             .gaussians
             .is_empty());
+    }
+
+    #[test]
+    fn a_second_view_of_the_same_wall_adds_no_gaussians() {
+        let (mut ds, mut init) = wall_scene();
+        ds.views.push(ds.views[0].clone());
+        let mut second = init.views[0].clone();
+        second.view = 1;
+        init.views.push(second);
+        let mut p = AnchorParams {
+            cell: 0.0,
+            ..Default::default()
+        };
+        assert_eq!(anchored_gaussians(&ds, &init, &p).gaussians.len(), 24);
+        p.cell = AnchorParams::default().cell;
+        let a = anchored_gaussians(&ds, &init, &p);
+        assert_eq!(a.gaussians.len(), 12, "one view's grid, whole");
     }
 }

@@ -20,6 +20,13 @@ pub struct TrainConfig {
     pub geo: bool,
     /// Share of the run in stage 1 (paper: 4k of 6k).
     pub stage1_fraction: f64,
+    /// Whether the planes learn in stage 1 too. Off by default: in stage 1 the Gaussians are
+    /// still fitting colour, and the depth they render on a slanted plane is biased toward the
+    /// camera by front-to-back compositing (a median of 1.6 cm on the demo room at the start),
+    /// which L_geo would carry into the planes: measured, their depth error rose from 0.83 to
+    /// 1.04 cm over 200 stage-1 steps. In stage 2 (or the same third of a run without L_topo)
+    /// the planes learn from L_geo and L_topo.
+    pub planes_in_stage1: bool,
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
     /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
@@ -29,6 +36,16 @@ pub struct TrainConfig {
     pub geo_depth_weight: f32,
     /// Weight of |N - N_pi|_1 in L_geo.
     pub geo_normal_weight: f32,
+    /// L_geo's outlier rule (see `geo::GeoParams`): 3 times the plane's median residual in
+    /// the view, and never under 1% of the depth, so a plane that starts centimetres off
+    /// still sees all its own pixels.
+    pub geo_outlier_factor: f64,
+    pub geo_outlier_floor: f64,
+    /// Huber joints of L_geo (see `geo::GeoParams`): 2 mm of depth and 0.01 of a normal
+    /// component, well under the init planes' errors (about 1 cm and 1 degree) yet far above
+    /// float32 rounding.
+    pub geo_huber_depth: f64,
+    pub geo_huber_normal: f64,
     /// lambda_4: L_topo is in pixels; 0.02 per pixel makes a 5 px misalignment weigh about a
     /// tenth of the photometric loss at its start.
     pub topo_weight: f32,
@@ -43,7 +60,11 @@ pub struct TrainConfig {
     pub lr_opacity: f32,
     pub lr_scale: f32,
     pub lr_rotation: f32,
-    /// Plane normal (per component, renormalised) and offset (times extent); decayed tenfold.
+    /// Plane normal (per component, renormalised; radians a step at most) and offset (times
+    /// extent), decayed tenfold. Adam moves a parameter by up to its rate every step whatever
+    /// the gradient's size, so these bound how far a plane can go: 5e-5 turns a normal at most
+    /// about 10 degrees over 6000 steps and the offset about half the extent, a few times the
+    /// init errors, while a random walk of sign noise stays near a tenth of a degree.
     pub lr_plane_normal: f64,
     pub lr_plane_offset: f64,
     /// Densification window and period as shares of `iters` (3DGS: 500 to 15k every 100 of 30k).
@@ -77,10 +98,15 @@ impl Default for TrainConfig {
             topo: true,
             geo: true,
             stage1_fraction: 2.0 / 3.0,
+            planes_in_stage1: false,
             ssim_weight: 0.2,
             scale_weight: 100.0,
             geo_depth_weight: 1.0,
             geo_normal_weight: 0.1,
+            geo_outlier_factor: 3.0,
+            geo_outlier_floor: 0.01,
+            geo_huber_depth: 0.002,
+            geo_huber_normal: 0.01,
             topo_weight: 0.02,
             topo_tau: 50.0,
             lr_position: 1.6e-4,
@@ -90,8 +116,8 @@ impl Default for TrainConfig {
             lr_opacity: 0.05,
             lr_scale: 5e-3,
             lr_rotation: 1e-3,
-            lr_plane_normal: 5e-4,
-            lr_plane_offset: 2e-4,
+            lr_plane_normal: 5e-5,
+            lr_plane_offset: 2e-5,
             densify_from: 0.05,
             densify_until: 0.5,
             densify_every: 1.0 / 60.0,
@@ -111,6 +137,15 @@ impl TrainConfig {
     /// First iteration of stage 2 (L_topo on).
     pub fn stage2_start(&self) -> u32 {
         (self.iters as f64 * self.stage1_fraction).round() as u32
+    }
+
+    /// First iteration at which the planes learn (see `planes_in_stage1`).
+    pub fn planes_from(&self) -> u32 {
+        if self.planes_in_stage1 {
+            0
+        } else {
+            self.stage2_start()
+        }
     }
 
     /// Whether adaptive plane control runs after iteration `it` (every third of the run).

@@ -1,9 +1,10 @@
 //! L_geo (paper Eq. 3) on the planar pixels of one view: lambda_d |D - D_pi| + lambda_n
 //! |N - N_pi|_1, averaged over the pixels whose plane the ray meets in front of the camera,
-//! with gradients to the rendered depth and normal (into the rasterizer's upstream layout) and
+//! leaving out outlier pixels (see `geo_loss`), with gradients to the rendered depth and normal (into the rasterizer's upstream layout) and
 //! to the planes. D_pi = -(n . C + d) / (n . r) for the pixel ray r with camera z 1, so
 //! dD_pi/dn = -X / (n . r) (X the ray's point on the plane) and dD_pi/dd = -1 / (n . r).
-//! N_pi is n flipped toward the camera, as the rasterizer flips the rendered normals.
+//! N_pi is n flipped toward the camera, as the rasterizer flips the rendered normals; the
+//! rendered normal is divided by the rendered alpha first, as the depth is.
 
 use glam::{DVec2, DVec3};
 
@@ -34,33 +35,66 @@ pub fn plane_depth(cam: &Camera, plane_of_pixel: &[i32], planes: &[Plane]) -> Ve
         .collect()
 }
 
+/// Weights of L_geo and its outlier rule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeoParams {
+    pub depth_weight: f32,
+    pub normal_weight: f32,
+    /// A pixel whose |D - D_pi| exceeds this many times the median of its plane in the view
+    /// (and `outlier_floor` of its depth) is an occlusion boundary, a mislabel or a floater: a
+    /// blend of another surface's depth. It still pulls the Gaussians it renders toward the
+    /// plane (that is what removes floaters) but gives the plane no gradient.
+    pub outlier_factor: f64,
+    pub outlier_floor: f64,
+    /// Below these residuals (metres, normal components) the L1 becomes quadratic (Huber,
+    /// value matched at the joint): the sign of a float-rounding residual is not random noise,
+    /// and Adam would follow it at full rate.
+    pub huber_depth: f64,
+    pub huber_normal: f64,
+}
+
+/// Huber with L1 slope 1 beyond `delta`: (value, derivative).
+fn huber(r: f64, delta: f64) -> (f64, f64) {
+    if r.abs() >= delta || delta <= 0.0 {
+        (r.abs(), r.signum())
+    } else {
+        (0.5 * (r * r / delta + delta), r / delta)
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GeoLoss {
     pub loss: f32,
-    /// Mean |D - D_pi| in metres and mean |N - N_pi|_1 over the same pixels.
+    /// Mean |D - D_pi| in metres and mean |N - N_pi|_1 over the inlier pixels.
     pub depth: f32,
     pub normal: f32,
     pub pixels: usize,
+    /// Planar pixels left out of the planes' gradient as outliers.
+    pub outliers: usize,
 }
 
 /// `image` is the forward output ([H*W][8]); adds `scale` * dL/d(image) into `upstream` (same
 /// layout) and `scale` * dL/d(plane) into `plane_grads`.
+///
+/// Why the outlier rule: L1's gradient is a sign, and Adam normalises the plane's gradient, so
+/// any net imbalance of signs moves a plane at its full rate. Boundary pixels, where the
+/// rendered depth blends a nearer or farther surface, are such an imbalance.
 #[allow(clippy::too_many_arguments)]
 pub fn geo_loss(
     cam: &Camera,
     plane_of_pixel: &[i32],
     planes: &[Plane],
     image: &[f32],
-    depth_weight: f32,
-    normal_weight: f32,
+    params: &GeoParams,
     scale: f32,
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
 ) -> GeoLoss {
     let w = cam.intrinsics.width as usize;
     let c = cam.center();
-    // Pass 1: which pixels count (their mean needs the count first).
+    // Pass 1: which pixels have a plane in front and a rendered surface.
     let mut px: Vec<(usize, f64, DVec3, f64)> = Vec::new();
+    let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); planes.len()];
     for (i, &p) in plane_of_pixel.iter().enumerate() {
         if p < 0 {
             continue;
@@ -71,23 +105,44 @@ pub fn geo_loss(
         let t = -(pl.n.dot(c) + pl.d) / den;
         if den.abs() > 1e-9 && t.is_finite() && t > 1e-3 && image[i * IMAGE_CHANNELS + 7] > 0.05 {
             px.push((i, t, r, den));
+            residuals[p as usize].push((image[i * IMAGE_CHANNELS + 3] as f64 - t).abs());
         }
     }
+    let medians: Vec<f64> = residuals
+        .iter_mut()
+        .map(|r| {
+            if r.is_empty() {
+                return 0.0;
+            }
+            let k = r.len() / 2;
+            *r.select_nth_unstable_by(k, f64::total_cmp).1
+        })
+        .collect();
     if px.is_empty() {
         return GeoLoss::default();
     }
+    let inlier = |i: usize, t: f64| {
+        let p = plane_of_pixel[i] as usize;
+        let dd = (image[i * IMAGE_CHANNELS + 3] as f64 - t).abs();
+        dd <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
+    };
+    let (dw, nw) = (params.depth_weight as f64, params.normal_weight as f64);
     let inv = 1.0 / px.len() as f64;
-    let (mut sd, mut sn) = (0.0f64, 0.0f64);
+    let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
+    let mut outliers = 0;
     for &(i, t, r, den) in &px {
         let p = plane_of_pixel[i] as usize;
+        let keep = inlier(i, t);
+        outliers += usize::from(!keep);
         let pl = planes[p];
         let base = i * IMAGE_CHANNELS;
         let dd = image[base + 3] as f64 - t;
         sd += dd.abs();
-        let sdd = dd.signum();
-        upstream[base + 3] += scale * (depth_weight as f64 * sdd * inv) as f32;
+        let (ld, sdd) = huber(dd, params.huber_depth);
+        sl += dw * ld;
+        upstream[base + 3] += scale * (dw * sdd * inv) as f32;
         // dL/dD_pi = -lambda_d sign / N.
-        let g_dpi = -(depth_weight as f64) * sdd * inv * scale as f64;
+        let g_dpi = -dw * sdd * inv * scale as f64;
         let x = c + r * t;
         let mut g = PlaneGrad {
             n: g_dpi * (-x / den),
@@ -95,22 +150,35 @@ pub fn geo_loss(
         };
         let flip = if den < 0.0 { 1.0 } else { -1.0 };
         let npi = pl.n * flip;
+        // The rendered normal is alpha-weighted, like the depth before its division: compare
+        // N / alpha, or every pixel short of full alpha would pull the plane's normal toward
+        // the sign vector of its components.
+        let alpha = image[base + 7] as f64;
+        let mut g_alpha = 0.0;
         for k in 0..3 {
-            let dn = image[base + 4 + k] as f64 - npi[k];
+            let nk = image[base + 4 + k] as f64;
+            let dn = nk / alpha - npi[k];
             sn += dn.abs();
-            let s = dn.signum() * normal_weight as f64 * inv;
-            upstream[base + 4 + k] += scale * s as f32;
+            let (ln, sg) = huber(dn, params.huber_normal);
+            sl += nw * ln;
+            let s = sg * nw * inv;
+            upstream[base + 4 + k] += scale * (s / alpha) as f32;
+            g_alpha -= s * nk / (alpha * alpha);
             g.n[k] -= scale as f64 * s * flip;
         }
-        plane_grads[p] += g;
+        upstream[base + 7] += scale * g_alpha as f32;
+        if keep {
+            plane_grads[p] += g;
+        }
     }
     let depth = (sd * inv) as f32;
     let normal = (sn * inv) as f32;
     GeoLoss {
-        loss: depth_weight * depth + normal_weight * normal,
+        loss: (sl * inv) as f32,
         depth,
         normal,
         pixels: px.len(),
+        outliers,
     }
 }
 
@@ -118,6 +186,16 @@ pub fn geo_loss(
 mod tests {
     use super::*;
     use crate::scene::Intrinsics;
+
+    /// Every pixel of the test image is an inlier under these.
+    const PARAMS: GeoParams = GeoParams {
+        depth_weight: 1.0,
+        normal_weight: 0.1,
+        outlier_factor: 1e9,
+        outlier_floor: 0.0,
+        huber_depth: 0.0,
+        huber_normal: 0.0,
+    };
 
     fn setup() -> (Camera, Vec<i32>, Vec<Plane>, Vec<f32>) {
         let k = Intrinsics::from_fov(8, 6, 60.0);
@@ -148,12 +226,12 @@ mod tests {
         let mut up = vec![0.0; image.len()];
         let mut g = vec![PlaneGrad::default()];
         geo_loss(
-            &cam, &labels, &planes, &image, 1.0, 0.1, 1.0, &mut up, &mut g,
+            &cam, &labels, &planes, &image, &PARAMS, 1.0, &mut up, &mut g,
         );
         let loss = |pl: Plane| {
             let mut up = vec![0.0; image.len()];
             let mut g = vec![PlaneGrad::default()];
-            geo_loss(&cam, &labels, &[pl], &image, 1.0, 0.1, 1.0, &mut up, &mut g).loss as f64
+            geo_loss(&cam, &labels, &[pl], &image, &PARAMS, 1.0, &mut up, &mut g).loss as f64
         };
         let eps = 1e-5;
         let p = planes[0];
@@ -183,12 +261,103 @@ mod tests {
         let mut up = vec![0.0; image.len()];
         let mut g = vec![PlaneGrad::default()];
         let l = geo_loss(
-            &cam, &labels, &planes, &image, 1.0, 0.1, 1.0, &mut up, &mut g,
+            &cam, &labels, &planes, &image, &PARAMS, 1.0, &mut up, &mut g,
         );
         let dpi = plane_depth(&cam, &labels, &planes);
         let i = 1;
         let expect = (image[i * IMAGE_CHANNELS + 3] - dpi[i]).signum() / l.pixels as f32;
         assert!((up[i * IMAGE_CHANNELS + 3] - expect).abs() < 1e-6);
         assert_eq!(up[3], 0.0, "pixel 0 has no plane");
+    }
+
+    #[test]
+    fn geo_image_gradient_matches_finite_differences_with_partial_alpha_and_huber() {
+        let (cam, labels, planes, mut image) = setup();
+        for (p, px) in image.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
+            px[7] = 0.6 + 0.3 * (p as f32).sin();
+        }
+        // Joints that put some residuals on each side.
+        let params = GeoParams {
+            huber_depth: 0.05,
+            huber_normal: 0.2,
+            ..PARAMS
+        };
+        let mut up = vec![0.0; image.len()];
+        let mut g = vec![PlaneGrad::default()];
+        geo_loss(
+            &cam, &labels, &planes, &image, &params, 1.0, &mut up, &mut g,
+        );
+        let loss = |img: &[f32]| {
+            let mut up = vec![0.0; img.len()];
+            let mut g = vec![PlaneGrad::default()];
+            geo_loss(&cam, &labels, &planes, img, &params, 1.0, &mut up, &mut g).loss as f64
+        };
+        let eps = 1e-3f32;
+        for pixel in [1usize, 7, 13, 22] {
+            for ch in 3..8 {
+                let j = pixel * IMAGE_CHANNELS + ch;
+                let (mut a, mut b) = (image.clone(), image.clone());
+                a[j] += eps;
+                b[j] -= eps;
+                let fd = (loss(&a) - loss(&b)) / (2.0 * eps as f64);
+                assert!(
+                    (fd - up[j] as f64).abs() < 1e-3 + 2e-2 * fd.abs(),
+                    "pixel {pixel} channel {ch}: {} vs {fd}",
+                    up[j]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn an_outlier_pixel_pulls_its_gaussians_but_not_the_plane() {
+        let (cam, labels, planes, mut image) = setup();
+        let dpi = plane_depth(&cam, &labels, &planes);
+        for (p, px) in image.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
+            px[3] = dpi[p] + 0.01 * (p as f32 * 0.7).sin();
+        }
+        let params = GeoParams {
+            outlier_factor: 3.0,
+            outlier_floor: 0.01,
+            ..PARAMS
+        };
+        let far = 1;
+        let run = |offset: f32| {
+            let mut img = image.clone();
+            img[far * IMAGE_CHANNELS + 3] = dpi[far] + offset;
+            let mut up = vec![0.0; img.len()];
+            let mut g = vec![PlaneGrad::default()];
+            let l = geo_loss(&cam, &labels, &planes, &img, &params, 1.0, &mut up, &mut g);
+            (l, up[far * IMAGE_CHANNELS + 3], g[0])
+        };
+        let (l_near, up_near, g_near) = run(2.0);
+        let (l_far, up_far, g_far) = run(-2.0);
+        assert_eq!(l_near.outliers, 1);
+        assert_eq!(l_far.outliers, 1);
+        assert!(up_near > 0.0 && up_far < 0.0, "{up_near} {up_far}");
+        assert!(
+            (g_near.d - g_far.d).abs() < 1e-12 && (g_near.n - g_far.n).length() < 1e-12,
+            "the outlier's sign reached the plane"
+        );
+    }
+
+    #[test]
+    fn a_normal_rendered_at_partial_alpha_matches_its_plane() {
+        let (cam, labels, planes, mut image) = setup();
+        let n = planes[0].n;
+        for px in image.chunks_exact_mut(IMAGE_CHANNELS) {
+            let a = 0.7;
+            px[7] = a;
+            // The plane faces this camera, so N_pi is n itself.
+            for k in 0..3 {
+                px[4 + k] = (a as f64 * n[k]) as f32;
+            }
+        }
+        let mut up = vec![0.0; image.len()];
+        let mut g = vec![PlaneGrad::default()];
+        let l = geo_loss(
+            &cam, &labels, &planes, &image, &PARAMS, 1.0, &mut up, &mut g,
+        );
+        assert!(l.normal < 1e-6, "normal residual {}", l.normal);
     }
 }

@@ -16,9 +16,10 @@ use crate::scene::Dataset;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub psnr_heldout_db: Option<f64>,
-    /// Mean |rendered depth - true depth| (m) on true planar pixels of held-out views.
+    /// Mean |rendered depth - true depth| (m) on the true planar pixels of held-out views that
+    /// are rendered (alpha over a half) and carry a plane label whose plane is in front.
     pub render_depth_error_m: Option<f64>,
-    /// Mean |D_pi - true depth| (m) on the same pixels where the view has a plane label.
+    /// Mean |D_pi - true depth| (m) on the same pixels.
     pub plane_depth_error_m: Option<f64>,
     pub plane_angle_error_deg: Option<f64>,
     pub plane_offset_error_m: Option<f64>,
@@ -76,10 +77,10 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
             if truth[i] <= 0.0 {
                 continue;
             }
-            if img.alpha[i] > 0.5 {
+            // One pixel set for both, so the render is compared with the planes on equal
+            // terms: rendered (alpha over a half) and labelled with a plane in front.
+            if img.alpha[i] > 0.5 && dpi[i] > 0.0 {
                 rd.push((img.depth[i] - truth[i]).abs() as f64);
-            }
-            if dpi[i] > 0.0 {
                 pd.push((dpi[i] - truth[i]).abs() as f64);
             }
         }

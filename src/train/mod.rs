@@ -12,16 +12,18 @@ pub mod config;
 mod densify;
 pub mod geo;
 pub mod image_loss;
+mod inspect;
 pub mod metrics;
 pub mod planes;
 pub mod ply_out;
 pub mod topo;
 pub mod trainer;
+mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
 pub use config::TrainConfig;
 pub use planes::PlaneState;
-pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, Trainer};
+pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
 
 use crate::gpu::GpuError;
 use crate::io::IoError;

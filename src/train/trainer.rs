@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, Adam64};
 use super::config::TrainConfig;
-use super::geo::{geo_loss, GeoLoss};
-use super::image_loss::{psnr, rgb_loss};
+use super::geo::{geo_loss, GeoLoss, GeoParams};
+use super::image_loss::rgb_loss;
 use super::planes::{control, resolve, ControlReport, PlaneState};
 use super::topo::{topo_term, Plane, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
@@ -23,8 +23,8 @@ use crate::gpu::GpuContext;
 use crate::init::InitResult;
 use crate::scene::{Camera, Dataset};
 use crate::splat::{
-    GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Rasterizer, RenderImages,
-    RenderOptions, IMAGE_CHANNELS,
+    GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderImages, RenderOptions,
+    IMAGE_CHANNELS,
 };
 
 /// Loss values of one step (each unweighted; `total` is the weighted sum).
@@ -52,6 +52,22 @@ pub struct StepStats {
     /// Set on the steps where plane control ran.
     pub plane_control: Option<ControlReport>,
     pub densified: Option<(usize, usize)>,
+    pub timings: StepTimings,
+}
+
+/// Wall-clock seconds of the parts of one step, for benchmarks and the progress line.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepTimings {
+    /// Forward pass and reading the image back.
+    pub render: f64,
+    /// L_rgb and L_geo with their gradients (CPU).
+    pub losses: f64,
+    /// Backward pass and reading the gradients back.
+    pub backward: f64,
+    /// L_topo and Adam on Gaussians and planes.
+    pub update: f64,
+    /// Densification, pruning, plane control and the upload of the parameters.
+    pub structure: f64,
 }
 
 /// One adjacency's statistics, averaged over its observations in the training views.
@@ -318,7 +334,7 @@ impl Trainer {
     }
 
     /// Current planes as `Plane`s, indexed by init id (inactive ones included, unused).
-    fn current_planes(&self) -> Vec<Plane> {
+    pub(super) fn current_planes(&self) -> Vec<Plane> {
         self.planes.iter().map(|p| p.plane()).collect()
     }
 
@@ -337,7 +353,7 @@ impl Trainer {
             .collect()
     }
 
-    fn render_opts(&self) -> RenderOptions {
+    pub(super) fn render_opts(&self) -> RenderOptions {
         RenderOptions {
             sh_degree: self.config.sh_degree_at(self.iteration),
             ..Default::default()
@@ -367,6 +383,13 @@ impl Trainer {
         let mut losses = Losses::default();
         let mut plane_grads = vec![PlaneGrad::default(); self.planes.len()];
         let mut host_grads = None;
+        let mut timings = StepTimings::default();
+        let mut clock = std::time::Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = std::time::Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
         if !self.host.is_empty() {
             let out = self.raster.forward(&self.buffers, &cam, &opts)?;
             let image: Vec<f32> = bytemuck::pod_collect_to_vec(&crate::gpu::read_buffer(
@@ -375,6 +398,7 @@ impl Trainer {
                 0,
                 (4 * IMAGE_CHANNELS * w * h) as u64,
             )?);
+            lap(&mut timings.render);
             let mut upstream = vec![0.0f32; image.len()];
             let rgb: Vec<f32> = image
                 .chunks_exact(IMAGE_CHANNELS)
@@ -403,8 +427,14 @@ impl Trainer {
                     &labels,
                     &planes,
                     &image,
-                    self.config.geo_depth_weight,
-                    self.config.geo_normal_weight,
+                    &GeoParams {
+                        depth_weight: self.config.geo_depth_weight,
+                        normal_weight: self.config.geo_normal_weight,
+                        outlier_factor: self.config.geo_outlier_factor,
+                        outlier_floor: self.config.geo_outlier_floor,
+                        huber_depth: self.config.geo_huber_depth,
+                        huber_normal: self.config.geo_huber_normal,
+                    },
                     1.0,
                     &mut upstream,
                     &mut plane_grads,
@@ -413,12 +443,14 @@ impl Trainer {
                 losses.geo_depth_m = g.depth;
                 losses.geo_normal = g.normal;
             }
+            lap(&mut timings.losses);
             self.ctx
                 .queue
                 .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
             self.raster
                 .backward(&self.buffers, &self.upstream, &self.grads)?;
             host_grads = Some(self.grads.read(&self.ctx)?);
+            lap(&mut timings.backward);
         }
         if stage == 2 {
             losses.topo = self.topo_into(v, &mut plane_grads) as f32;
@@ -427,7 +459,9 @@ impl Trainer {
         if let Some(g) = &host_grads {
             losses.scale = self.gaussian_update(g, t);
         }
-        self.plane_update(&plane_grads, t);
+        if it >= self.config.planes_from() {
+            self.plane_update(&plane_grads, t);
+        }
         losses.total = losses.rgb
             + self.config.scale_weight * losses.scale
             + if self.config.geo { losses.geo } else { 0.0 }
@@ -441,7 +475,9 @@ impl Trainer {
             gaussians: self.host.len(),
             plane_control: None,
             densified: None,
+            timings: StepTimings::default(),
         };
+        lap(&mut timings.update);
         let mut changed = false;
         if let (Some(g), true) = (&host_grads, self.config.densify_at(self.iteration)) {
             stats.densified = Some(self.densify(g, w.max(h)));
@@ -462,6 +498,8 @@ impl Trainer {
         } else {
             self.write_params();
         }
+        lap(&mut timings.structure);
+        stats.timings = timings;
         stats.gaussians = self.host.len();
         self.last = stats.clone();
         Ok(stats)
@@ -469,7 +507,7 @@ impl Trainer {
 
     /// The topology term of each observation of view `v` whose two planes still exist and are
     /// distinct (plane control may have merged them), with the planes' current indices.
-    fn view_topo_terms<'a>(
+    pub(super) fn view_topo_terms<'a>(
         &'a self,
         v: usize,
         planes: &'a [Plane],
@@ -489,220 +527,6 @@ impl Trainer {
             )?;
             Some((o, i, j, t))
         })
-    }
-
-    /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
-    fn topo_into(&self, v: usize, grads: &mut [PlaneGrad]) -> f64 {
-        let planes = self.current_planes();
-        let mut loss = 0.0;
-        let lam = self.config.topo_weight as f64;
-        for (_, i, j, term) in self.view_topo_terms(v, &planes) {
-            loss += term.w * term.mu;
-            let s = lam * term.w;
-            grads[i] += PlaneGrad {
-                n: term.dmu_di.n * s,
-                d: term.dmu_di.d * s,
-            };
-            grads[j] += PlaneGrad {
-                n: term.dmu_dj.n * s,
-                d: term.dmu_dj.d * s,
-            };
-        }
-        loss
-    }
-
-    /// Adam on every Gaussian group, with L_scale's gradient added; returns L_scale.
-    fn gaussian_update(&mut self, g: &HostGrads, t: u32) -> f32 {
-        let c = &self.config;
-        let n = self.host.len();
-        let pos_lr = (c.lr_position as f64
-            * self.extent
-            * c.decay(self.iteration, (c.lr_position_final / c.lr_position) as f64))
-            as f32;
-        let mut scale_grads: Vec<f32> = g.log_scales.iter().flatten().copied().collect();
-        let mut scale_sum = 0.0f64;
-        for (k, s) in self.host.log_scales.iter().enumerate() {
-            let (m, &v) = s
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(b.1))
-                .expect("three scales");
-            scale_sum += v.exp() as f64;
-            scale_grads[3 * k + m] += c.scale_weight * v.exp() / n as f32;
-        }
-        self.adam.means.step(
-            bytemuck::cast_slice_mut(&mut self.host.means),
-            bytemuck::cast_slice(&g.means),
-            t,
-            |_| pos_lr,
-        );
-        self.adam.quats.step(
-            bytemuck::cast_slice_mut(&mut self.host.quats),
-            bytemuck::cast_slice(&g.quats),
-            t,
-            |_| c.lr_rotation,
-        );
-        self.adam.scales.step(
-            bytemuck::cast_slice_mut(&mut self.host.log_scales),
-            &scale_grads,
-            t,
-            |_| c.lr_scale,
-        );
-        self.adam.opacity.step(
-            &mut self.host.logit_opacities,
-            &g.logit_opacities,
-            t,
-            |_| c.lr_opacity,
-        );
-        let per = 3 * self.host.coeffs();
-        let (dc, rest) = (c.lr_sh_dc, c.lr_sh_rest);
-        self.adam.sh.step(&mut self.host.sh, &g.sh, t, |i| {
-            if i % per < 3 {
-                dc
-            } else {
-                rest
-            }
-        });
-        // Flat Gaussians must stay renderable: a floor on the log scales.
-        for s in self.host.log_scales.iter_mut().flatten() {
-            *s = s.max(-16.0);
-        }
-        (scale_sum / n.max(1) as f64) as f32
-    }
-
-    fn plane_update(&mut self, grads: &[PlaneGrad], t: u32) {
-        let c = &self.config;
-        let decay = c.decay(self.iteration, 0.1);
-        let mut params: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
-        let mut g: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
-        for (p, gr) in self.planes.iter().zip(grads) {
-            let n = DVec3::from_array(p.normal);
-            // Only the tangential part moves a unit normal.
-            let gn = gr.n - n * gr.n.dot(n);
-            params.extend_from_slice(&[p.normal[0], p.normal[1], p.normal[2], p.d]);
-            g.extend_from_slice(&[gn.x, gn.y, gn.z, gr.d]);
-        }
-        let (ln, ld) = (
-            c.lr_plane_normal * decay,
-            c.lr_plane_offset * self.extent * decay,
-        );
-        self.plane_adam
-            .step(&mut params, &g, t, |i| if i % 4 == 3 { ld } else { ln });
-        for (k, p) in self.planes.iter_mut().enumerate() {
-            let a = &params[4 * k..4 * k + 4];
-            let n = DVec3::new(a[0], a[1], a[2]);
-            // Pruned and merged planes keep their last values; they take no part any more.
-            if !p.active || n.length() <= 1e-6 || !n.is_finite() || !a[3].is_finite() {
-                continue;
-            }
-            p.normal = n.normalize().to_array();
-            p.d = a[3];
-        }
-    }
-
-    fn write_params(&self) {
-        let q = &self.ctx.queue;
-        let b = &self.buffers;
-        if self.host.is_empty() {
-            return;
-        }
-        q.write_buffer(&b.means, 0, bytemuck::cast_slice(&self.host.means));
-        q.write_buffer(&b.quats, 0, bytemuck::cast_slice(&self.host.quats));
-        q.write_buffer(
-            &b.log_scales,
-            0,
-            bytemuck::cast_slice(&self.host.log_scales),
-        );
-        q.write_buffer(
-            &b.logit_opacities,
-            0,
-            bytemuck::cast_slice(&self.host.logit_opacities),
-        );
-        q.write_buffer(&b.sh, 0, bytemuck::cast_slice(&self.host.sh));
-    }
-
-    pub(super) fn rebuild_buffers(&mut self) {
-        self.buffers = GaussianBuffers::upload(&self.ctx, &self.host);
-        self.grads = GaussianGrads::new(&self.ctx, &self.buffers);
-    }
-
-    /// Per-adjacency mu / sigma2 / w over the training views with the current planes.
-    pub fn adjacency_stats(&self) -> Vec<AdjacencyStats> {
-        let planes = self.current_planes();
-        let mut by_id: std::collections::BTreeMap<usize, AdjacencyStats> = Default::default();
-        for &v in &self.train_views {
-            for (o, i, j, t) in self.view_topo_terms(v, &planes) {
-                let e = by_id.entry(o.adjacency).or_insert(AdjacencyStats {
-                    id: o.adjacency,
-                    planes: [i.min(j), i.max(j)],
-                    ..Default::default()
-                });
-                e.mu += t.mu;
-                e.sigma2 += t.sigma2;
-                e.w += t.w;
-                e.observations += 1;
-            }
-        }
-        by_id
-            .into_values()
-            .map(|mut a| {
-                let k = a.observations as f64;
-                a.mu /= k;
-                a.sigma2 /= k;
-                a.w /= k;
-                a
-            })
-            .collect()
-    }
-
-    pub fn snapshot(&self) -> Snapshot {
-        Snapshot {
-            iteration: self.iteration,
-            stage: self.stage(),
-            losses: self.last.losses,
-            adjacencies: self.adjacency_stats(),
-            gaussians: self.host.clone(),
-            plane_ids: self.plane_ids.clone(),
-            planes: self.planes.clone(),
-        }
-    }
-
-    /// PSNR (dB) of each held-out view, in `eval_views` order.
-    pub fn heldout_psnr(&mut self) -> Result<Vec<f64>, TrainError> {
-        let mut out = Vec::new();
-        for v in self.eval_views.clone() {
-            let img = self.render(v)?;
-            out.push(psnr(&img.rgb, &self.views[v].target));
-        }
-        Ok(out)
-    }
-
-    /// Rendered depth and the camera of view `v` for metrics.
-    pub fn camera(&self, v: usize) -> &Camera {
-        &self.views[v].camera
-    }
-
-    /// Plane depth D_pi of view `v` from the current planes and labels.
-    pub fn plane_depth(&self, v: usize) -> Vec<f32> {
-        super::geo::plane_depth(
-            &self.views[v].camera,
-            &self.resolved_labels(v),
-            &self.current_planes(),
-        )
-    }
-
-    /// Whether every parameter (Gaussians and planes) is finite.
-    pub fn all_finite(&self) -> bool {
-        let h = &self.host;
-        h.means.iter().flatten().all(|v| v.is_finite())
-            && h.quats.iter().flatten().all(|v| v.is_finite())
-            && h.log_scales.iter().flatten().all(|v| v.is_finite())
-            && h.logit_opacities.iter().all(|v| v.is_finite())
-            && h.sh.iter().all(|v| v.is_finite())
-            && self
-                .planes
-                .iter()
-                .all(|p| p.normal.iter().all(|v| v.is_finite()) && p.d.is_finite())
     }
 }
 

@@ -1,0 +1,178 @@
+//! The update half of a trainer step: L_topo's plane gradients, Adam on the Gaussian groups
+//! (with L_scale's gradient) and on the planes (around their Gaussians' centre), and the
+//! upload of the parameters to the GPU. The step itself is in `trainer`.
+
+use glam::DVec3;
+
+use super::planes::resolve;
+use super::topo::PlaneGrad;
+use super::trainer::Trainer;
+use crate::splat::{GaussianBuffers, GaussianGrads, HostGrads};
+
+impl Trainer {
+    /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
+    pub(super) fn topo_into(&self, v: usize, grads: &mut [PlaneGrad]) -> f64 {
+        let planes = self.current_planes();
+        let mut loss = 0.0;
+        let lam = self.config.topo_weight as f64;
+        for (_, i, j, term) in self.view_topo_terms(v, &planes) {
+            loss += term.w * term.mu;
+            let s = lam * term.w;
+            grads[i] += PlaneGrad {
+                n: term.dmu_di.n * s,
+                d: term.dmu_di.d * s,
+            };
+            grads[j] += PlaneGrad {
+                n: term.dmu_dj.n * s,
+                d: term.dmu_dj.d * s,
+            };
+        }
+        loss
+    }
+
+    /// Adam on every Gaussian group, with L_scale's gradient added; returns L_scale.
+    pub(super) fn gaussian_update(&mut self, g: &HostGrads, t: u32) -> f32 {
+        let c = &self.config;
+        let n = self.host.len();
+        let pos_lr = (c.lr_position as f64
+            * self.extent
+            * c.decay(self.iteration, (c.lr_position_final / c.lr_position) as f64))
+            as f32;
+        let mut scale_grads: Vec<f32> = g.log_scales.iter().flatten().copied().collect();
+        let mut scale_sum = 0.0f64;
+        for (k, s) in self.host.log_scales.iter().enumerate() {
+            let (m, &v) = s
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .expect("three scales");
+            scale_sum += v.exp() as f64;
+            scale_grads[3 * k + m] += c.scale_weight * v.exp() / n as f32;
+        }
+        self.adam.means.step(
+            bytemuck::cast_slice_mut(&mut self.host.means),
+            bytemuck::cast_slice(&g.means),
+            t,
+            |_| pos_lr,
+        );
+        self.adam.quats.step(
+            bytemuck::cast_slice_mut(&mut self.host.quats),
+            bytemuck::cast_slice(&g.quats),
+            t,
+            |_| c.lr_rotation,
+        );
+        self.adam.scales.step(
+            bytemuck::cast_slice_mut(&mut self.host.log_scales),
+            &scale_grads,
+            t,
+            |_| c.lr_scale,
+        );
+        self.adam.opacity.step(
+            &mut self.host.logit_opacities,
+            &g.logit_opacities,
+            t,
+            |_| c.lr_opacity,
+        );
+        let per = 3 * self.host.coeffs();
+        let (dc, rest) = (c.lr_sh_dc, c.lr_sh_rest);
+        self.adam.sh.step(&mut self.host.sh, &g.sh, t, |i| {
+            if i % per < 3 {
+                dc
+            } else {
+                rest
+            }
+        });
+        // Flat Gaussians must stay renderable: a floor on the log scales.
+        for s in self.host.log_scales.iter_mut().flatten() {
+            *s = s.max(-16.0);
+        }
+        (scale_sum / n.max(1) as f64) as f32
+    }
+
+    /// The centre of each plane's Gaussians (the plane's foot point when it has none).
+    pub(super) fn plane_pivots(&self) -> Vec<DVec3> {
+        let mut sum = vec![(DVec3::ZERO, 0usize); self.planes.len()];
+        for (m, &p) in self.host.means.iter().zip(&self.plane_ids) {
+            if let Some(q) = (p >= 0)
+                .then(|| resolve(&self.planes, p as usize))
+                .flatten()
+            {
+                sum[q].0 += DVec3::new(m[0] as f64, m[1] as f64, m[2] as f64);
+                sum[q].1 += 1;
+            }
+        }
+        sum.iter()
+            .zip(&self.planes)
+            .map(|(&(s, k), p)| {
+                if k > 0 {
+                    s / k as f64
+                } else {
+                    -p.d * DVec3::from_array(p.normal)
+                }
+            })
+            .collect()
+    }
+
+    /// Adam on the planes, parametrised as (n, e) with n . (X - c) + e = 0 around the centre c
+    /// of each plane's Gaussians: turning n then turns the plane about its own content, where
+    /// with the world-origin offset d a turn also slid a plane metres from the origin by
+    /// centimetres (d = e - n . c, so dL/dn at fixed e is g_n - g_d c).
+    pub(super) fn plane_update(&mut self, grads: &[PlaneGrad], t: u32) {
+        let c = &self.config;
+        let decay = c.decay(self.iteration, 0.1);
+        let pivots = self.plane_pivots();
+        let mut params: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
+        let mut g: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
+        for ((p, gr), &pc) in self.planes.iter().zip(grads).zip(&pivots) {
+            let n = DVec3::from_array(p.normal);
+            let gn = gr.n - gr.d * pc;
+            // Only the tangential part moves a unit normal.
+            let gn = gn - n * gn.dot(n);
+            params.extend_from_slice(&[n.x, n.y, n.z, p.d + n.dot(pc)]);
+            g.extend_from_slice(&[gn.x, gn.y, gn.z, gr.d]);
+        }
+        let (ln, ld) = (
+            c.lr_plane_normal * decay,
+            c.lr_plane_offset * self.extent * decay,
+        );
+        self.plane_adam
+            .step(&mut params, &g, t, |i| if i % 4 == 3 { ld } else { ln });
+        for (k, p) in self.planes.iter_mut().enumerate() {
+            let a = &params[4 * k..4 * k + 4];
+            let n = DVec3::new(a[0], a[1], a[2]);
+            // Pruned and merged planes keep their last values; they take no part any more.
+            if !p.active || n.length() <= 1e-6 || !n.is_finite() || !a[3].is_finite() {
+                continue;
+            }
+            let n = n.normalize();
+            p.normal = n.to_array();
+            p.d = a[3] - n.dot(pivots[k]);
+        }
+    }
+
+    pub(super) fn write_params(&self) {
+        let q = &self.ctx.queue;
+        let b = &self.buffers;
+        if self.host.is_empty() {
+            return;
+        }
+        q.write_buffer(&b.means, 0, bytemuck::cast_slice(&self.host.means));
+        q.write_buffer(&b.quats, 0, bytemuck::cast_slice(&self.host.quats));
+        q.write_buffer(
+            &b.log_scales,
+            0,
+            bytemuck::cast_slice(&self.host.log_scales),
+        );
+        q.write_buffer(
+            &b.logit_opacities,
+            0,
+            bytemuck::cast_slice(&self.host.logit_opacities),
+        );
+        q.write_buffer(&b.sh, 0, bytemuck::cast_slice(&self.host.sh));
+    }
+
+    pub(super) fn rebuild_buffers(&mut self) {
+        self.buffers = GaussianBuffers::upload(&self.ctx, &self.host);
+        self.grads = GaussianGrads::new(&self.ctx, &self.buffers);
+    }
+}
