@@ -1,5 +1,6 @@
-//! `topogs bench` runs the pipeline on a scene and prints both of the paper's tables with
-//! measured numbers, and writes the same metrics as JSON.
+//! `topogs bench` runs the pipeline on a scene (a few training iterations, to stay small on
+//! CI) and prints both of the paper's tables with a row per variant, the seconds per stage,
+//! and writes the same metrics as JSON.
 
 use std::process::Command;
 
@@ -8,7 +9,8 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bench.json");
     let run = Command::new(env!("CARGO_BIN_EXE_topogs"))
-        .args(["bench", "demo_room", "--out", out.to_str().unwrap()])
+        .args(["bench", "demo_room", "--iters", "3", "--ablate"])
+        .args(["--out", out.to_str().unwrap()])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
@@ -21,10 +23,16 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
         stdout.contains("Table 1") && stdout.contains("Table 2"),
         "{stdout}"
     );
-    assert!(stdout.contains("demo_room / init"), "{stdout}");
+    for row in ["init", "ours", "w/o Topo", "w/o Geom"] {
+        let label = format!("demo_room / {row}");
+        // Once in each table and once in the seconds.
+        assert_eq!(stdout.matches(&label).count(), 3, "{label}: {stdout}");
+    }
+    assert!(stdout.contains("it/s"), "{stdout}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let m = &v["demo_room"];
+    assert!(v["demo_room"]["w/o Geom"]["chamfer_cm"].is_f64());
+    let m = &v["demo_room"]["init"];
     let cd = m["chamfer_cm"].as_f64().unwrap();
     // The initial planes of the demo room are centimetres off, not metres.
     assert!(cd > 0.0 && cd < 10.0, "chamfer {cd} cm");

@@ -118,7 +118,7 @@ pub fn run(args: AssembleArgs) -> anyhow::Result<()> {
 }
 
 /// assembly.json: everything but the model (which is model.json).
-fn report(asm: &Assembly) -> serde_json::Value {
+pub(super) fn report(asm: &Assembly) -> serde_json::Value {
     serde_json::json!({
         "adjacencies": asm.adjacencies,
         "planes": asm.planes,
@@ -127,7 +127,7 @@ fn report(asm: &Assembly) -> serde_json::Value {
     })
 }
 
-fn print_summary(asm: &Assembly, gt: Option<&StructuredModel>) {
+pub(super) fn print_summary(asm: &Assembly, gt: Option<&StructuredModel>) {
     let m = &asm.model;
     let kept = asm.adjacencies.iter().filter(|a| a.kept).count();
     let bounded = (0..m.planes.len())

@@ -1,6 +1,7 @@
-//! `topogs bench [SCENES...]`: synthesize each scene, initialize, assemble and evaluate, and
-//! print the paper's Table 1 and Table 2 with seconds per stage. Until the optimizer reaches
-//! the paper's quality in reasonable time here, the row is "init": the initial planes assembled.
+//! `topogs bench [SCENES...] [--iters N] [--ablate]`: synthesize each scene, initialize,
+//! reconstruct, assemble and evaluate, and print the paper's Table 1 and Table 2 with seconds
+//! per stage. Rows per scene: "init" (the initial planes assembled), "ours" (trained with
+//! every loss) and with `--ablate` "w/o Topo" and "w/o Geom", all from the same seed.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,21 +12,45 @@ use crate::assemble::{self, Decisions};
 use crate::eval::{self, report, EvalParams};
 use crate::init::{self, InitParams, PlaneParams};
 use crate::scene::synthetic::{self, SceneSpec};
+use crate::train::TrainConfig;
 
 /// Benchmark the pipeline on synthetic scenes against their exact ground truth: synthesize,
 /// initialize, assemble, evaluate; print Table 1 (geometry, planar, segmentation) and Table 2
 /// (topology F-scores) of the paper, and the seconds each stage took.
 ///
 /// Examples:
-///   topogs bench                                  (the three built-in scenes)
-///   topogs bench assets/scenes/l_room.json
+///   topogs bench                                  (the three built-in scenes, 6000 iterations)
+///   topogs bench demo_room --iters 1500 --ablate  (adds the "w/o Topo" and "w/o Geom" rows)
+///   topogs bench assets/scenes/l_room.json --iters 0   (initial planes only, seconds)
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered); default: all three.
     pub scenes: Vec<String>,
-    /// Write every scene's metrics here as JSON.
+    /// Write every scene's metrics here as JSON: {scene: {row: metrics}}.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Training iterations per reconstruction (the paper: 6000); 0 evaluates the initial
+    /// planes only.
+    #[arg(long, default_value_t = 6000)]
+    pub iters: u32,
+    /// Also train without L_topo and without L_geo (the paper's ablation rows).
+    #[arg(long)]
+    pub ablate: bool,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The reconstructions a bench trains per scene: (row label, L_topo, L_geo).
+fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
+    let mut v = Vec::new();
+    if args.iters > 0 {
+        v.push(("ours", true, true));
+        if args.ablate {
+            v.push(("w/o Topo", false, true));
+            v.push(("w/o Geom", true, false));
+        }
+    }
+    v
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -73,27 +98,61 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             &Default::default(),
         )?;
         let t_asm = t.elapsed().as_secs_f64();
-        bar.set_message(format!("{}: evaluating", spec.name));
+        bar.finish_and_clear();
         let gt = dataset
             .gt
             .as_ref()
             .context("synthetic scenes carry ground truth")?;
-        let (m, et) = eval::evaluate_ground_truth(&assembly.model, gt, &EvalParams::default())?;
-        bar.finish_and_clear();
-        let label = format!("{} / init", spec.name);
-        table1.push(report::table1_row(&label, &m));
-        if table2.is_empty() {
-            table2.push(report::table2_header(&m));
+        let mut rows = serde_json::Map::new();
+        let mut add_row = |row: &str, model: &crate::model::StructuredModel, clock: String| {
+            let (m, et) = eval::evaluate_ground_truth(model, gt, &EvalParams::default())?;
+            let label = format!("{} / {row}", spec.name);
+            table1.push(report::table1_row(&label, &m));
+            if table2.is_empty() {
+                table2.push(report::table2_header(&m));
+            }
+            table2.push(report::table2_row(&label, &m));
+            timings.push(format!(
+                "{label:<24} synth {t_synth:>6.2} s   init {t_init:>6.2} s   {clock}   eval {:>6.2} s",
+                et.total
+            ));
+            rows.insert(
+                row.to_string(),
+                serde_json::to_value(&m).expect("plain data"),
+            );
+            anyhow::Ok(())
+        };
+        add_row(
+            "init",
+            &assembly.model,
+            format!("train        -          assemble {t_asm:>6.2} s"),
+        )?;
+        for (row, topo, geo) in variants(&args) {
+            let config = TrainConfig {
+                iters: args.iters,
+                seed: args.seed,
+                topo,
+                geo,
+                ..Default::default()
+            };
+            let label = format!("{} / {row}", spec.name);
+            let run = super::reconstruct::train(&dataset, &init, config, &label)?;
+            let t = Instant::now();
+            let (asm, _) = super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
+            let t_asm = t.elapsed().as_secs_f64();
+            add_row(
+                row,
+                &asm.model,
+                format!(
+                    "train {:>7.1} s (stage 1 {:.1} s, stage 2 {:.1} s, {:.2} it/s)   assemble {t_asm:>6.2} s",
+                    run.seconds,
+                    run.stage_seconds[0],
+                    run.stage_seconds[1],
+                    args.iters as f64 / run.seconds.max(1e-9)
+                ),
+            )?;
         }
-        table2.push(report::table2_row(&label, &m));
-        timings.push(format!(
-            "{:<12} synth {t_synth:>6.2} s   init {t_init:>6.2} s   train -   assemble {t_asm:>6.2} s   eval {:>6.2} s",
-            spec.name, et.total
-        ));
-        all.insert(
-            spec.name.clone(),
-            serde_json::to_value(&m).expect("plain data"),
-        );
+        all.insert(spec.name.clone(), serde_json::Value::Object(rows));
     }
     println!("Table 1 (CD, Acc, Comp in cm; F-score at 5 cm in %; planar top-20 in cm)");
     for l in &table1 {
@@ -103,7 +162,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for l in &table2 {
         println!("{l}");
     }
-    println!("\nSeconds per stage (\"init\" rows: the initial planes assembled; the optimizer is not run)");
+    println!("\nSeconds per stage (\"init\" rows: the initial planes assembled, no training)");
     for l in &timings {
         println!("{l}");
     }

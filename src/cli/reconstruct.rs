@@ -1,6 +1,7 @@
-//! `topogs reconstruct DATASET --out DIR`: initialization, joint optimization, and the files
-//! of a reconstruction (gaussians.ply, checkpoint.bin, init.json, report.json). Assembly and
-//! export are added here when those stages exist.
+//! `topogs reconstruct DATASET --out DIR`: initialization, joint optimization, structural
+//! assembly of the trained planes and export: gaussians.ply, checkpoint.bin, init.json,
+//! report.json, model.json/.glb/.obj, assembly.json and init_full.json (for `topogs assemble`).
+//! `bench` reuses `train` and `assemble_trained`.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -8,11 +9,13 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 
+use crate::assemble::state::AssembleState;
+use crate::assemble::{assemble, AssembleParams, Assembly, Decisions};
 use crate::gpu::{GpuContext, GpuOptions};
-use crate::init::{self, InitParams};
+use crate::init::{self, InitParams, InitResult};
 use crate::io;
 use crate::scene::Dataset;
-use crate::train::{metrics, ply_out, TrainConfig, Trainer};
+use crate::train::{metrics, plane_params, ply_out, StepStats, StepTimings, TrainConfig, Trainer};
 
 /// Reconstruct a dataset: planar initialization, then plane-anchored Gaussians optimized with
 /// L_rgb, L_scale, L_geo and (stage 2) L_topo.
@@ -43,6 +46,111 @@ pub struct ReconstructArgs {
     pub holdout: usize,
 }
 
+/// A finished training run with its clocks.
+pub(super) struct TrainRun {
+    pub trainer: Trainer,
+    pub stage_seconds: [f64; 2],
+    pub parts: StepTimings,
+    pub last: Option<StepStats>,
+    pub seconds: f64,
+}
+
+/// Trains to `config.iters` with a progress bar (stage, losses, Gaussians, it/s).
+pub(super) fn train(
+    ds: &Dataset,
+    init: &InitResult,
+    config: TrainConfig,
+    label: &str,
+) -> anyhow::Result<TrainRun> {
+    let ctx = GpuContext::headless(GpuOptions::default())?;
+    let mut t = Trainer::new(ctx, ds, init, config.clone())?;
+    let t1 = Instant::now();
+    let bar = crate::progress::bar(config.iters as u64, label);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    let mut stage_seconds = [0.0; 2];
+    let mut parts = StepTimings::default();
+    let mut last = None;
+    let quiet_log = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    while !t.done() {
+        let s0 = Instant::now();
+        let s = t.step()?;
+        stage_seconds[(s.stage - 1) as usize] += s0.elapsed().as_secs_f64();
+        let p = &mut parts;
+        p.render += s.timings.render;
+        p.losses += s.timings.losses;
+        p.backward += s.timings.backward;
+        p.update += s.timings.update;
+        p.structure += s.timings.structure;
+        bar.set_position(s.iteration as u64 + 1);
+        bar.set_prefix(format!("{label} stage {}", s.stage));
+        bar.set_message(format!(
+            "rgb {:.4} geo {:.4} topo {:.2} scale {:.2e} | {} G | {:.1} it/s",
+            s.losses.rgb,
+            s.losses.geo,
+            s.losses.topo,
+            s.losses.scale,
+            s.gaussians,
+            (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
+        ));
+        // The bar is hidden off a terminal; long runs still say where they are in a log.
+        let tenth = (config.iters / 10).max(1);
+        if !quiet_log && config.iters >= 100 && (s.iteration + 1).is_multiple_of(tenth) {
+            eprintln!(
+                "{label}: {}/{} stage {} rgb {:.4} geo {:.4} topo {:.2} | {} G | {:.2} it/s",
+                s.iteration + 1,
+                config.iters,
+                s.stage,
+                s.losses.rgb,
+                s.losses.geo,
+                s.losses.topo,
+                s.gaussians,
+                (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
+            );
+        }
+        last = Some(s);
+    }
+    bar.finish_and_clear();
+    anyhow::ensure!(
+        t.all_finite(),
+        "training {} produced a NaN or infinite parameter",
+        ds.name
+    );
+    Ok(TrainRun {
+        trainer: t,
+        stage_seconds,
+        parts,
+        last,
+        seconds: t1.elapsed().as_secs_f64(),
+    })
+}
+
+/// The model from the trained planes and the initialization's observations, with no
+/// decisions (verification decides), and the state `topogs assemble` re-runs from.
+pub(super) fn assemble_trained(
+    t: &Trainer,
+    ds: &Dataset,
+    init: &InitResult,
+) -> anyhow::Result<(Assembly, AssembleState)> {
+    let state = AssembleState {
+        init: init.clone(),
+        cameras: ds.views.iter().map(|v| v.camera).collect(),
+        planes: Some(plane_params(t.planes())),
+    };
+    let asm = assemble(
+        &state.planes(),
+        &state.init,
+        &state.cameras,
+        &Decisions::new(),
+        &AssembleParams::default(),
+    )
+    .context("assembling the trained planes")?;
+    Ok((asm, state))
+}
+
 pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let ds = Dataset::open(&a.dataset)?;
@@ -60,58 +168,35 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         holdout: a.holdout,
         ..Default::default()
     };
-    let ctx = GpuContext::headless(GpuOptions::default())?;
-    let mut t = Trainer::new(ctx, &ds, &init, config.clone())?;
-    let before = metrics::evaluate(&mut t, &ds)?;
-    let t1 = Instant::now();
-    let bar = crate::progress::bar(a.iters as u64, "training");
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
-            .expect("static template")
-            .progress_chars("=> "),
-    );
-    let mut stage_seconds = [0.0f64; 2];
-    let mut last = None;
-    let mut parts = crate::train::StepTimings::default();
-    while !t.done() {
-        let s0 = Instant::now();
-        let s = t.step()?;
-        stage_seconds[(s.stage - 1) as usize] += s0.elapsed().as_secs_f64();
-        parts.render += s.timings.render;
-        parts.losses += s.timings.losses;
-        parts.backward += s.timings.backward;
-        parts.update += s.timings.update;
-        parts.structure += s.timings.structure;
-        bar.set_position(s.iteration as u64 + 1);
-        bar.set_prefix(format!("stage {}", s.stage));
-        bar.set_message(format!(
-            "rgb {:.4} geo {:.4} topo {:.2} scale {:.2e} | {} G | {:.1} it/s",
-            s.losses.rgb,
-            s.losses.geo,
-            s.losses.topo,
-            s.losses.scale,
-            s.gaussians,
-            (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
-        ));
-        last = Some(s);
-    }
-    bar.finish_and_clear();
-    let t_train = t1.elapsed().as_secs_f64();
+    let before = {
+        let ctx = GpuContext::headless(GpuOptions::default())?;
+        let mut t0 = Trainer::new(ctx, &ds, &init, config.clone())?;
+        metrics::evaluate(&mut t0, &ds)?
+    };
+    let TrainRun {
+        trainer: mut t,
+        stage_seconds,
+        parts,
+        last,
+        seconds: t_train,
+    } = train(&ds, &init, config.clone(), "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
-    anyhow::ensure!(
-        t.all_finite(),
-        "training produced a NaN or infinite parameter"
-    );
     ply_out::write_gaussians_ply(&a.out.join("gaussians.ply"), t.gaussians(), t.plane_ids())?;
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
+    let t2 = Instant::now();
+    let (asm, state) = assemble_trained(&t, &ds, &init)?;
+    state.save(&a.out)?;
+    io::write_json_atomic(&a.out.join("assembly.json"), &super::assemble::report(&asm))?;
+    crate::export::export_all(&asm.model, &a.out)?;
+    let t_asm = t2.elapsed().as_secs_f64();
     let losses = last.map(|s| s.losses).unwrap_or_default();
     let report = json!({
         "dataset": ds.name,
         "iterations": a.iters,
         "settings": config,
         "seconds": { "init": t_init, "train": t_train, "stage1": stage_seconds[0],
-                     "stage2": stage_seconds[1], "assemble": 0.0, "step_parts": parts },
+                     "stage2": stage_seconds[1], "assemble": t_asm, "step_parts": parts },
         "iterations_per_second": a.iters as f64 / t_train.max(1e-9),
         "final_losses": { "rgb": losses.rgb, "scale": losses.scale, "geo": losses.geo,
                           "topo": losses.topo },
@@ -159,6 +244,11 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         f(after.topo_mu_gt_edges_px),
         f(before.topo_mu_gt_edges_px)
     );
-    println!("wrote {}", a.out.display());
+    super::assemble::print_summary(&asm, ds.gt.as_ref().map(|g| &g.model));
+    println!(
+        "wrote {} (gaussians.ply, checkpoint.bin, report.json, model.json/.glb/.obj; \
+         `topogs assemble {0}` re-assembles with decisions)",
+        a.out.display()
+    );
     Ok(())
 }

@@ -22,7 +22,7 @@ mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
 pub use config::TrainConfig;
-pub use planes::PlaneState;
+pub use planes::{plane_params, PlaneState};
 pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
 
 use crate::gpu::GpuError;

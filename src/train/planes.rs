@@ -40,6 +40,22 @@ pub fn resolve(planes: &[PlaneState], mut p: usize) -> Option<usize> {
     None
 }
 
+/// The planes for structural assembly, indexed by initialization id: each plane's current
+/// parameters; a merged plane takes those of the plane that absorbed it, so its regions and
+/// adjacencies follow it (assembly then sees the two as parallel, never as an edge); a pruned
+/// plane keeps its last ones.
+pub fn plane_params(planes: &[PlaneState]) -> Vec<crate::init::PlaneParams> {
+    (0..planes.len())
+        .map(|i| {
+            let p = &planes[resolve(planes, i).unwrap_or(i)];
+            crate::init::PlaneParams {
+                normal: p.normal,
+                d: p.d,
+            }
+        })
+        .collect()
+}
+
 /// What a control pass changed.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ControlReport {
