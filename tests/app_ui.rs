@@ -2,18 +2,22 @@
 //! of what a user sees, and interactions driven through the UI. `UPDATE_SNAPSHOTS=1` rewrites
 //! the snapshots in tests/snapshots/.
 
+use std::time::{Duration, Instant};
+
 use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
 use topogs::app::document::Decision;
-use topogs::app::screenshot::harness;
-use topogs::app::UiAction;
+use topogs::app::screenshot::{harness, wait_training};
+use topogs::app::{TopoApp, TrainAction, UiAction};
 
 const SIZE: (f32, f32) = (960.0, 600.0);
 
-/// Share of the viewport's pixels (a box in the left part of the window, below the menu) that
-/// differ from the empty viewport's background: splats drawn there make it large.
+/// Share of the viewport's pixels (a box in the left part of the window, below the toolbars
+/// and above the loss plot) that differ from the empty viewport's background: splats drawn
+/// there make it large.
 fn splat_coverage(img: &image::RgbaImage) -> f64 {
     let (w, h) = img.dimensions();
-    let (x0, x1, y0, y1) = (w / 10, w / 3, h / 5, h * 3 / 4);
+    let (x0, x1, y0, y1) = (w / 10, w / 3, h / 5, h * 3 / 5);
     let mut lit = 0usize;
     for y in y0..y1 {
         for x in x0..x1 {
@@ -229,4 +233,157 @@ fn exporting_from_the_app_writes_the_model_files_and_a_loadable_ply() {
         "{} Gaussians",
         back.gaussians.len()
     );
+}
+
+/// Iterations of the short runs below: enough for stage 2 (from 2/3 of the run) and both plane
+/// control passes, small enough for lavapipe on two cores.
+const SHORT_RUN: u32 = 6;
+
+/// Steps frames until `done` holds (panics after `timeout`); returns the frames it took.
+fn step_until(
+    h: &mut Harness<'static, TopoApp>,
+    timeout: Duration,
+    what: &str,
+    done: impl Fn(&TopoApp) -> bool,
+) -> usize {
+    let start = Instant::now();
+    let mut frames = 0;
+    while !done(h.state()) {
+        assert!(h.state().error().is_none(), "{:?}", h.state().error());
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        h.step();
+        frames += 1;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    frames
+}
+
+#[test]
+fn after_iterations_the_counter_advanced_the_losses_are_finite_and_splats_show() {
+    let mut h = harness("demo", SIZE);
+    h.state_mut()
+        .apply(UiAction::Train(TrainAction::SetIterations(SHORT_RUN)));
+    h.get_by_label("Start").click();
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let t = h.state().training();
+    assert_eq!(t.iteration, SHORT_RUN);
+    assert!(t.done, "the schedule ran to its end");
+    assert_eq!(t.stage, 2, "the last third is stage 2");
+    assert_eq!(
+        t.history.len(),
+        SHORT_RUN as usize,
+        "one loss point per step"
+    );
+    for (it, l) in &t.history {
+        for v in [l.total, l.rgb, l.geo, l.topo] {
+            assert!(v.is_finite() && v >= 0.0, "iteration {it}: {l:?}");
+        }
+    }
+    assert!(
+        t.history.last().unwrap().1.topo > 0.0,
+        "L_topo is on in stage 2"
+    );
+    assert_eq!(t.gaussians, Some(h.state().gaussian_count()));
+    assert!(
+        h.query_by_label_contains(&format!("iteration {SHORT_RUN} / {SHORT_RUN}"))
+            .is_some(),
+        "the counter is shown"
+    );
+    let img = h.render().expect("wgpu render");
+    let cover = splat_coverage(&img);
+    assert!(
+        cover > 0.3,
+        "the viewport shows the trained splats over {:.0}% of its centre only",
+        cover * 100.0
+    );
+    h.snapshot("after_iterations");
+}
+
+#[test]
+fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
+    let mut h = harness("demo", SIZE);
+    h.get_by_label("Step").click();
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    let doc = h.state().document().unwrap();
+    let trained = doc
+        .trained
+        .as_ref()
+        .expect("the snapshot reached the document");
+    assert_eq!(trained.iteration, 1);
+    let current = topogs::app::current_planes(doc);
+    assert_eq!(current, trained.planes);
+    assert!(
+        current
+            .iter()
+            .zip(&doc.init.planes)
+            .any(|(c, i)| c.d != i.d || c.normal != i.normal),
+        "one step moved some plane"
+    );
+    assert!(
+        !trained.adjacencies.is_empty(),
+        "the trainer's per-adjacency statistics are there"
+    );
+}
+
+#[test]
+fn while_training_frames_keep_coming_and_pause_stops_the_iterations() {
+    let mut h = harness("demo", SIZE);
+    h.get_by_label("Start").click();
+    step_until(&mut h, Duration::from_secs(600), "the first step", |a| {
+        a.training().iteration >= 1
+    });
+    // Frames are not tied to iterations: many pass while a few steps run.
+    let it0 = h.state().training().iteration;
+    let frames = step_until(&mut h, Duration::from_secs(600), "two more steps", |a| {
+        a.training().iteration >= it0 + 2
+    });
+    let advanced = h.state().training().iteration - it0;
+    assert!(
+        frames > advanced as usize,
+        "only {frames} frames while {advanced} iterations ran"
+    );
+    h.get_by_label("Pause").click();
+    step_until(&mut h, Duration::from_secs(600), "the pause", |a| {
+        !a.training().running
+    });
+    let paused = h.state().training().iteration;
+    assert!(paused >= it0 + 2);
+    for _ in 0..40 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(
+        h.state().training().iteration,
+        paused,
+        "no iteration after Pause"
+    );
+    assert_eq!(h.state().training().history.len(), paused as usize);
+}
+
+#[test]
+fn reset_returns_to_iteration_zero_and_the_initial_state() {
+    let mut h = harness("demo", SIZE);
+    let initial_gaussians = h.state().gaussian_count();
+    h.get_by_label("Step").click();
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    assert_eq!(h.state().training().iteration, 1);
+    assert!(h.state().document().unwrap().trained.is_some());
+    h.get_by_label("Reset").click();
+    h.run_steps(1);
+    let check = |h: &Harness<'static, TopoApp>| {
+        let t = h.state().training();
+        assert_eq!(t.iteration, 0);
+        assert!(t.history.is_empty());
+        assert!(h.state().document().unwrap().trained.is_none());
+        assert_eq!(h.state().gaussian_count(), initial_gaussians);
+    };
+    check(&h);
+    // Once the trainer is rebuilt, nothing of the earlier run comes back.
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    check(&h);
+    // And the rebuilt trainer starts from iteration 0.
+    h.get_by_label("Step").click();
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    assert_eq!(h.state().training().iteration, 1);
 }

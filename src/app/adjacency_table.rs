@@ -1,5 +1,5 @@
 //! The adjacency table: one row per global adjacency (a pair of planes seen touching), with its
-//! views, median mu_ij and w_ij under the current planes and the user's decision; sortable,
+//! views, mu_ij and w_ij under the current planes (see `rows`) and the user's decision; sortable,
 //! filterable, with Accept / Reject / Auto per row and for the checked rows. Selection is
 //! shared with the inspector and the viewport through `ViewState::selected`.
 
@@ -44,30 +44,35 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Statistics per adjacency: the median over its views of mu, sigma2 and w.
+/// Statistics per adjacency: the optimizer's (averaged over its training views) once it ran,
+/// otherwise (and for adjacencies it has no statistics for, e.g. of merged planes) the median
+/// over the adjacency's views of mu, sigma2 and w under the current planes.
 pub fn rows(doc: &Document) -> Vec<Row> {
     doc.init
         .adjacencies
         .iter()
         .map(|a| {
-            let per_view: Vec<EdgeStats> = a
-                .observations
-                .iter()
-                .filter_map(|r| {
-                    let cam = &doc.dataset.views.get(r.view)?.camera;
-                    edge_stats(
-                        cam,
-                        &doc.init.planes[a.planes[0]],
-                        &doc.init.planes[a.planes[1]],
-                        doc.init.observation(*r),
-                    )
-                })
-                .collect();
-            let stats = EdgeStats {
-                mu: median(per_view.iter().map(|s| s.mu).collect()),
-                sigma2: median(per_view.iter().map(|s| s.sigma2).collect()),
-                w: median(per_view.iter().map(|s| s.w).collect()),
-            };
+            let trained = doc
+                .trained
+                .as_ref()
+                .and_then(|t| t.adjacencies.get(&a.id))
+                .copied();
+            let stats = trained.unwrap_or_else(|| {
+                let (pa, pb) = (doc.plane(a.planes[0]), doc.plane(a.planes[1]));
+                let per_view: Vec<EdgeStats> = a
+                    .observations
+                    .iter()
+                    .filter_map(|r| {
+                        let cam = &doc.dataset.views.get(r.view)?.camera;
+                        edge_stats(cam, &pa, &pb, doc.init.observation(*r))
+                    })
+                    .collect();
+                EdgeStats {
+                    mu: median(per_view.iter().map(|s| s.mu).collect()),
+                    sigma2: median(per_view.iter().map(|s| s.sigma2).collect()),
+                    w: median(per_view.iter().map(|s| s.w).collect()),
+                }
+            });
             let views: BTreeSet<usize> = a.observations.iter().map(|r| r.view).collect();
             Row {
                 id: a.id,

@@ -1,9 +1,14 @@
 //! The document the app edits: the dataset, the initialization, the user's decision per
 //! adjacency and the assembled model. Panels never change it directly: they return `Command`s,
 //! and `Document::apply` is the one place that changes it, recording the inverse of each command
-//! so that undo and redo are a matter of replaying inverses.
+//! so that undo and redo are a matter of replaying inverses. The optimizer's current planes and
+//! per-adjacency statistics (`Trained`) are set from the trainer's snapshots, not by commands:
+//! they are progress, not edits, so undo leaves them alone.
 
-use crate::init::InitResult;
+use std::collections::BTreeMap;
+
+use super::topology::EdgeStats;
+use crate::init::{InitResult, PlaneParams};
 use crate::model::StructuredModel;
 use crate::scene::Dataset;
 
@@ -23,6 +28,17 @@ pub enum Command {
     SetModel(Option<Box<StructuredModel>>),
 }
 
+/// Where the joint optimization has got to, as the panels and assembly need it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trained {
+    pub iteration: u32,
+    /// Current parameters of global plane i at index i; a merged plane takes those of the
+    /// plane it was merged into, a pruned one keeps its last values.
+    pub planes: Vec<PlaneParams>,
+    /// mu, sigma2 and w per global adjacency id, averaged over the training views that see it.
+    pub adjacencies: BTreeMap<usize, EdgeStats>,
+}
+
 pub struct Document {
     /// What the document was opened from (a dataset folder, a scene spec or `demo`), which a
     /// saved project refers to.
@@ -31,6 +47,8 @@ pub struct Document {
     pub init: InitResult,
     pub decisions: Decisions,
     pub model: Option<StructuredModel>,
+    /// The optimizer's state once it ran (None: the initialization's planes are current).
+    pub trained: Option<Trained>,
     undo: Vec<Command>,
     redo: Vec<Command>,
 }
@@ -43,9 +61,32 @@ impl Document {
             init,
             decisions: Decisions::new(),
             model: None,
+            trained: None,
             undo: Vec::new(),
             redo: Vec::new(),
         }
+    }
+
+    /// The current parameters of global plane `i`: the optimizer's when it has run, else the
+    /// initialization's. Panics on an id the initialization does not have, like indexing.
+    pub fn plane(&self, i: usize) -> PlaneParams {
+        match self.trained.as_ref().and_then(|t| t.planes.get(i)) {
+            Some(p) => *p,
+            None => PlaneParams {
+                normal: self.init.planes[i].normal,
+                d: self.init.planes[i].d,
+            },
+        }
+    }
+
+    /// Every global plane's current parameters, in assembly's terms.
+    pub fn planes(&self) -> Vec<PlaneParams> {
+        (0..self.init.planes.len()).map(|i| self.plane(i)).collect()
+    }
+
+    /// Replaces the optimizer's state (a new snapshot, or None after Reset).
+    pub fn set_trained(&mut self, trained: Option<Trained>) {
+        self.trained = trained;
     }
 
     pub fn decision(&self, p: PlanePair) -> Decision {

@@ -6,14 +6,10 @@ use glam::{DVec2, DVec3};
 
 use super::document::Document;
 use crate::assemble::verify::Line3;
-use crate::init::{Adjacency, PlaneParams};
+use crate::init::Adjacency;
 
 pub fn adjacency_segment(doc: &Document, adj: &Adjacency) -> Option<(DVec3, DVec3)> {
-    let plane = |i: usize| PlaneParams {
-        normal: doc.init.planes[i].normal,
-        d: doc.init.planes[i].d,
-    };
-    let line = Line3::of_planes(&plane(adj.planes[0]), &plane(adj.planes[1]))?;
+    let line = Line3::of_planes(&doc.plane(adj.planes[0]), &doc.plane(adj.planes[1]))?;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for r in &adj.observations {
         let obs = doc.init.observation(*r);

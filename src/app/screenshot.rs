@@ -1,24 +1,33 @@
 //! The headless app: the real `TopoApp` driven by egui_kittest's wgpu renderer with no window,
-//! for `topogs screenshot` and the UI tests.
+//! for `topogs screenshot` (optionally after some optimization iterations, or measuring the UI
+//! thread's frame times while the trainer runs) and the UI tests.
+
+use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 
-use super::TopoApp;
+use super::frame_times::summary_ms;
+use super::{TopoApp, TrainAction, UiAction};
 
 #[derive(Clone, Debug, Default)]
 pub struct ShotOptions {
     pub size: (f32, f32),
     pub view: Option<usize>,
     pub select: Option<(usize, usize)>,
+    /// Optimize for this many iterations (the run's whole schedule) before the picture.
+    pub iters: Option<u32>,
 }
 
-/// A harness on `source` that has finished loading (or failed to, with the error shown).
+/// A harness on `source` that has finished loading (or failed to, with the error shown). Its
+/// bars leave out timings (frame time, iterations/s) so that the same state gives the same
+/// picture.
 pub fn harness(source: &str, size: (f32, f32)) -> Harness<'static, TopoApp> {
     let source = source.to_string();
     let mut h = Harness::builder()
         .with_size(egui::vec2(size.0, size.1))
         .wgpu_setup(super::wgpu_setup())
         .build_eframe(move |cc| TopoApp::new(cc, &source));
+    h.state_mut().view_state().show_timings = false;
     wait_idle(&mut h);
     h
 }
@@ -36,7 +45,43 @@ pub fn wait_idle(h: &mut Harness<'static, TopoApp>) {
     }
 }
 
-pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, String> {
+/// Steps the app until the trainer has stopped (schedule done, paused or failed) and its last
+/// snapshot is shown, or `timeout` passed; returns whether it stopped.
+pub fn wait_training(h: &mut Harness<'static, TopoApp>, timeout: Duration) -> bool {
+    let start = Instant::now();
+    loop {
+        h.step();
+        let t = h.state().training();
+        let settled = t.is_idle() && (t.iteration == 0 || t.shown == Some(t.iteration));
+        if settled || h.state().error().is_some() {
+            break;
+        }
+        if start.elapsed() > timeout {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for _ in 0..3 {
+        h.step();
+    }
+    true
+}
+
+/// Runs a whole schedule of `iters` iterations through the Optimize panel's actions.
+pub fn train(h: &mut Harness<'static, TopoApp>, iters: u32) -> Result<(), String> {
+    h.state_mut()
+        .apply(UiAction::Train(TrainAction::SetIterations(iters)));
+    h.state_mut().apply(UiAction::Train(TrainAction::Start));
+    if !wait_training(h, Duration::from_secs(3600)) {
+        return Err(format!("{iters} iterations did not finish within an hour"));
+    }
+    match h.state().error() {
+        Some(e) => Err(e.to_string()),
+        None => Ok(()),
+    }
+}
+
+fn prepare(source: &str, opts: &ShotOptions) -> Result<Harness<'static, TopoApp>, String> {
     let mut h = harness(source, opts.size);
     if let Some(e) = h.state().error() {
         return Err(e.to_string());
@@ -47,7 +92,7 @@ pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, Stri
         if v >= n {
             return Err(format!("--view {v}: the dataset has {n} views"));
         }
-        app.apply(super::UiAction::SnapToView(v));
+        app.apply(UiAction::SnapToView(v));
     }
     if let Some((a, b)) = opts.select {
         let id = app
@@ -60,10 +105,86 @@ pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, Stri
                     .map(|x| x.id)
             })
             .ok_or_else(|| format!("--select {a},{b}: no adjacency between planes {a} and {b}"))?;
-        app.apply(super::UiAction::Select(Some(id)));
+        app.apply(UiAction::Select(Some(id)));
+    }
+    Ok(h)
+}
+
+pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, String> {
+    let mut h = prepare(source, opts)?;
+    if let Some(n) = opts.iters {
+        train(&mut h, n)?;
     }
     for _ in 0..3 {
         h.step();
     }
     h.render()
+}
+
+/// UI frame times measured headless while the trainer runs.
+#[derive(Clone, Debug)]
+pub struct FrameReport {
+    pub frames: usize,
+    pub seconds: f64,
+    /// Mean, p95 and max of the time inside the app's `frame` (building the UI), ms.
+    pub ui_ms: (f64, f64, f64),
+    /// The same of a whole frame: the UI, then rendering it (viewport splats included) and
+    /// reading the picture back, ms.
+    pub frame_ms: (f64, f64, f64),
+    pub iterations: u32,
+    pub iterations_per_second: f64,
+    pub gaussians: usize,
+}
+
+/// Starts training (a schedule of `iters`, or the default) and for `seconds` produces frames
+/// as fast as the app renders them, timing each; the image is the last frame.
+pub fn measure_frames(
+    source: &str,
+    opts: &ShotOptions,
+    seconds: f64,
+) -> Result<(FrameReport, image::RgbaImage), String> {
+    let mut h = prepare(source, opts)?;
+    h.state_mut().view_state().show_timings = true;
+    if let Some(n) = opts.iters {
+        h.state_mut()
+            .apply(UiAction::Train(TrainAction::SetIterations(n)));
+    }
+    h.state_mut().apply(UiAction::Train(TrainAction::Start));
+    // The trainer's build is not part of the measurement: wait for its first step.
+    let start = Instant::now();
+    while h.state().training().iteration == 0 && start.elapsed().as_secs() < 600 {
+        if let Some(e) = h.state().error() {
+            return Err(e.to_string());
+        }
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let it0 = h.state().training().iteration;
+    let (mut ui, mut whole) = (Vec::new(), Vec::new());
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < seconds {
+        let f0 = Instant::now();
+        h.step();
+        h.render()?;
+        whole.push(f0.elapsed());
+        if let Some(d) = h.state().frame_times().last() {
+            ui.push(d);
+        }
+    }
+    let elapsed = t0.elapsed().as_secs_f64();
+    let t = h.state().training();
+    let iterations = t.iteration - it0;
+    let report = FrameReport {
+        frames: whole.len(),
+        seconds: elapsed,
+        ui_ms: summary_ms(&ui),
+        frame_ms: summary_ms(&whole),
+        iterations,
+        iterations_per_second: iterations as f64 / elapsed,
+        gaussians: t.gaussians.unwrap_or(0),
+    };
+    h.state_mut().apply(UiAction::Train(TrainAction::Pause));
+    wait_training(&mut h, Duration::from_secs(600));
+    let image = h.render()?;
+    Ok((report, image))
 }

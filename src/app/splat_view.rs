@@ -10,7 +10,9 @@ use wgpu::util::DeviceExt;
 
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
-use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, RenderOptions, RenderOutput};
+use crate::splat::{
+    GaussianBuffers, HostGaussians, Rasterizer, RenderOptions, RenderOutput, SH_C0,
+};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RenderMode {
@@ -47,6 +49,34 @@ pub struct SplatScene {
     pub by_plane: HostGaussians,
     /// Each Gaussian's plane id (-1 for free ones), as the PLY export writes it.
     pub plane_ids: Vec<f32>,
+}
+
+impl SplatScene {
+    /// The scene of `gaussians` with their plane ids (-1 for free ones): the plane-id copy
+    /// gets one flat colour per plane (grey for free Gaussians). Cheap enough for the trainer
+    /// thread, which builds it so that the UI thread only swaps a pointer.
+    pub fn new(gaussians: HostGaussians, plane_ids: &[i32], generation: u64) -> Self {
+        let mut by_plane = gaussians.clone();
+        let k = by_plane.coeffs() * 3;
+        for (g, &p) in plane_ids.iter().enumerate().take(by_plane.len()) {
+            let c = if p >= 0 {
+                super::plane_colour(p as usize)
+            } else {
+                egui::Color32::GRAY
+            };
+            let sh = &mut by_plane.sh[g * k..(g + 1) * k];
+            sh.fill(0.0);
+            for ch in 0..3 {
+                sh[ch] = (c[ch] as f32 / 255.0 - 0.5) / SH_C0;
+            }
+        }
+        SplatScene {
+            generation,
+            gaussians,
+            by_plane,
+            plane_ids: plane_ids.iter().map(|&p| p as f32).collect(),
+        }
+    }
 }
 
 #[repr(C)]

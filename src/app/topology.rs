@@ -1,11 +1,11 @@
 //! What the app shows about each adjacency: the projected intersection line l_ij of the current
-//! planes in a view, and mu_ij, sigma2_ij and w_ij of its boundary pixels B_ij, taken from the
-//! optimizer's own `train::topo::topo_term` so that the numbers on screen are the ones L_topo
-//! uses.
+//! planes (the initial ones, or the optimizer's once it ran; see `Document::plane`) in a view,
+//! and mu_ij, sigma2_ij and w_ij of its boundary pixels B_ij, taken from the optimizer's own
+//! `train::topo::topo_term` so that the numbers on screen are the ones L_topo uses.
 
 use glam::{DVec2, DVec3};
 
-use crate::init::{AdjacencyObservation, GlobalPlane};
+use crate::init::{AdjacencyObservation, PlaneParams};
 use crate::model::geometry::two_plane_line;
 use crate::scene::Camera;
 use crate::train::topo::{topo_term, Plane};
@@ -22,7 +22,7 @@ pub struct EdgeStats {
 
 /// The image line of the 3D intersection of two planes, as a point and unit direction, for
 /// drawing; None when the planes are parallel or the line is behind the camera.
-pub fn projected_line(camera: &Camera, a: &GlobalPlane, b: &GlobalPlane) -> Option<(DVec2, DVec2)> {
+pub fn projected_line(camera: &Camera, a: &PlaneParams, b: &PlaneParams) -> Option<(DVec2, DVec2)> {
     let (p, dir) = two_plane_line((DVec3::from(a.normal), a.d), (DVec3::from(b.normal), b.d))?;
     // Two points of the line in front of the camera: start from the point nearest the camera.
     let c = camera.center();
@@ -38,11 +38,11 @@ pub fn projected_line(camera: &Camera, a: &GlobalPlane, b: &GlobalPlane) -> Opti
 /// mu, sigma2 and w of an observation under two planes; None for parallel planes or no pixels.
 pub fn edge_stats(
     camera: &Camera,
-    a: &GlobalPlane,
-    b: &GlobalPlane,
+    a: &PlaneParams,
+    b: &PlaneParams,
     obs: &AdjacencyObservation,
 ) -> Option<EdgeStats> {
-    let plane = |p: &GlobalPlane| Plane {
+    let plane = |p: &PlaneParams| Plane {
         n: DVec3::from(p.normal),
         d: p.d,
     };

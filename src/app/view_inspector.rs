@@ -109,11 +109,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     let mut hovered: Option<(usize, f32)> = None;
     for obs in &vi.observations {
         let (a, b) = (centroid(obs.regions[0]), centroid(obs.regions[1]));
-        let planes = (
-            &doc.init.planes[obs.planes[0]],
-            &doc.init.planes[obs.planes[1]],
-        );
-        let stats = edge_stats(&cam, planes.0, planes.1, obs).unwrap_or_default();
+        let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+        let stats = edge_stats(&cam, &planes.0, &planes.1, obs).unwrap_or_default();
         let decision = doc.decision(pair(obs.planes[0], obs.planes[1]));
         let selected = view.selected == Some(obs.adjacency);
         let width = if selected { 4.0 } else { 2.0 };
@@ -171,11 +168,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
                 let p = to_screen(DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5));
                 painter.circle_filled(p, (scale * 0.5).max(1.0), Color32::from_rgb(255, 240, 80));
             }
-            let planes = (
-                &doc.init.planes[obs.planes[0]],
-                &doc.init.planes[obs.planes[1]],
-            );
-            if let Some((p, d)) = projected_line(&cam, planes.0, planes.1) {
+            let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+            if let Some((p, d)) = projected_line(&cam, &planes.0, &planes.1) {
                 let far = (w + h) as f64 * 2.0;
                 let (a, b) = (to_screen(p - d * far), to_screen(p + d * far));
                 painter
@@ -192,13 +186,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             .filter(|r| r.view == view.view)
             .map(|r| {
                 let obs = doc.init.observation(*r);
-                let s = edge_stats(
-                    &cam,
-                    &doc.init.planes[a.planes[0]],
-                    &doc.init.planes[a.planes[1]],
-                    obs,
-                )
-                .unwrap_or_default();
+                let s = edge_stats(&cam, &doc.plane(a.planes[0]), &doc.plane(a.planes[1]), obs)
+                    .unwrap_or_default();
                 format!("mu {:.2} px   sigma2 {:.2}   w {:.3}", s.mu, s.sigma2, s.w)
             })
             .collect();

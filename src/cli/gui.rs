@@ -10,14 +10,26 @@ use anyhow::Context;
 /// Examples:
 ///   topogs                   (the demo room)
 ///   topogs gui data/l_room
-#[derive(clap::Args, Debug)]
+///   topogs gui demo --train --iters 600
+#[derive(clap::Args, Debug, Default)]
 pub struct GuiArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
     pub path: Option<String>,
+    /// Start optimizing as soon as the dataset is open (as if Start were pressed).
+    #[arg(long)]
+    pub train: bool,
+    /// Iterations of the optimization (default 6000; every schedule count follows it).
+    #[arg(long)]
+    pub iters: Option<u32>,
 }
 
 pub fn run(args: GuiArgs) -> anyhow::Result<()> {
-    crate::app::run_window(args.path.unwrap_or_else(|| "demo".into())).map_err(anyhow::Error::msg)
+    let opts = crate::app::WindowOptions {
+        train: args.train,
+        iters: args.iters,
+    };
+    crate::app::run_window(args.path.unwrap_or_else(|| "demo".into()), opts)
+        .map_err(anyhow::Error::msg)
 }
 
 /// Render the app with no window (the real app through the wgpu renderer) and write a PNG.
@@ -25,6 +37,8 @@ pub fn run(args: GuiArgs) -> anyhow::Result<()> {
 /// Examples:
 ///   topogs screenshot --out shot.png
 ///   topogs screenshot data/l_room --view 3 --select 2,5 --size 1600x900 --out l_room.png
+///   topogs screenshot --iters 20 --out trained.png
+///   topogs screenshot --measure-frames 20 --out training.png
 #[derive(clap::Args, Debug)]
 pub struct ScreenshotArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
@@ -41,6 +55,14 @@ pub struct ScreenshotArgs {
     /// Window size in points, e.g. 1400x860.
     #[arg(long, default_value = "1400x860", value_parser = parse_size)]
     pub size: (f32, f32),
+    /// Optimize for N iterations (the whole schedule: stage 2 from 2N/3) before the picture.
+    #[arg(long)]
+    pub iters: Option<u32>,
+    /// Instead: start training and for this many seconds render frames as fast as the app
+    /// does, then print the UI thread's frame times (mean, p95, max) and the training speed.
+    /// With --iters, the run's schedule length.
+    #[arg(long, value_name = "SECONDS")]
+    pub measure_frames: Option<f64>,
 }
 
 fn parse_pair(s: &str) -> Result<(usize, usize), String> {
@@ -71,10 +93,40 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         size: args.size,
         view: args.view,
         select: args.select,
+        iters: args.iters,
     };
-    let bar = crate::progress::spinner(&format!("rendering the app on {source}"));
-    let image = crate::app::screenshot::render(&source, &opts).map_err(anyhow::Error::msg)?;
-    bar.finish_and_clear();
+    let image = if let Some(secs) = args.measure_frames {
+        anyhow::ensure!(
+            secs > 0.0 && secs.is_finite(),
+            "--measure-frames takes a positive number of seconds"
+        );
+        let bar = crate::progress::spinner(&format!("measuring frames on {source} for {secs} s"));
+        let (r, image) = crate::app::screenshot::measure_frames(&source, &opts, secs)
+            .map_err(anyhow::Error::msg)?;
+        bar.finish_and_clear();
+        let ms = |(mean, p95, max): (f64, f64, f64)| {
+            format!("mean {mean:.1} / p95 {p95:.1} / max {max:.1} ms")
+        };
+        println!(
+            "{} frames in {:.1} s while training ({} Gaussians)",
+            r.frames, r.seconds, r.gaussians
+        );
+        println!("  UI thread (building the UI): {}", ms(r.ui_ms));
+        println!(
+            "  whole frame (UI + render + read-back): {}",
+            ms(r.frame_ms)
+        );
+        println!(
+            "  training: {} iterations, {:.2} it/s",
+            r.iterations, r.iterations_per_second
+        );
+        image
+    } else {
+        let bar = crate::progress::spinner(&format!("rendering the app on {source}"));
+        let image = crate::app::screenshot::render(&source, &opts).map_err(anyhow::Error::msg)?;
+        bar.finish_and_clear();
+        image
+    };
     let (w, h) = image.dimensions();
     crate::io::write_rgba8_png(&args.out, w, h, image.as_raw())
         .with_context(|| format!("writing {}", args.out.display()))?;

@@ -47,7 +47,7 @@ pub enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => gui::run(gui::GuiArgs { path: None }),
+        None => gui::run(gui::GuiArgs::default()),
         Some(Command::Gui(a)) => gui::run(a),
         Some(Command::Screenshot(a)) => gui::screenshot(a),
         Some(Command::Synth(a)) => synth::run(a),

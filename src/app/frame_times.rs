@@ -1,0 +1,80 @@
+//! A rolling record of how long the UI thread spends per frame, for the status bar and the
+//! headless frame-time measurement (`topogs screenshot --measure-frames`). It measures and
+//! shows; nothing depends on the numbers.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Frame durations of the last `window`, newest last.
+pub struct FrameTimes {
+    window: Duration,
+    frames: VecDeque<(Instant, Duration)>,
+}
+
+impl Default for FrameTimes {
+    fn default() -> Self {
+        FrameTimes {
+            window: Duration::from_secs(1),
+            frames: VecDeque::new(),
+        }
+    }
+}
+
+impl FrameTimes {
+    pub fn record(&mut self, end: Instant, took: Duration) {
+        self.frames.push_back((end, took));
+        while self
+            .frames
+            .front()
+            .is_some_and(|(t, _)| end.duration_since(*t) > self.window)
+        {
+            self.frames.pop_front();
+        }
+    }
+
+    /// The longest frame of the window (None before the first).
+    pub fn max(&self) -> Option<Duration> {
+        self.frames.iter().map(|(_, d)| *d).max()
+    }
+
+    pub fn last(&self) -> Option<Duration> {
+        self.frames.back().map(|(_, d)| *d)
+    }
+}
+
+/// Mean, 95th percentile and maximum of a set of durations, in milliseconds.
+pub fn summary_ms(samples: &[Duration]) -> (f64, f64, f64) {
+    if samples.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let mut ms: Vec<f64> = samples.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+    ms.sort_by(f64::total_cmp);
+    let mean = ms.iter().sum::<f64>() / ms.len() as f64;
+    let p95 = ms[((ms.len() as f64 * 0.95).ceil() as usize).clamp(1, ms.len()) - 1];
+    (mean, p95, ms[ms.len() - 1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_window_keeps_only_the_last_second() {
+        let mut f = FrameTimes::default();
+        let t0 = Instant::now();
+        f.record(t0, Duration::from_millis(90));
+        f.record(t0 + Duration::from_millis(500), Duration::from_millis(10));
+        assert_eq!(f.max(), Some(Duration::from_millis(90)));
+        f.record(t0 + Duration::from_millis(1600), Duration::from_millis(20));
+        assert_eq!(f.max(), Some(Duration::from_millis(20)));
+    }
+
+    #[test]
+    fn summary_of_one_to_hundred_ms() {
+        let d: Vec<Duration> = (1..=100).map(Duration::from_millis).collect();
+        let (mean, p95, max) = summary_ms(&d);
+        assert!((mean - 50.5).abs() < 1e-9);
+        assert!((p95 - 95.0).abs() < 1e-9);
+        assert!((max - 100.0).abs() < 1e-9);
+    }
+}

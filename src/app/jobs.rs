@@ -1,0 +1,182 @@
+//! Work that takes longer than a frame and is not training: opening a dataset or project
+//! (loading, initialization, the anchored Gaussians for the viewport) and assembling the
+//! model, each on its own thread that sends its result back over a channel; and saving a
+//! project. A failed load reports its error and the previous document stays open.
+
+use std::sync::mpsc::{self, Receiver};
+use std::sync::Arc;
+
+use super::document::{Command, Document};
+use super::splat_view::SplatScene;
+use super::viewport::OrbitCamera;
+use super::{TopoApp, ViewState};
+use crate::init::{self, InitParams};
+use crate::scene::Dataset;
+
+pub(super) struct Loaded {
+    doc: Document,
+    scene: SplatScene,
+}
+
+pub(super) enum JobResult {
+    Loaded(Result<Box<Loaded>, String>),
+    Assembled(Result<Box<crate::assemble::Assembly>, String>),
+}
+
+/// Work that takes longer than a frame, running on its own thread.
+pub(super) struct Job {
+    pub what: String,
+    rx: Receiver<JobResult>,
+    pub started: std::time::Instant,
+}
+
+/// The Gaussians the viewport shows for a document before training: one flat splat per
+/// pixel-grid sample of every planar region, and the same coloured by plane.
+fn scene_for(doc: &Document, generation: u64) -> SplatScene {
+    let anchored = crate::train::anchored_gaussians(&doc.dataset, &doc.init, &Default::default());
+    SplatScene::new(anchored.gaussians, &anchored.plane_ids, generation)
+}
+
+/// Opens a saved project (a folder with project.json) or a dataset, which is initialized.
+fn load(arg: String, generation: u64) -> Result<Loaded, String> {
+    let path = std::path::Path::new(&arg);
+    let doc = if crate::project::is_project(path) {
+        let p = crate::project::Project::load(path).map_err(|e| e.to_string())?;
+        let dataset = Dataset::open(&p.dataset).map_err(|e| e.to_string())?;
+        let mut doc = Document::new(dataset, p.init);
+        doc.decisions = p.decisions;
+        doc.model = p.model;
+        doc.source = arg.clone();
+        doc
+    } else {
+        let dataset = Dataset::open(&arg).map_err(|e| e.to_string())?;
+        let init =
+            init::run(&dataset, &InitParams::default(), &|_| {}).map_err(|e| e.to_string())?;
+        let mut doc = Document::new(dataset, init);
+        doc.source = if arg == "demo" || !path.exists() {
+            arg.clone()
+        } else {
+            absolute(path)
+        };
+        doc
+    };
+    let scene = scene_for(&doc, generation);
+    Ok(Loaded { doc, scene })
+}
+
+fn absolute(p: &std::path::Path) -> String {
+    std::fs::canonicalize(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+impl TopoApp {
+    pub(super) fn open(&mut self, arg: String) {
+        let (tx, rx) = mpsc::channel();
+        self.generation += 1;
+        let generation = self.generation;
+        let what = arg.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(JobResult::Loaded(load(arg, generation).map(Box::new)));
+        });
+        self.loading = Some(Job {
+            what: format!("Loading and initializing {what}"),
+            rx,
+            started: std::time::Instant::now(),
+        });
+    }
+
+    pub(super) fn start_assembly(&mut self) {
+        let Some(doc) = &self.doc else { return };
+        if self.loading.is_some() {
+            return;
+        }
+        let planes = super::current_planes(doc);
+        let init = doc.init.clone();
+        let cameras: Vec<crate::scene::Camera> =
+            doc.dataset.views.iter().map(|v| v.camera).collect();
+        let decisions = doc.decisions.clone();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let r = crate::assemble::assemble(
+                &planes,
+                &init,
+                &cameras,
+                &decisions,
+                &Default::default(),
+            );
+            let _ = tx.send(JobResult::Assembled(
+                r.map(Box::new).map_err(|e| e.to_string()),
+            ));
+        });
+        self.loading = Some(Job {
+            what: "Assembling".into(),
+            rx,
+            started: std::time::Instant::now(),
+        });
+    }
+
+    pub(super) fn save_project(&mut self, dir: &std::path::Path) {
+        let Some(doc) = &self.doc else { return };
+        let p = crate::project::Project {
+            dataset: doc.source.clone(),
+            init: doc.init.clone(),
+            decisions: doc.decisions.clone(),
+            model: doc.model.clone(),
+        };
+        match p.save(dir) {
+            Ok(()) => self.error = None,
+            Err(e) => self.error = Some(format!("could not save the project: {e}")),
+        }
+    }
+
+    pub(super) fn poll_loading(&mut self) {
+        let Some(l) = &self.loading else { return };
+        match l.rx.try_recv() {
+            Ok(JobResult::Assembled(Ok(a))) => {
+                let gaps = a.gaps.len();
+                self.assembly_note = Some(format!("{gaps} gaps reported"));
+                if let Some(d) = &mut self.doc {
+                    d.apply(Command::SetModel(Some(Box::new(a.model))));
+                }
+                self.error = None;
+                self.loading = None;
+            }
+            Ok(JobResult::Assembled(Err(e))) => {
+                self.error = Some(format!("assembly failed: {e}"));
+                self.loading = None;
+            }
+            Ok(JobResult::Loaded(Ok(loaded))) => {
+                let loaded = *loaded;
+                let (lo, hi) = loaded.doc.dataset.bounds();
+                self.view = ViewState {
+                    orbit: OrbitCamera::framing(lo, hi),
+                    show_timings: self.view.show_timings,
+                    ..ViewState::default()
+                };
+                // The new document's run starts from scratch; the old one ends on its own.
+                self.training.discard();
+                self.doc = Some(loaded.doc);
+                let scene = Arc::new(loaded.scene);
+                self.base_scene = Some(scene.clone());
+                self.scene = Some(scene);
+                self.error = None;
+                self.loading = None;
+            }
+            // A failed load keeps the previous scene open and says why.
+            Ok(JobResult::Loaded(Err(e))) => {
+                self.error = Some(format!(
+                    "could not open {}: {e}",
+                    l.what.trim_start_matches("Loading and initializing ")
+                ));
+                self.loading = None;
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.error = Some(format!("loading {} stopped unexpectedly", l.what));
+                self.loading = None;
+            }
+        }
+    }
+}

@@ -1,0 +1,219 @@
+//! The Optimize panel: Start / Pause / Step / Reset, the iterations setting, the run's
+//! iteration, stage, speed and Gaussian count, and the loss curves (egui_plot, log10 y axis).
+//! Also where `TopoApp` carries out the training actions and takes over the trainer's
+//! snapshots (the viewport's Gaussians, the document's current planes and statistics).
+
+use std::sync::Arc;
+
+use egui::Color32;
+use egui_plot::{Corner, HoverPosition, Legend, Line, Plot, PlotPoints};
+
+use super::training::{Polled, TrainCommand, Training};
+use super::{TopoApp, UiAction};
+use crate::train::Losses;
+
+/// What the Optimize panel asks for.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainAction {
+    Start,
+    Pause,
+    /// One iteration.
+    Step,
+    /// Back to iteration 0: the document's own planes and Gaussians, the trainer rebuilt.
+    Reset,
+    SetIterations(u32),
+}
+
+type Curve = (&'static str, Color32, fn(&Losses) -> f32);
+
+/// The curves, each with a fixed colour so that they keep it when one is empty.
+const CURVES: [Curve; 4] = [
+    ("total", Color32::from_rgb(240, 240, 240), |l| l.total),
+    ("rgb", Color32::from_rgb(240, 90, 90), |l| l.rgb),
+    ("geo", Color32::from_rgb(90, 200, 110), |l| l.geo),
+    ("topo", Color32::from_rgb(90, 160, 255), |l| l.topo),
+];
+
+pub fn toolbar(
+    ui: &mut egui::Ui,
+    t: &Training,
+    has_doc: bool,
+    show_timings: bool,
+    actions: &mut Vec<UiAction>,
+) {
+    ui.horizontal(|ui| {
+        ui.strong("Optimize");
+        let can_run = has_doc && !t.running && !t.done;
+        if ui
+            .add_enabled(can_run, egui::Button::new("Start"))
+            .on_hover_text("Run the joint optimization on its own thread")
+            .clicked()
+        {
+            actions.push(UiAction::Train(TrainAction::Start));
+        }
+        if ui
+            .add_enabled(t.running, egui::Button::new("Pause"))
+            .clicked()
+        {
+            actions.push(UiAction::Train(TrainAction::Pause));
+        }
+        if ui
+            .add_enabled(can_run, egui::Button::new("Step"))
+            .on_hover_text("One iteration")
+            .clicked()
+        {
+            actions.push(UiAction::Train(TrainAction::Step));
+        }
+        if ui
+            .add_enabled(
+                t.has_worker() && (t.iteration > 0 || t.running),
+                egui::Button::new("Reset"),
+            )
+            .on_hover_text("Back to the initialization's planes and Gaussians")
+            .clicked()
+        {
+            actions.push(UiAction::Train(TrainAction::Reset));
+        }
+        ui.separator();
+        let label = ui.label("iterations");
+        let mut n = t.iters;
+        let r = ui
+            .add_enabled(
+                t.can_set_iters(),
+                egui::DragValue::new(&mut n).range(1..=100_000).speed(10),
+            )
+            .labelled_by(label.id)
+            .on_hover_text("Length of the run; every schedule count follows it");
+        if r.changed() && n != t.iters {
+            actions.push(UiAction::Train(TrainAction::SetIterations(n)));
+        }
+        ui.separator();
+        let total = if t.total > 0 { t.total } else { t.iters };
+        ui.label(format!("iteration {} / {total}", t.iteration));
+        ui.separator();
+        let stage2 = t.config().stage2_start();
+        ui.label(if t.stage == 2 {
+            "stage 2 (topo on)".to_string()
+        } else {
+            format!("stage 1 (topo from {stage2})")
+        });
+        if show_timings {
+            if let Some(r) = t.iterations_per_second() {
+                ui.separator();
+                ui.label(format!("{r:.2} it/s"));
+            }
+        }
+        if let Some(g) = t.gaussians {
+            ui.separator();
+            ui.label(format!("{g} Gaussians"));
+        }
+        if t.building {
+            ui.separator();
+            ui.spinner();
+            ui.label("building the trainer");
+        } else if t.running {
+            ui.separator();
+            ui.spinner();
+        } else if t.done {
+            ui.separator();
+            ui.label("done");
+        }
+    });
+}
+
+/// log10 of the positive finite values (a log axis: the losses span decades, and L_topo is
+/// zero in stage 1, which a log axis leaves out).
+fn log_points(history: &[(u32, Losses)], f: fn(&Losses) -> f32) -> PlotPoints<'static> {
+    history
+        .iter()
+        .filter_map(|(it, l)| {
+            let v = f(l) as f64;
+            (v.is_finite() && v > 0.0).then(|| [*it as f64, v.log10()])
+        })
+        .collect()
+}
+
+pub fn loss_plot(ui: &mut egui::Ui, t: &Training) {
+    Plot::new("losses")
+        .legend(
+            Legend::default()
+                .position(Corner::RightTop)
+                .follow_insertion_order(true),
+        )
+        .x_axis_label("iteration")
+        .y_axis_formatter(|mark, _| format!("{:.0e}", 10f64.powf(mark.value)))
+        .label_formatter(|pos| match pos {
+            HoverPosition::NearDataPoint {
+                plot_name,
+                position,
+                ..
+            } => Some(format!(
+                "{plot_name}\niteration {:.0}: {:.4}",
+                position.x,
+                10f64.powf(position.y)
+            )),
+            HoverPosition::Elsewhere { .. } => None,
+        })
+        .allow_scroll(false)
+        .include_x(0.0)
+        .include_x(t.history.last().map_or(1.0, |(it, _)| *it as f64 + 1.0))
+        .show(ui, |plot| {
+            for (name, colour, f) in CURVES {
+                plot.line(Line::new(name, log_points(&t.history, f)).color(colour));
+            }
+        });
+}
+
+impl TopoApp {
+    pub(super) fn apply_train(&mut self, a: TrainAction) {
+        let Some(doc) = &self.doc else { return };
+        match a {
+            TrainAction::SetIterations(n) => {
+                if self.training.can_set_iters() {
+                    self.training.iters = n.max(1);
+                }
+            }
+            TrainAction::Start | TrainAction::Step => {
+                let Some(gpu) = &self.gpu else {
+                    self.error = Some("training needs the wgpu renderer's device".into());
+                    return;
+                };
+                self.training
+                    .ensure_worker(gpu, &doc.dataset, &doc.init, self.repaint.clone());
+                self.training.send(if a == TrainAction::Start {
+                    TrainCommand::Start
+                } else {
+                    TrainCommand::Step
+                });
+            }
+            TrainAction::Pause => self.training.send(TrainCommand::Pause),
+            TrainAction::Reset => {
+                let config = self.training.config();
+                self.training.send(TrainCommand::Reset(Box::new(config)));
+                if let Some(d) = &mut self.doc {
+                    d.set_trained(None);
+                }
+                self.scene = self.base_scene.clone();
+            }
+        }
+    }
+
+    /// Takes over what the trainer thread sent since the last frame.
+    pub(super) fn poll_training(&mut self) {
+        for p in self.training.poll() {
+            match p {
+                Polled::Snapshot(s) => {
+                    let s = *s;
+                    self.generation += 1;
+                    let mut scene = s.scene;
+                    scene.generation = self.generation;
+                    self.scene = Some(Arc::new(scene));
+                    if let Some(d) = &mut self.doc {
+                        d.set_trained(Some(s.trained));
+                    }
+                }
+                Polled::Error(e) => self.error = Some(e),
+            }
+        }
+    }
+}

@@ -1,0 +1,524 @@
+//! The trainer thread: one `train::Trainer` on the app's own wgpu device, driven by commands
+//! (Start, Pause, Step, Reset, Stop) over a channel and answering with events: every step's
+//! statistics (for the loss curves and iterations/s) and, now and then, a snapshot (Gaussians,
+//! planes, per-adjacency statistics) already turned into what the UI shows, so that the UI
+//! thread only swaps pointers. The UI never blocks on this thread: it sends and `try_recv`s.
+//! `Training` (the UI side) keeps what the panels show about the run; it does not change the
+//! document, `TopoApp` does that with what `Training::poll` hands it.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::document::Trained;
+use super::splat_view::SplatScene;
+use super::topology::EdgeStats;
+use crate::gpu::GpuContext;
+use crate::init::{InitResult, PlaneParams};
+use crate::scene::Dataset;
+use crate::train::planes::resolve;
+use crate::train::{Losses, PlaneState, Snapshot, StepStats, TrainConfig, Trainer};
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainCommand {
+    /// Run until the schedule is done or a Pause.
+    Start,
+    /// Stop running after the step in flight; answered with `Paused`.
+    Pause,
+    /// One iteration, then pause.
+    Step,
+    /// Rebuild the trainer from the dataset and initialization with this configuration.
+    Reset(Box<TrainConfig>),
+    /// End the thread.
+    Stop,
+}
+
+/// What the UI shows of the run: the trainer's snapshot, prepared on the trainer thread.
+pub struct TrainSnapshot {
+    pub iteration: u32,
+    pub stage: u8,
+    pub losses: Losses,
+    pub trained: Trained,
+    /// The Gaussians with plane colours; the UI sets the generation.
+    pub scene: SplatScene,
+}
+
+pub enum TrainEvent {
+    /// The trainer was built (again): its schedule length and Gaussian count.
+    Ready {
+        iters: u32,
+        gaussians: usize,
+    },
+    Step {
+        stats: StepStats,
+        finished_at: Instant,
+    },
+    Snapshot(Box<TrainSnapshot>),
+    /// Not running any more, at this iteration: after a Pause or a Step, or the schedule ended.
+    Paused {
+        iteration: u32,
+        done: bool,
+    },
+    Error(String),
+}
+
+/// How often the trainer thread sends a snapshot while it runs: no sooner than both
+/// `every_iters` iterations and `min_interval` after the last one, so that copying the
+/// Gaussians never dominates training, and the viewport still moves.
+#[derive(Clone, Copy, Debug)]
+pub struct SnapshotPolicy {
+    pub every_iters: u32,
+    pub min_interval: Duration,
+}
+
+impl Default for SnapshotPolicy {
+    fn default() -> Self {
+        SnapshotPolicy {
+            every_iters: 5,
+            min_interval: Duration::from_millis(200),
+        }
+    }
+}
+
+/// The handle of a running trainer thread. Dropping it stops the thread and waits for the
+/// step in flight; `detach` stops it without waiting.
+pub struct TrainerWorker {
+    commands: Sender<TrainCommand>,
+    events: Receiver<(u64, TrainEvent)>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl TrainerWorker {
+    /// Starts the thread, which builds a trainer (run 0) and waits for commands. `repaint`
+    /// wakes the UI when an event arrives.
+    pub fn spawn(
+        ctx: GpuContext,
+        dataset: Dataset,
+        init: InitResult,
+        config: TrainConfig,
+        policy: SnapshotPolicy,
+        repaint: Option<egui::Context>,
+    ) -> Self {
+        let (commands, rx) = mpsc::channel();
+        let (tx, events) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("trainer".into())
+            .spawn(move || {
+                let mut w = Worker {
+                    ctx,
+                    dataset,
+                    init,
+                    policy,
+                    events: tx,
+                    repaint,
+                    run: 0,
+                    trainer: None,
+                };
+                w.build(config);
+                w.serve(rx);
+            })
+            .expect("spawning the trainer thread");
+        TrainerWorker {
+            commands,
+            events,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn send(&self, c: TrainCommand) {
+        // A thread that ended (it only ends on Stop) has nothing left to do with commands.
+        let _ = self.commands.send(c);
+    }
+
+    /// The next event, tagged with the run (the number of Resets before it); None when there
+    /// is none yet.
+    pub fn try_recv(&self) -> Option<(u64, TrainEvent)> {
+        match self.events.try_recv() {
+            Ok(e) => Some(e),
+            Err(TryRecvError::Empty) => None,
+            Err(TryRecvError::Disconnected) => Some((
+                u64::MAX,
+                TrainEvent::Error("the trainer thread ended unexpectedly".into()),
+            )),
+        }
+    }
+
+    /// Stops the thread without waiting for it (it ends after its step in flight).
+    pub fn detach(mut self) {
+        self.send(TrainCommand::Stop);
+        self.thread.take();
+    }
+}
+
+impl Drop for TrainerWorker {
+    fn drop(&mut self) {
+        if let Some(t) = self.thread.take() {
+            self.send(TrainCommand::Stop);
+            let _ = t.join();
+        }
+    }
+}
+
+struct Worker {
+    ctx: GpuContext,
+    dataset: Dataset,
+    init: InitResult,
+    policy: SnapshotPolicy,
+    events: Sender<(u64, TrainEvent)>,
+    repaint: Option<egui::Context>,
+    run: u64,
+    trainer: Option<Trainer>,
+}
+
+impl Worker {
+    fn emit(&self, e: TrainEvent) {
+        let _ = self.events.send((self.run, e));
+        if let Some(c) = &self.repaint {
+            c.request_repaint();
+        }
+    }
+
+    fn build(&mut self, config: TrainConfig) {
+        self.trainer = None;
+        match Trainer::new(self.ctx.clone(), &self.dataset, &self.init, config) {
+            Ok(t) => {
+                self.emit(TrainEvent::Ready {
+                    iters: t.config().iters,
+                    gaussians: t.gaussians().len(),
+                });
+                self.trainer = Some(t);
+            }
+            Err(e) => self.emit(TrainEvent::Error(format!("could not start training: {e}"))),
+        }
+    }
+
+    fn snapshot(&self) {
+        if let Some(t) = &self.trainer {
+            self.emit(TrainEvent::Snapshot(Box::new(prepare(t.snapshot()))));
+        }
+    }
+
+    fn serve(&mut self, commands: Receiver<TrainCommand>) {
+        let mut running = false;
+        let mut last_snapshot = (0u32, Instant::now());
+        loop {
+            // Block while paused; while running, only look.
+            let cmd = if running {
+                match commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            } else {
+                match commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
+                }
+            };
+            let mut once = false;
+            match cmd {
+                None => {}
+                Some(TrainCommand::Stop) => return,
+                Some(TrainCommand::Start) => running = true,
+                Some(TrainCommand::Step) => {
+                    running = false;
+                    once = true;
+                }
+                Some(TrainCommand::Pause) => {
+                    running = false;
+                    self.pause_report(&mut last_snapshot);
+                }
+                Some(TrainCommand::Reset(config)) => {
+                    running = false;
+                    self.run += 1;
+                    self.build(*config);
+                    last_snapshot = (0, Instant::now());
+                }
+            }
+            if !(running || once) {
+                continue;
+            }
+            let Some(t) = &mut self.trainer else {
+                running = false;
+                self.emit(TrainEvent::Error(
+                    "no trainer to run (see the error before)".into(),
+                ));
+                continue;
+            };
+            if t.done() {
+                running = false;
+                self.pause_report(&mut last_snapshot);
+                continue;
+            }
+            match t.step() {
+                Ok(stats) => self.emit(TrainEvent::Step {
+                    stats,
+                    finished_at: Instant::now(),
+                }),
+                Err(e) => {
+                    running = false;
+                    self.emit(TrainEvent::Error(format!("training step failed: {e}")));
+                    self.pause_report(&mut last_snapshot);
+                    continue;
+                }
+            }
+            let t = self.trainer.as_ref().expect("stepped above");
+            let it = t.iteration();
+            if once || t.done() {
+                running = false;
+                self.pause_report(&mut last_snapshot);
+            } else if it >= last_snapshot.0 + self.policy.every_iters
+                && last_snapshot.1.elapsed() >= self.policy.min_interval
+            {
+                self.snapshot();
+                last_snapshot = (it, Instant::now());
+            }
+        }
+    }
+
+    /// A snapshot if the state moved since the last one, then `Paused`.
+    fn pause_report(&self, last_snapshot: &mut (u32, Instant)) {
+        let Some(t) = &self.trainer else { return };
+        let it = t.iteration();
+        if it != last_snapshot.0 {
+            self.snapshot();
+            *last_snapshot = (it, Instant::now());
+        }
+        self.emit(TrainEvent::Paused {
+            iteration: it,
+            done: t.done(),
+        });
+    }
+}
+
+/// Global plane i's parameters now: those of the plane it resolves to (itself, or the one it
+/// was merged into); a pruned plane keeps its last values.
+pub fn trained_planes(planes: &[PlaneState]) -> Vec<PlaneParams> {
+    (0..planes.len())
+        .map(|i| {
+            let p = &planes[resolve(planes, i).unwrap_or(i)];
+            PlaneParams {
+                normal: p.normal,
+                d: p.d,
+            }
+        })
+        .collect()
+}
+
+fn prepare(s: Snapshot) -> TrainSnapshot {
+    let adjacencies: BTreeMap<usize, EdgeStats> = s
+        .adjacencies
+        .iter()
+        .map(|a| {
+            (
+                a.id,
+                EdgeStats {
+                    mu: a.mu,
+                    sigma2: a.sigma2,
+                    w: a.w,
+                },
+            )
+        })
+        .collect();
+    TrainSnapshot {
+        iteration: s.iteration,
+        stage: s.stage,
+        losses: s.losses,
+        trained: Trained {
+            iteration: s.iteration,
+            planes: trained_planes(&s.planes),
+            adjacencies,
+        },
+        scene: SplatScene::new(s.gaussians, &s.plane_ids, 0),
+    }
+}
+
+/// The UI side of a run: the worker handle and what the Optimize panel shows.
+pub struct Training {
+    worker: Option<TrainerWorker>,
+    /// Run number the UI expects (events of earlier runs, i.e. before a Reset, are dropped).
+    run: u64,
+    /// Iterations of the next run; editable until the run starts.
+    pub iters: u32,
+    /// The schedule length of the built trainer (0 before one is built).
+    pub total: u32,
+    pub iteration: u32,
+    pub stage: u8,
+    pub gaussians: Option<usize>,
+    /// Asked to run and not yet reported paused.
+    pub running: bool,
+    /// A trainer is being built (first Start, or after Reset).
+    pub building: bool,
+    pub done: bool,
+    /// (iteration, losses) of every step of this run, for the curves.
+    pub history: Vec<(u32, Losses)>,
+    step_times: VecDeque<Instant>,
+    /// Iteration of the last snapshot shown (None: the document's own state).
+    pub shown: Option<u32>,
+}
+
+impl Default for Training {
+    fn default() -> Self {
+        Training {
+            worker: None,
+            run: 0,
+            iters: TrainConfig::default().iters,
+            total: 0,
+            iteration: 0,
+            stage: 1,
+            gaussians: None,
+            running: false,
+            building: false,
+            done: false,
+            history: Vec::new(),
+            step_times: VecDeque::new(),
+            shown: None,
+        }
+    }
+}
+
+/// What the app must do with the document after a poll.
+pub enum Polled {
+    Snapshot(Box<TrainSnapshot>),
+    Error(String),
+}
+
+impl Training {
+    pub fn has_worker(&self) -> bool {
+        self.worker.is_some()
+    }
+
+    /// Whether the iterations setting may still change (nothing has run since the last Reset).
+    pub fn can_set_iters(&self) -> bool {
+        self.iteration == 0 && !self.running
+    }
+
+    /// Nothing in flight: not building, not running.
+    pub fn is_idle(&self) -> bool {
+        !self.building && !self.running
+    }
+
+    pub fn config(&self) -> TrainConfig {
+        TrainConfig {
+            iters: self.iters.max(1),
+            ..Default::default()
+        }
+    }
+
+    /// Starts the thread (building a trainer) unless one exists; a trainer built for another
+    /// length that has not run yet is rebuilt.
+    pub fn ensure_worker(
+        &mut self,
+        ctx: &GpuContext,
+        dataset: &Dataset,
+        init: &InitResult,
+        repaint: Option<egui::Context>,
+    ) {
+        let config = self.config();
+        match &self.worker {
+            None => {
+                self.worker = Some(TrainerWorker::spawn(
+                    ctx.clone(),
+                    dataset.clone(),
+                    init.clone(),
+                    config,
+                    SnapshotPolicy::default(),
+                    repaint,
+                ));
+                self.building = true;
+            }
+            Some(w) if self.iteration == 0 && !self.building && self.total != config.iters => {
+                self.run += 1;
+                w.send(TrainCommand::Reset(Box::new(config)));
+                self.building = true;
+            }
+            Some(_) => {}
+        }
+    }
+
+    pub fn send(&mut self, c: TrainCommand) {
+        let Some(w) = &self.worker else { return };
+        match &c {
+            TrainCommand::Start => self.running = !self.done,
+            TrainCommand::Step => self.running = !self.done,
+            TrainCommand::Reset(_) => {
+                self.run += 1;
+                self.building = true;
+                self.running = false;
+                self.done = false;
+                self.iteration = 0;
+                self.stage = 1;
+                self.gaussians = None;
+                self.history.clear();
+                self.step_times.clear();
+                self.shown = None;
+            }
+            TrainCommand::Pause | TrainCommand::Stop => {}
+        }
+        w.send(c);
+    }
+
+    /// Ends the run of the previous document without waiting for it.
+    pub fn discard(&mut self) {
+        if let Some(w) = self.worker.take() {
+            w.detach();
+        }
+        *self = Training {
+            iters: self.iters,
+            ..Default::default()
+        };
+    }
+
+    /// Iterations per second over the last steps (None before two steps).
+    pub fn iterations_per_second(&self) -> Option<f64> {
+        let (a, b) = (self.step_times.front()?, self.step_times.back()?);
+        let dt = b.duration_since(*a).as_secs_f64();
+        (self.step_times.len() > 1 && dt > 0.0).then(|| (self.step_times.len() - 1) as f64 / dt)
+    }
+
+    /// Takes every event that has arrived; returns what the document must take over.
+    pub fn poll(&mut self) -> Vec<Polled> {
+        let mut out = Vec::new();
+        while let Some((run, e)) = self.worker.as_ref().and_then(|w| w.try_recv()) {
+            if run < self.run {
+                continue;
+            }
+            match e {
+                TrainEvent::Ready { iters, gaussians } => {
+                    self.total = iters;
+                    self.gaussians = Some(gaussians);
+                    self.building = false;
+                }
+                TrainEvent::Step { stats, finished_at } => {
+                    self.iteration = stats.iteration + 1;
+                    self.stage = stats.stage;
+                    self.gaussians = Some(stats.gaussians);
+                    self.history.push((stats.iteration, stats.losses));
+                    self.step_times.push_back(finished_at);
+                    while self.step_times.len() > 20 {
+                        self.step_times.pop_front();
+                    }
+                }
+                TrainEvent::Snapshot(s) => {
+                    self.shown = Some(s.iteration);
+                    out.push(Polled::Snapshot(s));
+                }
+                TrainEvent::Paused { iteration, done } => {
+                    self.iteration = iteration;
+                    self.done = done;
+                    self.running = false;
+                }
+                TrainEvent::Error(e) => {
+                    self.running = false;
+                    self.building = false;
+                    if run == u64::MAX {
+                        self.worker = None;
+                    }
+                    out.push(Polled::Error(e));
+                }
+            }
+        }
+        out
+    }
+}
