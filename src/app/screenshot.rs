@@ -131,6 +131,13 @@ pub struct FrameReport {
     /// The same of a whole frame: the UI, then rendering it (viewport splats included) and
     /// reading the picture back, ms.
     pub frame_ms: (f64, f64, f64),
+    /// Rendering and read-back alone, of the frames that showed a new snapshot (the viewport
+    /// rasterizes it) and of the others (egui's own drawing and the last splat image), ms.
+    /// Both wait for the trainer's GPU work queued before them: the device is shared.
+    pub render_new_snapshot_ms: (f64, f64, f64),
+    pub render_other_ms: (f64, f64, f64),
+    /// Whole frames before training started, ms.
+    pub idle_frame_ms: (f64, f64, f64),
     pub iterations: u32,
     pub iterations_per_second: f64,
     pub gaussians: usize,
@@ -145,6 +152,15 @@ pub fn measure_frames(
 ) -> Result<(FrameReport, image::RgbaImage), String> {
     let mut h = prepare(source, opts)?;
     h.state_mut().view_state().show_timings = true;
+    // The same frames with no training, for comparison (the viewport is rendered once).
+    let mut idle = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < seconds.min(3.0) {
+        let f0 = Instant::now();
+        h.step();
+        h.render()?;
+        idle.push(f0.elapsed());
+    }
     if let Some(n) = opts.iters {
         h.state_mut()
             .apply(UiAction::Train(TrainAction::SetIterations(n)));
@@ -160,13 +176,22 @@ pub fn measure_frames(
         std::thread::sleep(Duration::from_millis(20));
     }
     let it0 = h.state().training().iteration;
-    let (mut ui, mut whole) = (Vec::new(), Vec::new());
+    let (mut ui, mut whole, mut new_snap, mut other) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let t0 = Instant::now();
     while t0.elapsed().as_secs_f64() < seconds {
+        let shown = h.state().training().shown;
         let f0 = Instant::now();
         h.step();
+        let r0 = Instant::now();
         h.render()?;
+        let render = r0.elapsed();
         whole.push(f0.elapsed());
+        if h.state().training().shown != shown {
+            new_snap.push(render);
+        } else {
+            other.push(render);
+        }
         if let Some(d) = h.state().frame_times().last() {
             ui.push(d);
         }
@@ -179,6 +204,9 @@ pub fn measure_frames(
         seconds: elapsed,
         ui_ms: summary_ms(&ui),
         frame_ms: summary_ms(&whole),
+        idle_frame_ms: summary_ms(&idle),
+        render_new_snapshot_ms: summary_ms(&new_snap),
+        render_other_ms: summary_ms(&other),
         iterations,
         iterations_per_second: iterations as f64 / elapsed,
         gaussians: t.gaussians.unwrap_or(0),

@@ -117,6 +117,18 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
             ms(r.frame_ms)
         );
         println!(
+            "  whole frame before training started: {}",
+            ms(r.idle_frame_ms)
+        );
+        println!(
+            "  render + read-back, frames with a new snapshot: {}",
+            ms(r.render_new_snapshot_ms)
+        );
+        println!(
+            "  render + read-back, other frames: {}",
+            ms(r.render_other_ms)
+        );
+        println!(
             "  training: {} iterations, {:.2} it/s",
             r.iterations, r.iterations_per_second
         );
