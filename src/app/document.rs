@@ -6,6 +6,7 @@
 //! they are progress, not edits, so undo leaves them alone.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use super::topology::EdgeStats;
 use crate::init::{InitResult, PlaneParams};
@@ -43,8 +44,9 @@ pub struct Document {
     /// What the document was opened from (a dataset folder, a scene spec or `demo`), which a
     /// saved project refers to.
     pub source: String,
-    pub dataset: Dataset,
-    pub init: InitResult,
+    /// Shared (never changed once open) so the trainer thread takes them without a copy.
+    pub dataset: Arc<Dataset>,
+    pub init: Arc<InitResult>,
     pub decisions: Decisions,
     pub model: Option<StructuredModel>,
     /// The optimizer's state once it ran (None: the initialization's planes are current).
@@ -57,8 +59,8 @@ impl Document {
     pub fn new(dataset: Dataset, init: InitResult) -> Self {
         Document {
             source: String::new(),
-            dataset,
-            init,
+            dataset: Arc::new(dataset),
+            init: Arc::new(init),
             decisions: Decisions::new(),
             model: None,
             trained: None,

@@ -121,7 +121,7 @@ impl TopoApp {
         let Some(doc) = &self.doc else { return };
         let p = crate::project::Project {
             dataset: doc.source.clone(),
-            init: doc.init.clone(),
+            init: (*doc.init).clone(),
             decisions: doc.decisions.clone(),
             model: doc.model.clone(),
         };

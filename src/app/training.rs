@@ -8,6 +8,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -94,8 +95,8 @@ impl TrainerWorker {
     /// wakes the UI when an event arrives.
     pub fn spawn(
         ctx: GpuContext,
-        dataset: Dataset,
-        init: InitResult,
+        dataset: Arc<Dataset>,
+        init: Arc<InitResult>,
         config: TrainConfig,
         policy: SnapshotPolicy,
         repaint: Option<egui::Context>,
@@ -162,8 +163,8 @@ impl Drop for TrainerWorker {
 
 struct Worker {
     ctx: GpuContext,
-    dataset: Dataset,
-    init: InitResult,
+    dataset: Arc<Dataset>,
+    init: Arc<InitResult>,
     policy: SnapshotPolicy,
     events: Sender<(u64, TrainEvent)>,
     repaint: Option<egui::Context>,
@@ -389,9 +390,10 @@ impl Training {
         self.worker.is_some()
     }
 
-    /// Whether the iterations setting may still change (nothing has run since the last Reset).
+    /// Whether the iterations setting may still change (nothing has run since the last Reset,
+    /// and no trainer is being built for the current setting).
     pub fn can_set_iters(&self) -> bool {
-        self.iteration == 0 && !self.running
+        self.iteration == 0 && !self.running && !self.building
     }
 
     /// Nothing in flight: not building, not running.
@@ -411,8 +413,8 @@ impl Training {
     pub fn ensure_worker(
         &mut self,
         ctx: &GpuContext,
-        dataset: &Dataset,
-        init: &InitResult,
+        dataset: &Arc<Dataset>,
+        init: &Arc<InitResult>,
         repaint: Option<egui::Context>,
     ) {
         let config = self.config();
@@ -520,5 +522,70 @@ impl Training {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::GpuOptions;
+
+    fn plane(id: usize, d: f64, active: bool, merged_into: Option<usize>) -> PlaneState {
+        PlaneState {
+            id,
+            normal: [0.0, 0.0, 1.0],
+            d,
+            active,
+            merged_into,
+        }
+    }
+
+    #[test]
+    fn a_merged_plane_takes_its_keepers_parameters_and_a_pruned_one_keeps_its_own() {
+        let planes = [
+            plane(0, 1.0, true, None),
+            plane(1, 2.0, false, Some(0)),
+            plane(2, 3.0, false, None),
+        ];
+        let d: Vec<f64> = trained_planes(&planes).iter().map(|p| p.d).collect();
+        assert_eq!(d, [1.0, 1.0, 3.0]);
+    }
+
+    fn next_event(w: &TrainerWorker) -> TrainEvent {
+        let start = Instant::now();
+        loop {
+            if let Some((_, e)) = w.try_recv() {
+                return e;
+            }
+            assert!(start.elapsed().as_secs() < 60, "no event from the trainer");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_trainer_that_cannot_be_built_reports_errors_and_the_thread_still_stops() {
+        let ctx = GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe)");
+        let empty = Dataset {
+            name: "empty".into(),
+            root: None,
+            views: Vec::new(),
+            gt: None,
+        };
+        let w = TrainerWorker::spawn(
+            ctx,
+            Arc::new(empty),
+            Arc::new(InitResult::default()),
+            TrainConfig::default(),
+            SnapshotPolicy::default(),
+            None,
+        );
+        match next_event(&w) {
+            TrainEvent::Error(e) => assert!(e.contains("empty"), "{e}"),
+            _ => panic!("expected the build error first"),
+        }
+        w.send(TrainCommand::Start);
+        assert!(matches!(next_event(&w), TrainEvent::Error(_)));
+        // Dropping joins the thread: this returns.
+        drop(w);
     }
 }
