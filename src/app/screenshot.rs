@@ -136,8 +136,9 @@ pub struct FrameReport {
     /// Both wait for the trainer's GPU work queued before them: the device is shared.
     pub render_new_snapshot_ms: (f64, f64, f64),
     pub render_other_ms: (f64, f64, f64),
-    /// Whole frames before training started, ms.
+    /// Whole frames before training started, with a still and an orbiting camera, ms.
     pub idle_frame_ms: (f64, f64, f64),
+    pub idle_orbit_frame_ms: (f64, f64, f64),
     pub iterations: u32,
     pub iterations_per_second: f64,
     pub gaussians: usize,
@@ -152,14 +153,20 @@ pub fn measure_frames(
 ) -> Result<(FrameReport, image::RgbaImage), String> {
     let mut h = prepare(source, opts)?;
     h.state_mut().view_state().show_timings = true;
-    // The same frames with no training, for comparison (the viewport is rendered once).
-    let mut idle = Vec::new();
-    let t0 = Instant::now();
-    while t0.elapsed().as_secs_f64() < seconds.min(3.0) {
-        let f0 = Instant::now();
-        h.step();
-        h.render()?;
-        idle.push(f0.elapsed());
+    // Frames with no training, for comparison: still (the viewport image is reused), then
+    // orbiting (the viewport rasterizes every frame, as while the user drags it).
+    let (mut idle, mut orbit) = (Vec::new(), Vec::new());
+    for orbiting in [false, true] {
+        let t0 = Instant::now();
+        while t0.elapsed().as_secs_f64() < seconds.min(3.0) {
+            if orbiting {
+                h.state_mut().view_state().orbit.yaw += 0.01;
+            }
+            let f0 = Instant::now();
+            h.step();
+            h.render()?;
+            if orbiting { &mut orbit } else { &mut idle }.push(f0.elapsed());
+        }
     }
     if let Some(n) = opts.iters {
         h.state_mut()
@@ -205,6 +212,7 @@ pub fn measure_frames(
         ui_ms: summary_ms(&ui),
         frame_ms: summary_ms(&whole),
         idle_frame_ms: summary_ms(&idle),
+        idle_orbit_frame_ms: summary_ms(&orbit),
         render_new_snapshot_ms: summary_ms(&new_snap),
         render_other_ms: summary_ms(&other),
         iterations,

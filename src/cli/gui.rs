@@ -117,8 +117,12 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
             ms(r.frame_ms)
         );
         println!(
-            "  whole frame before training started: {}",
+            "  whole frame before training, still camera: {}",
             ms(r.idle_frame_ms)
+        );
+        println!(
+            "  whole frame before training, orbiting camera: {}",
+            ms(r.idle_orbit_frame_ms)
         );
         println!(
             "  render + read-back, frames with a new snapshot: {}",
