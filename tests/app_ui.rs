@@ -298,6 +298,13 @@ fn after_iterations_the_counter_advanced_the_losses_are_finite_and_splats_show()
         cover * 100.0
     );
     h.snapshot("after_iterations");
+    // Colour by plane uses the trainer's plane ids.
+    h.state_mut().view_state().mode = topogs::app::splat_view::RenderMode::PlaneId;
+    h.run_steps(2);
+    let by_plane = h.render().expect("wgpu render");
+    assert!(splat_coverage(&by_plane) > 0.3);
+    assert_ne!(by_plane, img, "the plane-id mode shows other colours");
+    h.snapshot("after_iterations_plane_ids");
 }
 
 #[test]
