@@ -1,6 +1,6 @@
-//! A rolling record of how long the UI thread spends per frame, for the status bar and the
-//! headless frame-time measurement (`topogs screenshot --measure-frames`). It measures and
-//! shows; nothing depends on the numbers.
+//! A rolling record of how long the UI thread spends per frame, for the status bar, the
+//! window's periodic report (`topogs gui --frame-stats`) and the headless measurement
+//! (`topogs screenshot --measure-frames`). It measures and shows; nothing depends on it.
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -39,6 +39,60 @@ impl FrameTimes {
 
     pub fn last(&self) -> Option<Duration> {
         self.frames.back().map(|(_, d)| *d)
+    }
+}
+
+/// Frame times collected in a window and summed up every few seconds.
+pub struct FrameLog {
+    every: Duration,
+    since: Instant,
+    whole: Vec<Duration>,
+    ui: Vec<Duration>,
+    iteration: u32,
+}
+
+impl FrameLog {
+    pub fn new(every: Duration) -> Self {
+        FrameLog {
+            every,
+            since: Instant::now(),
+            whole: Vec::new(),
+            ui: Vec::new(),
+            iteration: 0,
+        }
+    }
+
+    /// Adds a frame (eframe's whole-frame CPU time where known, and the UI build time); every
+    /// `every` returns a line summing up the frames since the last line and the training
+    /// speed, given the trainer's iteration now.
+    pub fn push(
+        &mut self,
+        whole: Option<Duration>,
+        ui: Option<Duration>,
+        iteration: u32,
+    ) -> Option<String> {
+        self.whole.extend(whole);
+        self.ui.extend(ui);
+        let dt = self.since.elapsed();
+        if dt < self.every {
+            return None;
+        }
+        let f = |(mean, p95, max): (f64, f64, f64)| {
+            format!("mean {mean:.1} / p95 {p95:.1} / max {max:.1} ms")
+        };
+        let its = iteration.saturating_sub(self.iteration) as f64 / dt.as_secs_f64();
+        let line = format!(
+            "frames: {} in {:.1} s; whole frame (eframe CPU time, without vsync) {}; UI build {}; iteration {iteration}, {its:.2} it/s",
+            self.ui.len(),
+            dt.as_secs_f64(),
+            f(summary_ms(&self.whole)),
+            f(summary_ms(&self.ui)),
+        );
+        self.since = Instant::now();
+        self.whole.clear();
+        self.ui.clear();
+        self.iteration = iteration;
+        Some(line)
     }
 }
 

@@ -114,6 +114,8 @@ pub struct TopoApp {
     /// Time spent in `frame` (building the UI), and eframe's whole-frame CPU time.
     frames: FrameTimes,
     full_frames: FrameTimes,
+    /// `topogs gui --frame-stats`: frame times printed every few seconds.
+    frame_log: Option<frame_times::FrameLog>,
 }
 
 /// The current planes of a document in assembly's terms: the optimizer's once it ran.
@@ -147,6 +149,7 @@ impl TopoApp {
             start_when_loaded: false,
             frames: FrameTimes::default(),
             full_frames: FrameTimes::default(),
+            frame_log: None,
         };
         if app.gpu.is_none() {
             app.error = Some("no wgpu device: the viewport needs the wgpu renderer".into());
@@ -312,7 +315,7 @@ impl TopoApp {
         for a in actions {
             self.apply(a);
         }
-        if self.loading.is_some() || !self.training.is_idle() {
+        if self.loading.is_some() || self.training.building {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
         self.frames.record(Instant::now(), started.elapsed());
@@ -322,10 +325,22 @@ impl TopoApp {
 impl eframe::App for TopoApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         // The window's whole previous frame (UI, tessellation, painting), where eframe knows it.
-        if let Some(s) = frame.info().cpu_usage {
-            self.full_frames
-                .record(Instant::now(), std::time::Duration::from_secs_f32(s));
+        let whole = frame
+            .info()
+            .cpu_usage
+            .map(std::time::Duration::from_secs_f32);
+        if let Some(d) = whole {
+            self.full_frames.record(Instant::now(), d);
         }
         self.frame(ui);
+        let it = self.training.iteration;
+        let ui_time = self.frames.last();
+        if let Some(line) = self
+            .frame_log
+            .as_mut()
+            .and_then(|l| l.push(whole, ui_time, it))
+        {
+            eprintln!("{line}");
+        }
     }
 }

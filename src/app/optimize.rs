@@ -112,8 +112,11 @@ pub fn toolbar(
             ui.spinner();
             ui.label("building the trainer");
         } else if t.running {
+            // Not a spinner: that repaints every frame, and on a shared device each frame
+            // queues behind the trainer's GPU work, which would keep the UI thread waiting
+            // instead of free for input. The trainer wakes the UI after every step.
             ui.separator();
-            ui.spinner();
+            ui.label("running");
         } else if t.done {
             ui.separator();
             ui.label("done");

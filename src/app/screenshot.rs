@@ -139,13 +139,21 @@ pub struct FrameReport {
     /// Whole frames before training started, with a still and an orbiting camera, ms.
     pub idle_frame_ms: (f64, f64, f64),
     pub idle_orbit_frame_ms: (f64, f64, f64),
+    /// Iterations and speed while frames ran back to back.
     pub iterations: u32,
     pub iterations_per_second: f64,
+    /// Frames drawn only when the trainer sent something (an idle window), their whole-frame
+    /// times, and the training speed meanwhile.
+    pub event_frames: usize,
+    pub event_frame_ms: (f64, f64, f64),
+    pub iterations_per_second_events: f64,
     pub gaussians: usize,
 }
 
-/// Starts training (a schedule of `iters`, or the default) and for `seconds` produces frames
-/// as fast as the app renders them, timing each; the image is the last frame.
+/// Times frames before training (still, then orbiting camera), then starts training (a
+/// schedule of `iters`, or the default) and for `seconds` produces frames back to back (as
+/// while the user keeps interacting), then for `seconds` only when the trainer sent something
+/// (as an untouched window); the image is the last frame.
 pub fn measure_frames(
     source: &str,
     opts: &ShotOptions,
@@ -204,8 +212,25 @@ pub fn measure_frames(
         }
     }
     let elapsed = t0.elapsed().as_secs_f64();
+    let iterations = h.state().training().iteration - it0;
+    // Then as the window runs while nobody touches it: a frame only when the trainer sent
+    // something (it wakes the UI), none in between.
+    let it1 = h.state().training().iteration;
+    let mut on_events = Vec::new();
+    let t1 = Instant::now();
+    while t1.elapsed().as_secs_f64() < seconds {
+        if h.state().training().pending() {
+            let f0 = Instant::now();
+            h.step();
+            h.render()?;
+            on_events.push(f0.elapsed());
+        } else {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    let elapsed_events = t1.elapsed().as_secs_f64();
     let t = h.state().training();
-    let iterations = t.iteration - it0;
+    let iterations_events = t.iteration - it1;
     let report = FrameReport {
         frames: whole.len(),
         seconds: elapsed,
@@ -217,6 +242,9 @@ pub fn measure_frames(
         render_other_ms: summary_ms(&other),
         iterations,
         iterations_per_second: iterations as f64 / elapsed,
+        event_frames: on_events.len(),
+        event_frame_ms: summary_ms(&on_events),
+        iterations_per_second_events: iterations_events as f64 / elapsed_events,
         gaussians: t.gaussians.unwrap_or(0),
     };
     h.state_mut().apply(UiAction::Train(TrainAction::Pause));

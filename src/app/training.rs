@@ -7,6 +7,7 @@
 //! document, `TopoApp` does that with what `Training::poll` hands it.
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -88,6 +89,10 @@ pub struct TrainerWorker {
     commands: Sender<TrainCommand>,
     events: Receiver<(u64, TrainEvent)>,
     thread: Option<JoinHandle<()>>,
+    /// Events sent by the thread and taken by `try_recv`, so that a caller can tell whether
+    /// a frame would find something new without taking it.
+    sent: Arc<AtomicU64>,
+    taken: AtomicU64,
 }
 
 impl TrainerWorker {
@@ -103,6 +108,8 @@ impl TrainerWorker {
     ) -> Self {
         let (commands, rx) = mpsc::channel();
         let (tx, events) = mpsc::channel();
+        let sent = Arc::new(AtomicU64::new(0));
+        let counter = sent.clone();
         let thread = std::thread::Builder::new()
             .name("trainer".into())
             .spawn(move || {
@@ -113,6 +120,7 @@ impl TrainerWorker {
                     policy,
                     events: tx,
                     repaint,
+                    sent: counter,
                     run: 0,
                     trainer: None,
                 };
@@ -124,7 +132,14 @@ impl TrainerWorker {
             commands,
             events,
             thread: Some(thread),
+            sent,
+            taken: AtomicU64::new(0),
         }
+    }
+
+    /// Whether an event is waiting.
+    pub fn pending(&self) -> bool {
+        self.sent.load(Ordering::Acquire) > self.taken.load(Ordering::Relaxed)
     }
 
     pub fn send(&self, c: TrainCommand) {
@@ -136,7 +151,10 @@ impl TrainerWorker {
     /// is none yet.
     pub fn try_recv(&self) -> Option<(u64, TrainEvent)> {
         match self.events.try_recv() {
-            Ok(e) => Some(e),
+            Ok(e) => {
+                self.taken.fetch_add(1, Ordering::Relaxed);
+                Some(e)
+            }
             Err(TryRecvError::Empty) => None,
             Err(TryRecvError::Disconnected) => Some((
                 u64::MAX,
@@ -168,12 +186,15 @@ struct Worker {
     policy: SnapshotPolicy,
     events: Sender<(u64, TrainEvent)>,
     repaint: Option<egui::Context>,
+    sent: Arc<AtomicU64>,
     run: u64,
     trainer: Option<Trainer>,
 }
 
 impl Worker {
     fn emit(&self, e: TrainEvent) {
+        // Counted first, so that `pending` never misses an event that is already there.
+        self.sent.fetch_add(1, Ordering::Release);
         let _ = self.events.send((self.run, e));
         if let Some(c) = &self.repaint {
             c.request_repaint();
@@ -388,6 +409,11 @@ pub enum Polled {
 impl Training {
     pub fn has_worker(&self) -> bool {
         self.worker.is_some()
+    }
+
+    /// Whether the trainer thread has sent something the UI has not taken yet.
+    pub fn pending(&self) -> bool {
+        self.worker.as_ref().is_some_and(|w| w.pending())
     }
 
     /// Whether the iterations setting may still change (nothing has run since the last Reset,

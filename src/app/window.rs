@@ -34,6 +34,8 @@ pub struct WindowOptions {
     pub train: bool,
     /// Iterations of that run (None: `TrainConfig`'s default).
     pub iters: Option<u32>,
+    /// Print frame times (and the training speed) to stderr every 5 s.
+    pub frame_stats: bool,
 }
 
 /// Opens the window on `source` (a dataset folder, a scene spec, a project or `demo`).
@@ -58,6 +60,11 @@ pub fn run_window(source: String, opts: WindowOptions) -> Result<(), String> {
                 app.apply(super::UiAction::Train(super::TrainAction::SetIterations(n)));
             }
             app.start_when_loaded = opts.train;
+            if opts.frame_stats {
+                app.frame_log = Some(super::frame_times::FrameLog::new(
+                    std::time::Duration::from_secs(5),
+                ));
+            }
             Ok(Box::new(app))
         }),
     )

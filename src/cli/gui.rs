@@ -10,7 +10,7 @@ use anyhow::Context;
 /// Examples:
 ///   topogs                   (the demo room)
 ///   topogs gui data/l_room
-///   topogs gui demo --train --iters 600
+///   topogs gui demo --train --iters 600 --frame-stats
 #[derive(clap::Args, Debug, Default)]
 pub struct GuiArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
@@ -21,12 +21,17 @@ pub struct GuiArgs {
     /// Iterations of the optimization (default 6000; every schedule count follows it).
     #[arg(long)]
     pub iters: Option<u32>,
+    /// Print the frame times of the window (mean, p95, max) and the training speed to stderr
+    /// every 5 s.
+    #[arg(long)]
+    pub frame_stats: bool,
 }
 
 pub fn run(args: GuiArgs) -> anyhow::Result<()> {
     let opts = crate::app::WindowOptions {
         train: args.train,
         iters: args.iters,
+        frame_stats: args.frame_stats,
     };
     crate::app::run_window(args.path.unwrap_or_else(|| "demo".into()), opts)
         .map_err(anyhow::Error::msg)
@@ -107,23 +112,21 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         let ms = |(mean, p95, max): (f64, f64, f64)| {
             format!("mean {mean:.1} / p95 {p95:.1} / max {max:.1} ms")
         };
+        println!("{} Gaussians", r.gaussians);
         println!(
-            "{} frames in {:.1} s while training ({} Gaussians)",
-            r.frames, r.seconds, r.gaussians
-        );
-        println!("  UI thread (building the UI): {}", ms(r.ui_ms));
-        println!(
-            "  whole frame (UI + render + read-back): {}",
-            ms(r.frame_ms)
-        );
-        println!(
-            "  whole frame before training, still camera: {}",
+            "before training, whole frames (UI + render + read-back), still camera: {}",
             ms(r.idle_frame_ms)
         );
         println!(
-            "  whole frame before training, orbiting camera: {}",
+            "before training, whole frames, orbiting camera: {}",
             ms(r.idle_orbit_frame_ms)
         );
+        println!(
+            "training, frames back to back: {} frames in {:.1} s, {:.2} it/s",
+            r.frames, r.seconds, r.iterations_per_second
+        );
+        println!("  UI thread (building the UI): {}", ms(r.ui_ms));
+        println!("  whole frames: {}", ms(r.frame_ms));
         println!(
             "  render + read-back, frames with a new snapshot: {}",
             ms(r.render_new_snapshot_ms)
@@ -133,9 +136,10 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
             ms(r.render_other_ms)
         );
         println!(
-            "  training: {} iterations, {:.2} it/s",
-            r.iterations, r.iterations_per_second
+            "training, a frame per trainer event: {} frames, {:.2} it/s",
+            r.event_frames, r.iterations_per_second_events
         );
+        println!("  whole frames: {}", ms(r.event_frame_ms));
         image
     } else {
         let bar = crate::progress::spinner(&format!("rendering the app on {source}"));
