@@ -30,8 +30,8 @@ use crate::gpu::GpuContext;
 use document::{Command, Document};
 use frame_times::FrameTimes;
 pub use optimize::TrainAction;
+use optimize::Training;
 use splat_view::{RenderMode, SplatScene, ViewportGpu};
-use training::Training;
 use viewport::{OrbitCamera, Overlays};
 pub use window::{run_window, wgpu_setup, WindowOptions};
 

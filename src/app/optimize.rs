@@ -1,16 +1,23 @@
 //! The Optimize panel: Start / Pause / Step / Reset, the iterations setting, the run's
 //! iteration, stage, speed and Gaussian count, and the loss curves (egui_plot, log10 y axis).
-//! Also where `TopoApp` carries out the training actions and takes over the trainer's
-//! snapshots (the viewport's Gaussians, the document's current planes and statistics).
+//! `Training` is the UI side of a run: the trainer thread's handle and what the panel shows;
+//! it does not change the document. `TopoApp` carries out the training actions here and takes
+//! over what `Training::poll` hands it (the viewport's Gaussians, the document's current
+//! planes and statistics).
 
+use std::collections::VecDeque;
 use std::sync::Arc;
+use std::time::Instant;
 
 use egui::Color32;
 use egui_plot::{Corner, HoverPosition, Legend, Line, Plot, PlotPoints};
 
-use super::training::{Polled, TrainCommand, Training};
+use super::training::{SnapshotPolicy, TrainCommand, TrainEvent, TrainSnapshot, TrainerWorker};
 use super::{TopoApp, UiAction};
-use crate::train::Losses;
+use crate::gpu::GpuContext;
+use crate::init::InitResult;
+use crate::scene::Dataset;
+use crate::train::{Losses, TrainConfig};
 
 /// What the Optimize panel asks for.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,6 +29,201 @@ pub enum TrainAction {
     /// Back to iteration 0: the document's own planes and Gaussians, the trainer rebuilt.
     Reset,
     SetIterations(u32),
+}
+
+/// The UI side of a run: the worker handle and what the Optimize panel shows.
+pub struct Training {
+    worker: Option<TrainerWorker>,
+    /// Run number the UI expects (events of earlier runs, i.e. before a Reset, are dropped).
+    run: u64,
+    /// Iterations of the next run; editable until the run starts.
+    pub iters: u32,
+    /// The schedule length of the built trainer (0 before one is built).
+    pub total: u32,
+    pub iteration: u32,
+    pub stage: u8,
+    pub gaussians: Option<usize>,
+    /// Asked to run and not yet reported paused.
+    pub running: bool,
+    /// A trainer is being built (first Start, or after Reset).
+    pub building: bool,
+    pub done: bool,
+    /// (iteration, losses) of every step of this run, for the curves.
+    pub history: Vec<(u32, Losses)>,
+    step_times: VecDeque<Instant>,
+    /// Iteration of the last snapshot shown (None: the document's own state).
+    pub shown: Option<u32>,
+}
+
+impl Default for Training {
+    fn default() -> Self {
+        Training {
+            worker: None,
+            run: 0,
+            iters: TrainConfig::default().iters,
+            total: 0,
+            iteration: 0,
+            stage: 1,
+            gaussians: None,
+            running: false,
+            building: false,
+            done: false,
+            history: Vec::new(),
+            step_times: VecDeque::new(),
+            shown: None,
+        }
+    }
+}
+
+/// What the app must do with the document after a poll.
+pub enum Polled {
+    Snapshot(Box<TrainSnapshot>),
+    Error(String),
+}
+
+impl Training {
+    pub fn has_worker(&self) -> bool {
+        self.worker.is_some()
+    }
+
+    /// Whether the trainer thread has sent something the UI has not taken yet.
+    pub fn pending(&self) -> bool {
+        self.worker.as_ref().is_some_and(|w| w.pending())
+    }
+
+    /// Whether the iterations setting may still change (nothing has run since the last Reset,
+    /// and no trainer is being built for the current setting).
+    pub fn can_set_iters(&self) -> bool {
+        self.iteration == 0 && !self.running && !self.building
+    }
+
+    /// Nothing in flight: not building, not running.
+    pub fn is_idle(&self) -> bool {
+        !self.building && !self.running
+    }
+
+    pub fn config(&self) -> TrainConfig {
+        TrainConfig {
+            iters: self.iters.max(1),
+            ..Default::default()
+        }
+    }
+
+    /// Starts the thread (building a trainer) unless one exists; a trainer built for another
+    /// length that has not run yet is rebuilt.
+    pub fn ensure_worker(
+        &mut self,
+        ctx: &GpuContext,
+        dataset: &Arc<Dataset>,
+        init: &Arc<InitResult>,
+        repaint: Option<egui::Context>,
+    ) {
+        let config = self.config();
+        match &self.worker {
+            None => {
+                self.worker = Some(TrainerWorker::spawn(
+                    ctx.clone(),
+                    dataset.clone(),
+                    init.clone(),
+                    config,
+                    SnapshotPolicy::default(),
+                    repaint,
+                ));
+                self.building = true;
+            }
+            Some(w) if self.iteration == 0 && !self.building && self.total != config.iters => {
+                self.run += 1;
+                w.send(TrainCommand::Reset(Box::new(config)));
+                self.building = true;
+            }
+            Some(_) => {}
+        }
+    }
+
+    pub fn send(&mut self, c: TrainCommand) {
+        let Some(w) = &self.worker else { return };
+        match &c {
+            TrainCommand::Start => self.running = !self.done,
+            TrainCommand::Step => self.running = !self.done,
+            TrainCommand::Reset(_) => {
+                self.run += 1;
+                self.building = true;
+                self.running = false;
+                self.done = false;
+                self.iteration = 0;
+                self.stage = 1;
+                self.gaussians = None;
+                self.history.clear();
+                self.step_times.clear();
+                self.shown = None;
+            }
+            TrainCommand::Pause | TrainCommand::Stop => {}
+        }
+        w.send(c);
+    }
+
+    /// Ends the run of the previous document without waiting for it.
+    pub fn discard(&mut self) {
+        if let Some(w) = self.worker.take() {
+            w.detach();
+        }
+        *self = Training {
+            iters: self.iters,
+            ..Default::default()
+        };
+    }
+
+    /// Iterations per second over the last steps (None before two steps).
+    pub fn iterations_per_second(&self) -> Option<f64> {
+        let (a, b) = (self.step_times.front()?, self.step_times.back()?);
+        let dt = b.duration_since(*a).as_secs_f64();
+        (self.step_times.len() > 1 && dt > 0.0).then(|| (self.step_times.len() - 1) as f64 / dt)
+    }
+
+    /// Takes every event that has arrived; returns what the document must take over.
+    pub fn poll(&mut self) -> Vec<Polled> {
+        let mut out = Vec::new();
+        while let Some((run, e)) = self.worker.as_ref().and_then(|w| w.try_recv()) {
+            if run < self.run {
+                continue;
+            }
+            match e {
+                TrainEvent::Ready { iters, gaussians } => {
+                    self.total = iters;
+                    self.gaussians = Some(gaussians);
+                    self.building = false;
+                }
+                TrainEvent::Step { stats, finished_at } => {
+                    self.iteration = stats.iteration + 1;
+                    self.stage = stats.stage;
+                    self.gaussians = Some(stats.gaussians);
+                    self.history.push((stats.iteration, stats.losses));
+                    self.step_times.push_back(finished_at);
+                    while self.step_times.len() > 20 {
+                        self.step_times.pop_front();
+                    }
+                }
+                TrainEvent::Snapshot(s) => {
+                    self.shown = Some(s.iteration);
+                    out.push(Polled::Snapshot(s));
+                }
+                TrainEvent::Paused { iteration, done } => {
+                    self.iteration = iteration;
+                    self.done = done;
+                    self.running = false;
+                }
+                TrainEvent::Error(e) => {
+                    self.running = false;
+                    self.building = false;
+                    if run == u64::MAX {
+                        self.worker = None;
+                    }
+                    out.push(Polled::Error(e));
+                }
+            }
+        }
+        out
+    }
 }
 
 type Curve = (&'static str, Color32, fn(&Losses) -> f32);
