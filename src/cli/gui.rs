@@ -19,7 +19,7 @@ pub struct GuiArgs {
     #[arg(long)]
     pub train: bool,
     /// Iterations of the optimization (default 6000; every schedule count follows it).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub iters: Option<u32>,
     /// Print the frame times of the window (mean, p95, max) and the training speed to stderr
     /// every 5 s.
@@ -61,7 +61,7 @@ pub struct ScreenshotArgs {
     #[arg(long, default_value = "1400x860", value_parser = parse_size)]
     pub size: (f32, f32),
     /// Optimize for N iterations (the whole schedule: stage 2 from 2N/3) before the picture.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub iters: Option<u32>,
     /// Instead: start training and for this many seconds render frames as fast as the app
     /// does, then print the UI thread's frame times (mean, p95, max) and the training speed.
