@@ -1,0 +1,421 @@
+//! The trainer thread: one `train::Trainer` on the app's own wgpu device, driven by commands
+//! (Start, Pause, Step, Reset, Stop) over a channel and answering with events: every step's
+//! statistics (for the loss curves and iterations/s) and, now and then, a snapshot (Gaussians,
+//! planes, per-adjacency statistics) already turned into what the UI shows, so that the UI
+//! thread only swaps pointers. The UI never blocks on this thread: it sends and `try_recv`s.
+//! The UI side of a run (`optimize::Training`) holds the handle.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::document::Trained;
+use super::splat_view::SplatScene;
+use super::topology::EdgeStats;
+use crate::gpu::GpuContext;
+use crate::init::{InitResult, PlaneParams};
+use crate::scene::Dataset;
+use crate::train::planes::resolve;
+use crate::train::{Losses, PlaneState, Snapshot, StepStats, TrainConfig, Trainer};
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainCommand {
+    /// Run until the schedule is done or a Pause.
+    Start,
+    /// Stop running after the step in flight; answered with `Paused`.
+    Pause,
+    /// One iteration, then pause.
+    Step,
+    /// Rebuild the trainer from the dataset and initialization with this configuration.
+    Reset(Box<TrainConfig>),
+    /// End the thread.
+    Stop,
+}
+
+/// What the UI shows of the run: the trainer's snapshot, prepared on the trainer thread.
+pub struct TrainSnapshot {
+    pub iteration: u32,
+    pub stage: u8,
+    pub losses: Losses,
+    pub trained: Trained,
+    /// The Gaussians with plane colours; the UI sets the generation.
+    pub scene: SplatScene,
+}
+
+pub enum TrainEvent {
+    /// The trainer was built (again): its schedule length and Gaussian count.
+    Ready {
+        iters: u32,
+        gaussians: usize,
+    },
+    Step {
+        stats: StepStats,
+        finished_at: Instant,
+    },
+    Snapshot(Box<TrainSnapshot>),
+    /// Not running any more, at this iteration: after a Pause or a Step, or the schedule ended.
+    Paused {
+        iteration: u32,
+        done: bool,
+    },
+    Error(String),
+}
+
+/// How often the trainer thread sends a snapshot while it runs: no sooner than both
+/// `every_iters` iterations and `min_interval` after the last one, so that copying the
+/// Gaussians never dominates training, and the viewport still moves.
+#[derive(Clone, Copy, Debug)]
+pub struct SnapshotPolicy {
+    pub every_iters: u32,
+    pub min_interval: Duration,
+}
+
+impl Default for SnapshotPolicy {
+    fn default() -> Self {
+        SnapshotPolicy {
+            every_iters: 5,
+            min_interval: Duration::from_millis(200),
+        }
+    }
+}
+
+/// The handle of a running trainer thread. Dropping it stops the thread and waits for the
+/// step in flight; `detach` stops it without waiting.
+pub struct TrainerWorker {
+    commands: Sender<TrainCommand>,
+    events: Receiver<(u64, TrainEvent)>,
+    thread: Option<JoinHandle<()>>,
+    /// Events sent by the thread and taken by `try_recv`, so that a caller can tell whether
+    /// a frame would find something new without taking it.
+    sent: Arc<AtomicU64>,
+    taken: AtomicU64,
+}
+
+impl TrainerWorker {
+    /// Starts the thread, which builds a trainer (run 0) and waits for commands. `repaint`
+    /// wakes the UI when an event arrives.
+    pub fn spawn(
+        ctx: GpuContext,
+        dataset: Arc<Dataset>,
+        init: Arc<InitResult>,
+        config: TrainConfig,
+        policy: SnapshotPolicy,
+        repaint: Option<egui::Context>,
+    ) -> Self {
+        let (commands, rx) = mpsc::channel();
+        let (tx, events) = mpsc::channel();
+        let sent = Arc::new(AtomicU64::new(0));
+        let counter = sent.clone();
+        let thread = std::thread::Builder::new()
+            .name("trainer".into())
+            .spawn(move || {
+                let mut w = Worker {
+                    ctx,
+                    dataset,
+                    init,
+                    policy,
+                    events: tx,
+                    repaint,
+                    sent: counter,
+                    run: 0,
+                    trainer: None,
+                };
+                w.build(config);
+                w.serve(rx);
+            })
+            .expect("spawning the trainer thread");
+        TrainerWorker {
+            commands,
+            events,
+            thread: Some(thread),
+            sent,
+            taken: AtomicU64::new(0),
+        }
+    }
+
+    /// Whether an event is waiting.
+    pub fn pending(&self) -> bool {
+        self.sent.load(Ordering::Acquire) > self.taken.load(Ordering::Relaxed)
+    }
+
+    pub fn send(&self, c: TrainCommand) {
+        // A thread that ended (it only ends on Stop) has nothing left to do with commands.
+        let _ = self.commands.send(c);
+    }
+
+    /// The next event, tagged with the run (the number of Resets before it); None when there
+    /// is none yet.
+    pub fn try_recv(&self) -> Option<(u64, TrainEvent)> {
+        match self.events.try_recv() {
+            Ok(e) => {
+                self.taken.fetch_add(1, Ordering::Relaxed);
+                Some(e)
+            }
+            Err(TryRecvError::Empty) => None,
+            Err(TryRecvError::Disconnected) => Some((
+                u64::MAX,
+                TrainEvent::Error("the trainer thread ended unexpectedly".into()),
+            )),
+        }
+    }
+
+    /// Stops the thread without waiting for it (it ends after its step in flight).
+    pub fn detach(mut self) {
+        self.send(TrainCommand::Stop);
+        self.thread.take();
+    }
+}
+
+impl Drop for TrainerWorker {
+    fn drop(&mut self) {
+        if let Some(t) = self.thread.take() {
+            self.send(TrainCommand::Stop);
+            let _ = t.join();
+        }
+    }
+}
+
+struct Worker {
+    ctx: GpuContext,
+    dataset: Arc<Dataset>,
+    init: Arc<InitResult>,
+    policy: SnapshotPolicy,
+    events: Sender<(u64, TrainEvent)>,
+    repaint: Option<egui::Context>,
+    sent: Arc<AtomicU64>,
+    run: u64,
+    trainer: Option<Trainer>,
+}
+
+impl Worker {
+    fn emit(&self, e: TrainEvent) {
+        // Counted first, so that `pending` never misses an event that is already there.
+        self.sent.fetch_add(1, Ordering::Release);
+        let _ = self.events.send((self.run, e));
+        if let Some(c) = &self.repaint {
+            c.request_repaint();
+        }
+    }
+
+    fn build(&mut self, config: TrainConfig) {
+        self.trainer = None;
+        match Trainer::new(self.ctx.clone(), &self.dataset, &self.init, config) {
+            Ok(t) => {
+                self.emit(TrainEvent::Ready {
+                    iters: t.config().iters,
+                    gaussians: t.gaussians().len(),
+                });
+                self.trainer = Some(t);
+            }
+            Err(e) => self.emit(TrainEvent::Error(format!("could not start training: {e}"))),
+        }
+    }
+
+    fn snapshot(&self) {
+        if let Some(t) = &self.trainer {
+            self.emit(TrainEvent::Snapshot(Box::new(prepare(t.snapshot()))));
+        }
+    }
+
+    fn serve(&mut self, commands: Receiver<TrainCommand>) {
+        let mut running = false;
+        let mut last_snapshot = (0u32, Instant::now());
+        loop {
+            // Block while paused; while running, only look.
+            let cmd = if running {
+                match commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            } else {
+                match commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
+                }
+            };
+            let mut once = false;
+            match cmd {
+                None => {}
+                Some(TrainCommand::Stop) => return,
+                Some(TrainCommand::Start) => running = true,
+                Some(TrainCommand::Step) => {
+                    running = false;
+                    once = true;
+                }
+                Some(TrainCommand::Pause) => {
+                    running = false;
+                    self.pause_report(&mut last_snapshot);
+                }
+                Some(TrainCommand::Reset(config)) => {
+                    running = false;
+                    self.run += 1;
+                    self.build(*config);
+                    last_snapshot = (0, Instant::now());
+                }
+            }
+            if !(running || once) {
+                continue;
+            }
+            let Some(t) = &mut self.trainer else {
+                running = false;
+                self.emit(TrainEvent::Error(
+                    "no trainer to run (see the error before)".into(),
+                ));
+                continue;
+            };
+            if t.done() {
+                running = false;
+                self.pause_report(&mut last_snapshot);
+                continue;
+            }
+            match t.step() {
+                Ok(stats) => self.emit(TrainEvent::Step {
+                    stats,
+                    finished_at: Instant::now(),
+                }),
+                Err(e) => {
+                    running = false;
+                    self.emit(TrainEvent::Error(format!("training step failed: {e}")));
+                    self.pause_report(&mut last_snapshot);
+                    continue;
+                }
+            }
+            let t = self.trainer.as_ref().expect("stepped above");
+            let it = t.iteration();
+            if once || t.done() {
+                running = false;
+                self.pause_report(&mut last_snapshot);
+            } else if it >= last_snapshot.0 + self.policy.every_iters
+                && last_snapshot.1.elapsed() >= self.policy.min_interval
+            {
+                self.snapshot();
+                last_snapshot = (it, Instant::now());
+            }
+        }
+    }
+
+    /// A snapshot if the state moved since the last one, then `Paused`.
+    fn pause_report(&self, last_snapshot: &mut (u32, Instant)) {
+        let Some(t) = &self.trainer else { return };
+        let it = t.iteration();
+        if it != last_snapshot.0 {
+            self.snapshot();
+            *last_snapshot = (it, Instant::now());
+        }
+        self.emit(TrainEvent::Paused {
+            iteration: it,
+            done: t.done(),
+        });
+    }
+}
+
+/// Global plane i's parameters now: those of the plane it resolves to (itself, or the one it
+/// was merged into); a pruned plane keeps its last values.
+pub fn trained_planes(planes: &[PlaneState]) -> Vec<PlaneParams> {
+    (0..planes.len())
+        .map(|i| {
+            let p = &planes[resolve(planes, i).unwrap_or(i)];
+            PlaneParams {
+                normal: p.normal,
+                d: p.d,
+            }
+        })
+        .collect()
+}
+
+fn prepare(s: Snapshot) -> TrainSnapshot {
+    let adjacencies: BTreeMap<usize, EdgeStats> = s
+        .adjacencies
+        .iter()
+        .map(|a| {
+            (
+                a.id,
+                EdgeStats {
+                    mu: a.mu,
+                    sigma2: a.sigma2,
+                    w: a.w,
+                },
+            )
+        })
+        .collect();
+    TrainSnapshot {
+        iteration: s.iteration,
+        stage: s.stage,
+        losses: s.losses,
+        trained: Trained {
+            iteration: s.iteration,
+            planes: trained_planes(&s.planes),
+            adjacencies,
+        },
+        scene: SplatScene::new(s.gaussians, &s.plane_ids, 0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::GpuOptions;
+
+    fn plane(id: usize, d: f64, active: bool, merged_into: Option<usize>) -> PlaneState {
+        PlaneState {
+            id,
+            normal: [0.0, 0.0, 1.0],
+            d,
+            active,
+            merged_into,
+        }
+    }
+
+    #[test]
+    fn a_merged_plane_takes_its_keepers_parameters_and_a_pruned_one_keeps_its_own() {
+        let planes = [
+            plane(0, 1.0, true, None),
+            plane(1, 2.0, false, Some(0)),
+            plane(2, 3.0, false, None),
+        ];
+        let d: Vec<f64> = trained_planes(&planes).iter().map(|p| p.d).collect();
+        assert_eq!(d, [1.0, 1.0, 3.0]);
+    }
+
+    fn next_event(w: &TrainerWorker) -> TrainEvent {
+        let start = Instant::now();
+        loop {
+            if let Some((_, e)) = w.try_recv() {
+                return e;
+            }
+            assert!(start.elapsed().as_secs() < 60, "no event from the trainer");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_trainer_that_cannot_be_built_reports_errors_and_the_thread_still_stops() {
+        let ctx = GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe)");
+        let empty = Dataset {
+            name: "empty".into(),
+            root: None,
+            views: Vec::new(),
+            gt: None,
+        };
+        let w = TrainerWorker::spawn(
+            ctx,
+            Arc::new(empty),
+            Arc::new(InitResult::default()),
+            TrainConfig::default(),
+            SnapshotPolicy::default(),
+            None,
+        );
+        match next_event(&w) {
+            TrainEvent::Error(e) => assert!(e.contains("empty"), "{e}"),
+            _ => panic!("expected the build error first"),
+        }
+        w.send(TrainCommand::Start);
+        assert!(matches!(next_event(&w), TrainEvent::Error(_)));
+        // Dropping joins the thread: this returns.
+        drop(w);
+    }
+}
