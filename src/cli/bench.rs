@@ -67,10 +67,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut timings = Vec::new();
     let mut all = serde_json::Map::new();
     for name in &names {
-        let spec = match SceneSpec::builtin(name) {
-            Some(s) if !std::path::Path::new(name).exists() => s,
-            _ => SceneSpec::load(std::path::Path::new(name))?,
-        };
+        let spec = SceneSpec::resolve(name)?;
         let bar = crate::progress::spinner(&format!("{}: synthesizing", spec.name));
         let t = Instant::now();
         let dataset = synthetic::generate(&spec)?;

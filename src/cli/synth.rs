@@ -23,10 +23,7 @@ pub struct SynthArgs {
 }
 
 pub fn run(args: SynthArgs) -> anyhow::Result<()> {
-    let spec = match SceneSpec::builtin(&args.spec) {
-        Some(s) if !std::path::Path::new(&args.spec).exists() => s,
-        _ => SceneSpec::load(std::path::Path::new(&args.spec))?,
-    };
+    let spec = SceneSpec::resolve(&args.spec)?;
     let bar = crate::progress::spinner(&format!("rendering {}", spec.name));
     let t0 = Instant::now();
     let dataset = synthetic::generate(&spec)?;

@@ -159,6 +159,18 @@ impl SceneSpec {
         Some(serde_json::from_str(text).expect("built-in scene specs are valid"))
     }
 
+    /// A spec file when `arg` names one, else a built-in scene by that name: a folder called
+    /// `demo` in the working directory does not hide the built-in demo room.
+    pub fn resolve(arg: &str) -> Result<SceneSpec, SceneError> {
+        let path = Path::new(arg);
+        if !path.is_file() {
+            if let Some(s) = SceneSpec::builtin(arg) {
+                return Ok(s);
+            }
+        }
+        SceneSpec::load(path)
+    }
+
     pub fn load(path: &Path) -> Result<SceneSpec, SceneError> {
         let spec: SceneSpec = io::read_json(path)?;
         spec.validate().map_err(|p| invalid(path, p))?;
