@@ -1,7 +1,8 @@
 //! A saved session, as a folder: `project.json` (what dataset, which version), `init.json` (the
 //! full initialization, so reopening does not depend on re-running it), `decisions.json` (the
 //! user's accept / reject per plane pair, in the format `topogs assemble --decisions` reads) and
-//! `model.json` when a model was assembled. Every file is written atomically, and the folder's
+//! `model.json` when a model was assembled, `trained_planes.json` when the optimizer has run
+//! (its iteration and every global plane's current parameters). Every file is written atomically, and the folder's
 //! `project.json` last, so an interrupted save leaves the previous project readable.
 
 use std::path::Path;
@@ -10,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::assemble::decisions::DecisionError;
 use crate::assemble::Decisions;
-use crate::init::InitResult;
+use crate::init::{InitResult, PlaneParams};
 use crate::io::{self, IoError};
 use crate::model::StructuredModel;
 
@@ -37,6 +38,13 @@ pub struct ProjectFile {
     pub written_by: String,
 }
 
+/// The optimizer's planes at a given iteration, indexed by global plane id.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainedPlanes {
+    pub iteration: u32,
+    pub planes: Vec<PlaneParams>,
+}
+
 /// Everything a project folder holds, in memory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Project {
@@ -44,7 +52,10 @@ pub struct Project {
     pub init: InitResult,
     pub decisions: Decisions,
     pub model: Option<StructuredModel>,
+    pub trained: Option<TrainedPlanes>,
 }
+
+const TRAINED_FILE: &str = "trained_planes.json";
 
 pub fn is_project(dir: &Path) -> bool {
     dir.join(PROJECT_FILE).is_file()
@@ -61,6 +72,13 @@ impl Project {
             None => {
                 // A stale model from an earlier save would not match these decisions.
                 let _ = std::fs::remove_file(&model_path);
+            }
+        }
+        let tpath = dir.join(TRAINED_FILE);
+        match &self.trained {
+            Some(t) => io::write_json_atomic(&tpath, t)?,
+            None => {
+                let _ = std::fs::remove_file(&tpath);
             }
         }
         let file = ProjectFile {
@@ -106,11 +124,95 @@ impl Project {
         } else {
             None
         };
+        let tpath = dir.join(TRAINED_FILE);
+        let trained: Option<TrainedPlanes> = if tpath.is_file() {
+            Some(io::read_json(&tpath)?)
+        } else {
+            None
+        };
+        if let Some(t) = &trained {
+            let bad = t.planes.iter().any(|p| {
+                !(p.d.is_finite() && p.normal.iter().all(|c| c.is_finite()))
+                    || p.normal.iter().map(|c| c * c).sum::<f64>() < 1e-12
+            });
+            if t.planes.len() != init.planes.len() || bad {
+                return Err(ProjectError::Invalid {
+                    path: io::show(&tpath),
+                    problem: format!(
+                        "{} planes{} for a project of {} planes",
+                        t.planes.len(),
+                        if bad { ", some not finite or zero" } else { "" },
+                        init.planes.len()
+                    ),
+                });
+            }
+        }
         Ok(Project {
             dataset: pf.dataset,
             init,
             decisions,
             model,
+            trained,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::GlobalPlane;
+
+    fn project(planes: usize) -> Project {
+        Project {
+            dataset: "demo".into(),
+            init: InitResult {
+                planes: (0..planes)
+                    .map(|id| GlobalPlane {
+                        id,
+                        normal: [0.0, 0.0, 1.0],
+                        d: id as f64,
+                        ..Default::default()
+                    })
+                    .collect(),
+                ..Default::default()
+            },
+            decisions: Decisions::new(),
+            model: None,
+            trained: Some(TrainedPlanes {
+                iteration: 42,
+                planes: (0..planes)
+                    .map(|i| PlaneParams {
+                        normal: [0.0, 0.6, 0.8],
+                        d: -(i as f64),
+                    })
+                    .collect(),
+            }),
+        }
+    }
+
+    #[test]
+    fn trained_planes_survive_save_and_open() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = project(3);
+        p.save(dir.path()).unwrap();
+        assert_eq!(Project::load(dir.path()).unwrap(), p);
+        // Saving without them removes the stale file.
+        let q = Project { trained: None, ..p };
+        q.save(dir.path()).unwrap();
+        assert_eq!(Project::load(dir.path()).unwrap().trained, None);
+    }
+
+    #[test]
+    fn trained_planes_of_another_project_are_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        project(3).save(dir.path()).unwrap();
+        let mut other = project(2);
+        other.init = project(3).init;
+        io::write_json_atomic(&dir.path().join(TRAINED_FILE), &other.trained).unwrap();
+        let e = Project::load(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("trained_planes.json") && e.contains("2 planes"),
+            "{e}"
+        );
     }
 }

@@ -331,6 +331,15 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
         !trained.adjacencies.is_empty(),
         "the trainer's per-adjacency statistics are there"
     );
+    // A saved project keeps the trained planes; reopened, the panels use them again.
+    let planes = trained.planes.clone();
+    let dir = tempfile::tempdir().unwrap();
+    h.state_mut()
+        .apply(UiAction::SaveProject(dir.path().to_path_buf()));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let h2 = harness(dir.path().to_str().unwrap(), SIZE);
+    let d2 = h2.state().document().expect("the project opens");
+    assert_eq!(topogs::app::current_planes(d2), planes);
 }
 
 #[test]

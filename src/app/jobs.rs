@@ -46,6 +46,13 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
         let mut doc = Document::new(dataset, p.init);
         doc.decisions = p.decisions;
         doc.model = p.model;
+        // The table and Assemble use these planes; the per-adjacency statistics are
+        // recomputed from them until a new run reports its own.
+        doc.set_trained(p.trained.map(|t| super::document::Trained {
+            iteration: t.iteration,
+            planes: t.planes,
+            adjacencies: Default::default(),
+        }));
         doc.source = arg.clone();
         doc
     } else {
@@ -124,6 +131,10 @@ impl TopoApp {
             init: (*doc.init).clone(),
             decisions: doc.decisions.clone(),
             model: doc.model.clone(),
+            trained: doc.trained.as_ref().map(|t| crate::project::TrainedPlanes {
+                iteration: t.iteration,
+                planes: t.planes.clone(),
+            }),
         };
         match p.save(dir) {
             Ok(()) => self.error = None,

@@ -16,10 +16,9 @@ use super::document::Trained;
 use super::splat_view::SplatScene;
 use super::topology::EdgeStats;
 use crate::gpu::GpuContext;
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
 use crate::scene::Dataset;
-use crate::train::planes::resolve;
-use crate::train::{Losses, PlaneState, Snapshot, StepStats, TrainConfig, Trainer};
+use crate::train::{Losses, Snapshot, StepStats, TrainConfig, Trainer};
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum TrainCommand {
@@ -313,20 +312,6 @@ impl Worker {
     }
 }
 
-/// Global plane i's parameters now: those of the plane it resolves to (itself, or the one it
-/// was merged into); a pruned plane keeps its last values.
-pub fn trained_planes(planes: &[PlaneState]) -> Vec<PlaneParams> {
-    (0..planes.len())
-        .map(|i| {
-            let p = &planes[resolve(planes, i).unwrap_or(i)];
-            PlaneParams {
-                normal: p.normal,
-                d: p.d,
-            }
-        })
-        .collect()
-}
-
 fn prepare(s: Snapshot) -> TrainSnapshot {
     let adjacencies: BTreeMap<usize, EdgeStats> = s
         .adjacencies
@@ -348,7 +333,7 @@ fn prepare(s: Snapshot) -> TrainSnapshot {
         losses: s.losses,
         trained: Trained {
             iteration: s.iteration,
-            planes: trained_planes(&s.planes),
+            planes: crate::train::plane_params(&s.planes),
             adjacencies,
         },
         scene: SplatScene::new(s.gaussians, &s.plane_ids, 0),
@@ -359,6 +344,7 @@ fn prepare(s: Snapshot) -> TrainSnapshot {
 mod tests {
     use super::*;
     use crate::gpu::GpuOptions;
+    use crate::train::PlaneState;
 
     fn plane(id: usize, d: f64, active: bool, merged_into: Option<usize>) -> PlaneState {
         PlaneState {
@@ -377,7 +363,10 @@ mod tests {
             plane(1, 2.0, false, Some(0)),
             plane(2, 3.0, false, None),
         ];
-        let d: Vec<f64> = trained_planes(&planes).iter().map(|p| p.d).collect();
+        let d: Vec<f64> = crate::train::plane_params(&planes)
+            .iter()
+            .map(|p| p.d)
+            .collect();
         assert_eq!(d, [1.0, 1.0, 3.0]);
     }
 
