@@ -16,14 +16,7 @@ fn initial_planes_of_demo_room_assemble_into_a_well_formed_model() {
     let ds = generate(&spec).unwrap();
     let gt = ds.gt.as_ref().unwrap().model.clone();
     let r = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
-    let planes: Vec<PlaneParams> = r
-        .planes
-        .iter()
-        .map(|p| PlaneParams {
-            normal: p.normal,
-            d: p.d,
-        })
-        .collect();
+    let planes: Vec<PlaneParams> = r.plane_params();
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
     let asm = assemble(
         &planes,

@@ -27,16 +27,9 @@ pub struct AssembleState {
 
 impl AssembleState {
     pub fn planes(&self) -> Vec<PlaneParams> {
-        self.planes.clone().unwrap_or_else(|| {
-            self.init
-                .planes
-                .iter()
-                .map(|p| PlaneParams {
-                    normal: p.normal,
-                    d: p.d,
-                })
-                .collect()
-        })
+        self.planes
+            .clone()
+            .unwrap_or_else(|| self.init.plane_params())
     }
 
     /// Reads `dir/init_full.json`.

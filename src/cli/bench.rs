@@ -78,14 +78,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let t_init = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: assembling", spec.name));
         let t = Instant::now();
-        let planes: Vec<PlaneParams> = init
-            .planes
-            .iter()
-            .map(|p| PlaneParams {
-                normal: p.normal,
-                d: p.d,
-            })
-            .collect();
+        let planes: Vec<PlaneParams> = init.plane_params();
         let cameras: Vec<_> = dataset.views.iter().map(|v| v.camera).collect();
         let assembly = assemble::assemble(
             &planes,
@@ -133,7 +126,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 ..Default::default()
             };
             let label = format!("{} / {row}", spec.name);
-            let run = super::reconstruct::train(&dataset, &init, config, &label)?;
+            let t = super::reconstruct::trainer(&dataset, &init, config)?;
+            let run = super::reconstruct::train(t, &dataset, &label)?;
             let t = Instant::now();
             let (asm, _) = super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
             let t_asm = t.elapsed().as_secs_f64();

@@ -55,15 +55,19 @@ pub(super) struct TrainRun {
     pub seconds: f64,
 }
 
-/// Trains to `config.iters` with a progress bar (stage, losses, Gaussians, it/s).
-pub(super) fn train(
+/// A trainer on a headless GPU.
+pub(super) fn trainer(
     ds: &Dataset,
     init: &InitResult,
     config: TrainConfig,
-    label: &str,
-) -> anyhow::Result<TrainRun> {
+) -> anyhow::Result<Trainer> {
     let ctx = GpuContext::headless(GpuOptions::default())?;
-    let mut t = Trainer::new(ctx, ds, init, config.clone())?;
+    Ok(Trainer::new(ctx, ds, init, config)?)
+}
+
+/// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s).
+pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result<TrainRun> {
+    let config = t.config().clone();
     let t1 = Instant::now();
     let bar = crate::progress::bar(config.iters as u64, label);
     bar.set_style(
@@ -168,18 +172,15 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         holdout: a.holdout,
         ..Default::default()
     };
-    let before = {
-        let ctx = GpuContext::headless(GpuOptions::default())?;
-        let mut t0 = Trainer::new(ctx, &ds, &init, config.clone())?;
-        metrics::evaluate(&mut t0, &ds)?
-    };
+    let mut t = trainer(&ds, &init, config.clone())?;
+    let before = metrics::evaluate(&mut t, &ds)?;
     let TrainRun {
         trainer: mut t,
         stage_seconds,
         parts,
         last,
         seconds: t_train,
-    } = train(&ds, &init, config.clone(), "training")?;
+    } = train(t, &ds, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
     ply_out::write_gaussians_ply(&a.out.join("gaussians.ply"), t.gaussians(), t.plane_ids())?;
     t.save(&a.out.join("checkpoint.bin"))

@@ -190,6 +190,17 @@ impl ViewInit {
 }
 
 impl InitResult {
+    /// The initial global planes' parameters, indexed by global plane id.
+    pub fn plane_params(&self) -> Vec<PlaneParams> {
+        self.planes
+            .iter()
+            .map(|p| PlaneParams {
+                normal: p.normal,
+                d: p.d,
+            })
+            .collect()
+    }
+
     pub fn observation(&self, r: ObservationRef) -> &AdjacencyObservation {
         &self.views[r.view].observations[r.index]
     }
