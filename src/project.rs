@@ -2,10 +2,13 @@
 //! full initialization, so reopening does not depend on re-running it), `decisions.json` (the
 //! user's accept / reject per plane pair, in the format `topogs assemble --decisions` reads) and
 //! `model.json` when a model was assembled, `trained_planes.json` when the optimizer has run
-//! (its iteration and every global plane's current parameters). Every file is written atomically, and the folder's
-//! `project.json` last, so an interrupted save leaves the previous project readable.
+//! (its iteration and every global plane's current parameters) and `checkpoint.bin`, the
+//! trainer's resumable state (`train::checkpoint`), so that a reopened project trains on from
+//! where it was saved. Every file is written atomically, and the folder's `project.json` last,
+//! so an interrupted save leaves the previous project readable.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -25,6 +28,8 @@ pub enum ProjectError {
     Model(#[from] crate::model::ModelError),
     #[error(transparent)]
     Decisions(#[from] DecisionError),
+    #[error(transparent)]
+    Checkpoint(#[from] crate::train::TrainError),
     #[error("{path}: {problem}")]
     Invalid { path: String, problem: String },
 }
@@ -53,9 +58,13 @@ pub struct Project {
     pub decisions: Decisions,
     pub model: Option<StructuredModel>,
     pub trained: Option<TrainedPlanes>,
+    /// The trainer's checkpoint bytes, checked against `init` when read; shared because it
+    /// is tens of megabytes and goes on to the trainer thread as it is.
+    pub checkpoint: Option<Arc<Vec<u8>>>,
 }
 
 const TRAINED_FILE: &str = "trained_planes.json";
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 
 pub fn is_project(dir: &Path) -> bool {
     dir.join(PROJECT_FILE).is_file()
@@ -79,6 +88,13 @@ impl Project {
             Some(t) => io::write_json_atomic(&tpath, t)?,
             None => {
                 let _ = std::fs::remove_file(&tpath);
+            }
+        }
+        let cpath = dir.join(CHECKPOINT_FILE);
+        match &self.checkpoint {
+            Some(c) => io::write_atomic(&cpath, c)?,
+            None => {
+                let _ = std::fs::remove_file(&cpath);
             }
         }
         let file = ProjectFile {
@@ -147,12 +163,34 @@ impl Project {
                 });
             }
         }
+        let cpath = dir.join(CHECKPOINT_FILE);
+        let checkpoint = if cpath.is_file() {
+            let bytes = std::fs::read(&cpath).map_err(|e| ProjectError::Invalid {
+                path: io::show(&cpath),
+                problem: e.to_string(),
+            })?;
+            let info = crate::train::checkpoint_info(&bytes, &cpath)?;
+            if info.planes != init.planes.len() {
+                return Err(ProjectError::Invalid {
+                    path: io::show(&cpath),
+                    problem: format!(
+                        "a checkpoint of {} planes for a project of {} planes",
+                        info.planes,
+                        init.planes.len()
+                    ),
+                });
+            }
+            Some(Arc::new(bytes))
+        } else {
+            None
+        };
         Ok(Project {
             dataset: pf.dataset,
             init,
             decisions,
             model,
             trained,
+            checkpoint,
         })
     }
 }
@@ -187,6 +225,7 @@ mod tests {
                     })
                     .collect(),
             }),
+            checkpoint: None,
         }
     }
 
@@ -200,6 +239,20 @@ mod tests {
         let q = Project { trained: None, ..p };
         q.save(dir.path()).unwrap();
         assert_eq!(Project::load(dir.path()).unwrap().trained, None);
+    }
+
+    #[test]
+    fn a_corrupt_checkpoint_is_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        project(3).save(dir.path()).unwrap();
+        io::write_atomic(&dir.path().join(CHECKPOINT_FILE), b"TOPOGSCK\xff\xff").unwrap();
+        let e = Project::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("checkpoint.bin") && e.contains("header"), "{e}");
+        // A checkpoint is kept byte for byte and removed when the project has none.
+        let bytes = std::fs::read(dir.path().join(CHECKPOINT_FILE)).unwrap();
+        assert_eq!(bytes, b"TOPOGSCK\xff\xff");
+        project(3).save(dir.path()).unwrap();
+        assert!(!dir.path().join(CHECKPOINT_FILE).exists());
     }
 
     #[test]

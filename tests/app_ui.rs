@@ -333,13 +333,36 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
     );
     // A saved project keeps the trained planes; reopened, the panels use them again.
     let planes = trained.planes.clone();
+    let gaussians = h.state().gaussian_count();
     let dir = tempfile::tempdir().unwrap();
     h.state_mut()
         .apply(UiAction::SaveProject(dir.path().to_path_buf()));
+    // The save waits for the trainer's checkpoint.
+    topogs::app::screenshot::wait_idle(&mut h);
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    let h2 = harness(dir.path().to_str().unwrap(), SIZE);
+    assert!(dir.path().join("checkpoint.bin").is_file());
+    let mut h2 = harness(dir.path().to_str().unwrap(), SIZE);
     let d2 = h2.state().document().expect("the project opens");
     assert_eq!(topogs::app::current_planes(d2), planes);
+    // The trainer resumes from the checkpoint: same iteration and Gaussians, and it goes on.
+    assert!(wait_training(&mut h2, Duration::from_secs(600)));
+    assert!(h2.state().error().is_none(), "{:?}", h2.state().error());
+    assert_eq!(h2.state().training().iteration, 1);
+    assert_eq!(h2.state().gaussian_count(), gaussians);
+    assert_eq!(
+        topogs::app::current_planes(h2.state().document().unwrap()),
+        planes
+    );
+    h2.get_by_label("Step").click();
+    assert!(wait_training(&mut h2, Duration::from_secs(600)));
+    assert_eq!(h2.state().training().iteration, 2);
+    // Saved again after Reset, the project has no checkpoint left to resume.
+    h2.get_by_label("Reset").click();
+    assert!(wait_training(&mut h2, Duration::from_secs(600)));
+    h2.state_mut()
+        .apply(UiAction::SaveProject(dir.path().to_path_buf()));
+    topogs::app::screenshot::wait_idle(&mut h2);
+    assert!(!dir.path().join("checkpoint.bin").exists());
 }
 
 #[test]

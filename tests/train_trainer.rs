@@ -99,6 +99,11 @@ fn a_checkpoint_resumes_the_same_state() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ck.bin");
     t.save(&path).unwrap();
+    let info = topogs::train::checkpoint_info(&std::fs::read(&path).unwrap(), &path).unwrap();
+    assert_eq!(
+        (info.iteration, info.iters, info.gaussians, info.planes),
+        (4, 10, t.gaussians().len(), init.planes.len())
+    );
     let mut r = Trainer::load(ctx(), &ds, &init, &path).unwrap();
     assert_eq!(r.iteration(), 4);
     assert_eq!(r.gaussians(), t.gaussians());
@@ -118,6 +123,11 @@ fn a_truncated_checkpoint_is_a_clear_error() {
         .err()
         .expect("an error");
     assert!(e.to_string().contains("ck.bin"), "{e}");
+    // A header length past the end of the file (here, the largest u64) is truncation too.
+    let mut huge = b"TOPOGSCK".to_vec();
+    huge.extend_from_slice(&u64::MAX.to_le_bytes());
+    let e = topogs::train::checkpoint_info(&huge, &path).unwrap_err();
+    assert!(e.to_string().contains("truncated header"), "{e}");
 }
 
 #[test]

@@ -51,6 +51,8 @@ pub struct Document {
     pub model: Option<StructuredModel>,
     /// The optimizer's state once it ran (None: the initialization's planes are current).
     pub trained: Option<Trained>,
+    /// A saved project's trainer checkpoint: the trainer thread resumes from it.
+    pub resume: Option<Arc<Vec<u8>>>,
     undo: Vec<Command>,
     redo: Vec<Command>,
 }
@@ -64,6 +66,7 @@ impl Document {
             decisions: Decisions::new(),
             model: None,
             trained: None,
+            resume: None,
             undo: Vec::new(),
             redo: Vec::new(),
         }

@@ -53,6 +53,7 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
             planes: t.planes,
             adjacencies: Default::default(),
         }));
+        doc.resume = p.checkpoint;
         doc.source = arg.clone();
         doc
     } else {
@@ -124,7 +125,31 @@ impl TopoApp {
         });
     }
 
+    /// Saves the document into a project folder. When the trainer has run, its checkpoint
+    /// is asked for first and the save finishes when it arrives (`finish_save`), after the
+    /// step in flight.
     pub(super) fn save_project(&mut self, dir: &std::path::Path) {
+        if self.doc.is_none() {
+            return;
+        }
+        self.pending_save = Some(dir.to_path_buf());
+        // A trainer being built may be resuming the document's checkpoint: ask it too.
+        if self.training.has_worker() && (self.training.iteration > 0 || self.training.building) {
+            self.training
+                .send(super::training::TrainCommand::Checkpoint);
+        } else {
+            // Not trained since it opened: the checkpoint it opened with, if any.
+            let resume = self.doc.as_ref().and_then(|d| d.resume.clone());
+            let resumed = !self.training.has_worker() && resume.is_some();
+            self.finish_save(resume.filter(|_| resumed).map(|b| (0, b)));
+        }
+    }
+
+    /// Writes the pending project save, with the trainer's checkpoint when there is one.
+    pub(super) fn finish_save(&mut self, checkpoint: Option<(u32, Arc<Vec<u8>>)>) {
+        let Some(dir) = self.pending_save.take() else {
+            return;
+        };
         let Some(doc) = &self.doc else { return };
         let p = crate::project::Project {
             dataset: doc.source.clone(),
@@ -135,8 +160,9 @@ impl TopoApp {
                 iteration: t.iteration,
                 planes: t.planes.clone(),
             }),
+            checkpoint: checkpoint.map(|(_, b)| b),
         };
-        match p.save(dir) {
+        match p.save(&dir) {
             Ok(()) => self.error = None,
             Err(e) => self.error = Some(format!("could not save the project: {e}")),
         }
@@ -166,8 +192,19 @@ impl TopoApp {
                     show_timings: self.view.show_timings,
                     ..ViewState::default()
                 };
-                // The new document's run starts from scratch; the old one ends on its own.
+                // The new document's run starts from scratch (or from the project's
+                // checkpoint); the old one ends on its own.
                 self.training.discard();
+                self.pending_save = None;
+                if let (Some(gpu), Some(resume)) = (&self.gpu, &loaded.doc.resume) {
+                    self.training.ensure_worker(
+                        gpu,
+                        &loaded.doc.dataset,
+                        &loaded.doc.init,
+                        self.repaint.clone(),
+                        Some(resume.clone()),
+                    );
+                }
                 self.doc = Some(loaded.doc);
                 let scene = Arc::new(loaded.scene);
                 self.base_scene = Some(scene.clone());

@@ -142,6 +142,11 @@ impl TopoApp {
                     ));
                 }
             }
+            if self.pending_save.is_some() {
+                ui.separator();
+                ui.spinner();
+                ui.label("saving the project (after the trainer's step in flight)");
+            }
             if self.view.show_timings {
                 let (what, times) = if self.full_frames.max().is_some() {
                     ("frame", &self.full_frames)

@@ -109,6 +109,8 @@ pub struct TopoApp {
     /// Wakes the UI when the trainer sends something.
     repaint: Option<egui::Context>,
     training: Training,
+    /// A project save waiting for the trainer's checkpoint.
+    pending_save: Option<std::path::PathBuf>,
     /// Start training once the document is open (`topogs gui --train`).
     start_when_loaded: bool,
     /// Time spent in `frame` (building the UI), and eframe's whole-frame CPU time.
@@ -146,6 +148,7 @@ impl TopoApp {
             repaint: Some(cc.egui_ctx.clone()),
             gpu,
             training: Training::default(),
+            pending_save: None,
             start_when_loaded: false,
             frames: FrameTimes::default(),
             full_frames: FrameTimes::default(),
@@ -158,9 +161,10 @@ impl TopoApp {
         app
     }
 
-    /// Whether loading has finished (successfully or not); the headless tests wait on it.
+    /// Whether loading and saving have finished (successfully or not); the headless tests
+    /// wait on it.
     pub fn is_idle(&self) -> bool {
-        self.loading.is_none()
+        self.loading.is_none() && self.pending_save.is_none()
     }
 
     pub fn document(&self) -> Option<&Document> {
@@ -315,7 +319,7 @@ impl TopoApp {
         for a in actions {
             self.apply(a);
         }
-        if self.loading.is_some() || self.training.building {
+        if self.loading.is_some() || self.training.building || self.pending_save.is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
         self.frames.record(Instant::now(), started.elapsed());

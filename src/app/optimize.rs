@@ -78,6 +78,11 @@ impl Default for Training {
 /// What the app must do with the document after a poll.
 pub enum Polled {
     Snapshot(Box<TrainSnapshot>),
+    /// The trainer's state for a project save that waits for it.
+    Checkpoint {
+        iteration: u32,
+        bytes: Result<Arc<Vec<u8>>, String>,
+    },
     Error(String),
 }
 
@@ -109,14 +114,15 @@ impl Training {
         }
     }
 
-    /// Starts the thread (building a trainer) unless one exists; a trainer built for another
-    /// length that has not run yet is rebuilt.
+    /// Starts the thread (building a trainer, or resuming one from a project's checkpoint)
+    /// unless one exists; a trainer built for another length that has not run yet is rebuilt.
     pub fn ensure_worker(
         &mut self,
         ctx: &GpuContext,
         dataset: &Arc<Dataset>,
         init: &Arc<InitResult>,
         repaint: Option<egui::Context>,
+        resume: Option<Arc<Vec<u8>>>,
     ) {
         let config = self.config();
         match &self.worker {
@@ -128,6 +134,7 @@ impl Training {
                     config,
                     SnapshotPolicy::default(),
                     repaint,
+                    resume,
                 ));
                 self.building = true;
             }
@@ -157,7 +164,7 @@ impl Training {
                 self.step_times.clear();
                 self.shown = None;
             }
-            TrainCommand::Pause | TrainCommand::Stop => {}
+            TrainCommand::Pause | TrainCommand::Stop | TrainCommand::Checkpoint => {}
         }
         w.send(c);
     }
@@ -188,10 +195,23 @@ impl Training {
                 continue;
             }
             match e {
-                TrainEvent::Ready { iters, gaussians } => {
+                TrainEvent::Ready {
+                    iters,
+                    gaussians,
+                    iteration,
+                } => {
                     self.total = iters;
                     self.gaussians = Some(gaussians);
                     self.building = false;
+                    if iteration > 0 {
+                        // Resumed: the run goes on with the checkpoint's schedule.
+                        self.iters = iters;
+                        self.iteration = iteration;
+                        self.done = iteration >= iters;
+                    }
+                }
+                TrainEvent::Checkpoint { iteration, bytes } => {
+                    out.push(Polled::Checkpoint { iteration, bytes })
                 }
                 TrainEvent::Step { stats, finished_at } => {
                     self.iteration = stats.iteration + 1;
@@ -383,8 +403,13 @@ impl TopoApp {
                     self.error = Some("training needs the wgpu renderer's device".into());
                     return;
                 };
-                self.training
-                    .ensure_worker(gpu, &doc.dataset, &doc.init, self.repaint.clone());
+                self.training.ensure_worker(
+                    gpu,
+                    &doc.dataset,
+                    &doc.init,
+                    self.repaint.clone(),
+                    doc.resume.clone(),
+                );
                 self.training.send(if a == TrainAction::Start {
                     TrainCommand::Start
                 } else {
@@ -417,7 +442,20 @@ impl TopoApp {
                         d.set_trained(Some(s.trained));
                     }
                 }
-                Polled::Error(e) => self.error = Some(e),
+                Polled::Checkpoint { iteration, bytes } => match bytes {
+                    Ok(b) => self.finish_save(Some((iteration, b))),
+                    Err(e) => {
+                        self.pending_save = None;
+                        self.error = Some(format!("could not save the project: {e}"));
+                    }
+                },
+                Polled::Error(e) => {
+                    self.error = Some(e);
+                    // A thread that ended cannot answer a save; save what the UI has.
+                    if !self.training.has_worker() && self.pending_save.is_some() {
+                        self.finish_save(None);
+                    }
+                }
             }
         }
     }

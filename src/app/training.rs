@@ -1,5 +1,5 @@
 //! The trainer thread: one `train::Trainer` on the app's own wgpu device, driven by commands
-//! (Start, Pause, Step, Reset, Stop) over a channel and answering with events: every step's
+//! (Start, Pause, Step, Reset, Checkpoint, Stop) over a channel and answering with events: every step's
 //! statistics (for the loss curves and iterations/s) and, now and then, a snapshot (Gaussians,
 //! planes, per-adjacency statistics) already turned into what the UI shows, so that the UI
 //! thread only swaps pointers. The UI never blocks on this thread: it sends and `try_recv`s.
@@ -30,6 +30,8 @@ pub enum TrainCommand {
     Step,
     /// Rebuild the trainer from the dataset and initialization with this configuration.
     Reset(Box<TrainConfig>),
+    /// Send the trainer's resumable state (for a project save), after the step in flight.
+    Checkpoint,
     /// End the thread.
     Stop,
 }
@@ -45,10 +47,17 @@ pub struct TrainSnapshot {
 }
 
 pub enum TrainEvent {
-    /// The trainer was built (again): its schedule length and Gaussian count.
+    /// The trainer was built (again): its schedule length, Gaussian count and iteration
+    /// (not 0 when it resumed from a checkpoint).
     Ready {
         iters: u32,
         gaussians: usize,
+        iteration: u32,
+    },
+    /// The answer to `Checkpoint`: the bytes `Trainer::save` would write, at this iteration.
+    Checkpoint {
+        iteration: u32,
+        bytes: Result<Arc<Vec<u8>>, String>,
     },
     Step {
         stats: StepStats,
@@ -94,8 +103,9 @@ pub struct TrainerWorker {
 }
 
 impl TrainerWorker {
-    /// Starts the thread, which builds a trainer (run 0) and waits for commands. `repaint`
-    /// wakes the UI when an event arrives.
+    /// Starts the thread, which builds a trainer (run 0: from `resume`, a checkpoint, when
+    /// given, else from `config`) and waits for commands. `repaint` wakes the UI when an event
+    /// arrives.
     pub fn spawn(
         ctx: GpuContext,
         dataset: Arc<Dataset>,
@@ -103,6 +113,7 @@ impl TrainerWorker {
         config: TrainConfig,
         policy: SnapshotPolicy,
         repaint: Option<egui::Context>,
+        resume: Option<Arc<Vec<u8>>>,
     ) -> Self {
         let (commands, rx) = mpsc::channel();
         let (tx, events) = mpsc::channel();
@@ -122,7 +133,10 @@ impl TrainerWorker {
                     run: 0,
                     trainer: None,
                 };
-                w.build(config);
+                match resume {
+                    Some(bytes) => w.resume(&bytes),
+                    None => w.build(config),
+                }
                 w.serve(rx);
             })
             .expect("spawning the trainer thread");
@@ -201,15 +215,29 @@ impl Worker {
 
     fn build(&mut self, config: TrainConfig) {
         self.trainer = None;
-        match Trainer::new(self.ctx.clone(), &self.dataset, &self.init, config) {
+        let t = Trainer::new(self.ctx.clone(), &self.dataset, &self.init, config);
+        self.take(t, "could not start training");
+    }
+
+    /// Builds the trainer from a project's checkpoint, and shows its state at once.
+    fn resume(&mut self, bytes: &[u8]) {
+        let path = std::path::Path::new(crate::project::CHECKPOINT_FILE);
+        let t = Trainer::from_checkpoint(self.ctx.clone(), &self.dataset, &self.init, bytes, path);
+        self.take(t, "could not resume training");
+        self.snapshot();
+    }
+
+    fn take(&mut self, t: Result<Trainer, crate::train::TrainError>, failed: &str) {
+        match t {
             Ok(t) => {
                 self.emit(TrainEvent::Ready {
                     iters: t.config().iters,
                     gaussians: t.gaussians().len(),
+                    iteration: t.iteration(),
                 });
                 self.trainer = Some(t);
             }
-            Err(e) => self.emit(TrainEvent::Error(format!("could not start training: {e}"))),
+            Err(e) => self.emit(TrainEvent::Error(format!("{failed}: {e}"))),
         }
     }
 
@@ -248,6 +276,15 @@ impl Worker {
                 Some(TrainCommand::Pause) => {
                     running = false;
                     self.pause_report(&mut last_snapshot);
+                }
+                Some(TrainCommand::Checkpoint) => {
+                    // The planes saved beside the checkpoint come from this snapshot.
+                    self.snapshot();
+                    let (iteration, bytes) = match &self.trainer {
+                        Some(t) => (t.iteration(), t.checkpoint_bytes().map(Arc::new)),
+                        None => (0, Err("no trainer (see the error before)".to_string())),
+                    };
+                    self.emit(TrainEvent::Checkpoint { iteration, bytes });
                 }
                 Some(TrainCommand::Reset(config)) => {
                     running = false;
@@ -396,6 +433,7 @@ mod tests {
             Arc::new(InitResult::default()),
             TrainConfig::default(),
             SnapshotPolicy::default(),
+            None,
             None,
         );
         match next_event(&w) {

@@ -39,9 +39,62 @@ fn bad(path: &Path, problem: impl Into<String>) -> TrainError {
     }
 }
 
+/// What a checkpoint's header says, read without the Gaussians (to check a project's
+/// checkpoint against its initialization when it opens).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckpointInfo {
+    pub iteration: u32,
+    pub iters: u32,
+    pub gaussians: usize,
+    pub planes: usize,
+}
+
+fn header<'a>(bytes: &'a [u8], path: &Path) -> Result<(Header, &'a [u8]), TrainError> {
+    if bytes.get(..8) != Some(MAGIC.as_slice()) {
+        return Err(bad(path, "missing the TOPOGSCK signature"));
+    }
+    if bytes.len() < 16 {
+        return Err(bad(path, "truncated header"));
+    }
+    let hl = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
+    let end = usize::try_from(hl)
+        .ok()
+        .and_then(|hl| hl.checked_add(16))
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| bad(path, "truncated header"))?;
+    let h: Header =
+        serde_json::from_slice(&bytes[16..end]).map_err(|e| bad(path, e.to_string()))?;
+    if h.version != VERSION {
+        return Err(bad(
+            path,
+            format!("version {}, this build reads {VERSION}", h.version),
+        ));
+    }
+    Ok((h, &bytes[end..]))
+}
+
+/// Reads a checkpoint's header; `path` only names it in errors.
+pub fn checkpoint_info(bytes: &[u8], path: &Path) -> Result<CheckpointInfo, TrainError> {
+    let (h, _) = header(bytes, path)?;
+    Ok(CheckpointInfo {
+        iteration: h.iteration,
+        iters: h.config.iters,
+        gaussians: h.count,
+        planes: h.planes.len(),
+    })
+}
+
 impl Trainer {
     /// Writes a checkpoint atomically.
     pub fn save(&self, path: &Path) -> Result<(), TrainError> {
+        let out = self.checkpoint_bytes().map_err(|e| bad(path, e))?;
+        io::write_atomic(path, &out)?;
+        Ok(())
+    }
+
+    /// The checkpoint [`Trainer::save`] writes, in memory (the app's trainer thread hands it
+    /// to a project save).
+    pub fn checkpoint_bytes(&self) -> Result<Vec<u8>, String> {
         let h = Header {
             version: VERSION,
             config: self.config.clone(),
@@ -52,7 +105,7 @@ impl Trainer {
             plane_ids: self.plane_ids.clone(),
             plane_adam: self.plane_adam.clone(),
         };
-        let json = serde_json::to_vec(&h).map_err(|e| bad(path, e.to_string()))?;
+        let json = serde_json::to_vec(&h).map_err(|e| e.to_string())?;
         let mut out = Vec::new();
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&(json.len() as u64).to_le_bytes());
@@ -81,8 +134,7 @@ impl Trainer {
                 out.extend_from_slice(&v.to_le_bytes());
             }
         }
-        io::write_atomic(path, &out)?;
-        Ok(())
+        Ok(out)
     }
 
     /// Resumes from a checkpoint written by [`Trainer::save`] for the same dataset and init.
@@ -93,20 +145,18 @@ impl Trainer {
         path: &Path,
     ) -> Result<Trainer, TrainError> {
         let bytes = std::fs::read(path).map_err(|e| bad(path, e.to_string()))?;
-        if bytes.len() < 16 || &bytes[..8] != MAGIC {
-            return Err(bad(path, "missing the TOPOGSCK signature"));
-        }
-        let hl = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-        let json = bytes
-            .get(16..16 + hl)
-            .ok_or_else(|| bad(path, "truncated header"))?;
-        let h: Header = serde_json::from_slice(json).map_err(|e| bad(path, e.to_string()))?;
-        if h.version != VERSION {
-            return Err(bad(
-                path,
-                format!("version {}, this build reads {VERSION}", h.version),
-            ));
-        }
+        Trainer::from_checkpoint(ctx, dataset, init, &bytes, path)
+    }
+
+    /// Resumes from checkpoint bytes; `path` only names them in errors.
+    pub fn from_checkpoint(
+        ctx: GpuContext,
+        dataset: &Dataset,
+        init: &InitResult,
+        bytes: &[u8],
+        path: &Path,
+    ) -> Result<Trainer, TrainError> {
+        let (h, blob) = header(bytes, path)?;
         if h.planes.len() != init.planes.len() || h.plane_ids.len() != h.count {
             return Err(bad(
                 path,
@@ -114,10 +164,17 @@ impl Trainer {
             ));
         }
         let n = h.count;
+        if h.sh_degree > 3 {
+            return Err(bad(path, format!("SH degree {} (at most 3)", h.sh_degree)));
+        }
         let k = 3 * sh_coeffs(h.sh_degree);
         let widths = [3, 4, 3, 1, k, 3, 3, 4, 4, 3, 3, 1, 1, k, k];
-        let need: usize = widths.iter().sum::<usize>() * n * 4;
-        let blob = &bytes[16 + hl..];
+        let need = widths
+            .iter()
+            .sum::<usize>()
+            .checked_mul(n)
+            .and_then(|x| x.checked_mul(4))
+            .ok_or_else(|| bad(path, format!("{n} Gaussians is not a plausible count")))?;
         if blob.len() != need {
             return Err(bad(
                 path,

@@ -21,6 +21,7 @@ pub mod trainer;
 mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
+pub use checkpoint::{checkpoint_info, CheckpointInfo};
 pub use config::TrainConfig;
 pub use planes::{plane_params, PlaneState};
 pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
