@@ -25,7 +25,8 @@ struct Frame {
     near: f32,
     far: f32,
     num_isect: u32,
-    _pad: u32,
+    // First row of tiles of this dispatch of a tile pass (the passes may run in row chunks).
+    tile_row0: u32,
 }
 
 // One projected Gaussian (64 bytes). A culled Gaussian has radius 0 in conic.w and color.w.

@@ -25,9 +25,10 @@ fn main(
     @builtin(local_invocation_id) lid: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let tile = wid.y * frame.tiles_x + wid.x;
+    let ty = wid.y + frame.tile_row0;
+    let tile = ty * frame.tiles_x + wid.x;
     let px = wid.x * TILE_SIZE + lid.x;
-    let py = wid.y * TILE_SIZE + lid.y;
+    let py = ty * TILE_SIZE + lid.y;
     let inside = px < frame.width && py < frame.height;
     let pixel = vec2<f32>(f32(px) + 0.5, f32(py) + 0.5);
     let range = tile_ranges[tile];

@@ -51,6 +51,53 @@ fn the_demo_opens_initialized_with_splats_in_the_viewport() {
 }
 
 #[test]
+fn with_the_viewport_rendering_on_its_own_thread_the_splats_arrive() {
+    // As in the window: frames present the newest finished image and never wait for one.
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(SIZE.0, SIZE.1))
+        .wgpu_setup(topogs::app::wgpu_setup())
+        .build_eframe(|cc| {
+            let app = TopoApp::new(cc, "demo");
+            topogs::app::render_viewport_on_thread(cc);
+            app
+        });
+    topogs::app::screenshot::wait_idle(&mut h);
+    let start = Instant::now();
+    let mut cover = 0.0;
+    while start.elapsed() < Duration::from_secs(120) {
+        h.step();
+        cover = splat_coverage(&h.render().expect("wgpu render"));
+        if cover > 0.3 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        cover > 0.3,
+        "the threaded viewport shows splats over {:.0}% of its centre only",
+        cover * 100.0
+    );
+    // A new camera is rendered too: with the overlays off, only the splats can change the
+    // picture when the view turns.
+    h.state_mut().view_state().overlays = topogs::app::viewport::Overlays {
+        frusta: false,
+        lines: false,
+        model: false,
+    };
+    h.run_steps(2);
+    let before = h.render().unwrap();
+    h.state_mut().view_state().orbit.yaw += 0.5;
+    let start = Instant::now();
+    let mut changed = false;
+    while !changed && start.elapsed() < Duration::from_secs(120) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(50));
+        changed = h.render().unwrap() != before;
+    }
+    assert!(changed, "the turned view never arrived");
+}
+
+#[test]
 fn the_inspector_shows_the_selected_adjacency() {
     let mut h = harness("demo", SIZE);
     let (view, adj) = {

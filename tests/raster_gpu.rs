@@ -24,9 +24,22 @@ fn compare(
     opts: &RenderOptions,
     seed: u64,
 ) {
+    compare_sliced(ctx, g, cam, opts, seed, None)
+}
+
+/// `compare` with the tile passes time-sliced (`Rasterizer::set_time_slice`).
+fn compare_sliced(
+    ctx: &GpuContext,
+    g: &HostGaussians,
+    cam: &topogs::scene::Camera,
+    opts: &RenderOptions,
+    seed: u64,
+    slice: Option<std::time::Duration>,
+) {
     let p = Params::from_host(g);
     let want = render(&p, cam, opts);
     let mut r = Rasterizer::new(ctx);
+    r.set_time_slice(slice);
     let buf = GaussianBuffers::upload(ctx, g);
     let out = r.forward(&buf, cam, opts).unwrap();
     assert!(out.num_intersections > 0);
@@ -158,6 +171,22 @@ fn gpu_matches_reference_with_a_lower_active_sh_degree() {
             ..Default::default()
         },
         3,
+    );
+}
+
+#[test]
+fn time_sliced_tile_passes_match_reference() {
+    let ctx = gpu();
+    // A zero budget runs every row of tiles as its own chunk, the most cuts there can be;
+    // 97 rows of pixels end in a part-filled row of tiles.
+    let (g, cam) = random_scene(2000, 131, 97, 1, 5);
+    compare_sliced(
+        &ctx,
+        &g,
+        &cam,
+        &RenderOptions::default(),
+        5,
+        Some(std::time::Duration::ZERO),
     );
 }
 

@@ -48,6 +48,9 @@ pub struct FrameLog {
     since: Instant,
     whole: Vec<Duration>,
     ui: Vec<Duration>,
+    /// Time from one frame's start to the next: what a user dragging the view waits.
+    intervals: Vec<Duration>,
+    last_frame: Option<Instant>,
     iteration: u32,
 }
 
@@ -58,6 +61,8 @@ impl FrameLog {
             since: Instant::now(),
             whole: Vec::new(),
             ui: Vec::new(),
+            intervals: Vec::new(),
+            last_frame: None,
             iteration: 0,
         }
     }
@@ -73,6 +78,10 @@ impl FrameLog {
     ) -> Option<String> {
         self.whole.extend(whole);
         self.ui.extend(ui);
+        let now = Instant::now();
+        if let Some(t) = self.last_frame.replace(now) {
+            self.intervals.push(now - t);
+        }
         let dt = self.since.elapsed();
         if dt < self.every {
             return None;
@@ -82,15 +91,17 @@ impl FrameLog {
         };
         let its = iteration.saturating_sub(self.iteration) as f64 / dt.as_secs_f64();
         let line = format!(
-            "frames: {} in {:.1} s; whole frame (eframe CPU time, without vsync) {}; UI build {}; iteration {iteration}, {its:.2} it/s",
+            "frames: {} in {:.1} s; frame to frame {}; whole frame (eframe CPU time, without vsync) {}; UI build {}; iteration {iteration}, {its:.2} it/s",
             self.ui.len(),
             dt.as_secs_f64(),
+            f(summary_ms(&self.intervals)),
             f(summary_ms(&self.whole)),
             f(summary_ms(&self.ui)),
         );
         self.since = Instant::now();
         self.whole.clear();
         self.ui.clear();
+        self.intervals.clear();
         self.iteration = iteration;
         Some(line)
     }

@@ -19,6 +19,7 @@ pub mod topology;
 pub mod training;
 pub mod view_inspector;
 pub mod viewport;
+mod viewport_render;
 mod window;
 
 use std::sync::Arc;
@@ -33,7 +34,7 @@ pub use optimize::TrainAction;
 use optimize::Training;
 use splat_view::{RenderMode, SplatScene, ViewportGpu};
 use viewport::{OrbitCamera, Overlays};
-pub use window::{run_window, wgpu_setup, WindowOptions};
+pub use window::{render_viewport_on_thread, run_window, wgpu_setup, WindowOptions};
 
 /// What panels ask for; applied in `TopoApp::apply`, the only place that changes state.
 #[derive(Clone, Debug, PartialEq)]
@@ -113,6 +114,8 @@ pub struct TopoApp {
     pending_save: Option<std::path::PathBuf>,
     /// Start training once the document is open (`topogs gui --train`).
     start_when_loaded: bool,
+    /// `topogs gui --orbit`: the viewport turns every frame (a stand-in for a dragging user).
+    orbit_each_frame: bool,
     /// Time spent in `frame` (building the UI), and eframe's whole-frame CPU time.
     frames: FrameTimes,
     full_frames: FrameTimes,
@@ -150,6 +153,7 @@ impl TopoApp {
             training: Training::default(),
             pending_save: None,
             start_when_loaded: false,
+            orbit_each_frame: false,
             frames: FrameTimes::default(),
             full_frames: FrameTimes::default(),
             frame_log: None,
@@ -187,6 +191,11 @@ impl TopoApp {
     /// The optimization run as the Optimize panel shows it.
     pub fn training(&self) -> &Training {
         &self.training
+    }
+
+    /// The GPU time slice of trainer threads started from now on (None: whole passes).
+    pub fn set_time_slice(&mut self, slice: Option<std::time::Duration>) {
+        self.training.policy.time_slice = slice;
     }
 
     /// UI-thread time of the recent frames.
@@ -318,6 +327,10 @@ impl TopoApp {
         }
         for a in actions {
             self.apply(a);
+        }
+        if self.orbit_each_frame {
+            self.view.orbit.yaw += 0.01;
+            ctx.request_repaint();
         }
         if self.loading.is_some() || self.training.building || self.pending_save.is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));

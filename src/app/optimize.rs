@@ -12,7 +12,7 @@ use std::time::Instant;
 use egui::Color32;
 use egui_plot::{Corner, HoverPosition, Legend, Line, Plot, PlotPoints};
 
-use super::training::{SnapshotPolicy, TrainCommand, TrainEvent, TrainSnapshot, TrainerWorker};
+use super::training::{TrainCommand, TrainEvent, TrainSnapshot, TrainerWorker, WorkerPolicy};
 use super::{TopoApp, UiAction};
 use crate::gpu::GpuContext;
 use crate::init::InitResult;
@@ -53,6 +53,8 @@ pub struct Training {
     step_times: VecDeque<Instant>,
     /// Iteration of the last snapshot shown (None: the document's own state).
     pub shown: Option<u32>,
+    /// How the next trainer thread shares the device with the UI.
+    pub policy: WorkerPolicy,
 }
 
 impl Default for Training {
@@ -71,6 +73,7 @@ impl Default for Training {
             history: Vec::new(),
             step_times: VecDeque::new(),
             shown: None,
+            policy: WorkerPolicy::default(),
         }
     }
 }
@@ -132,7 +135,7 @@ impl Training {
                     dataset.clone(),
                     init.clone(),
                     config,
-                    SnapshotPolicy::default(),
+                    self.policy,
                     repaint,
                     resume,
                 ));
@@ -176,6 +179,7 @@ impl Training {
         }
         *self = Training {
             iters: self.iters,
+            policy: self.policy,
             ..Default::default()
         };
     }

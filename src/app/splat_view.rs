@@ -1,7 +1,10 @@
 //! The viewport's GPU side: an `egui_wgpu` paint callback that renders the Gaussians with the
 //! project's rasterizer into its own buffer and presents that buffer in the viewport rect with a
 //! small blit pipeline (no texture upload per frame). Re-renders only when the camera, the
-//! Gaussians or the mode changed; otherwise the last image is presented again.
+//! Gaussians or the mode changed; otherwise the last image is presented again. In the window
+//! the render runs on its own thread (`viewport_render`), so a frame never waits for the
+//! splats: it presents the newest finished image; headless, it renders in the frame, so that
+//! a screenshot shows the frame's own camera.
 
 use std::sync::Arc;
 
@@ -10,9 +13,7 @@ use wgpu::util::DeviceExt;
 
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
-use crate::splat::{
-    GaussianBuffers, HostGaussians, Rasterizer, RenderOptions, RenderOutput, SH_C0,
-};
+use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, SH_C0};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RenderMode {
@@ -100,13 +101,18 @@ pub struct ViewportGpu {
     uniform: wgpu::Buffer,
     srgb_target: bool,
     uploaded: Option<(u64, bool, GaussianBuffers)>,
-    last: Option<(RenderKey, RenderOutput, wgpu::BindGroup)>,
+    /// The image presented: what it shows, its size and the blit's bind group.
+    last: Option<(RenderKey, (u32, u32), wgpu::BindGroup)>,
+    /// Set for the window: renders run there, and `in_flight` is what it is rendering.
+    thread: Option<super::viewport_render::RenderThread>,
+    in_flight: Option<RenderKey>,
+    failed: Option<RenderKey>,
     pub last_error: Option<String>,
     pub frames_rendered: u64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct RenderKey {
+pub(super) struct RenderKey {
     generation: u64,
     by_plane: bool,
     view: [f32; 16],
@@ -195,67 +201,100 @@ impl ViewportGpu {
             ctx,
             uploaded: None,
             last: None,
+            thread: None,
+            in_flight: None,
+            failed: None,
             last_error: None,
             frames_rendered: 0,
         }
     }
 
-    fn render(&mut self, scene: &SplatScene, camera: &Camera, by_plane: bool) {
+    /// Renders on a thread from now on (the window), waking `repaint` when an image is done.
+    /// Its rasterizer time-slices its tile passes, so that frames wait behind one chunk of
+    /// them on the shared queue rather than a whole render.
+    pub fn render_on_thread(&mut self, repaint: egui::Context) {
+        self.thread = Some(super::viewport_render::RenderThread::spawn(
+            self.ctx.clone(),
+            repaint,
+        ));
+    }
+
+    fn key(scene: &SplatScene, camera: &Camera, by_plane: bool) -> RenderKey {
         let k = camera.intrinsics;
-        let key = RenderKey {
+        RenderKey {
             generation: scene.generation,
             by_plane,
             view: camera.world_to_camera().as_mat4().to_cols_array(),
             size: (k.width, k.height),
             fx: k.fx as f32,
-        };
+        }
+    }
+
+    fn show(&mut self, key: RenderKey, size: (u32, u32), image: &wgpu::Buffer) {
+        let bind = self
+            .ctx
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("viewport blit"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: self.uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: image.as_entire_binding(),
+                    },
+                ],
+            });
+        self.last = Some((key, size, bind));
+        self.last_error = None;
+        self.frames_rendered += 1;
+    }
+
+    /// Makes the newest image of `scene` from `camera` the one presented: rendered now
+    /// (headless), or asked of the render thread, presenting the last finished one meanwhile.
+    fn render(&mut self, scene: &Arc<SplatScene>, camera: &Camera, by_plane: bool) {
+        let key = Self::key(scene, camera, by_plane);
+        if self.thread.is_some() {
+            if let Some(done) = self.thread.as_ref().and_then(|t| t.take()) {
+                self.in_flight = None;
+                match done.image {
+                    Ok((image, size)) => self.show(done.key, size, &image),
+                    Err(e) => {
+                        self.last_error = Some(e);
+                        self.failed = Some(done.key);
+                    }
+                }
+            }
+            // A render that failed is not asked for again until something changes.
+            let shown =
+                self.last.as_ref().is_some_and(|(k, _, _)| *k == key) || self.failed == Some(key);
+            if let (false, None, Some(t)) = (shown, self.in_flight, &self.thread) {
+                t.request(super::viewport_render::Request {
+                    key,
+                    scene: scene.clone(),
+                    camera: *camera,
+                    by_plane,
+                });
+                self.in_flight = Some(key);
+            }
+            return;
+        }
         if self.last.as_ref().is_some_and(|(k, _, _)| *k == key) {
             return;
         }
-        let fresh = self
-            .uploaded
-            .as_ref()
-            .is_none_or(|(g, p, _)| *g != scene.generation || *p != by_plane);
-        if fresh {
-            let host = if by_plane {
-                &scene.by_plane
-            } else {
-                &scene.gaussians
-            };
-            self.uploaded = Some((
-                scene.generation,
-                by_plane,
-                GaussianBuffers::upload(&self.ctx, host),
-            ));
-        }
-        let buffers = &self.uploaded.as_ref().expect("uploaded above").2;
-        match self
-            .raster
-            .forward(buffers, camera, &RenderOptions::default())
-        {
-            Ok(out) => {
-                let bind = self
-                    .ctx
-                    .device
-                    .create_bind_group(&wgpu::BindGroupDescriptor {
-                        label: Some("viewport blit"),
-                        layout: &self.layout,
-                        entries: &[
-                            wgpu::BindGroupEntry {
-                                binding: 0,
-                                resource: self.uniform.as_entire_binding(),
-                            },
-                            wgpu::BindGroupEntry {
-                                binding: 1,
-                                resource: out.image.as_entire_binding(),
-                            },
-                        ],
-                    });
-                self.last = Some((key, out, bind));
-                self.last_error = None;
-                self.frames_rendered += 1;
-            }
-            Err(e) => self.last_error = Some(e.to_string()),
+        match super::viewport_render::upload_and_render(
+            &self.ctx,
+            &mut self.raster,
+            &mut self.uploaded,
+            scene,
+            camera,
+            by_plane,
+        ) {
+            Ok(out) => self.show(key, (out.width, out.height), &out.image),
+            Err(e) => self.last_error = Some(e),
         }
     }
 }
@@ -283,15 +322,18 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
             return Vec::new();
         };
         gpu.render(&self.scene, &self.camera, self.mode == RenderMode::PlaneId);
-        let k = self.camera.intrinsics;
+        // The presented image may be an earlier, differently sized one (threaded renders).
+        let Some((_, (width, height), _)) = gpu.last else {
+            return Vec::new();
+        };
         let mode = match self.mode {
             RenderMode::Colour | RenderMode::PlaneId => 0,
             RenderMode::Depth => 1,
             RenderMode::Normal => 2,
         };
         let u = BlitUniform {
-            width: k.width,
-            height: k.height,
+            width,
+            height,
             mode,
             srgb_target: gpu.srgb_target as u32,
             depth_near: self.depth_range.0,

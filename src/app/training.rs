@@ -72,20 +72,29 @@ pub enum TrainEvent {
     Error(String),
 }
 
-/// How often the trainer thread sends a snapshot while it runs: no sooner than both
-/// `every_iters` iterations and `min_interval` after the last one, so that copying the
-/// Gaussians never dominates training, and the viewport still moves.
+/// How the trainer thread shares the machine with the UI. It sends a snapshot no sooner than
+/// both `every_iters` iterations and `min_interval` after the last one, so that copying the
+/// Gaussians never dominates training, and the viewport still moves. With `time_slice`, the
+/// rasterizer's tile passes run in chunks of about that much GPU time
+/// (`Trainer::set_time_slice`), so that a frame waits behind one chunk on the shared queue,
+/// not behind a whole pass.
 #[derive(Clone, Copy, Debug)]
-pub struct SnapshotPolicy {
+pub struct WorkerPolicy {
     pub every_iters: u32,
     pub min_interval: Duration,
+    pub time_slice: Option<Duration>,
 }
 
-impl Default for SnapshotPolicy {
+/// The default GPU time slice: a frame that waits behind one chunk still stays well under
+/// 100 ms on lavapipe, and on a real GPU a whole pass is shorter than this anyway.
+pub const DEFAULT_TIME_SLICE: Duration = Duration::from_millis(25);
+
+impl Default for WorkerPolicy {
     fn default() -> Self {
-        SnapshotPolicy {
+        WorkerPolicy {
             every_iters: 5,
             min_interval: Duration::from_millis(200),
+            time_slice: Some(DEFAULT_TIME_SLICE),
         }
     }
 }
@@ -111,7 +120,7 @@ impl TrainerWorker {
         dataset: Arc<Dataset>,
         init: Arc<InitResult>,
         config: TrainConfig,
-        policy: SnapshotPolicy,
+        policy: WorkerPolicy,
         repaint: Option<egui::Context>,
         resume: Option<Arc<Vec<u8>>>,
     ) -> Self {
@@ -195,7 +204,7 @@ struct Worker {
     ctx: GpuContext,
     dataset: Arc<Dataset>,
     init: Arc<InitResult>,
-    policy: SnapshotPolicy,
+    policy: WorkerPolicy,
     events: Sender<(u64, TrainEvent)>,
     repaint: Option<egui::Context>,
     sent: Arc<AtomicU64>,
@@ -229,7 +238,8 @@ impl Worker {
 
     fn take(&mut self, t: Result<Trainer, crate::train::TrainError>, failed: &str) {
         match t {
-            Ok(t) => {
+            Ok(mut t) => {
+                t.set_time_slice(self.policy.time_slice);
                 self.emit(TrainEvent::Ready {
                     iters: t.config().iters,
                     gaussians: t.gaussians().len(),
@@ -432,7 +442,7 @@ mod tests {
             Arc::new(empty),
             Arc::new(InitResult::default()),
             TrainConfig::default(),
-            SnapshotPolicy::default(),
+            WorkerPolicy::default(),
             None,
             None,
         );

@@ -27,6 +27,21 @@ pub fn wgpu_setup() -> egui_wgpu::WgpuSetup {
     egui_wgpu::WgpuSetup::CreateNew(setup)
 }
 
+/// Moves the viewport's splat rendering of the app built in `cc` onto its own thread (as the
+/// window does): a frame then presents the newest finished image instead of waiting for one.
+pub fn render_viewport_on_thread(cc: &eframe::CreationContext<'_>) {
+    if let Some(rs) = &cc.wgpu_render_state {
+        if let Some(v) = rs
+            .renderer
+            .write()
+            .callback_resources
+            .get_mut::<super::splat_view::ViewportGpu>()
+        {
+            v.render_on_thread(cc.egui_ctx.clone());
+        }
+    }
+}
+
 /// What the window starts with.
 #[derive(Clone, Debug, Default)]
 pub struct WindowOptions {
@@ -36,6 +51,11 @@ pub struct WindowOptions {
     pub iters: Option<u32>,
     /// Print frame times (and the training speed) to stderr every 5 s.
     pub frame_stats: bool,
+    /// Turn the viewport a little every frame, as a user dragging it would, so that every
+    /// frame renders the splats again (for measuring frame times).
+    pub orbit: bool,
+    /// The trainer's GPU time slice (None: `training::DEFAULT_TIME_SLICE`; zero: off).
+    pub time_slice: Option<std::time::Duration>,
 }
 
 /// Opens the window on `source` (a dataset folder, a scene spec, a project or `demo`).
@@ -56,10 +76,16 @@ pub fn run_window(source: String, opts: WindowOptions) -> Result<(), String> {
         options,
         Box::new(move |cc| {
             let mut app = TopoApp::new(cc, &source);
+            // In the window, frames must not wait for the splats: they render on a thread.
+            render_viewport_on_thread(cc);
             if let Some(n) = opts.iters {
                 app.apply(super::UiAction::Train(super::TrainAction::SetIterations(n)));
             }
             app.start_when_loaded = opts.train;
+            app.orbit_each_frame = opts.orbit;
+            if let Some(t) = opts.time_slice {
+                app.set_time_slice((!t.is_zero()).then_some(t));
+            }
             if opts.frame_stats {
                 app.frame_log = Some(super::frame_times::FrameLog::new(
                     std::time::Duration::from_secs(5),

@@ -10,8 +10,8 @@ use anyhow::Context;
 /// Examples:
 ///   topogs                   (the demo room)
 ///   topogs gui data/l_room
-///   topogs gui demo --train --iters 600 --frame-stats
-#[derive(clap::Args, Debug, Default)]
+///   topogs gui demo --train --iters 600 --frame-stats --orbit
+#[derive(clap::Args, Debug)]
 pub struct GuiArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
     pub path: Option<String>,
@@ -25,6 +25,27 @@ pub struct GuiArgs {
     /// every 5 s.
     #[arg(long)]
     pub frame_stats: bool,
+    /// Turn the viewport a little every frame, as if a user dragged it, so that every frame
+    /// renders the splats (with --frame-stats: the frame times a user interacting sees).
+    #[arg(long)]
+    pub orbit: bool,
+    /// GPU time per chunk of the trainer's tile passes, in ms, so that frames do not wait
+    /// behind a whole pass on the shared device (0: whole passes, fastest training).
+    #[arg(long, value_name = "MS", default_value_t = 25)]
+    pub gpu_slice_ms: u64,
+}
+
+impl Default for GuiArgs {
+    /// What `topogs` alone means: the demo room, with the flags' defaults.
+    fn default() -> Self {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Only {
+            #[command(flatten)]
+            gui: GuiArgs,
+        }
+        Only::parse_from(["topogs"]).gui
+    }
 }
 
 pub fn run(args: GuiArgs) -> anyhow::Result<()> {
@@ -32,6 +53,8 @@ pub fn run(args: GuiArgs) -> anyhow::Result<()> {
         train: args.train,
         iters: args.iters,
         frame_stats: args.frame_stats,
+        orbit: args.orbit,
+        time_slice: Some(std::time::Duration::from_millis(args.gpu_slice_ms)),
     };
     crate::app::run_window(args.path.unwrap_or_else(|| "demo".into()), opts)
         .map_err(anyhow::Error::msg)

@@ -35,7 +35,8 @@ pub(crate) struct FrameUniform {
     pub near: f32,
     pub far: f32,
     pub num_isect: u32,
-    pub _pad: u32,
+    /// First row of tiles of a tile pass's dispatch (`splat::slicing`).
+    pub tile_row0: u32,
 }
 
 /// Mirrors `ScanParams` (scan.wgsl) and, with `shift`/`num_blocks`, `SortParams` (sort.wgsl).

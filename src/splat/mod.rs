@@ -31,6 +31,7 @@ mod gaussians;
 mod kernels;
 pub mod ply;
 mod rasterizer;
+mod slicing;
 mod sort;
 
 pub use gaussians::{

@@ -5,6 +5,7 @@
 use super::kernels::{
     bind, dispatch_groups, dispatch_threads, FrameUniform, ParamArena, Pipelines,
 };
+use super::slicing::{Slicing, TilePass};
 use super::sort::{bits_for, radix_sort, scan, SortScratch};
 use super::{
     GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions, IMAGE_CHANNELS,
@@ -69,7 +70,6 @@ pub struct StageTimes {
 
 struct Frame {
     uniform: FrameUniform,
-    tiles: (u32, u32),
     isect_in_b: bool,
 }
 
@@ -79,7 +79,7 @@ struct Timer {
     period_ns: f64,
 }
 
-const QUERIES: u32 = 10;
+const QUERIES: u32 = 12;
 
 /// See the module documentation of [`crate::splat`] for how to drive it.
 pub struct Rasterizer {
@@ -100,6 +100,7 @@ pub struct Rasterizer {
     grad2d: GrowBuffer,
     frame: Option<Frame>,
     timer: Option<Timer>,
+    slicing: Option<Slicing>,
 }
 
 fn pair(device: &wgpu::Device, label: &'static str) -> (GrowBuffer, GrowBuffer) {
@@ -130,7 +131,73 @@ impl Rasterizer {
             grad2d: GrowBuffer::storage(d, "grad2d"),
             frame: None,
             timer: None,
+            slicing: None,
         }
+    }
+
+    /// With a budget, the tile passes run in chunks of tile rows of about that much GPU time,
+    /// each waited for, so that a UI sharing the queue gets a frame in between (module
+    /// `splat::slicing`); None (the default) dispatches each pass at once and does not
+    /// block. Ignored while profiling, whose timestamps cover whole passes.
+    pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
+        self.slicing = budget.map(Slicing::new);
+    }
+
+    /// Records a tile pass (`pipeline` over the frame's tiles, bound to `buffers`) into `enc`
+    /// and returns the encoder that holds its last chunk, for the caller to finish and submit.
+    /// When slicing, the work already in `enc` and every chunk but the last are submitted and
+    /// waited for here, and each chunk is timed.
+    #[allow(clippy::too_many_arguments)]
+    fn tile_pass(
+        &mut self,
+        mut enc: wgpu::CommandEncoder,
+        uniform: &FrameUniform,
+        which: TilePass,
+        label: &'static str,
+        query: u32,
+        pipeline: &wgpu::ComputePipeline,
+        buffers: &[(u32, &wgpu::Buffer)],
+    ) -> Result<wgpu::CommandEncoder, RasterError> {
+        let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
+        let sliced = self.slicing.is_some() && self.timer.is_none();
+        if sliced {
+            // What came before is not part of the first chunk's time.
+            self.arena.flush(&self.ctx.queue);
+            self.ctx.queue.submit([enc.finish()]);
+            self.ctx.wait()?;
+            enc = self.ctx.device.create_command_encoder(&Default::default());
+        }
+        let mut row = 0;
+        while row < tiles_y {
+            let left = tiles_y - row;
+            let rows = match &self.slicing {
+                Some(s) if sliced => s.rows(which, left),
+                _ => left,
+            };
+            let slot = self.arena.push(&FrameUniform {
+                tile_row0: row,
+                ..*uniform
+            });
+            {
+                let mut pass = self.pass(&mut enc, label, query);
+                let bg = bind(&self.ctx, pipeline, &self.arena, slot, buffers);
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bg, &[]);
+                pass.dispatch_workgroups(tiles_x, rows, 1);
+            }
+            row += rows;
+            if sliced && row < tiles_y {
+                let started = std::time::Instant::now();
+                self.arena.flush(&self.ctx.queue);
+                self.ctx.queue.submit([enc.finish()]);
+                self.ctx.wait()?;
+                if let Some(s) = &mut self.slicing {
+                    s.record(which, rows, started.elapsed());
+                }
+                enc = self.ctx.device.create_command_encoder(&Default::default());
+            }
+        }
+        Ok(enc)
     }
 
     /// Turns per-stage GPU timestamps on (where the device has them); see [`Self::stage_times`].
@@ -214,7 +281,7 @@ impl Rasterizer {
             near: opts.near,
             far: opts.far,
             num_isect: 0,
-            _pad: 0,
+            tile_row0: 0,
         };
         let d = &self.ctx.device;
         let n64 = n as u64;
@@ -387,35 +454,37 @@ impl Rasterizer {
                 dispatch_threads(&mut pass, &self.p.tile_ranges, &bg, m);
             }
         }
-        {
-            let mut pass = self.pass(&mut enc, "rasterize", 3);
-            let isect = if isect_in_b {
-                &self.isect_b
-            } else {
-                &self.isect_a
-            };
-            let bg = bind(
-                ctx,
-                &self.p.rasterize,
-                &self.arena,
-                fslot,
-                &[
-                    (1, &self.tile_ranges.buffer),
-                    (2, &isect.1.buffer),
-                    (3, &self.projected.buffer),
-                    (4, &self.image.buffer),
-                    (5, &self.raster_state.buffer),
-                ],
-            );
-            pass.set_pipeline(&self.p.rasterize);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(tiles.0, tiles.1, 1);
-        }
+        let isect_ids = if isect_in_b {
+            self.isect_b.1.buffer.clone()
+        } else {
+            self.isect_a.1.buffer.clone()
+        };
+        let (ranges, projected) = (
+            self.tile_ranges.buffer.clone(),
+            self.projected.buffer.clone(),
+        );
+        let (image, state) = (self.image.buffer.clone(), self.raster_state.buffer.clone());
+        let pipeline = self.p.rasterize.clone();
+        let enc = self.tile_pass(
+            enc,
+            &uniform,
+            TilePass::Forward,
+            "rasterize",
+            3,
+            &pipeline,
+            &[
+                (1, &ranges),
+                (2, &isect_ids),
+                (3, &projected),
+                (4, &image),
+                (5, &state),
+            ],
+        )?;
+        let ctx = &self.ctx;
         self.arena.flush(&ctx.queue);
         ctx.queue.submit([enc.finish()]);
         self.frame = Some(Frame {
             uniform,
-            tiles,
             isect_in_b,
         });
         Ok(RenderOutput {
@@ -455,36 +524,43 @@ impl Rasterizer {
         self.grad2d.ensure(d, 4 * GRAD2D_STRIDE as u64 * n as u64);
         self.arena.reset();
         let fslot = self.arena.push(&frame.uniform);
-        let ctx = &self.ctx;
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("backward"),
         });
         enc.clear_buffer(&self.grad2d.buffer, 0, None);
+        let isect_ids = if frame.isect_in_b {
+            self.isect_b.1.buffer.clone()
+        } else {
+            self.isect_a.1.buffer.clone()
+        };
+        let uniform = frame.uniform;
+        let (ranges, projected) = (
+            self.tile_ranges.buffer.clone(),
+            self.projected.buffer.clone(),
+        );
+        let (image, state) = (self.image.buffer.clone(), self.raster_state.buffer.clone());
+        let grad2d = self.grad2d.buffer.clone();
+        let pipeline = self.p.rasterize_backward.clone();
+        let mut enc = self.tile_pass(
+            enc,
+            &uniform,
+            TilePass::Backward,
+            "backward",
+            4,
+            &pipeline,
+            &[
+                (1, &ranges),
+                (2, &isect_ids),
+                (3, &projected),
+                (4, &image),
+                (5, &state),
+                (6, upstream),
+                (7, &grad2d),
+            ],
+        )?;
+        let ctx = &self.ctx;
         {
-            let mut pass = self.pass(&mut enc, "backward", 4);
-            let isect = if frame.isect_in_b {
-                &self.isect_b
-            } else {
-                &self.isect_a
-            };
-            let bg = bind(
-                ctx,
-                &self.p.rasterize_backward,
-                &self.arena,
-                fslot,
-                &[
-                    (1, &self.tile_ranges.buffer),
-                    (2, &isect.1.buffer),
-                    (3, &self.projected.buffer),
-                    (4, &self.image.buffer),
-                    (5, &self.raster_state.buffer),
-                    (6, upstream),
-                    (7, &self.grad2d.buffer),
-                ],
-            );
-            pass.set_pipeline(&self.p.rasterize_backward);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(frame.tiles.0, frame.tiles.1, 1);
+            let mut pass = self.pass(&mut enc, "project backward", 5);
             let bg = bind(
                 ctx,
                 &self.p.project_backward,
@@ -533,7 +609,7 @@ impl Rasterizer {
             projection: ms(0),
             sort: ms(1) + ms(2),
             forward: ms(3),
-            backward: ms(4),
+            backward: ms(4) + ms(5),
         }))
     }
 

@@ -286,6 +286,13 @@ impl Trainer {
     pub fn config(&self) -> &TrainConfig {
         &self.config
     }
+    /// Splits the rasterizer's tile passes into chunks of about `budget` of GPU time, each
+    /// waited for, so that a UI sharing the device's queue is not held up by a whole pass
+    /// (the app's trainer thread sets this; None, the default, is fastest).
+    pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
+        self.raster.set_time_slice(budget);
+    }
+
     pub fn iteration(&self) -> u32 {
         self.iteration
     }

@@ -1,0 +1,135 @@
+//! The window's viewport render thread: it owns a rasterizer (time-sliced, so that the UI's
+//! frames and the trainer interleave with it on the one queue) and turns the newest request
+//! (Gaussians, camera, mode) into an image in a buffer of its own, which the paint callback
+//! presents. Requests that arrive while it renders are collapsed to the newest: a dragging user
+//! sees the latest camera, not a backlog. Each image is a fresh buffer, so an image being
+//! presented is never overwritten (wgpu keeps a dropped buffer alive until the GPU is done).
+
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use super::splat_view::{RenderKey, SplatScene};
+use crate::gpu::GpuContext;
+use crate::scene::Camera;
+use crate::splat::{GaussianBuffers, Rasterizer, RenderOptions, RenderOutput};
+
+/// GPU time per chunk of the viewport's tile passes (as for the trainer's).
+const TIME_SLICE: Duration = Duration::from_millis(25);
+
+pub(super) struct Request {
+    pub key: RenderKey,
+    pub scene: Arc<SplatScene>,
+    pub camera: Camera,
+    pub by_plane: bool,
+}
+
+pub(super) struct Done {
+    pub key: RenderKey,
+    /// The image ([H*W][8] f32, the rasterizer's layout) and its size, or why it failed.
+    pub image: Result<(wgpu::Buffer, (u32, u32)), String>,
+}
+
+pub(super) struct RenderThread {
+    requests: Sender<Request>,
+    /// Behind a lock only because callback resources must be `Sync`; one thread takes.
+    done: Mutex<Receiver<Done>>,
+}
+
+impl RenderThread {
+    pub fn spawn(ctx: GpuContext, repaint: egui::Context) -> Self {
+        let (requests, rx) = mpsc::channel::<Request>();
+        let (tx, done) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("viewport render".into())
+            .spawn(move || {
+                let mut raster = Rasterizer::new(&ctx);
+                raster.set_time_slice(Some(TIME_SLICE));
+                let mut uploaded: Option<(u64, bool, GaussianBuffers)> = None;
+                // Ends when the app (the sender) is gone.
+                while let Ok(mut r) = rx.recv() {
+                    while let Ok(newer) = rx.try_recv() {
+                        r = newer;
+                    }
+                    let image = render(&ctx, &mut raster, &mut uploaded, &r);
+                    if tx.send(Done { key: r.key, image }).is_err() {
+                        return;
+                    }
+                    repaint.request_repaint();
+                }
+            })
+            .expect("spawning the viewport render thread");
+        RenderThread {
+            requests,
+            done: Mutex::new(done),
+        }
+    }
+
+    pub fn request(&self, r: Request) {
+        // A thread that ended has left its error in the last Done.
+        let _ = self.requests.send(r);
+    }
+
+    /// The newest finished image, if one arrived since the last call.
+    pub fn take(&self) -> Option<Done> {
+        let done = self.done.lock().ok()?;
+        let mut last = None;
+        while let Ok(d) = done.try_recv() {
+            last = Some(d);
+        }
+        last
+    }
+}
+
+/// Renders `scene` from `camera`, uploading the Gaussians (or their plane-coloured copy) first
+/// when `uploaded` holds another generation or mode. Shared by the thread and the headless
+/// in-frame path.
+pub(super) fn upload_and_render(
+    ctx: &GpuContext,
+    raster: &mut Rasterizer,
+    uploaded: &mut Option<(u64, bool, GaussianBuffers)>,
+    scene: &SplatScene,
+    camera: &Camera,
+    by_plane: bool,
+) -> Result<RenderOutput, String> {
+    let fresh = uploaded
+        .as_ref()
+        .is_none_or(|(g, p, _)| *g != scene.generation || *p != by_plane);
+    if fresh {
+        let host = if by_plane {
+            &scene.by_plane
+        } else {
+            &scene.gaussians
+        };
+        *uploaded = Some((
+            scene.generation,
+            by_plane,
+            GaussianBuffers::upload(ctx, host),
+        ));
+    }
+    let buffers = &uploaded.as_ref().expect("uploaded above").2;
+    raster
+        .forward(buffers, camera, &RenderOptions::default())
+        .map_err(|e| e.to_string())
+}
+
+fn render(
+    ctx: &GpuContext,
+    raster: &mut Rasterizer,
+    uploaded: &mut Option<(u64, bool, GaussianBuffers)>,
+    r: &Request,
+) -> Result<(wgpu::Buffer, (u32, u32)), String> {
+    let out = upload_and_render(ctx, raster, uploaded, &r.scene, &r.camera, r.by_plane)?;
+    let image = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("viewport image"),
+        size: out.image.size(),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&Default::default());
+    enc.copy_buffer_to_buffer(&out.image, 0, &image, 0, out.image.size());
+    ctx.queue.submit([enc.finish()]);
+    // Done means presentable: the UI's frame then never waits for this render.
+    ctx.wait().map_err(|e| e.to_string())?;
+    Ok((image, (out.width, out.height)))
+}
