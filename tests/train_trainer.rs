@@ -187,3 +187,37 @@ fn the_same_seed_gives_the_same_run() {
         );
     }
 }
+
+#[test]
+fn with_ground_truth_planes_the_mu_floor_is_the_mu_itself() {
+    // Exact planes and exact boundary pixels: the planes are their ground truth, so the mean
+    // mu on ground-truth edges equals the floor the metrics report for ground-truth planes,
+    // and it is small (pixel quantisation only) but not zero.
+    let spec = common::small_spec("demo_room", 4, 96, 72);
+    let ds = synthetic::generate(&spec).expect("demo room");
+    let init = topogs::assemble::testing::exact_init(&ds, &InitParams::default(), |_| true)
+        .expect("exact init");
+    let mut t = Trainer::new(ctx(), &ds, &init, config(5)).unwrap();
+    let e = topogs::train::metrics::evaluate(&mut t, &ds).unwrap();
+    assert!(e.gt_edge_adjacencies > 0, "{e:?}");
+    let (mu, floor) = (
+        e.topo_mu_gt_edges_px.unwrap(),
+        e.topo_mu_gt_planes_px.unwrap(),
+    );
+    assert!((mu - floor).abs() < 1e-6, "{mu} vs {floor}");
+    assert!(floor > 0.05 && floor < 1.0, "{floor}");
+    assert!(e.plane_angle_error_deg.unwrap() < 1e-6, "{e:?}");
+    // Planes moved off their truth raise mu; the floor stays where it was.
+    let mut moved = init.clone();
+    for p in &mut moved.planes {
+        p.d += 0.05;
+    }
+    let mut t = Trainer::new(ctx(), &ds, &moved, config(5)).unwrap();
+    let m = topogs::train::metrics::evaluate(&mut t, &ds).unwrap();
+    let (mu_m, floor_m) = (
+        m.topo_mu_gt_edges_px.unwrap(),
+        m.topo_mu_gt_planes_px.unwrap(),
+    );
+    assert!(mu_m > floor + 0.2, "moved planes: mu {mu_m}, floor {floor}");
+    assert!((floor_m - floor).abs() < 1e-6, "{floor_m} vs {floor}");
+}

@@ -240,10 +240,12 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         f(before.plane_offset_error_m)
     );
     println!(
-        "mean mu on {} ground-truth edge adjacencies: {} px (init {} px)",
+        "mean mu on {} ground-truth edge adjacencies: {} px (init {} px; the ground-truth \
+         planes give {} px on the same boundary pixels)",
         after.gt_edge_adjacencies,
         f(after.topo_mu_gt_edges_px),
-        f(before.topo_mu_gt_edges_px)
+        f(before.topo_mu_gt_edges_px),
+        f(after.topo_mu_gt_planes_px)
     );
     super::assemble::print_summary(&asm, ds.gt.as_ref().map(|g| &g.model));
     println!(

@@ -73,7 +73,7 @@ struct Frame {
     isect_in_b: bool,
 }
 
-struct Timer {
+pub(super) struct Timer {
     queries: wgpu::QuerySet,
     resolve: wgpu::Buffer,
     period_ns: f64,
@@ -83,24 +83,24 @@ const QUERIES: u32 = 12;
 
 /// See the module documentation of [`crate::splat`] for how to drive it.
 pub struct Rasterizer {
-    ctx: GpuContext,
+    pub(super) ctx: GpuContext,
     p: Pipelines,
-    arena: ParamArena,
+    pub(super) arena: ParamArena,
     scratch: SortScratch,
-    projected: GrowBuffer,
+    pub(super) projected: GrowBuffer,
     tiles_hit: GrowBuffer,
     depth_a: (GrowBuffer, GrowBuffer),
     depth_b: (GrowBuffer, GrowBuffer),
     hits_in_depth_order: GrowBuffer,
-    isect_a: (GrowBuffer, GrowBuffer),
-    isect_b: (GrowBuffer, GrowBuffer),
-    tile_ranges: GrowBuffer,
-    image: GrowBuffer,
-    raster_state: GrowBuffer,
+    pub(super) isect_a: (GrowBuffer, GrowBuffer),
+    pub(super) isect_b: (GrowBuffer, GrowBuffer),
+    pub(super) tile_ranges: GrowBuffer,
+    pub(super) image: GrowBuffer,
+    pub(super) raster_state: GrowBuffer,
     grad2d: GrowBuffer,
     frame: Option<Frame>,
-    timer: Option<Timer>,
-    slicing: Option<Slicing>,
+    pub(super) timer: Option<Timer>,
+    pub(super) slicing: Option<Slicing>,
 }
 
 fn pair(device: &wgpu::Device, label: &'static str) -> (GrowBuffer, GrowBuffer) {
@@ -135,71 +135,6 @@ impl Rasterizer {
         }
     }
 
-    /// With a budget, the tile passes run in chunks of tile rows of about that much GPU time,
-    /// each waited for, so that a UI sharing the queue gets a frame in between (module
-    /// `splat::slicing`); None (the default) dispatches each pass at once and does not
-    /// block. Ignored while profiling, whose timestamps cover whole passes.
-    pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
-        self.slicing = budget.map(Slicing::new);
-    }
-
-    /// Records a tile pass (`pipeline` over the frame's tiles, bound to `buffers`) into `enc`
-    /// and returns the encoder that holds its last chunk, for the caller to finish and submit.
-    /// When slicing, the work already in `enc` and every chunk but the last are submitted and
-    /// waited for here, and each chunk is timed.
-    #[allow(clippy::too_many_arguments)]
-    fn tile_pass(
-        &mut self,
-        mut enc: wgpu::CommandEncoder,
-        uniform: &FrameUniform,
-        which: TilePass,
-        label: &'static str,
-        query: u32,
-        pipeline: &wgpu::ComputePipeline,
-        buffers: &[(u32, &wgpu::Buffer)],
-    ) -> Result<wgpu::CommandEncoder, RasterError> {
-        let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
-        let sliced = self.slicing.is_some() && self.timer.is_none();
-        if sliced {
-            // What came before is not part of the first chunk's time.
-            self.arena.flush(&self.ctx.queue);
-            self.ctx.queue.submit([enc.finish()]);
-            self.ctx.wait()?;
-            enc = self.ctx.device.create_command_encoder(&Default::default());
-        }
-        let mut row = 0;
-        while row < tiles_y {
-            let left = tiles_y - row;
-            let rows = match &self.slicing {
-                Some(s) if sliced => s.rows(which, left),
-                _ => left,
-            };
-            let slot = self.arena.push(&FrameUniform {
-                tile_row0: row,
-                ..*uniform
-            });
-            {
-                let mut pass = self.pass(&mut enc, label, query);
-                let bg = bind(&self.ctx, pipeline, &self.arena, slot, buffers);
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bg, &[]);
-                pass.dispatch_workgroups(tiles_x, rows, 1);
-            }
-            row += rows;
-            if sliced && row < tiles_y {
-                let started = std::time::Instant::now();
-                self.arena.flush(&self.ctx.queue);
-                self.ctx.queue.submit([enc.finish()]);
-                self.ctx.wait()?;
-                if let Some(s) = &mut self.slicing {
-                    s.record(which, rows, started.elapsed());
-                }
-                enc = self.ctx.device.create_command_encoder(&Default::default());
-            }
-        }
-        Ok(enc)
-    }
-
     /// Turns per-stage GPU timestamps on (where the device has them); see [`Self::stage_times`].
     pub fn set_profiling(&mut self, on: bool) {
         self.timer = (on && self.ctx.caps.timestamps).then(|| Timer {
@@ -218,7 +153,7 @@ impl Rasterizer {
         });
     }
 
-    fn pass<'e>(
+    pub(super) fn pass<'e>(
         &self,
         enc: &'e mut wgpu::CommandEncoder,
         label: &'static str,
@@ -454,16 +389,7 @@ impl Rasterizer {
                 dispatch_threads(&mut pass, &self.p.tile_ranges, &bg, m);
             }
         }
-        let isect_ids = if isect_in_b {
-            self.isect_b.1.buffer.clone()
-        } else {
-            self.isect_a.1.buffer.clone()
-        };
-        let (ranges, projected) = (
-            self.tile_ranges.buffer.clone(),
-            self.projected.buffer.clone(),
-        );
-        let (image, state) = (self.image.buffer.clone(), self.raster_state.buffer.clone());
+        let [ranges, isect_ids, projected, image, state] = self.tile_buffers(isect_in_b);
         let pipeline = self.p.rasterize.clone();
         let enc = self.tile_pass(
             enc,
@@ -528,17 +454,8 @@ impl Rasterizer {
             label: Some("backward"),
         });
         enc.clear_buffer(&self.grad2d.buffer, 0, None);
-        let isect_ids = if frame.isect_in_b {
-            self.isect_b.1.buffer.clone()
-        } else {
-            self.isect_a.1.buffer.clone()
-        };
         let uniform = frame.uniform;
-        let (ranges, projected) = (
-            self.tile_ranges.buffer.clone(),
-            self.projected.buffer.clone(),
-        );
-        let (image, state) = (self.image.buffer.clone(), self.raster_state.buffer.clone());
+        let [ranges, isect_ids, projected, image, state] = self.tile_buffers(frame.isect_in_b);
         let grad2d = self.grad2d.buffer.clone();
         let pipeline = self.p.rasterize_backward.clone();
         let mut enc = self.tile_pass(

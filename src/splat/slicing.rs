@@ -6,6 +6,9 @@
 
 use std::time::Duration;
 
+use super::kernels::{bind, FrameUniform};
+use super::{RasterError, Rasterizer};
+
 /// Which tile pass a measurement belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum TilePass {
@@ -48,6 +51,91 @@ impl Slicing {
         // Halfway towards the newest: views differ in cost, and a chunk that waited behind
         // another thread's work reads slow once without halving every later chunk.
         *slot = Some(slot.map_or(s, |old| 0.5 * (old + s)));
+    }
+}
+
+impl Rasterizer {
+    /// With a budget, the tile passes run in chunks of tile rows of about that much GPU time,
+    /// each waited for, so that a UI sharing the queue gets a frame in between (module
+    /// `splat::slicing`); None (the default) dispatches each pass at once and does not
+    /// block. Ignored while profiling, whose timestamps cover whole passes.
+    pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
+        self.slicing = budget.map(Slicing::new);
+    }
+
+    /// What both tile passes read (bindings 1 to 5): tile ranges, the tile-sorted Gaussian
+    /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
+    /// so that `tile_pass` can take `&mut self`.
+    pub(super) fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
+        let isect = if isect_in_b {
+            &self.isect_b
+        } else {
+            &self.isect_a
+        };
+        [
+            self.tile_ranges.buffer.clone(),
+            isect.1.buffer.clone(),
+            self.projected.buffer.clone(),
+            self.image.buffer.clone(),
+            self.raster_state.buffer.clone(),
+        ]
+    }
+
+    /// Records a tile pass (`pipeline` over the frame's tiles, bound to `buffers`) into `enc`
+    /// and returns the encoder that holds its last chunk, for the caller to finish and submit.
+    /// When slicing, the work already in `enc` and every chunk but the last are submitted and
+    /// waited for here, and each chunk is timed.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn tile_pass(
+        &mut self,
+        mut enc: wgpu::CommandEncoder,
+        uniform: &FrameUniform,
+        which: TilePass,
+        label: &'static str,
+        query: u32,
+        pipeline: &wgpu::ComputePipeline,
+        buffers: &[(u32, &wgpu::Buffer)],
+    ) -> Result<wgpu::CommandEncoder, RasterError> {
+        let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
+        let sliced = self.slicing.is_some() && self.timer.is_none();
+        if sliced {
+            // What came before is not part of the first chunk's time.
+            self.arena.flush(&self.ctx.queue);
+            self.ctx.queue.submit([enc.finish()]);
+            self.ctx.wait()?;
+            enc = self.ctx.device.create_command_encoder(&Default::default());
+        }
+        let mut row = 0;
+        while row < tiles_y {
+            let left = tiles_y - row;
+            let rows = match &self.slicing {
+                Some(s) if sliced => s.rows(which, left),
+                _ => left,
+            };
+            let slot = self.arena.push(&FrameUniform {
+                tile_row0: row,
+                ..*uniform
+            });
+            {
+                let mut pass = self.pass(&mut enc, label, query);
+                let bg = bind(&self.ctx, pipeline, &self.arena, slot, buffers);
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bg, &[]);
+                pass.dispatch_workgroups(tiles_x, rows, 1);
+            }
+            row += rows;
+            if sliced && row < tiles_y {
+                let started = std::time::Instant::now();
+                self.arena.flush(&self.ctx.queue);
+                self.ctx.queue.submit([enc.finish()]);
+                self.ctx.wait()?;
+                if let Some(s) = &mut self.slicing {
+                    s.record(which, rows, started.elapsed());
+                }
+                enc = self.ctx.device.create_command_encoder(&Default::default());
+            }
+        }
+        Ok(enc)
     }
 }
 

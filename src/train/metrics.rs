@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use super::topo::Plane;
 use super::trainer::ray_plane_depth;
 use super::{TrainError, Trainer};
 use crate::scene::Dataset;
@@ -25,6 +26,11 @@ pub struct Evaluation {
     pub plane_offset_error_m: Option<f64>,
     /// Mean mu_ij (px) over the adjacencies whose planes are a ground-truth edge.
     pub topo_mu_gt_edges_px: Option<f64>,
+    /// The same mean with every matched plane replaced by its ground-truth plane: the floor
+    /// that plane parameters alone reach on these boundary pixels (pixel quantisation and the
+    /// masks' own error remain).
+    #[serde(default)]
+    pub topo_mu_gt_planes_px: Option<f64>,
     pub gt_edge_adjacencies: usize,
 }
 
@@ -142,15 +148,43 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
         })
         .collect();
     let gt_id = |p: usize| best.get(&p).map(|b| b.0 as usize);
+    let on_gt_edge = |pr: [usize; 2]| {
+        let (Some(gi), Some(gj)) = (gt_id(pr[0]), gt_id(pr[1])) else {
+            return false;
+        };
+        edges.contains(&[gi.min(gj), gi.max(gj)])
+    };
     let mus: Vec<f64> = t
         .adjacency_stats()
         .iter()
-        .filter_map(|a| {
-            let (gi, gj) = (gt_id(a.planes[0])?, gt_id(a.planes[1])?);
-            edges.contains(&[gi.min(gj), gi.max(gj)]).then_some(a.mu)
-        })
+        .filter(|a| on_gt_edge(a.planes))
+        .map(|a| a.mu)
         .collect();
     e.gt_edge_adjacencies = mus.len();
     e.topo_mu_gt_edges_px = mean(&mus);
+    let mut with_gt = t.current_planes();
+    for (p, plane) in with_gt.iter_mut().enumerate() {
+        let Some(&(gn, gd)) = gt_id(p).and_then(|g| gt_planes.get(&g)) else {
+            continue;
+        };
+        // The same orientation as the trained plane, so that signed distances keep their side.
+        let s = if plane.n.dot(gn) < 0.0 { -1.0 } else { 1.0 };
+        *plane = Plane {
+            n: gn * s,
+            d: gd * s,
+        };
+    }
+    let mut per_adj: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
+    for &v in t.train_views() {
+        for (o, i, j, term) in t.view_topo_terms(v, &with_gt) {
+            if on_gt_edge([i.min(j), i.max(j)]) {
+                let a = per_adj.entry(o.adjacency).or_default();
+                a.0 += term.mu;
+                a.1 += 1;
+            }
+        }
+    }
+    let floor: Vec<f64> = per_adj.values().map(|(m, k)| m / *k as f64).collect();
+    e.topo_mu_gt_planes_px = mean(&floor);
     Ok(e)
 }
