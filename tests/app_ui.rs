@@ -118,6 +118,53 @@ fn the_inspector_shows_the_selected_adjacency() {
 }
 
 #[test]
+fn hovering_a_graph_edge_shows_its_statistics_and_clicking_selects_it() {
+    let mut h = harness("demo", SIZE);
+    h.ctx.all_styles_mut(|s| s.interaction.tooltip_delay = 0.0);
+    let edges = h
+        .state_mut()
+        .view_state()
+        .inspector
+        .as_ref()
+        .unwrap()
+        .edges
+        .clone();
+    assert!(!edges.is_empty(), "the first view has graph edges");
+    // A point on an edge that no other edge comes within 8 points of.
+    let dist = |p: egui::Pos2, a: egui::Pos2, b: egui::Pos2| {
+        let ab = b - a;
+        let t = ((p - a).dot(ab) / ab.length_sq().max(1e-6)).clamp(0.0, 1.0);
+        (a + ab * t - p).length()
+    };
+    let (adj, p) = edges
+        .iter()
+        .flat_map(|&(adj, a, b)| [0.3, 0.5, 0.7].map(|t| (adj, a + (b - a) * t)))
+        .find(|&(adj, p)| {
+            edges
+                .iter()
+                .filter(|e| e.0 != adj)
+                .all(|&(_, a, b)| dist(p, a, b) > 8.0)
+        })
+        .expect("an edge apart from the others");
+    let planes = h.state().document().unwrap().init.adjacencies[adj].planes;
+    h.hover_at(p);
+    h.run_steps(3);
+    assert!(
+        h.query_by_label_contains(&format!("planes {} - {}", planes[0], planes[1]))
+            .is_some(),
+        "the tooltip names the hovered adjacency's planes"
+    );
+    assert!(h.query_by_label_contains("seen in views").is_some());
+    assert!(h.query_by_label_contains("sigma2").is_some());
+    assert_eq!(h.state_mut().view_state().selected, None);
+    h.drag_at(p);
+    h.step();
+    h.drop_at(p);
+    h.run_steps(2);
+    assert_eq!(h.state_mut().view_state().selected, Some(adj));
+}
+
+#[test]
 fn rejecting_a_row_in_the_table_records_the_decision_and_undo_reverts_it() {
     let mut h = harness("demo", SIZE);
     let planes = h.state().document().unwrap().init.adjacencies[0].planes;

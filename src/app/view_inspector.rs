@@ -16,6 +16,9 @@ pub struct InspectorTextures {
     pub view: usize,
     pub image: TextureHandle,
     pub regions: TextureHandle,
+    /// The graph's edges as the last frame drew them (adjacency id, ends in screen points):
+    /// where a pointer finds an edge, for the UI tests that hover and click one.
+    pub edges: Vec<(usize, Pos2, Pos2)>,
 }
 
 fn textures(ctx: &egui::Context, doc: &Document, view: usize) -> InspectorTextures {
@@ -36,6 +39,7 @@ fn textures(ctx: &egui::Context, doc: &Document, view: usize) -> InspectorTextur
         view,
         image: ctx.load_texture(format!("view-{view}"), image, TextureOptions::NEAREST),
         regions: ctx.load_texture(format!("regions-{view}"), regions, TextureOptions::NEAREST),
+        edges: Vec::new(),
     }
 }
 
@@ -107,8 +111,10 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     // Graph edges first, nodes on top.
     let hover = response.hover_pos();
     let mut hovered: Option<(usize, f32)> = None;
+    let mut drawn = Vec::with_capacity(vi.observations.len());
     for obs in &vi.observations {
         let (a, b) = (centroid(obs.regions[0]), centroid(obs.regions[1]));
+        drawn.push((obs.adjacency, a, b));
         let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
         let stats = edge_stats(&cam, &planes.0, &planes.1, obs).unwrap_or_default();
         let decision = doc.decision(pair(obs.planes[0], obs.planes[1]));
@@ -177,6 +183,9 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
                     .line_segment([a, b], Stroke::new(2.0, Color32::from_rgb(255, 80, 200)));
             }
         }
+    }
+    if let Some(t) = &mut view.inspector {
+        t.edges = drawn;
     }
     if let Some((adj, _)) = hovered {
         let a = &doc.init.adjacencies[adj];
