@@ -136,3 +136,42 @@ fn malformed_ply_gives_a_clear_error() {
         "{err}"
     );
 }
+
+#[test]
+fn a_dataset_view_is_the_same_camera_as_its_camera_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let ds = topogs::scene::Dataset::open("demo").unwrap();
+    let cam = ds.views[2].camera;
+    let (g, _) = random_scene(800, 32, 24, 1, 5);
+    write_ply(&d.join("g.ply"), &g, &[]).unwrap();
+    std::fs::write(d.join("cam.json"), camera_json(&cam)).unwrap();
+    let run = |extra: &[&str], out: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_topogs"))
+            .arg("render")
+            .arg("--ply")
+            .arg(d.join("g.ply"))
+            .args(extra)
+            .arg("--out")
+            .arg(d.join(out))
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let cam_file = d.join("cam.json");
+    let (ok, e) = run(&["--camera", cam_file.to_str().unwrap()], "a.png");
+    assert!(ok, "{e}");
+    let (ok, e) = run(&["--dataset", "demo", "--view", "2"], "b.png");
+    assert!(ok, "{e}");
+    let (a, b) = (
+        image::open(d.join("a.png")).unwrap(),
+        image::open(d.join("b.png")).unwrap(),
+    );
+    assert_eq!(a.as_bytes(), b.as_bytes());
+    let (ok, e) = run(&["--dataset", "demo", "--view", "99"], "c.png");
+    assert!(!ok);
+    assert!(e.contains("no view 99") && e.contains("24 views"), "{e}");
+}

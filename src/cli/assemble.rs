@@ -25,6 +25,7 @@ use crate::scene::Dataset;
 /// decisions.json: {"decisions": [{"planes": [0, 3], "decision": "reject"}]}
 /// ("accept" | "reject" | "auto"; planes are global plane ids, see assembly.json).
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct AssembleArgs {
     /// A folder with init_full.json, or a dataset (folder, scene spec, `demo`) to initialize.
     pub state: String,

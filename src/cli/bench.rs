@@ -15,7 +15,7 @@ use crate::scene::synthetic::{self, SceneSpec};
 use crate::train::TrainConfig;
 
 /// Benchmark the pipeline on synthetic scenes against their exact ground truth: synthesize,
-/// initialize, assemble, evaluate; print Table 1 (geometry, planar, segmentation) and Table 2
+/// initialize, reconstruct (--iters), assemble, evaluate; print Table 1 (geometry, planar, segmentation) and Table 2
 /// (topology F-scores) of the paper, and the seconds each stage took.
 ///
 /// Examples:
@@ -23,6 +23,7 @@ use crate::train::TrainConfig;
 ///   topogs bench demo_room --iters 1500 --ablate  (adds the "w/o Topo" and "w/o Geom" rows)
 ///   topogs bench assets/scenes/l_room.json --iters 0   (initial planes only, seconds)
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct BenchArgs {
     /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered); default: all three.
     pub scenes: Vec<String>,

@@ -12,6 +12,7 @@ use anyhow::Context;
 ///   topogs gui data/l_room
 ///   topogs gui demo --train --iters 600 --frame-stats --orbit
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct GuiArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
     pub path: Option<String>,
@@ -68,6 +69,7 @@ pub fn run(args: GuiArgs) -> anyhow::Result<()> {
 ///   topogs screenshot --iters 20 --out trained.png
 ///   topogs screenshot --measure-frames 20 --out training.png
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct ScreenshotArgs {
     /// Dataset folder, scene spec .json, or `demo` (the default).
     pub path: Option<String>,

@@ -9,6 +9,7 @@ use crate::scene::Dataset;
 ///   topogs info demo
 ///   topogs info data/l_room
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct InfoArgs {
     /// Dataset folder (transforms.json or sparse/0), a scene spec .json, or `demo`.
     pub dataset: String,

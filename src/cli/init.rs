@@ -23,6 +23,7 @@ use crate::scene::Dataset;
 ///   topogs init demo --out out/demo_init
 ///   topogs init data/l_room --out out/l_room_init --no-masks
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct InitArgs {
     /// Dataset folder (transforms.json or sparse/0), a scene spec .json, or `demo`.
     pub dataset: String,

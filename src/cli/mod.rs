@@ -20,11 +20,23 @@ use clap::{Parser, Subcommand};
 /// scene from posed photos.
 ///
 /// DATASET arguments take a folder (nerfstudio transforms.json or COLMAP sparse/0, with optional
-/// depth/, normals/ and masks/ priors) or the word `demo` for the built-in demo room.
+/// depth/, normals/ and masks/ priors), a scene spec .json (generated in memory), or the word
+/// `demo` for the built-in demo room.
 ///
 /// With no command, opens the desktop app on the demo room.
+///
+/// A first session:
+///   topogs synth demo --out data/demo        (a synthetic room with ground truth)
+///   topogs reconstruct data/demo --out out   (init, optimization, assembly, export; long)
+///   topogs eval out/model.json data/demo/gt  (scores against the ground truth)
+///   topogs gui data/demo                     (the app: optimize live, accept / reject, export)
 #[derive(Parser, Debug)]
-#[command(name = "topogs", version, propagate_version = true)]
+#[command(
+    name = "topogs",
+    version,
+    propagate_version = true,
+    verbatim_doc_comment
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,

@@ -24,6 +24,7 @@ use crate::train::{metrics, plane_params, ply_out, StepStats, StepTimings, Train
 ///   topogs reconstruct demo --out out/demo
 ///   topogs reconstruct data/l_room --out out/l_room --iters 3000 --no-topo
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct ReconstructArgs {
     /// Dataset folder (transforms.json or sparse/0 with depth priors), or `demo`.
     pub dataset: String,

@@ -1,5 +1,6 @@
-//! `topogs render --ply G.ply --camera CAM.json --out IMG.png`: renders a 3DGS PLY from one
-//! camera with the GPU rasterizer, optionally saving the float images as .npy.
+//! `topogs render --ply G.ply (--camera CAM.json | --dataset D --view K) --out IMG.png`:
+//! renders a 3DGS PLY from one camera (a camera file, or a dataset's view) with the GPU
+//! rasterizer, optionally saving the float images as .npy.
 
 use std::path::{Path, PathBuf};
 
@@ -11,15 +12,26 @@ use anyhow::{bail, Context};
 use glam::DMat4;
 
 /// Render Gaussians (standard 3DGS PLY) from a camera into a PNG (and float .npy images).
+///
+/// Examples:
+///   topogs render --ply out/gaussians.ply --dataset demo --view 3 --out view3.png
+///   topogs render --ply g.ply --camera cam.json --out g.png --depth-npy g_depth.npy
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct RenderArgs {
     /// Gaussians in the standard 3DGS PLY layout (ascii or binary little-endian).
     #[arg(long)]
     pub ply: PathBuf,
     /// Camera JSON: {"width","height","fx","fy","cx","cy","world_to_camera": 4x4 row-major},
     /// OpenCV axes (x right, y down, z forward).
-    #[arg(long)]
-    pub camera: PathBuf,
+    #[arg(long, required_unless_present = "dataset", conflicts_with = "dataset")]
+    pub camera: Option<PathBuf>,
+    /// Instead of --camera: render from a view of this dataset (folder, scene spec or `demo`).
+    #[arg(long, requires = "view")]
+    pub dataset: Option<String>,
+    /// The view of --dataset, by index (0-based, as `topogs info` counts).
+    #[arg(long, requires = "dataset")]
+    pub view: Option<usize>,
     /// Output PNG (RGB, 8-bit).
     #[arg(long)]
     pub out: PathBuf,
@@ -84,7 +96,21 @@ pub fn read_camera(path: &Path) -> anyhow::Result<Camera> {
 }
 
 pub fn run(a: RenderArgs) -> anyhow::Result<()> {
-    let cam = read_camera(&a.camera)?;
+    let cam = match (&a.camera, &a.dataset, a.view) {
+        (Some(c), _, _) => read_camera(c)?,
+        (None, Some(d), Some(v)) => {
+            let ds = crate::scene::Dataset::open(d)?;
+            match ds.views.get(v) {
+                Some(view) => view.camera,
+                None => bail!(
+                    "{d}: no view {v} (the dataset has {} views, 0 to {})",
+                    ds.views.len(),
+                    ds.views.len().saturating_sub(1)
+                ),
+            }
+        }
+        _ => bail!("give --camera CAM.json, or --dataset D with --view K"),
+    };
     let loaded = ply::read_ply(&a.ply)?;
     if loaded.culled > 0 {
         eprintln!(

@@ -13,6 +13,7 @@ use anyhow::Context;
 ///   topogs synth assets/scenes/l_room.json --out data/l_room
 ///   topogs synth demo --out data/demo        (the built-in demo room)
 #[derive(clap::Args, Debug)]
+#[command(verbatim_doc_comment)]
 pub struct SynthArgs {
     /// Scene spec JSON (format: DESIGN section 4 / README), or the name of a built-in scene:
     /// demo, demo_room, l_room, cluttered.
