@@ -27,6 +27,31 @@ struct Frame {
     num_isect: u32,
     // First row of tiles of this dispatch of a tile pass (the passes may run in row chunks).
     tile_row0: u32,
+    // 1: a Gaussian's depth at a pixel is where the pixel's ray meets its plane (DepthMode).
+    plane_depth: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// The factor that turns a Gaussian's centre depth into its depth at `pixel` (1 unless
+// plane_depth): the ray through the pixel meets the plane through the centre across the world
+// normal `n` at (n.m / n.r) times the centre's z, with m and r the centre's and the pixel's
+// rays at z = 1. Clamped so that a grazing splat cannot throw the depth far.
+// Takes the frame as an argument: not every stage that includes this file binds it.
+fn plane_depth_ratio(f: Frame, n: vec3<f32>, mean_px: vec2<f32>, pixel: vec2<f32>) -> f32 {
+    if f.plane_depth == 0u {
+        return 1.0;
+    }
+    let rot = mat3x3<f32>(f.viewmat[0].xyz, f.viewmat[1].xyz, f.viewmat[2].xyz);
+    let nc = rot * n;
+    let m = vec3<f32>((mean_px.x - f.cx) / f.fx, (mean_px.y - f.cy) / f.fy, 1.0);
+    let r = vec3<f32>((pixel.x - f.cx) / f.fx, (pixel.y - f.cy) / f.fy, 1.0);
+    let den = dot(nc, r);
+    if abs(den) < 1e-6 {
+        return 1.0;
+    }
+    return clamp(dot(nc, m) / den, 0.5, 2.0);
 }
 
 // One projected Gaussian (64 bytes). A culled Gaussian has radius 0 in conic.w and color.w.

@@ -82,8 +82,9 @@ fn main(
             let w = alpha * t;
             let cny = s_color_ny[j];
             rgb += w * cny.xyz;
-            depth += w * xo.w;
-            normal += w * vec3<f32>(cn.w, cny.w, s_nz[j]);
+            let nrm = vec3<f32>(cn.w, cny.w, s_nz[j]);
+            depth += w * xo.w * plane_depth_ratio(frame, nrm, xo.xy, pixel);
+            normal += w * nrm;
             t = next_t;
             end = start + j + 1u;
         }

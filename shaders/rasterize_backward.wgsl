@@ -114,12 +114,15 @@ fn main(
                     let cny = s_color_ny[j];
                     let color = cny.xyz;
                     let nrm = vec3<f32>(cn.w, cny.w, s_nz[j]);
+                    // The plane-depth ratio is a constant here (DepthMode::Plane).
+                    let ratio = plane_depth_ratio(frame, nrm, xo.xy, pixel);
+                    let zd = xo.w * ratio;
                     var v_alpha = dot(color * t - acc_rgb * ra, v_rgb);
-                    v_alpha += (xo.w * t - acc_d * ra) * v_dsum;
+                    v_alpha += (zd * t - acc_d * ra) * v_dsum;
                     v_alpha += dot(nrm * t - acc_n * ra, v_n);
                     v_alpha += t_final * ra * v_a;
                     acc_rgb += w * color;
-                    acc_d += w * xo.w;
+                    acc_d += w * zd;
                     acc_n += w * nrm;
                     var v_opac = 0.0;
                     var v_conic = vec3<f32>(0.0);
@@ -135,7 +138,7 @@ fn main(
                     let v_nrm = w * v_n;
                     g0 = vec4<f32>(v_xy, v_conic.xy);
                     g1 = vec4<f32>(v_conic.z, v_opac, v_color.xy);
-                    g2 = vec4<f32>(v_color.z, w * v_dsum, v_nrm.xy);
+                    g2 = vec4<f32>(v_color.z, w * v_dsum * ratio, v_nrm.xy);
                     g3 = v_nrm.z;
                 }
             }

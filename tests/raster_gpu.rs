@@ -175,6 +175,22 @@ fn gpu_matches_reference_with_a_lower_active_sh_degree() {
 }
 
 #[test]
+fn plane_depth_matches_reference() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(2500, 121, 89, 1, 6);
+    compare(
+        &ctx,
+        &g,
+        &cam,
+        &RenderOptions {
+            depth: topogs::splat::DepthMode::Plane,
+            ..Default::default()
+        },
+        6,
+    );
+}
+
+#[test]
 fn time_sliced_tile_passes_match_reference() {
     let ctx = gpu();
     // A zero budget runs every row of tiles as its own chunk, the most cuts there can be;
@@ -200,4 +216,75 @@ fn fallback_paths_without_float_atomics_or_subgroups_match_reference() {
     assert!(!ctx.caps.float_atomics && !ctx.caps.subgroups);
     let (g, cam) = random_scene(2000, 99, 73, 1, 4);
     compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
+}
+
+#[test]
+fn plane_depth_follows_a_slanted_surface_that_centre_depth_misses() {
+    // Flat splats tiling the plane z = 2 + 0.6 x seen by a camera at the origin looking down +z:
+    // the true depth at a pixel is 2 / (1 - 0.6 r.x). Centre depth composites the nearer
+    // splats' centres; plane depth intersects each splat's plane and lands on the surface.
+    use glam::{DMat4, DVec3};
+    use topogs::scene::{Camera, Intrinsics};
+    use topogs::splat::DepthMode;
+    let k = Intrinsics {
+        width: 128,
+        height: 96,
+        fx: 100.0,
+        fy: 100.0,
+        cx: 64.0,
+        cy: 48.0,
+    };
+    let cam = Camera::new(k, DMat4::IDENTITY);
+    // Rotation about y taking the splat's flat axis (local z) to the normal (-0.6, 0, 1)/|.|.
+    let phi = -(0.6f64).atan();
+    let quat = [(phi / 2.0).cos() as f32, 0.0, (phi / 2.0).sin() as f32, 0.0];
+    let mut g = HostGaussians {
+        means: Vec::new(),
+        quats: Vec::new(),
+        log_scales: Vec::new(),
+        logit_opacities: Vec::new(),
+        sh: Vec::new(),
+        sh_degree: 0,
+    };
+    let step = 0.03;
+    for i in -60..=60 {
+        for j in -45..=45 {
+            let (x, y) = (i as f64 * step, j as f64 * step);
+            g.means.push([x as f32, y as f32, (2.0 + 0.6 * x) as f32]);
+            g.quats.push(quat);
+            g.log_scales
+                .push([(0.8 * step).ln() as f32, (0.8 * step).ln() as f32, (1e-4f32).ln()]);
+            g.logit_opacities.push(3.0);
+            g.sh.extend_from_slice(&[0.0, 0.0, 0.0]);
+        }
+    }
+    let ctx = gpu();
+    let buf = GaussianBuffers::upload(&ctx, &g);
+    let mut r = Rasterizer::new(&ctx);
+    let mut error = |depth: DepthMode| {
+        let opts = RenderOptions {
+            sh_degree: 0,
+            depth,
+            ..Default::default()
+        };
+        let img = r.forward(&buf, &cam, &opts).unwrap().read(&ctx).unwrap();
+        let (mut sum, mut n) = (0.0, 0);
+        for p in 0..k.pixel_count() {
+            if img.alpha[p] < 0.9 {
+                continue;
+            }
+            let (u, v) = ((p % 128) as f64 + 0.5, (p / 128) as f64 + 0.5);
+            let ray = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+            sum += (img.depth[p] as f64 - 2.0 / (1.0 - 0.6 * ray.x)).abs();
+            n += 1;
+        }
+        assert!(n > 5000, "only {n} covered pixels");
+        sum / n as f64
+    };
+    let (centre, plane) = (error(DepthMode::Centre), error(DepthMode::Plane));
+    println!("slanted plane, mean depth error: centre {centre:.5} m, plane {plane:.5} m");
+    assert!(
+        plane < 0.25 * centre && plane < 2e-3,
+        "mean depth error: centre {centre:.5} m, plane {plane:.5} m"
+    );
 }

@@ -45,6 +45,17 @@ pub struct ReconstructArgs {
     /// Hold every K-th view out of training for evaluation (0: train on all).
     #[arg(long, default_value_t = 8)]
     pub holdout: usize,
+    /// Depth that L_geo and the metrics use: `centre` (each splat's centre depth, gsplat's
+    /// expected depth) or `plane` (where the pixel's ray meets each splat's plane, PGSR's
+    /// unbiased depth).
+    #[arg(long, value_enum, default_value_t = DepthArg::Centre)]
+    pub depth: DepthArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DepthArg {
+    Centre,
+    Plane,
 }
 
 /// A finished training run with its clocks.
@@ -171,6 +182,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         topo: !a.no_topo,
         geo: !a.no_geo,
         holdout: a.holdout,
+        plane_depth: a.depth == DepthArg::Plane,
         ..Default::default()
     };
     let mut t = trainer(&ds, &init, config.clone())?;

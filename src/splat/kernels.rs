@@ -37,6 +37,9 @@ pub(crate) struct FrameUniform {
     pub num_isect: u32,
     /// First row of tiles of a tile pass's dispatch (`splat::slicing`).
     pub tile_row0: u32,
+    /// 1: `DepthMode::Plane`.
+    pub plane_depth: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Mirrors `ScanParams` (scan.wgsl) and, with `shift`/`num_blocks`, `SortParams` (sort.wgsl).

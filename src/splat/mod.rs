@@ -57,11 +57,25 @@ pub enum NormalMode {
     Feature,
 }
 
+/// What depth a Gaussian contributes at a pixel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DepthMode {
+    /// Its centre's camera z, the same at every pixel (gsplat's expected depth).
+    #[default]
+    Centre,
+    /// Where the pixel's ray meets the plane through its centre across its normal (PGSR's
+    /// unbiased depth): flat splats on a slanted surface then composite to the surface's depth
+    /// instead of being pulled toward the nearer splats' centres. The ratio to the centre depth
+    /// is clamped to [0.5, 2] and treated as a constant in the backward pass.
+    Plane,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
     /// Active SH degree (at most the stored one): training raises it over time.
     pub sh_degree: u32,
     pub normals: NormalMode,
+    pub depth: DepthMode,
     /// Camera-z near and far culling planes (gsplat: 0.01 and 1e10).
     pub near: f32,
     pub far: f32,
@@ -72,6 +86,7 @@ impl Default for RenderOptions {
         RenderOptions {
             sh_degree: 3,
             normals: NormalMode::ShortestAxis,
+            depth: DepthMode::Centre,
             near: 0.01,
             far: 1e10,
         }

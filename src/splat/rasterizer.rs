@@ -8,7 +8,8 @@ use super::kernels::{
 use super::slicing::{Slicing, TilePass};
 use super::sort::{bits_for, radix_sort, scan, SortScratch};
 use super::{
-    GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions, IMAGE_CHANNELS,
+    DepthMode, GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions,
+    IMAGE_CHANNELS,
 };
 use crate::gpu::{read_buffer, GpuContext, GrowBuffer, GRAD2D_STRIDE, TILE_SIZE};
 use crate::scene::Camera;
@@ -217,6 +218,8 @@ impl Rasterizer {
             far: opts.far,
             num_isect: 0,
             tile_row0: 0,
+            plane_depth: (opts.depth == DepthMode::Plane) as u32,
+            _pad: [0; 3],
         };
         let d = &self.ctx.device;
         let n64 = n as u64;

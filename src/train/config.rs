@@ -27,6 +27,11 @@ pub struct TrainConfig {
     /// 1.04 cm over 200 stage-1 steps. In stage 2 (or the same third of a run without L_topo)
     /// the planes learn from L_geo and L_topo.
     pub planes_in_stage1: bool,
+    /// Render depth as PGSR's unbiased depth (`splat::DepthMode::Plane`: each splat's depth at
+    /// a pixel is where the pixel's ray meets the splat's plane) for L_geo and the metrics,
+    /// instead of the splat centres' depth, which front-to-back compositing biases toward the
+    /// camera on slanted surfaces.
+    pub plane_depth: bool,
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
     /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
@@ -99,6 +104,7 @@ impl Default for TrainConfig {
             geo: true,
             stage1_fraction: 2.0 / 3.0,
             planes_in_stage1: false,
+            plane_depth: false,
             ssim_weight: 0.2,
             scale_weight: 100.0,
             geo_depth_weight: 1.0,

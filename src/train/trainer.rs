@@ -363,6 +363,11 @@ impl Trainer {
     pub(super) fn render_opts(&self) -> RenderOptions {
         RenderOptions {
             sh_degree: self.config.sh_degree_at(self.iteration),
+            depth: if self.config.plane_depth {
+                crate::splat::DepthMode::Plane
+            } else {
+                crate::splat::DepthMode::Centre
+            },
             ..Default::default()
         }
     }

@@ -12,7 +12,9 @@ use glam::{DMat2, DMat3, DVec2, DVec3, DVec4};
 
 use topogs::gpu::TILE_SIZE;
 use topogs::scene::Camera;
-use topogs::splat::{sh_coeffs, HostGaussians, NormalMode, RenderOptions, IMAGE_CHANNELS};
+use topogs::splat::{
+    sh_coeffs, DepthMode, HostGaussians, NormalMode, RenderOptions, IMAGE_CHANNELS,
+};
 
 /// Gaussian parameters in f64 (same layout as [`HostGaussians`]), so finite differences can
 /// use small steps.
@@ -401,6 +403,24 @@ fn pixel_lists(proj: &[Option<Projected>], cam: &Camera) -> Vec<Vec<usize>> {
     lists
 }
 
+/// A Gaussian's depth at `pixel` over its centre depth (`DepthMode::Plane`; 1 otherwise): the
+/// pixel's ray meets the plane through the centre across its normal at (n.m / n.r) times the
+/// centre's z, clamped to [0.5, 2] as the GPU does.
+fn depth_ratio(cam: &Camera, opts: &RenderOptions, pr: &Projected, pixel: DVec2) -> f64 {
+    if opts.depth != DepthMode::Plane {
+        return 1.0;
+    }
+    let k = &cam.intrinsics;
+    let nc = glam::DMat3::from_mat4(cam.world_to_camera()) * pr.normal;
+    let m = DVec3::new((pr.xy.x - k.cx) / k.fx, (pr.xy.y - k.cy) / k.fy, 1.0);
+    let r = DVec3::new((pixel.x - k.cx) / k.fx, (pixel.y - k.cy) / k.fy, 1.0);
+    let den = nc.dot(r);
+    if den.abs() < 1e-6 {
+        return 1.0;
+    }
+    (nc.dot(m) / den).clamp(0.5, 2.0)
+}
+
 fn pixel_centre(cam: &Camera, p: usize) -> DVec2 {
     let w = cam.intrinsics.width as usize;
     DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5)
@@ -425,7 +445,7 @@ pub fn render(p: &Params, cam: &Camera, opts: &RenderOptions) -> RefImages {
             }
             let w = alpha * t;
             rgb += w * pr.color;
-            depth += w * pr.depth;
+            depth += w * pr.depth * depth_ratio(cam, opts, pr, pixel);
             normal += w * pr.normal;
             t = next_t;
         }
@@ -488,16 +508,18 @@ pub fn backward(p: &Params, cam: &Camera, opts: &RenderOptions, upstream: &[f64]
             let pr = proj[g].as_ref().unwrap();
             let ra = 1.0 / (1.0 - alpha);
             let w = alpha * t_i;
+            let ratio = depth_ratio(cam, opts, pr, pixel);
+            let zd = pr.depth * ratio;
             let v_alpha = (pr.color * t_i - acc_rgb * ra).dot(v_rgb)
-                + (pr.depth * t_i - acc_d * ra) * v_dsum
+                + (zd * t_i - acc_d * ra) * v_dsum
                 + (pr.normal * t_i - acc_n * ra).dot(v_n)
                 + t_final * ra * v_a;
             acc_rgb += w * pr.color;
-            acc_d += w * pr.depth;
+            acc_d += w * zd;
             acc_n += w * pr.normal;
             let e = &mut g2[g];
             e.color += w * v_rgb;
-            e.depth += w * v_dsum;
+            e.depth += w * v_dsum * ratio;
             e.normal += w * v_n;
             if raw <= 0.999 {
                 e.opacity += gauss * v_alpha;
