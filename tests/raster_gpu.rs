@@ -252,8 +252,11 @@ fn plane_depth_follows_a_slanted_surface_that_centre_depth_misses() {
             let (x, y) = (i as f64 * step, j as f64 * step);
             g.means.push([x as f32, y as f32, (2.0 + 0.6 * x) as f32]);
             g.quats.push(quat);
-            g.log_scales
-                .push([(0.8 * step).ln() as f32, (0.8 * step).ln() as f32, (1e-4f32).ln()]);
+            g.log_scales.push([
+                (0.8 * step).ln() as f32,
+                (0.8 * step).ln() as f32,
+                (1e-4f32).ln(),
+            ]);
             g.logit_opacities.push(3.0);
             g.sh.extend_from_slice(&[0.0, 0.0, 0.0]);
         }

@@ -34,6 +34,7 @@ fn oracle_params(o: &Oracle) -> Params {
 const FEATURE: RenderOptions = RenderOptions {
     sh_degree: 0,
     normals: NormalMode::Feature,
+    depth: topogs::splat::DepthMode::Centre,
     near: 0.01,
     far: 1e10,
 };

@@ -221,3 +221,22 @@ fn with_ground_truth_planes_the_mu_floor_is_the_mu_itself() {
     assert!(mu_m > floor + 0.2, "moved planes: mu {mu_m}, floor {floor}");
     assert!((floor_m - floor).abs() < 1e-6, "{floor_m} vs {floor}");
 }
+
+#[test]
+fn training_on_plane_depth_keeps_parameters_finite_and_resumes_with_it() {
+    let (ds, init) = scene(3);
+    let mut c = config(12);
+    c.plane_depth = true;
+    let mut t = Trainer::new(ctx(), &ds, &init, c).unwrap();
+    while !t.done() {
+        let s = t.step().unwrap();
+        assert!(s.losses.total.is_finite(), "{:?}", s.losses);
+    }
+    assert!(t.all_finite());
+    // The setting travels in the checkpoint.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ck.bin");
+    t.save(&path).unwrap();
+    let r = Trainer::load(ctx(), &ds, &init, &path).unwrap();
+    assert!(r.config().plane_depth);
+}

@@ -12,7 +12,7 @@ use std::time::Duration;
 use super::splat_view::{RenderKey, SplatScene};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
-use crate::splat::{GaussianBuffers, Rasterizer, RenderOptions, RenderOutput};
+use crate::splat::{DepthMode, GaussianBuffers, Rasterizer, RenderOptions, RenderOutput};
 
 /// GPU time per chunk of the viewport's tile passes (as for the trainer's).
 const TIME_SLICE: Duration = Duration::from_millis(25);
@@ -108,8 +108,13 @@ pub(super) fn upload_and_render(
         ));
     }
     let buffers = &uploaded.as_ref().expect("uploaded above").2;
+    // Plane depth, as the trainer renders it: the depth mode then shows what L_geo sees.
+    let opts = RenderOptions {
+        depth: DepthMode::Plane,
+        ..Default::default()
+    };
     raster
-        .forward(buffers, camera, &RenderOptions::default())
+        .forward(buffers, camera, &opts)
         .map_err(|e| e.to_string())
 }
 

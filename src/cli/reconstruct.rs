@@ -48,7 +48,7 @@ pub struct ReconstructArgs {
     /// Depth that L_geo and the metrics use: `centre` (each splat's centre depth, gsplat's
     /// expected depth) or `plane` (where the pixel's ray meets each splat's plane, PGSR's
     /// unbiased depth).
-    #[arg(long, value_enum, default_value_t = DepthArg::Centre)]
+    #[arg(long, value_enum, default_value_t = DepthArg::Plane)]
     pub depth: DepthArg,
 }
 

@@ -30,7 +30,9 @@ pub struct TrainConfig {
     /// Render depth as PGSR's unbiased depth (`splat::DepthMode::Plane`: each splat's depth at
     /// a pixel is where the pixel's ray meets the splat's plane) for L_geo and the metrics,
     /// instead of the splat centres' depth, which front-to-back compositing biases toward the
-    /// camera on slanted surfaces.
+    /// camera on slanted surfaces. On by default: on the demo room at 1500 iterations the
+    /// held-out rendered depth error is 0.84 cm with it and 1.00 cm without (the initial
+    /// planes: 0.83 cm), PSNR 32.52 against 32.40 dB, the planes' depth 0.66 against 0.68 cm.
     pub plane_depth: bool,
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
@@ -104,7 +106,7 @@ impl Default for TrainConfig {
             geo: true,
             stage1_fraction: 2.0 / 3.0,
             planes_in_stage1: false,
-            plane_depth: false,
+            plane_depth: true,
             ssim_weight: 0.2,
             scale_weight: 100.0,
             geo_depth_weight: 1.0,
