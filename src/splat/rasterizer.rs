@@ -392,22 +392,15 @@ impl Rasterizer {
                 dispatch_threads(&mut pass, &self.p.tile_ranges, &bg, m);
             }
         }
-        let [ranges, isect_ids, projected, image, state] = self.tile_buffers(isect_in_b);
         let pipeline = self.p.rasterize.clone();
         let enc = self.tile_pass(
             enc,
             &uniform,
+            isect_in_b,
             TilePass::Forward,
-            "rasterize",
-            3,
+            ("rasterize", 3),
             &pipeline,
-            &[
-                (1, &ranges),
-                (2, &isect_ids),
-                (3, &projected),
-                (4, &image),
-                (5, &state),
-            ],
+            &[],
         )?;
         let ctx = &self.ctx;
         self.arena.flush(&ctx.queue);
@@ -458,25 +451,16 @@ impl Rasterizer {
         });
         enc.clear_buffer(&self.grad2d.buffer, 0, None);
         let uniform = frame.uniform;
-        let [ranges, isect_ids, projected, image, state] = self.tile_buffers(frame.isect_in_b);
         let grad2d = self.grad2d.buffer.clone();
         let pipeline = self.p.rasterize_backward.clone();
         let mut enc = self.tile_pass(
             enc,
             &uniform,
+            frame.isect_in_b,
             TilePass::Backward,
-            "backward",
-            4,
+            ("backward", 4),
             &pipeline,
-            &[
-                (1, &ranges),
-                (2, &isect_ids),
-                (3, &projected),
-                (4, &image),
-                (5, &state),
-                (6, upstream),
-                (7, &grad2d),
-            ],
+            &[(6, upstream), (7, &grad2d)],
         )?;
         let ctx = &self.ctx;
         {

@@ -66,7 +66,7 @@ impl Rasterizer {
     /// What both tile passes read (bindings 1 to 5): tile ranges, the tile-sorted Gaussian
     /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
     /// so that `tile_pass` can take `&mut self`.
-    pub(super) fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
+    fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
         let isect = if isect_in_b {
             &self.isect_b
         } else {
@@ -81,8 +81,9 @@ impl Rasterizer {
         ]
     }
 
-    /// Records a tile pass (`pipeline` over the frame's tiles, bound to `buffers`) into `enc`
-    /// and returns the encoder that holds its last chunk, for the caller to finish and submit.
+    /// Records a tile pass (`pipeline` over the frame's tiles, bound to the tile buffers and
+    /// `extra`) into `enc` and returns the encoder that holds its last chunk, for the caller
+    /// to finish and submit.
     /// When slicing, the work already in `enc` and every chunk but the last are submitted and
     /// waited for here, and each chunk is timed.
     #[allow(clippy::too_many_arguments)]
@@ -90,12 +91,21 @@ impl Rasterizer {
         &mut self,
         mut enc: wgpu::CommandEncoder,
         uniform: &FrameUniform,
+        isect_in_b: bool,
         which: TilePass,
-        label: &'static str,
-        query: u32,
+        (label, query): (&'static str, u32),
         pipeline: &wgpu::ComputePipeline,
-        buffers: &[(u32, &wgpu::Buffer)],
+        extra: &[(u32, &wgpu::Buffer)],
     ) -> Result<wgpu::CommandEncoder, RasterError> {
+        let [ranges, isect_ids, projected, image, state] = self.tile_buffers(isect_in_b);
+        let mut buffers = vec![
+            (1, &ranges),
+            (2, &isect_ids),
+            (3, &projected),
+            (4, &image),
+            (5, &state),
+        ];
+        buffers.extend_from_slice(extra);
         let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
         let sliced = self.slicing.is_some() && self.timer.is_none();
         if sliced {
@@ -118,7 +128,7 @@ impl Rasterizer {
             });
             {
                 let mut pass = self.pass(&mut enc, label, query);
-                let bg = bind(&self.ctx, pipeline, &self.arena, slot, buffers);
+                let bg = bind(&self.ctx, pipeline, &self.arena, slot, &buffers);
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bg, &[]);
                 pass.dispatch_workgroups(tiles_x, rows, 1);
