@@ -7,15 +7,11 @@
 
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use super::splat_view::{RenderKey, SplatScene};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
 use crate::splat::{DepthMode, GaussianBuffers, Rasterizer, RenderOptions, RenderOutput};
-
-/// GPU time per chunk of the viewport's tile passes (as for the trainer's).
-const TIME_SLICE: Duration = Duration::from_millis(25);
 
 pub(super) struct Request {
     pub key: RenderKey,
@@ -44,7 +40,8 @@ impl RenderThread {
             .name("viewport render".into())
             .spawn(move || {
                 let mut raster = Rasterizer::new(&ctx);
-                raster.set_time_slice(Some(TIME_SLICE));
+                // The same chunk budget as the trainer thread.
+                raster.set_time_slice(Some(super::training::DEFAULT_TIME_SLICE));
                 let mut uploaded: Option<(u64, bool, GaussianBuffers)> = None;
                 // Ends when the app (the sender) is gone.
                 while let Ok(mut r) = rx.recv() {

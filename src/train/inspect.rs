@@ -2,6 +2,7 @@
 //! the viewer's snapshot, held-out PSNR, plane depth and the finiteness check.
 
 use super::image_loss::psnr;
+use super::topo::Plane;
 use super::trainer::{AdjacencyStats, Snapshot, Trainer};
 use super::TrainError;
 use crate::scene::Camera;
@@ -9,10 +10,15 @@ use crate::scene::Camera;
 impl Trainer {
     /// Per-adjacency mu / sigma2 / w over the training views with the current planes.
     pub fn adjacency_stats(&self) -> Vec<AdjacencyStats> {
-        let planes = self.current_planes();
+        self.adjacency_stats_with(&self.current_planes())
+    }
+
+    /// The same statistics with other plane parameters (indexed by global plane id), such as
+    /// the ground-truth planes the metrics compare with.
+    pub(super) fn adjacency_stats_with(&self, planes: &[Plane]) -> Vec<AdjacencyStats> {
         let mut by_id: std::collections::BTreeMap<usize, AdjacencyStats> = Default::default();
         for &v in &self.train_views {
-            for (o, i, j, t) in self.view_topo_terms(v, &planes) {
+            for (o, i, j, t) in self.view_topo_terms(v, planes) {
                 let e = by_id.entry(o.adjacency).or_insert(AdjacencyStats {
                     id: o.adjacency,
                     planes: [i.min(j), i.max(j)],

@@ -174,17 +174,12 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
             d: gd * s,
         };
     }
-    let mut per_adj: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
-    for &v in t.train_views() {
-        for (o, i, j, term) in t.view_topo_terms(v, &with_gt) {
-            if on_gt_edge([i.min(j), i.max(j)]) {
-                let a = per_adj.entry(o.adjacency).or_default();
-                a.0 += term.mu;
-                a.1 += 1;
-            }
-        }
-    }
-    let floor: Vec<f64> = per_adj.values().map(|(m, k)| m / *k as f64).collect();
+    let floor: Vec<f64> = t
+        .adjacency_stats_with(&with_gt)
+        .iter()
+        .filter(|a| on_gt_edge(a.planes))
+        .map(|a| a.mu)
+        .collect();
     e.topo_mu_gt_planes_px = mean(&floor);
     Ok(e)
 }
