@@ -138,15 +138,19 @@ impl TopoApp {
             self.training
                 .send(super::training::TrainCommand::Checkpoint);
         } else {
-            // Not trained since it opened: the checkpoint it opened with, if any.
-            let resume = self.doc.as_ref().and_then(|d| d.resume.clone());
-            let resumed = !self.training.has_worker() && resume.is_some();
-            self.finish_save(resume.filter(|_| resumed).map(|b| (0, b)));
+            // No trainer ran (no GPU to run one): the checkpoint it opened with, if any. A
+            // trainer at iteration 0 (after Reset) leaves none.
+            let keep = if self.training.has_worker() {
+                None
+            } else {
+                self.doc.as_ref().and_then(|d| d.resume.clone())
+            };
+            self.finish_save(keep);
         }
     }
 
     /// Writes the pending project save, with the trainer's checkpoint when there is one.
-    pub(super) fn finish_save(&mut self, checkpoint: Option<(u32, Arc<Vec<u8>>)>) {
+    pub(super) fn finish_save(&mut self, checkpoint: Option<Arc<Vec<u8>>>) {
         let Some(dir) = self.pending_save.take() else {
             return;
         };
@@ -160,7 +164,7 @@ impl TopoApp {
                 iteration: t.iteration,
                 planes: t.planes.clone(),
             }),
-            checkpoint: checkpoint.map(|(_, b)| b),
+            checkpoint,
         };
         match p.save(&dir) {
             Ok(()) => self.error = None,

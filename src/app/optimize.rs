@@ -82,10 +82,7 @@ impl Default for Training {
 pub enum Polled {
     Snapshot(Box<TrainSnapshot>),
     /// The trainer's state for a project save that waits for it.
-    Checkpoint {
-        iteration: u32,
-        bytes: Result<Arc<Vec<u8>>, String>,
-    },
+    Checkpoint(Result<Arc<Vec<u8>>, String>),
     Error(String),
 }
 
@@ -214,9 +211,7 @@ impl Training {
                         self.done = iteration >= iters;
                     }
                 }
-                TrainEvent::Checkpoint { iteration, bytes } => {
-                    out.push(Polled::Checkpoint { iteration, bytes })
-                }
+                TrainEvent::Checkpoint(bytes) => out.push(Polled::Checkpoint(bytes)),
                 TrainEvent::Step { stats, finished_at } => {
                     self.iteration = stats.iteration + 1;
                     self.stage = stats.stage;
@@ -446,8 +441,8 @@ impl TopoApp {
                         d.set_trained(Some(s.trained));
                     }
                 }
-                Polled::Checkpoint { iteration, bytes } => match bytes {
-                    Ok(b) => self.finish_save(Some((iteration, b))),
+                Polled::Checkpoint(bytes) => match bytes {
+                    Ok(b) => self.finish_save(Some(b)),
                     Err(e) => {
                         self.pending_save = None;
                         self.error = Some(format!("could not save the project: {e}"));

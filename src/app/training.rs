@@ -54,11 +54,8 @@ pub enum TrainEvent {
         gaussians: usize,
         iteration: u32,
     },
-    /// The answer to `Checkpoint`: the bytes `Trainer::save` would write, at this iteration.
-    Checkpoint {
-        iteration: u32,
-        bytes: Result<Arc<Vec<u8>>, String>,
-    },
+    /// The answer to `Checkpoint`: the bytes `Trainer::save` would write.
+    Checkpoint(Result<Arc<Vec<u8>>, String>),
     Step {
         stats: StepStats,
         finished_at: Instant,
@@ -290,11 +287,11 @@ impl Worker {
                 Some(TrainCommand::Checkpoint) => {
                     // The planes saved beside the checkpoint come from this snapshot.
                     self.snapshot();
-                    let (iteration, bytes) = match &self.trainer {
-                        Some(t) => (t.iteration(), t.checkpoint_bytes().map(Arc::new)),
-                        None => (0, Err("no trainer (see the error before)".to_string())),
+                    let bytes = match &self.trainer {
+                        Some(t) => t.checkpoint_bytes().map(Arc::new),
+                        None => Err("no trainer (see the error before)".to_string()),
                     };
-                    self.emit(TrainEvent::Checkpoint { iteration, bytes });
+                    self.emit(TrainEvent::Checkpoint(bytes));
                 }
                 Some(TrainCommand::Reset(config)) => {
                     running = false;
