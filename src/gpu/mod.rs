@@ -27,6 +27,38 @@ pub const SORT_BLOCK: u32 = 1024;
 /// Floats per Gaussian in the screen-space gradient accumulator (13 used, padded to 16).
 pub const GRAD2D_STRIDE: u32 = 16;
 
+/// Workgroup counts for `groups` one-dimensional workgroups, folded into a second dimension
+/// past the 65535 per-dimension limit (kernels linearise with `num_workgroups.x`).
+pub fn grid(groups: u32) -> (u32, u32) {
+    if groups <= 65535 {
+        (groups.max(1), 1)
+    } else {
+        (65535, groups.div_ceil(65535))
+    }
+}
+
+/// A bind group for group 0 of `pipeline` (whose layout the shader derived, so it holds only
+/// the bindings that entry point uses) from (binding, resource) pairs.
+pub fn bind_group(
+    ctx: &GpuContext,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    entries: &[(u32, wgpu::BindingResource)],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = entries
+        .iter()
+        .map(|(binding, resource)| wgpu::BindGroupEntry {
+            binding: *binding,
+            resource: resource.clone(),
+        })
+        .collect();
+    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
+    })
+}
+
 /// Storage buffers a splat kernel binds at most; the WebGPU default of 8 is enough on purpose.
 pub const NEEDED_STORAGE_BUFFERS: u32 = 8;
 

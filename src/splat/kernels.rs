@@ -171,16 +171,6 @@ pub(crate) fn bind(
     })
 }
 
-/// Workgroup counts for `groups` workgroups, folded into a second dimension past the 65535
-/// per-dimension limit (kernels linearise with `num_workgroups.x`).
-pub(crate) fn grid(groups: u32) -> (u32, u32) {
-    if groups <= 65535 {
-        (groups.max(1), 1)
-    } else {
-        (65535, groups.div_ceil(65535))
-    }
-}
-
 /// Runs `pipeline` with one thread per element of `threads`.
 pub(crate) fn dispatch_threads(
     pass: &mut wgpu::ComputePass,
@@ -197,7 +187,7 @@ pub(crate) fn dispatch_groups(
     bg: &wgpu::BindGroup,
     groups: u32,
 ) {
-    let (x, y) = grid(groups);
+    let (x, y) = crate::gpu::grid(groups);
     pass.set_pipeline(pipeline);
     pass.set_bind_group(0, bg, &[]);
     pass.dispatch_workgroups(x, y, 1);

@@ -1,8 +1,8 @@
 //! L_rgb = (1 - lambda) L1 + lambda D-SSIM (lambda = 0.2, 3DGS) between a rendered and a target
 //! image, value and gradient with respect to the rendered colours. SSIM uses 3DGS's 11x11
 //! Gaussian window (sigma 1.5) with zero padding, whose adjoint is the same convolution, so the
-//! backward pass is three more blurs. Runs on the CPU with rayon; see the crate notes for why
-//! (the rendered image is read back once per step anyway, and on lavapipe the GPU is the CPU).
+//! backward pass is three more blurs. This is the CPU reference (with rayon); the trainer runs
+//! the same loss on the GPU (`image_loss_gpu`), and tests hold the two together.
 
 use rayon::prelude::*;
 
@@ -11,7 +11,7 @@ const SIGMA: f32 = 1.5;
 const C1: f32 = 0.01 * 0.01;
 const C2: f32 = 0.03 * 0.03;
 
-fn window() -> [f32; WINDOW] {
+pub(super) fn window() -> [f32; WINDOW] {
     let mut w = [0.0; WINDOW];
     let r = (WINDOW / 2) as f32;
     for (i, v) in w.iter_mut().enumerate() {

@@ -1,0 +1,171 @@
+//! L_rgb on the GPU (`shaders/rgb_loss.wgsl`): the same loss as the CPU reference
+//! `image_loss::rgb_loss`, computed from the rasterizer's image buffer where it lies, its
+//! gradient written into the RGB channels of the rasterizer's upstream buffer, so neither the
+//! image nor the gradient crosses to the CPU. Only per-workgroup sums of SSIM and |x - y| are
+//! read back, for the loss value.
+
+use super::image_loss::{window, RgbLoss};
+use crate::gpu::{
+    bind_group, grid, read_buffer, GpuContext, GpuError, GrowBuffer, ShaderSource, WORKGROUP_SIZE,
+};
+
+const SOURCE: ShaderSource = ShaderSource {
+    name: "rgb_loss",
+    source: include_str!("../../shaders/rgb_loss.wgsl"),
+    uses_float_add: false,
+};
+
+/// Mirrors `Params` in the shader.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    width: u32,
+    height: u32,
+    ssim_weight: f32,
+    inv_count: f32,
+    window: [f32; 12],
+}
+
+/// Pipelines and scratch buffers, kept between steps (buffers grow, never shrink).
+pub struct GpuRgbLoss {
+    moments_h: wgpu::ComputePipeline,
+    ssim_v: wgpu::ComputePipeline,
+    maps_h: wgpu::ComputePipeline,
+    grad_v: wgpu::ComputePipeline,
+    params: wgpu::Buffer,
+    target: GrowBuffer,
+    scratch: GrowBuffer,
+    maps: GrowBuffer,
+    partials: GrowBuffer,
+    /// Workgroups of the last `run`, and its weight: what `finish` needs.
+    last: Option<(u32, f32, usize)>,
+}
+
+impl GpuRgbLoss {
+    pub fn new(ctx: &GpuContext) -> Self {
+        let d = &ctx.device;
+        GpuRgbLoss {
+            moments_h: SOURCE.pipeline(ctx, "moments_h"),
+            ssim_v: SOURCE.pipeline(ctx, "ssim_v"),
+            maps_h: SOURCE.pipeline(ctx, "maps_h"),
+            grad_v: SOURCE.pipeline(ctx, "grad_v"),
+            params: d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("rgb loss params"),
+                size: std::mem::size_of::<Params>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            target: GrowBuffer::storage(d, "rgb loss target"),
+            scratch: GrowBuffer::storage(d, "rgb loss scratch"),
+            maps: GrowBuffer::storage(d, "rgb loss maps"),
+            partials: GrowBuffer::storage(d, "rgb loss partial sums"),
+            last: None,
+        }
+    }
+
+    /// Submits the loss of `image` (the rasterizer's [H*W][8] output) against `target`
+    /// (H*W*3 in [0, 1]) and writes dL/d(rgb) into the first three floats of each pixel of
+    /// `upstream` ([H*W][8]); the other five are kept, or zeroed first when `clear_upstream`.
+    /// The value comes from [`Self::finish`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        ctx: &GpuContext,
+        image: &wgpu::Buffer,
+        target: &[f32],
+        width: usize,
+        height: usize,
+        ssim_weight: f32,
+        upstream: &wgpu::Buffer,
+        clear_upstream: bool,
+    ) {
+        let n = width * height;
+        assert_eq!(target.len(), 3 * n, "target is not {width}x{height} RGB");
+        let d = &ctx.device;
+        let groups = (n as u32).div_ceil(WORKGROUP_SIZE);
+        self.target.ensure(d, 4 * target.len() as u64);
+        self.scratch.ensure(d, 16 * 5 * n as u64);
+        self.maps.ensure(d, 16 * 3 * n as u64);
+        self.partials.ensure(d, 8 * groups as u64);
+        let mut window12 = [0.0f32; 12];
+        window12[..11].copy_from_slice(&window());
+        let params = Params {
+            width: width as u32,
+            height: height as u32,
+            ssim_weight,
+            inv_count: 1.0 / (3.0 * n as f32),
+            window: window12,
+        };
+        ctx.queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        ctx.queue
+            .write_buffer(&self.target.buffer, 0, bytemuck::cast_slice(target));
+        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("rgb loss"),
+        });
+        if clear_upstream {
+            enc.clear_buffer(upstream, 0, Some((4 * 8 * n) as u64));
+        }
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rgb loss"),
+                timestamp_writes: None,
+            });
+            let buffers: [(u32, &wgpu::Buffer); 7] = [
+                (0, &self.params),
+                (1, image),
+                (2, &self.target.buffer),
+                (3, &self.scratch.buffer),
+                (4, &self.maps.buffer),
+                (5, upstream),
+                (6, &self.partials.buffer),
+            ];
+            // Each entry point's derived layout holds only the bindings it uses.
+            let stages: [(&wgpu::ComputePipeline, &[u32]); 4] = [
+                (&self.moments_h, &[0, 1, 2, 3]),
+                (&self.ssim_v, &[0, 1, 2, 3, 4, 6]),
+                (&self.maps_h, &[0, 4, 3]),
+                (&self.grad_v, &[0, 1, 2, 3, 5]),
+            ];
+            let (gx, gy) = grid(groups);
+            for (pipeline, used) in stages {
+                let entries: Vec<(u32, wgpu::BindingResource)> = used
+                    .iter()
+                    .map(|&b| (b, buffers[b as usize].1.as_entire_binding()))
+                    .collect();
+                let bg = bind_group(ctx, "rgb loss", pipeline, &entries);
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bg, &[]);
+                pass.dispatch_workgroups(gx, gy, 1);
+            }
+        }
+        ctx.queue.submit([enc.finish()]);
+        self.last = Some((groups, ssim_weight, n));
+    }
+
+    /// The value of the last `run` (blocks until the GPU has done it). Sums the per-workgroup
+    /// partials in f64, as the CPU reference sums its pixels.
+    pub fn finish(&mut self, ctx: &GpuContext) -> Result<RgbLoss, GpuError> {
+        let Some((groups, ssim_weight, n)) = self.last.take() else {
+            return Ok(RgbLoss::default());
+        };
+        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&read_buffer(
+            ctx,
+            &self.partials.buffer,
+            0,
+            8 * groups as u64,
+        )?);
+        let (mut ssim, mut l1) = (0.0f64, 0.0f64);
+        for s in raw.chunks_exact(2) {
+            ssim += s[0] as f64;
+            l1 += s[1] as f64;
+        }
+        let count = 3.0 * n as f64;
+        let (ssim, l1) = ((ssim / count) as f32, (l1 / count) as f32);
+        Ok(RgbLoss {
+            loss: (1.0 - ssim_weight) * l1 + ssim_weight * (1.0 - ssim),
+            l1,
+            ssim,
+        })
+    }
+}
