@@ -9,7 +9,7 @@ use topogs::init::{self, InitParams, InitResult};
 use topogs::scene::synthetic;
 use topogs::scene::Dataset;
 use topogs::train::image_loss::rgb_loss;
-use topogs::train::{TrainConfig, Trainer};
+use topogs::train::{LossDevice, TrainConfig, Trainer};
 
 fn scene(views: usize) -> (Dataset, InitResult) {
     let spec = common::small_spec("demo_room", views, 96, 72);
@@ -239,4 +239,51 @@ fn training_on_plane_depth_keeps_parameters_finite_and_resumes_with_it() {
     t.save(&path).unwrap();
     let r = Trainer::load(ctx(), &ds, &init, &path).unwrap();
     assert!(r.config().plane_depth);
+}
+
+#[test]
+fn l_geo_on_the_gpu_trains_as_l_geo_on_the_cpu() {
+    let (ds, init) = scene(3);
+    let run = |device: LossDevice| {
+        let mut c = config(6);
+        c.geo_device = device;
+        // Planes learn from the first step, so their gradients from L_geo are used.
+        c.planes_in_stage1 = true;
+        let mut t = Trainer::new(ctx(), &ds, &init, c).unwrap();
+        assert_eq!(t.geo_on_gpu(), device == LossDevice::Gpu);
+        let mut losses = Vec::new();
+        while !t.done() {
+            losses.push(t.step().unwrap().losses);
+        }
+        assert!(t.all_finite());
+        (losses, t.planes().to_vec())
+    };
+    let (gpu, planes_gpu) = run(LossDevice::Gpu);
+    let (cpu, planes_cpu) = run(LossDevice::Cpu);
+    for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+        assert!(c.geo > 0.0, "step {i} has an L_geo");
+        for (name, a, b) in [
+            ("rgb", g.rgb, c.rgb),
+            ("geo", g.geo, c.geo),
+            ("geo depth", g.geo_depth_m, c.geo_depth_m),
+            ("geo normal", g.geo_normal, c.geo_normal),
+        ] {
+            assert!(
+                (a - b).abs() <= 1e-2 * b.abs() + 1e-6,
+                "step {i}: {name} GPU {a} CPU {b}"
+            );
+        }
+    }
+    let moved = |p: &[topogs::train::PlaneState]| {
+        p.iter()
+            .zip(init.planes.iter())
+            .map(|(a, b)| (a.d - b.d).abs())
+            .sum::<f64>()
+    };
+    let (mg, mc) = (moved(&planes_gpu), moved(&planes_cpu));
+    assert!(mc > 0.0, "the planes learn");
+    assert!(
+        (mg - mc).abs() <= 0.1 * mc,
+        "plane offsets moved {mg} (GPU) and {mc} (CPU) in all"
+    );
 }

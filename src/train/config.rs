@@ -6,6 +6,16 @@ use serde::{Deserialize, Serialize};
 
 use super::AnchorParams;
 
+/// Which processor computes a loss (see `TrainConfig::geo_device`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LossDevice {
+    #[default]
+    Auto,
+    Gpu,
+    Cpu,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrainConfig {
@@ -34,6 +44,12 @@ pub struct TrainConfig {
     /// held-out rendered depth error is 0.84 cm with it and 1.00 cm without (the initial
     /// planes: 0.83 cm), PSNR 32.52 against 32.40 dB, the planes' depth 0.66 against 0.68 cm.
     pub plane_depth: bool,
+    /// Where L_geo runs. L_rgb always runs on the GPU; L_geo needs a per-plane median, which
+    /// the GPU takes by a radix select. `Auto` puts it on the GPU unless the adapter is a CPU
+    /// (lavapipe), where the f64 CPU code on the read-back image is faster: on the demo room
+    /// at 320x240 on two cores, the step's losses take 37 ms that way and 43 ms on the
+    /// "GPU". On a real GPU the read-back and the CPU pass are what the GPU path saves.
+    pub geo_device: LossDevice,
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
     /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
@@ -107,6 +123,7 @@ impl Default for TrainConfig {
             stage1_fraction: 2.0 / 3.0,
             planes_in_stage1: false,
             plane_depth: true,
+            geo_device: LossDevice::Auto,
             ssim_weight: 0.2,
             scale_weight: 100.0,
             geo_depth_weight: 1.0,

@@ -1,5 +1,5 @@
 //! Joint optimization (paper section 3.2): plane-anchored Gaussians (`anchor`), the losses
-//! L_rgb (`image_loss`), L_geo (`geo`), L_topo (`topo`) and L_scale (in `trainer`), Adam
+//! L_rgb (`image_loss_gpu`, with its CPU reference `image_loss`), L_geo (`geo_gpu`, with its CPU reference `geo`), L_topo (`topo`) and L_scale (in `trainer`), Adam
 //! (`adam`), the schedule and every weight (`config`), adaptive plane control (`planes`),
 //! checkpoints (`checkpoint`) and ground-truth metrics (`metrics`), driven one step at a time by
 //! a `Trainer`. It reads an `InitResult` and renders through `splat`; it does not own the
@@ -11,9 +11,12 @@ pub mod checkpoint;
 pub mod config;
 mod densify;
 pub mod geo;
+pub mod geo_gpu;
 pub mod image_loss;
+pub mod image_loss_gpu;
 mod inspect;
 pub mod metrics;
+mod pixel_losses;
 pub mod planes;
 pub mod ply_out;
 pub mod topo;
@@ -22,7 +25,7 @@ mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
 pub use checkpoint::{checkpoint_info, CheckpointInfo};
-pub use config::TrainConfig;
+pub use config::{LossDevice, TrainConfig};
 pub use planes::{plane_params, PlaneState};
 pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
 

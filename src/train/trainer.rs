@@ -4,8 +4,10 @@
 //! state: the app owns one on a worker thread and shares the `GpuContext`.
 //!
 //! Parameters live on the CPU as the master copy and are written to the GPU each step; the
-//! rendered image and the gradients are read back once per step. The losses that touch
-//! pixels run on the CPU (see `image_loss`); on lavapipe the GPU is the CPU anyway.
+//! gradients are read back once per step. The losses that touch pixels, L_rgb
+//! (`image_loss_gpu`) and L_geo (`geo_gpu`), run on the GPU where the rendered image lies;
+//! only their sums and the planes' gradients are read back. On a CPU adapter L_geo runs on the
+//! CPU instead (`TrainConfig::geo_device`), on the image read back once.
 
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
@@ -13,9 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, Adam64};
-use super::config::TrainConfig;
-use super::geo::{geo_loss, GeoLoss, GeoParams};
-use super::image_loss::rgb_loss;
+use super::config::{LossDevice, TrainConfig};
+use super::geo_gpu::GpuGeoLoss;
+use super::image_loss_gpu::GpuRgbLoss;
 use super::planes::{control, resolve, ControlReport, PlaneState};
 use super::topo::{topo_term, Plane, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
@@ -156,6 +158,10 @@ pub struct Trainer {
     pub(super) extent: f64,
     pub(super) last: StepStats,
     pub(super) upstream: wgpu::Buffer,
+    pub(super) rgb_loss: GpuRgbLoss,
+    pub(super) geo_loss: GpuGeoLoss,
+    /// Where L_geo runs (`TrainConfig::geo_device` resolved against the adapter).
+    pub(super) geo_on_gpu: bool,
 }
 
 fn split_views(n: usize, holdout: usize) -> (Vec<usize>, Vec<usize>) {
@@ -264,6 +270,13 @@ impl Trainer {
         let coeffs = anchored.gaussians.coeffs();
         Ok(Trainer {
             raster: Rasterizer::new(&ctx),
+            rgb_loss: GpuRgbLoss::new(&ctx),
+            geo_loss: GpuGeoLoss::new(&ctx),
+            geo_on_gpu: match config.geo_device {
+                LossDevice::Gpu => true,
+                LossDevice::Cpu => false,
+                LossDevice::Auto => ctx.adapter_info.device_type != wgpu::DeviceType::Cpu,
+            },
             ctx,
             extent: scene_extent(dataset),
             views,
@@ -404,61 +417,11 @@ impl Trainer {
         };
         if !self.host.is_empty() {
             let out = self.raster.forward(&self.buffers, &cam, &opts)?;
-            let image: Vec<f32> = bytemuck::pod_collect_to_vec(&crate::gpu::read_buffer(
-                &self.ctx,
-                &out.image,
-                0,
-                (4 * IMAGE_CHANNELS * w * h) as u64,
-            )?);
+            // Waited for so that the stage times say where the time goes.
+            self.ctx.wait()?;
             lap(&mut timings.render);
-            let mut upstream = vec![0.0f32; image.len()];
-            let rgb: Vec<f32> = image
-                .chunks_exact(IMAGE_CHANNELS)
-                .flat_map(|p| [p[0], p[1], p[2]])
-                .collect();
-            let mut g_rgb = vec![0.0f32; rgb.len()];
-            let l = rgb_loss(
-                &rgb,
-                &self.views[v].target,
-                w,
-                h,
-                self.config.ssim_weight,
-                Some((&mut g_rgb, 1.0)),
-            );
-            losses.rgb = l.loss;
-            losses.l1 = l.l1;
-            losses.ssim = l.ssim;
-            for (p, g) in g_rgb.chunks_exact(3).enumerate() {
-                upstream[p * IMAGE_CHANNELS..p * IMAGE_CHANNELS + 3].copy_from_slice(g);
-            }
-            if self.config.geo {
-                let labels = self.resolved_labels(v);
-                let planes = self.current_planes();
-                let g: GeoLoss = geo_loss(
-                    &cam,
-                    &labels,
-                    &planes,
-                    &image,
-                    &GeoParams {
-                        depth_weight: self.config.geo_depth_weight,
-                        normal_weight: self.config.geo_normal_weight,
-                        outlier_factor: self.config.geo_outlier_factor,
-                        outlier_floor: self.config.geo_outlier_floor,
-                        huber_depth: self.config.geo_huber_depth,
-                        huber_normal: self.config.geo_huber_normal,
-                    },
-                    1.0,
-                    &mut upstream,
-                    &mut plane_grads,
-                );
-                losses.geo = g.loss;
-                losses.geo_depth_m = g.depth;
-                losses.geo_normal = g.normal;
-            }
+            self.pixel_losses(v, &out.image, &mut losses, &mut plane_grads)?;
             lap(&mut timings.losses);
-            self.ctx
-                .queue
-                .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
             self.raster
                 .backward(&self.buffers, &self.upstream, &self.grads)?;
             host_grads = Some(self.grads.read(&self.ctx)?);

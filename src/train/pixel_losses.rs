@@ -1,0 +1,112 @@
+//! The losses of a step that touch pixels, L_rgb and L_geo, on the rendered image of one view:
+//! both write their gradients into the trainer's upstream buffer for the rasterizer's backward
+//! (L_geo every channel but RGB, L_rgb the RGB) and L_geo adds its planes' gradients. Where
+//! each runs is `TrainConfig::geo_device`; the kernels are `image_loss_gpu` and `geo_gpu`,
+//! the CPU path `geo`.
+
+use super::geo::{geo_loss, GeoLoss, GeoParams};
+use super::topo::PlaneGrad;
+use super::trainer::{Losses, Trainer};
+use super::TrainError;
+use crate::splat::IMAGE_CHANNELS;
+
+impl Trainer {
+    /// Whether L_geo runs on the GPU (see `TrainConfig::geo_device`).
+    pub fn geo_on_gpu(&self) -> bool {
+        self.geo_on_gpu
+    }
+
+    /// L_geo's weights and outlier rule from the configuration.
+    pub(super) fn geo_params(&self) -> GeoParams {
+        let c = &self.config;
+        GeoParams {
+            depth_weight: c.geo_depth_weight,
+            normal_weight: c.geo_normal_weight,
+            outlier_factor: c.geo_outlier_factor,
+            outlier_floor: c.geo_outlier_floor,
+            huber_depth: c.geo_huber_depth,
+            huber_normal: c.geo_huber_normal,
+        }
+    }
+
+    /// L_rgb and (when on) L_geo of view `v` rendered into `image`: values into `losses`,
+    /// the image gradient into the upstream buffer, the planes' gradients into `plane_grads`.
+    pub(super) fn pixel_losses(
+        &mut self,
+        v: usize,
+        image: &wgpu::Buffer,
+        losses: &mut Losses,
+        plane_grads: &mut [PlaneGrad],
+    ) -> Result<(), TrainError> {
+        let cam = self.views[v].camera;
+        let (w, h) = (
+            cam.intrinsics.width as usize,
+            cam.intrinsics.height as usize,
+        );
+        // The losses read the image where the rasterizer left it and write their gradients
+        // into the upstream buffer: L_geo every channel but RGB, L_rgb the RGB.
+        let geo_on_gpu = self.config.geo && self.geo_on_gpu;
+        let mut geo: Option<GeoLoss> = None;
+        if geo_on_gpu {
+            let labels = self.resolved_labels(v);
+            let planes = self.current_planes();
+            self.geo_loss.run(
+                &self.ctx,
+                &cam,
+                &labels,
+                &planes,
+                &self.geo_params(),
+                image,
+                &self.upstream,
+            );
+        } else if self.config.geo {
+            let image: Vec<f32> = bytemuck::pod_collect_to_vec(&crate::gpu::read_buffer(
+                &self.ctx,
+                image,
+                0,
+                (4 * IMAGE_CHANNELS * w * h) as u64,
+            )?);
+            let mut upstream = vec![0.0f32; image.len()];
+            geo = Some(geo_loss(
+                &cam,
+                &self.resolved_labels(v),
+                &self.current_planes(),
+                &image,
+                &self.geo_params(),
+                1.0,
+                &mut upstream,
+                plane_grads,
+            ));
+            self.ctx
+                .queue
+                .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
+        }
+        self.rgb_loss.run(
+            &self.ctx,
+            image,
+            &self.views[v].target,
+            w,
+            h,
+            self.config.ssim_weight,
+            &self.upstream,
+            !self.config.geo,
+        );
+        if geo_on_gpu {
+            let (g, grads) = self.geo_loss.finish(&self.ctx)?;
+            for (acc, g) in plane_grads.iter_mut().zip(grads) {
+                *acc += g;
+            }
+            geo = Some(g);
+        }
+        if let Some(g) = geo {
+            losses.geo = g.loss;
+            losses.geo_depth_m = g.depth;
+            losses.geo_normal = g.normal;
+        }
+        let l = self.rgb_loss.finish(&self.ctx)?;
+        losses.rgb = l.loss;
+        losses.l1 = l.l1;
+        losses.ssim = l.ssim;
+        Ok(())
+    }
+}
