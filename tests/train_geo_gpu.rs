@@ -3,6 +3,9 @@
 //! it, and outliers: the same pixel and outlier counts, loss terms, image gradients and plane
 //! gradients.
 
+mod common;
+
+use common::storage_buffer;
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use topogs::gpu::{read_buffer, GpuContext, GpuOptions};
@@ -11,7 +14,6 @@ use topogs::splat::IMAGE_CHANNELS;
 use topogs::train::geo::{geo_loss, GeoParams};
 use topogs::train::geo_gpu::GpuGeoLoss;
 use topogs::train::topo::{Plane, PlaneGrad};
-use wgpu::util::DeviceExt;
 
 const PARAMS: GeoParams = GeoParams {
     depth_weight: 1.0,
@@ -99,17 +101,6 @@ fn view(w: u32, h: u32, seed: u64) -> View {
     }
 }
 
-fn storage(ctx: &GpuContext, data: &[f32]) -> wgpu::Buffer {
-    ctx.device
-        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: None,
-            contents: bytemuck::cast_slice(data),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_DST
-                | wgpu::BufferUsages::COPY_SRC,
-        })
-}
-
 fn check(ctx: &GpuContext, w: u32, h: u32, seed: u64) {
     let v = view(w, h, seed);
     let mut up_cpu = vec![0.0f32; v.image.len()];
@@ -129,8 +120,8 @@ fn check(ctx: &GpuContext, w: u32, h: u32, seed: u64) {
         "the case has inliers and outliers"
     );
 
-    let image = storage(ctx, &v.image);
-    let upstream = storage(ctx, &vec![9.0; v.image.len()]);
+    let image = storage_buffer(ctx, &v.image);
+    let upstream = storage_buffer(ctx, &vec![9.0; v.image.len()]);
     let mut geo = GpuGeoLoss::new(ctx);
     geo.run(
         ctx, &v.cam, &v.labels, &v.planes, &PARAMS, &image, &upstream,
@@ -210,8 +201,8 @@ fn a_view_without_planar_pixels_gives_zero() {
     let ctx = GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)");
     let v = view(16, 12, 4);
     let none = vec![-1; v.labels.len()];
-    let image = storage(&ctx, &v.image);
-    let upstream = storage(&ctx, &vec![9.0; v.image.len()]);
+    let image = storage_buffer(&ctx, &v.image);
+    let upstream = storage_buffer(&ctx, &vec![9.0; v.image.len()]);
     let mut geo = GpuGeoLoss::new(&ctx);
     geo.run(&ctx, &v.cam, &none, &v.planes, &PARAMS, &image, &upstream);
     let (loss, grads) = geo.finish(&ctx).unwrap();

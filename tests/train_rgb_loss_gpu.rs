@@ -2,12 +2,14 @@
 //! into the RGB channels of the upstream buffer without touching the other five, on images
 //! whose sizes are not multiples of the workgroup and narrower than the SSIM window.
 
+mod common;
+
+use common::storage_buffer;
 use rand::{Rng, SeedableRng};
 use topogs::gpu::{read_buffer, GpuContext, GpuOptions};
 use topogs::splat::IMAGE_CHANNELS;
 use topogs::train::image_loss::rgb_loss;
 use topogs::train::image_loss_gpu::GpuRgbLoss;
-use wgpu::util::DeviceExt;
 
 fn ctx() -> GpuContext {
     GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)")
@@ -39,27 +41,16 @@ fn case(w: usize, h: usize, seed: u64) -> Case {
     Case { image, rgb, target }
 }
 
-fn storage(ctx: &GpuContext, data: &[f32]) -> wgpu::Buffer {
-    ctx.device
-        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: None,
-            contents: bytemuck::cast_slice(data),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_DST
-                | wgpu::BufferUsages::COPY_SRC,
-        })
-}
-
 fn check(w: usize, h: usize, seed: u64) {
     let ctx = ctx();
     let c = case(w, h, seed);
     let mut g_cpu = vec![0.0f32; 3 * w * h];
     let cpu = rgb_loss(&c.rgb, &c.target, w, h, 0.2, Some((&mut g_cpu, 1.0)));
 
-    let image = storage(&ctx, &c.image);
+    let image = storage_buffer(&ctx, &c.image);
     // Sentinels in every upstream channel: RGB must be overwritten, the rest kept.
     let sentinel: Vec<f32> = (0..w * h * IMAGE_CHANNELS).map(|i| i as f32).collect();
-    let upstream = storage(&ctx, &sentinel);
+    let upstream = storage_buffer(&ctx, &sentinel);
     let mut loss = GpuRgbLoss::new(&ctx);
     loss.run(&ctx, &image, &c.target, w, h, 0.2, &upstream, false);
     let gpu = loss.finish(&ctx).unwrap();
@@ -124,8 +115,8 @@ fn clearing_the_upstream_zeroes_everything_but_rgb() {
     let ctx = ctx();
     let (w, h) = (19, 11);
     let c = case(w, h, 4);
-    let image = storage(&ctx, &c.image);
-    let upstream = storage(&ctx, &vec![7.0; w * h * IMAGE_CHANNELS]);
+    let image = storage_buffer(&ctx, &c.image);
+    let upstream = storage_buffer(&ctx, &vec![7.0; w * h * IMAGE_CHANNELS]);
     let mut loss = GpuRgbLoss::new(&ctx);
     loss.run(&ctx, &image, &c.target, w, h, 0.2, &upstream, true);
     loss.finish(&ctx).unwrap();

@@ -13,3 +13,16 @@ pub fn small_spec(name: &str, views: usize, width: u32, height: u32) -> SceneSpe
     spec.cameras.height = height;
     spec
 }
+
+/// A GPU storage buffer holding `data`, readable back and writable (for kernel tests).
+pub fn storage_buffer(ctx: &topogs::gpu::GpuContext, data: &[f32]) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    ctx.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents: bytemuck::cast_slice(data),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_DST
+                | wgpu::BufferUsages::COPY_SRC,
+        })
+}
