@@ -42,7 +42,10 @@ pub struct TrainConfig {
     /// instead of the splat centres' depth, which front-to-back compositing biases toward the
     /// camera on slanted surfaces. On by default: on the demo room at 1500 iterations the
     /// held-out rendered depth error is 0.84 cm with it and 1.00 cm without (the initial
-    /// planes: 0.83 cm), PSNR 32.52 against 32.40 dB, the planes' depth 0.66 against 0.68 cm.
+    /// planes: 0.83 cm), PSNR 32.52 against 32.40 dB, the planes' depth 0.66 against 0.68 cm;
+    /// at the default 6000 iterations the rendered depth error is 0.66 cm (initial planes:
+    /// 0.82 cm) and the plane normal error 2.4 degrees (5.4 after init, and after 6000
+    /// iterations with centre depth).
     pub plane_depth: bool,
     /// Where L_geo runs. L_rgb always runs on the GPU; L_geo needs a per-plane median, which
     /// the GPU takes by a radix select. `Auto` puts it on the GPU unless the adapter is a CPU
