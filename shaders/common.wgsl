@@ -154,6 +154,12 @@ fn sh_basis_grad(d: vec3<f32>, k: u32) -> vec3<f32> {
     }
 }
 
+// Index of an invocation of a one-dimensional WORKGROUP_SIZE kernel whose workgroups were
+// folded into a second grid dimension (`gpu::grid`).
+fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, li: u32) -> u32 {
+    return (wid.x + wid.y * nwg.x) * WORKGROUP_SIZE + li;
+}
+
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));
 }

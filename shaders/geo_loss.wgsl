@@ -58,10 +58,6 @@ var<workgroup> s_count: array<f32, WORKGROUP_SIZE>;
 var<workgroup> s_total: f32;
 
 
-fn pixel_index(wid: vec3<u32>, nwg: vec3<u32>, li: u32) -> u32 {
-    return (wid.x + wid.y * nwg.x) * WORKGROUP_SIZE + li;
-}
-
 // World ray through the pixel centre, with camera z = 1.
 fn ray(p: u32) -> vec3<f32> {
     let px = f32(p % params.width) + 0.5;
@@ -86,7 +82,7 @@ fn residuals(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     if p >= params.width * params.height {
         return;
     }
@@ -109,7 +105,7 @@ fn refine(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     if p >= params.width * params.height {
         return;
     }
@@ -130,7 +126,7 @@ fn select_digit(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let plane = pixel_index(wid, nwg, li);
+    let plane = linear_index(wid, nwg, li);
     if plane >= params.num_planes {
         return;
     }
@@ -197,7 +193,7 @@ fn loss(
     }
     let total = workgroupUniformLoad(&s_total);
     let inv = 1.0 / max(total, 1.0);
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     var sums = vec4<f32>(0.0);
     var count = 0.0;
     if p < params.width * params.height {

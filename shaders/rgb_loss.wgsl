@@ -39,10 +39,6 @@ fn weight(i: i32) -> f32 {
     return params.window[k / 4u][k % 4u];
 }
 
-fn pixel_index(wid: vec3<u32>, nwg: vec3<u32>, li: u32) -> u32 {
-    return (wid.x + wid.y * nwg.x) * WORKGROUP_SIZE + li;
-}
-
 fn rendered(p: u32) -> vec3<f32> {
     return image[2u * p].xyz;
 }
@@ -57,7 +53,7 @@ fn moments_h(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     if p >= params.width * params.height {
         return;
     }
@@ -95,7 +91,7 @@ fn ssim_v(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     var sums = vec2<f32>(0.0);
     if p < params.width * params.height {
         let x0 = p % params.width;
@@ -146,7 +142,7 @@ fn maps_h(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     if p >= params.width * params.height {
         return;
     }
@@ -174,7 +170,7 @@ fn grad_v(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    let p = pixel_index(wid, nwg, li);
+    let p = linear_index(wid, nwg, li);
     if p >= params.width * params.height {
         return;
     }
