@@ -101,6 +101,9 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
         result.planes.len(),
         result.adjacencies.len(),
     );
+    let quality = init::quality::measure(&result, &dataset);
+    println!("{quality}");
+    io::write_json_atomic(&args.out.join("quality.json"), &quality)?;
     if let Some(gt) = &dataset.gt {
         let report = evaluate(&result, gt, &GtCriteria::default());
         println!("ground truth: {report}");

@@ -154,7 +154,9 @@ pub fn view_observations(
         let (Some(pi), Some(pj)) = (planes[i], planes[j]) else {
             continue;
         };
-        if pi.global == pj.global {
+        if pi.global == pj.global
+            || pi.normal.dot(pj.normal).abs() >= params.adjacency_min_angle_deg.to_radians().cos()
+        {
             continue;
         }
         // Keep the part of the shared boundary where the two planes meet: a box face borders

@@ -8,14 +8,17 @@
 
 pub mod adjacency;
 pub mod associate;
+pub mod cells;
 pub mod depth_field;
 pub mod felzenszwalb;
 pub mod gt_report;
+mod integral;
 pub mod meanshift;
 pub mod normals;
 pub mod overlay;
 pub mod params;
 pub mod plane_fit;
+pub mod quality;
 pub mod result;
 pub mod segment;
 mod unionfind;
@@ -67,7 +70,8 @@ pub struct InitProgress {
 }
 
 /// One view's priors as the stage uses them: depth with NaN and negatives turned into 0
-/// (unknown), normals as unit vectors (estimated from depth when the view has none).
+/// (unknown), normals as unit vectors (estimated from depth when the view has none; empty
+/// when its segmentation does not use normals).
 pub struct ViewInput<'a> {
     pub width: u32,
     pub height: u32,
@@ -110,7 +114,7 @@ pub fn run(
         .par_iter()
         .enumerate()
         .map(|(i, view)| {
-            let r = prepare(view).map(|input| fit_view(i, input, params));
+            let r = prepare(view, params).map(|input| fit_view(i, input, params));
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(InitProgress {
                 stage: InitStage::Views,
@@ -194,7 +198,7 @@ pub fn run(
 }
 
 /// The view's priors made uniform, or why it cannot be used.
-fn prepare(view: &View) -> Result<ViewInput<'_>, String> {
+fn prepare<'a>(view: &'a View, params: &InitParams) -> Result<ViewInput<'a>, String> {
     let k = view.camera.intrinsics;
     let n = k.pixel_count();
     let Some(depth) = &view.depth else {
@@ -216,14 +220,20 @@ fn prepare(view: &View) -> Result<ViewInput<'_>, String> {
     if known == 0 {
         return Err("depth prior is all zero (unknown)".into());
     }
+    let mask = view.mask.as_deref().filter(|m| m.len() == n);
     let normals = match &view.normals {
+        _ if segment::uses_cells(mask.is_some(), params) => Vec::new(),
         Some(ns) if ns.len() == n => ns
             .iter()
             .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64).normalize_or_zero())
             .collect(),
-        _ => normals::from_depth(&view.camera, &depth),
+        _ => normals::from_depth(
+            &view.camera,
+            &depth,
+            &params.depth_noise,
+            params.normal_window_m,
+        ),
     };
-    let mask = view.mask.as_deref().filter(|m| m.len() == n);
     let rgb: &[u8] = view.image.as_raw();
     let rgb = if rgb.len() == 3 * n { rgb } else { &[] };
     Ok(ViewInput {
@@ -295,7 +305,7 @@ fn fit_regions(
                 .collect();
             let seed = params.seed ^ ((view as u64) << 32) ^ r as u64;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            plane_fit::fit_region(&pts, &depths, center, params, &mut rng)
+            plane_fit::fit_region(&pts, &depths, center, params, &seg.noise, &mut rng)
         })
         .collect()
 }

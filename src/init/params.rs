@@ -1,8 +1,12 @@
 //! Every threshold of the initialization stage, as one serde struct with documented defaults.
 //! Distances are in metres, angles in degrees, image lengths in pixels of the view. The
-//! defaults are tuned on the built-in synthetic rooms (320x240 views, Metric3D-like noise:
-//! 1 cm depth noise, 3% per-view depth scale error, 4 degree normal noise); larger images need
-//! proportionally larger pixel thresholds, which is why the area threshold is a fraction.
+//! mask-based defaults are tuned on the built-in synthetic rooms (320x240 views, Metric3D-like
+//! noise: 1 cm depth noise, 3% per-view depth scale error, 4 degree normal noise); larger
+//! images need proportionally larger pixel thresholds, which is why the area threshold is a
+//! fraction. The depth-only segmentation (`cells`, for views without masks) and the RANSAC
+//! threshold follow a depth noise model instead (`DepthNoise`): a structured-light sensor's
+//! error grows with the square of the depth, so a fixed or linear tolerance either shatters far
+//! surfaces or merges near ones.
 
 use serde::{Deserialize, Serialize};
 
@@ -34,16 +38,51 @@ pub struct InitParams {
     /// Weight of the RGB distance (0..1, Euclidean over 255) in the FH edge weight. Low,
     /// because textured materials vary in colour inside one plane.
     pub fh_colour_weight: f64,
+    /// How views without masks are segmented: `cells` (depth only: planar cells merged
+    /// agglomeratively under the noise model, then grown pixel by pixel, as PEAC does) or
+    /// `felzenszwalb` (graph segmentation on the normal prior, depth jumps and colour, then
+    /// mean-shift on normals; needs good normals).
+    pub segmentation: SegmentationMethod,
+    /// The depth noise the tolerances below are multiples of.
+    pub depth_noise: DepthNoise,
+    /// Scale the noise model per view by the spread measured in its own planar cells (the
+    /// lower quartile of cell RMS over the model's sigma), so one default serves sensors and
+    /// depth networks of different quality. The scale is clamped to [1, 8]: the model is a
+    /// floor, since cells inside one quantization level look cleaner than the sensor is.
+    pub estimate_noise: bool,
+    /// Side of the square cells in pixels; 0 picks width / 64 (10 px at 640x480), clamped to
+    /// 4..20: small enough for a box face, large enough that a cell's plane is not noise.
+    pub cell_px: usize,
+    /// A cell takes part only if this share of its pixels has depth.
+    pub cell_min_valid: f64,
+    /// A cell is planar when its points' RMS distance to their plane is within this many
+    /// sigmas of the noise at its depth.
+    pub cell_max_sigmas: f64,
+    /// Two regions merge while the RMS of their joint plane, in sigmas of each point's own
+    /// depth noise, stays under this.
+    pub merge_max_sigmas: f64,
+    /// Neighbouring planar cells are linked only if their normals agree within this angle
+    /// or within three times the expected spread of a cell normal at their depth, whichever
+    /// is larger (far cells' normals are noisy; the merge test then decides).
+    pub cell_link_angle_deg: f64,
+    /// A pixel joins a plane while it lies within this many sigmas of it.
+    pub grow_max_sigmas: f64,
+    /// Window for normals estimated from depth (views without a normal prior): a square of
+    /// this metric half-size, so its pixel size shrinks with depth (2 to 12 px).
+    pub normal_window_m: f64,
 
     // --- World-space plane fitting ---
     pub ransac_iters: usize,
-    /// RANSAC inlier threshold at zero depth, metres.
+    /// RANSAC inlier threshold at zero depth, metres. The threshold used is the larger of
+    /// this linear rule and `ransac_max_sigmas` times the view's depth noise.
     pub ransac_threshold_m: f64,
     /// Growth of the RANSAC threshold with depth (metres per metre): depth priors get worse
     /// with distance, so a fixed threshold would call far planes non-planar.
     pub ransac_threshold_per_m: f64,
     /// At most this many points score each hypothesis (a random subset of the region).
     pub ransac_max_points: usize,
+    /// RANSAC inlier threshold in sigmas of the view's depth noise model (see above).
+    pub ransac_max_sigmas: f64,
     /// A region whose RANSAC inlier share is below this is non-planar and gets no plane.
     pub min_inlier_ratio: f64,
     pub seed: u64,
@@ -91,6 +130,11 @@ pub struct InitParams {
     /// addition to the paper, which leaves occlusions to the topology weight w_ij; without it
     /// a box face's foot and its sides make one bent boundary that the line test drops.)
     pub max_plane_gap_rel: f64,
+    /// Pairs of regions whose planes are closer to parallel than this make no adjacency: their
+    /// intersection line is ill-conditioned, and such a pair is either one surface cut in two
+    /// (a bent or noisy wall) or a step between parallel surfaces, never an edge. Assembly
+    /// refuses the same pairs (`AssembleParams::min_angle_deg`).
+    pub adjacency_min_angle_deg: f64,
     /// End points of different segments this close are one 2D corner.
     pub corner_radius_px: f64,
 }
@@ -107,9 +151,20 @@ impl Default for InitParams {
             fh_normal_weight: 1.0,
             fh_depth_weight: 10.0,
             fh_colour_weight: 0.3,
+            segmentation: SegmentationMethod::Cells,
+            depth_noise: DepthNoise::default(),
+            estimate_noise: true,
+            cell_px: 0,
+            cell_min_valid: 0.6,
+            cell_max_sigmas: 3.0,
+            merge_max_sigmas: 2.5,
+            cell_link_angle_deg: 15.0,
+            grow_max_sigmas: 3.0,
+            normal_window_m: 0.05,
             ransac_iters: 128,
             ransac_threshold_m: 0.02,
             ransac_threshold_per_m: 0.01,
+            ransac_max_sigmas: 3.0,
             ransac_max_points: 1500,
             min_inlier_ratio: 0.75,
             seed: 0,
@@ -127,7 +182,59 @@ impl Default for InitParams {
             line_max_rms_px: 1.5,
             min_contact_px: 15.0,
             max_plane_gap_rel: 0.06,
+            adjacency_min_angle_deg: 10.0,
             corner_radius_px: 5.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentationMethod {
+    Cells,
+    Felzenszwalb,
+}
+
+/// Standard deviation of the depth error at depth z: `floor_m + per_m2 * z^2`. The default is
+/// a Kinect-class structured-light sensor: Khoshelham and Elberink's 1.425e-3 z^2 random
+/// error combined with the RMS of its disparity quantization (a step of 3.07e-3 z^2, whose
+/// RMS is the step over sqrt 12), sqrt(1.425^2 + 0.89^2) = 1.68e-3, and 2 mm for the rest.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DepthNoise {
+    pub floor_m: f64,
+    pub per_m2: f64,
+}
+
+impl Default for DepthNoise {
+    fn default() -> Self {
+        DepthNoise {
+            floor_m: 0.002,
+            per_m2: 1.68e-3,
+        }
+    }
+}
+
+impl DepthNoise {
+    pub fn sigma(&self, z: f64) -> f64 {
+        self.floor_m + self.per_m2 * z * z
+    }
+
+    pub fn scaled(&self, s: f64) -> DepthNoise {
+        DepthNoise {
+            floor_m: self.floor_m * s,
+            per_m2: self.per_m2 * s,
+        }
+    }
+}
+
+impl InitParams {
+    /// The cell side for a view of this width (see `cell_px`).
+    pub fn cell_size(&self, width: u32) -> usize {
+        if self.cell_px > 0 {
+            self.cell_px
+        } else {
+            ((width as f64 / 64.0).round() as usize).clamp(4, 20)
         }
     }
 }

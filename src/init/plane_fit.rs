@@ -8,7 +8,7 @@ use glam::{DMat3, DVec2, DVec3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::params::InitParams;
+use super::params::{DepthNoise, InitParams};
 use crate::scene::Camera;
 
 /// Eq. 1: X = R_k (D(p) K^-1 u_p) + t_k, with R_k, t_k camera-to-world; here the camera stores
@@ -105,6 +105,19 @@ impl Moments {
         Some((n, -n.dot(mu), values[i].max(0.0).sqrt()))
     }
 
+    /// The same plane as `plane` by the closed-form eigen solution: about twenty times
+    /// faster, for the per-pixel and per-cell fits of the depth-only segmentation, where the
+    /// smallest eigenvalue of a planar patch is well separated from the other two.
+    pub fn plane_fast(&self) -> Option<(DVec3, f64, f64)> {
+        if self.weight <= 0.0 {
+            return None;
+        }
+        let mu = self.mean();
+        let cov = self.outer * (1.0 / self.weight) - outer(mu, mu);
+        let (value, n) = smallest_eigen(cov)?;
+        Some((n, -n.dot(mu), value.max(0.0).sqrt()))
+    }
+
     /// Mean of (n . x + d)^2 over the points.
     pub fn mean_sq_distance(&self, n: DVec3, d: f64) -> f64 {
         if self.weight <= 0.0 {
@@ -117,6 +130,40 @@ impl Moments {
 
 pub fn outer(a: DVec3, b: DVec3) -> DMat3 {
     DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+/// The smallest eigenvalue of a symmetric 3x3 matrix and its unit eigenvector, in closed
+/// form (the trigonometric solution of the characteristic cubic; the vector as the longest
+/// cross product of two rows of A - lambda I). None for a matrix with a repeated smallest
+/// eigenvalue (no unique direction) or non-finite entries.
+pub fn smallest_eigen(a: DMat3) -> Option<(f64, DVec3)> {
+    let m = a.to_cols_array_2d();
+    let p1 = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
+    let q = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
+    let p2 = (m[0][0] - q).powi(2) + (m[1][1] - q).powi(2) + (m[2][2] - q).powi(2) + 2.0 * p1;
+    if !p2.is_finite() {
+        return None;
+    }
+    let p = (p2 / 6.0).sqrt();
+    if p <= 1e-300 {
+        return None;
+    }
+    let b = (a - DMat3::IDENTITY * q) * (1.0 / p);
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let lambda = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let s = a - DMat3::IDENTITY * lambda;
+    let (r0, r1, r2) = (s.row(0), s.row(1), s.row(2));
+    let candidates = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
+    let best = candidates
+        .into_iter()
+        .max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()))?;
+    let len = best.length();
+    // A near-zero cross product means two eigenvalues coincide with lambda.
+    if !(len > 1e-12 * (p * p).max(1e-300)) {
+        return None;
+    }
+    Some((lambda, best / len))
 }
 
 /// Eigenvalues and eigenvectors (columns) of a symmetric 3x3 matrix, by cyclic Jacobi.
@@ -174,19 +221,23 @@ pub struct RegionFit {
 }
 
 /// RANSAC + least-squares refit. `depths[i]` is the camera depth of `points[i]`, which sets
-/// its inlier threshold. Returns None only when there are fewer than three points.
+/// its inlier threshold: the larger of the linear rule and `ransac_max_sigmas` times the
+/// view's depth noise. Returns None only when there are fewer than three points.
 pub fn fit_region(
     points: &[DVec3],
     depths: &[f64],
     center: DVec3,
     params: &InitParams,
+    noise: &DepthNoise,
     rng: &mut ChaCha8Rng,
 ) -> Option<RegionFit> {
     if points.len() < 3 {
         return None;
     }
-    let threshold =
-        |i: usize| params.ransac_threshold_m + params.ransac_threshold_per_m * depths[i];
+    let threshold = |i: usize| {
+        (params.ransac_threshold_m + params.ransac_threshold_per_m * depths[i])
+            .max(params.ransac_max_sigmas * noise.sigma(depths[i]))
+    };
     let sample: Vec<usize> = if points.len() <= params.ransac_max_points {
         (0..points.len()).collect()
     } else {
@@ -274,7 +325,15 @@ mod tests {
         }
         let depths = vec![2.0; points.len()];
         let center = n_true * 5.0;
-        let fit = fit_region(&points, &depths, center, &InitParams::default(), &mut rng).unwrap();
+        let fit = fit_region(
+            &points,
+            &depths,
+            center,
+            &InitParams::default(),
+            &DepthNoise::default(),
+            &mut rng,
+        )
+        .unwrap();
         let angle = fit.normal.dot(n_true).clamp(-1.0, 1.0).acos().to_degrees();
         assert!(angle < 0.5, "normal off by {angle} deg");
         assert!((fit.d - d_true).abs() < 0.01, "d = {}", fit.d);
@@ -297,6 +356,7 @@ mod tests {
             &depths,
             DVec3::new(0.0, 0.0, -3.0),
             &InitParams::default(),
+            &DepthNoise::default(),
             &mut rng,
         );
         let fit = below.unwrap();
@@ -319,6 +379,7 @@ mod tests {
             &depths,
             DVec3::new(0.0, 0.0, 10.0),
             &InitParams::default(),
+            &DepthNoise::default(),
             &mut rng,
         )
         .unwrap();
@@ -347,6 +408,31 @@ mod tests {
             .iter()
             .fold(0.0f64, |s, v| s.max(v.abs()));
         assert!(diff < 1e-12, "outer moments differ by {diff}");
+    }
+
+    #[test]
+    fn the_closed_form_smallest_eigenpair_matches_jacobi() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..200 {
+            let v = DVec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let u = DVec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            // A flat covariance like a plane patch's: two large axes, one small.
+            let m = outer(v, v) + outer(u, u) + DMat3::IDENTITY * 1e-4;
+            let (vals, vecs) = symmetric_eigen(m);
+            let i = (0..3).min_by(|&a, &b| vals[a].total_cmp(&vals[b])).unwrap();
+            let (l, n) = smallest_eigen(m).unwrap();
+            assert!((l - vals[i]).abs() < 1e-9, "{l} vs {}", vals[i]);
+            assert!(n.dot(vecs.col(i)).abs() > 1.0 - 1e-6);
+        }
+        assert!(smallest_eigen(DMat3::IDENTITY).is_none());
     }
 
     #[test]

@@ -6,9 +6,10 @@
 
 use glam::DVec3;
 
+use super::cells;
 use super::felzenszwalb;
 use super::meanshift::{mean_shift_modes, nearest_mode};
-use super::params::InitParams;
+use super::params::{DepthNoise, InitParams, SegmentationMethod};
 use super::ViewInput;
 
 /// Planar-region candidates of one view: `labels[pixel]` is the region index or -1.
@@ -16,6 +17,9 @@ use super::ViewInput;
 pub struct Segmentation {
     pub labels: Vec<i32>,
     pub regions: Vec<SegRegion>,
+    /// The depth noise model of this view (scaled to its measured spread when
+    /// `InitParams::estimate_noise`), which plane fitting's tolerance follows.
+    pub noise: DepthNoise,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -27,17 +31,44 @@ pub struct SegRegion {
 }
 
 pub fn segment(input: &ViewInput, params: &InitParams) -> Segmentation {
-    let coarse = coarse_segments(input, params);
-    let fine = subdivide_by_normals(&coarse, input, params);
     let min_area = (params.min_region_frac * input.pixel_count() as f64)
         .ceil()
         .max(1.0) as usize;
-    connected_regions(&fine, &coarse, input, params.depth_jump_rel, min_area)
+    if uses_cells(input.mask.is_some(), params) {
+        let cells = cells::segment(&input.camera, &input.depth, params);
+        // Cell regions are planes already; numbered from 1 as coarse segments.
+        let coarse: Vec<i32> = cells.labels.iter().map(|&l| l.max(-1) + 1).collect();
+        let mut seg = connected_regions(
+            &cells.labels,
+            &coarse,
+            input,
+            params.depth_jump_rel,
+            min_area,
+        );
+        seg.noise = cells.noise;
+        return seg;
+    }
+    let coarse = coarse_segments(input, params);
+    let fine = subdivide_by_normals(&coarse, input, params);
+    let mut seg = connected_regions(&fine, &coarse, input, params.depth_jump_rel, min_area);
+    seg.noise = if params.estimate_noise {
+        let s = cells::estimate_noise_scale(&input.camera, &input.depth, params);
+        params.depth_noise.scaled(s)
+    } else {
+        params.depth_noise
+    };
+    seg
+}
+
+/// Whether a view is segmented by the depth-only planar cells (no masks and that method),
+/// in which case it needs no normals.
+pub fn uses_cells(has_mask: bool, params: &InitParams) -> bool {
+    !has_mask && params.segmentation == SegmentationMethod::Cells
 }
 
 /// Whether a pixel has the priors every later step needs.
 pub fn valid(input: &ViewInput, p: usize) -> bool {
-    input.depth[p] > 0.0 && input.normals[p] != DVec3::ZERO
+    input.depth[p] > 0.0 && input.normals.get(p).is_some_and(|n| *n != DVec3::ZERO)
 }
 
 /// Coarse segment id per pixel (-1 where priors are missing): mask ids as they are (0, the
@@ -139,7 +170,11 @@ fn connected_regions(
             });
         }
     }
-    Segmentation { labels, regions }
+    Segmentation {
+        labels,
+        regions,
+        noise: DepthNoise::default(),
+    }
 }
 
 #[cfg(test)]

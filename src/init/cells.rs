@@ -1,0 +1,700 @@
+//! Depth-only plane segmentation of one view, for views without masks (the built-in stand-in
+//! for SAM on real RGB-D frames), after PEAC (Feng et al., ICRA 2014):
+//! 1. the image is cut into square cells; a cell with enough depth whose points lie on one
+//!    plane within the noise model is a planar cell;
+//! 2. planar cells are merged agglomeratively, lowest error first, each with the neighbour
+//!    whose joint plane fits best, while that plane explains the points within
+//!    `merge_max_sigmas` of each point's own depth noise (weights 1 / sigma(z)^2, so a floor
+//!    seen from 1 to 5 m is one plane although its far end is 25 times noisier);
+//! 3. the resulting planes grow pixel by pixel from their inner cells, cheapest pixel first
+//!    (a priority flood on the distance to the plane in sigmas), so that where two planes meet
+//!    each pixel goes to the plane it lies closest to and the boundary follows the crease;
+//! 4. touching regions whose joint plane still fits are merged;
+//! 5. the regions' planes are refit, regions with no core (slivers along creases) dropped, and
+//!    the flood runs again from the cores.
+//!
+//! The noise model is scaled per view by the spread measured in its flattest cells
+//! (`estimate_noise_scale`), so sensors and depth networks of other quality need no retuning.
+//! It owns labels only; world-space plane parameters are `plane_fit`'s.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use glam::DVec3;
+
+use super::integral::{camera_points, PointIntegral};
+use super::params::{DepthNoise, InitParams};
+use super::plane_fit::Moments;
+use super::unionfind::UnionFind;
+use crate::scene::Camera;
+
+/// Labels (plane index per pixel, -1 for none) and the noise model the view was judged by.
+pub struct CellSegmentation {
+    pub labels: Vec<i32>,
+    pub noise: DepthNoise,
+}
+
+/// An f64 that orders totally, for the heaps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Key(f64);
+impl Eq for Key {}
+impl PartialOrd for Key {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Key {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// One view's points and what every step reads of them.
+struct Grid<'a> {
+    w: usize,
+    h: usize,
+    cell: usize,
+    depth: &'a [f32],
+    points: Vec<DVec3>,
+    sigma: Vec<f64>,
+}
+
+impl Grid<'_> {
+    fn cols(&self) -> usize {
+        self.w / self.cell
+    }
+    fn rows(&self) -> usize {
+        self.h / self.cell
+    }
+    fn cell_pixels(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
+        let (cx, cy) = (c % self.cols(), c / self.cols());
+        let (x0, y0) = (cx * self.cell, cy * self.cell);
+        (y0..y0 + self.cell)
+            .flat_map(move |y| (x0..x0 + self.cell).map(move |x| y * self.w + x))
+            .filter(|&p| self.depth[p] > 0.0)
+    }
+}
+
+/// Per cell, the ratio of its points' RMS distance to their plane over the model's sigma at
+/// its mean depth (None for cells with too little depth), from the summed-area table.
+fn cell_ratios(
+    table: &PointIntegral,
+    cell: usize,
+    model: &DepthNoise,
+    min_valid: f64,
+) -> Vec<Option<(f64, f64)>> {
+    let (cols, rows) = (table.width() / cell, table.height() / cell);
+    (0..cols * rows)
+        .map(|c| {
+            let (x0, y0) = ((c % cols) * cell, (c / cols) * cell);
+            let m = table.rect(x0, y0, x0 + cell, y0 + cell);
+            if m.weight < (min_valid * (cell * cell) as f64).max(3.0) {
+                return None;
+            }
+            let (_, _, rms) = m.plane_fast()?;
+            let z = m.mean().z;
+            Some((rms / model.sigma(z), z))
+        })
+        .collect()
+}
+
+/// The factor by which this view's depth is noisier than `model`: the lower quartile of the
+/// cells' RMS over sigma (most cells of an indoor view are planar; the lower quartile keeps
+/// creases and clutter out), clamped to [1, 8]. The model is a floor: a cell of quantized
+/// sensor depth often lies within one disparity level, so its RMS says little about the
+/// terraces that a larger region spans. 1 when no cell has depth.
+pub fn estimate_noise_scale(camera: &Camera, depth: &[f32], params: &InitParams) -> f64 {
+    let (w, h) = (
+        camera.intrinsics.width as usize,
+        camera.intrinsics.height as usize,
+    );
+    let points = camera_points(camera, depth);
+    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
+    let table = PointIntegral::new(&points, &valid, w, h);
+    scale_from_table(&table, params)
+}
+
+fn scale_from_table(table: &PointIntegral, params: &InitParams) -> f64 {
+    let cell = params.cell_size(table.width() as u32);
+    let mut ratios: Vec<f64> = cell_ratios(table, cell, &params.depth_noise, params.cell_min_valid)
+        .into_iter()
+        .flatten()
+        .map(|(r, _)| r)
+        .collect();
+    if ratios.is_empty() {
+        return 1.0;
+    }
+    ratios.sort_by(f64::total_cmp);
+    ratios[ratios.len() / 4].clamp(1.0, 8.0)
+}
+
+pub fn segment(camera: &Camera, depth: &[f32], params: &InitParams) -> CellSegmentation {
+    let (w, h) = (
+        camera.intrinsics.width as usize,
+        camera.intrinsics.height as usize,
+    );
+    let points = camera_points(camera, depth);
+    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
+    let table = PointIntegral::new(&points, &valid, w, h);
+    let noise = if params.estimate_noise {
+        params.depth_noise.scaled(scale_from_table(&table, params))
+    } else {
+        params.depth_noise
+    };
+    if std::env::var("TOPOGS_DEBUG").is_ok() {
+        eprintln!("noise scale {}", noise.per_m2 / params.depth_noise.per_m2);
+    }
+    let sigma: Vec<f64> = depth.iter().map(|&z| noise.sigma(z as f64)).collect();
+    let grid = Grid {
+        w,
+        h,
+        cell: params.cell_size(w as u32),
+        depth,
+        points,
+        sigma,
+    };
+    let cells = planar_cells(&grid, &table, &noise, params);
+    let min_area = (params.min_region_frac * (w * h) as f64).ceil().max(1.0);
+    let seeds = merge_cells(&grid, &cells, params, min_area);
+    let planes: Vec<(DVec3, f64)> = seeds.iter().map(|(_, n, d)| (*n, *d)).collect();
+    let debug = std::env::var("TOPOGS_DEBUG").is_ok();
+    let show = |what: &str, l: &[i32]| {
+        if debug {
+            let n = l.iter().copied().max().unwrap_or(-1) + 1;
+            let mut sizes = vec![0; n.max(0) as usize];
+            l.iter()
+                .filter(|&&x| x >= 0)
+                .for_each(|&x| sizes[x as usize] += 1);
+            eprintln!("{what}: {n} regions {sizes:?}");
+        }
+    };
+    if debug {
+        eprintln!(
+            "planar cells {} of {}; seeds {:?}",
+            cells.iter().flatten().count(),
+            cells.len(),
+            seeds.iter().map(|s| s.0.len()).collect::<Vec<_>>()
+        );
+    }
+    let labels = grow(&grid, &planes, &inner_cell_pixels(&grid, &seeds), params);
+    show("grow", &labels);
+    let labels = merge_regions(&grid, labels, params);
+    show("merge", &labels);
+    // A second flood from the regions' cores with their refit planes: slivers go, and each
+    // boundary settles against planes fitted to whole regions rather than to cells.
+    let core_px = grid.cell.max(2) as u32;
+    let (planes, seeds) = cores(&grid, &labels, core_px, (min_area / 4.0).ceil() as usize);
+    let labels = grow(&grid, &planes, &seeds, params);
+    show("second grow", &labels);
+    CellSegmentation { labels, noise }
+}
+
+/// A planar cell's statistics.
+#[derive(Clone, Copy)]
+struct Cell {
+    normal: DVec3,
+    /// Expected spread of its normal (radians) from the noise and its metric size.
+    normal_spread: f64,
+}
+
+fn planar_cells(
+    grid: &Grid,
+    table: &PointIntegral,
+    noise: &DepthNoise,
+    params: &InitParams,
+) -> Vec<Option<Cell>> {
+    let cell = grid.cell;
+    let cols = grid.cols();
+    (0..cols * grid.rows())
+        .map(|c| {
+            let (x0, y0) = ((c % cols) * cell, (c / cols) * cell);
+            let m = table.rect(x0, y0, x0 + cell, y0 + cell);
+            if m.weight < (params.cell_min_valid * (cell * cell) as f64).max(3.0) {
+                return None;
+            }
+            let (normal, _, rms) = m.plane_fast()?;
+            let z = m.mean().z;
+            if rms > params.cell_max_sigmas * noise.sigma(z) {
+                return None;
+            }
+            // Slope error of a least-squares plane over N points spread over a square of
+            // side L: sigma sqrt(12) / (L sqrt(N)).
+            let side = (m.outer.x_axis.x / m.weight - m.mean().x.powi(2))
+                .max(1e-12)
+                .sqrt()
+                * 12f64.sqrt();
+            let normal_spread = noise.sigma(z) * 12f64.sqrt() / (side * m.weight.sqrt());
+            Some(Cell {
+                normal,
+                normal_spread,
+            })
+        })
+        .collect()
+}
+
+/// Weighted moments (w = 1 / sigma^2) and the point count of a set of pixels.
+#[derive(Clone, Copy, Default)]
+struct Stats {
+    m: Moments,
+    count: f64,
+}
+
+impl Stats {
+    fn add(&mut self, grid: &Grid, p: usize) {
+        let s = grid.sigma[p];
+        self.m.add(grid.points[p], 1.0 / (s * s));
+        self.count += 1.0;
+    }
+
+    fn merged(&self, other: &Stats) -> Stats {
+        let mut m = self.m;
+        m.merge(&other.m);
+        Stats {
+            m,
+            count: self.count + other.count,
+        }
+    }
+
+    /// Mean squared distance to the joint plane in units of each point's sigma, and the plane.
+    fn fit(&self) -> Option<(f64, DVec3, f64)> {
+        let (n, d, rms) = self.m.plane_fast()?;
+        Some((rms * rms * self.m.weight / self.count, n, d))
+    }
+}
+
+struct Node {
+    stats: Stats,
+    cells: Vec<u32>,
+    neighbours: Vec<u32>,
+    alive: bool,
+}
+
+/// Agglomerative merging of the planar cells (PEAC's AHC): per region, its cells and plane.
+fn merge_cells(
+    grid: &Grid,
+    cells: &[Option<Cell>],
+    params: &InitParams,
+    min_area: f64,
+) -> Vec<(Vec<u32>, DVec3, f64)> {
+    let cols = grid.cols();
+    let rows = grid.rows();
+    let limit = params.merge_max_sigmas * params.merge_max_sigmas;
+    let mut nodes: Vec<Node> = Vec::with_capacity(2 * cells.len());
+    let mut node_of_cell = vec![u32::MAX; cells.len()];
+    for (c, cell) in cells.iter().enumerate() {
+        if cell.is_none() {
+            continue;
+        }
+        let mut stats = Stats::default();
+        for p in grid.cell_pixels(c) {
+            stats.add(grid, p);
+        }
+        node_of_cell[c] = nodes.len() as u32;
+        nodes.push(Node {
+            stats,
+            cells: vec![c as u32],
+            neighbours: Vec::new(),
+            alive: true,
+        });
+    }
+    let link = |a: &Cell, b: &Cell| {
+        let spread = 3.0 * a.normal_spread.max(b.normal_spread);
+        let limit = params
+            .cell_link_angle_deg
+            .to_radians()
+            .max(spread)
+            .min(1.05);
+        a.normal.dot(b.normal).abs() >= limit.cos()
+    };
+    for c in 0..cells.len() {
+        let Some(a) = &cells[c] else { continue };
+        let (x, y) = (c % cols, c / cols);
+        let mut right_and_down = Vec::new();
+        if x + 1 < cols {
+            right_and_down.push(c + 1);
+        }
+        if y + 1 < rows {
+            right_and_down.push(c + cols);
+        }
+        for o in right_and_down {
+            if let Some(b) = &cells[o] {
+                if link(a, b) {
+                    let (na, nb) = (node_of_cell[c], node_of_cell[o]);
+                    nodes[na as usize].neighbours.push(nb);
+                    nodes[nb as usize].neighbours.push(na);
+                }
+            }
+        }
+    }
+    let mut heap: BinaryHeap<Reverse<(Key, u32)>> = nodes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, n)| n.stats.fit().map(|(e, _, _)| Reverse((Key(e), i as u32))))
+        .collect();
+    let mut retired = Vec::new();
+    while let Some(Reverse((_, a))) = heap.pop() {
+        let a = a as usize;
+        if !nodes[a].alive {
+            continue;
+        }
+        let best = nodes[a]
+            .neighbours
+            .iter()
+            .filter(|&&b| nodes[b as usize].alive)
+            .filter_map(|&b| {
+                let s = nodes[a].stats.merged(&nodes[b as usize].stats);
+                s.fit().map(|(e, _, _)| (e, b as usize, s))
+            })
+            .min_by(|x, y| x.0.total_cmp(&y.0));
+        match best {
+            Some((e, b, stats)) if e <= limit => {
+                let c = nodes.len() as u32;
+                nodes[a].alive = false;
+                nodes[b].alive = false;
+                let mut neighbours: Vec<u32> = nodes[a]
+                    .neighbours
+                    .iter()
+                    .chain(&nodes[b].neighbours)
+                    .copied()
+                    .filter(|&x| x as usize != a && x as usize != b && nodes[x as usize].alive)
+                    .collect();
+                neighbours.sort_unstable();
+                neighbours.dedup();
+                for &x in &neighbours {
+                    let list = &mut nodes[x as usize].neighbours;
+                    list.retain(|&y| y as usize != a && y as usize != b);
+                    list.push(c);
+                }
+                let mut member_cells = std::mem::take(&mut nodes[a].cells);
+                member_cells.append(&mut nodes[b].cells);
+                nodes.push(Node {
+                    stats,
+                    cells: member_cells,
+                    neighbours,
+                    alive: true,
+                });
+                heap.push(Reverse((Key(e), c)));
+            }
+            _ => {
+                nodes[a].alive = false;
+                let neighbours = std::mem::take(&mut nodes[a].neighbours);
+                for x in neighbours {
+                    nodes[x as usize].neighbours.retain(|&y| y as usize != a);
+                }
+                retired.push(a);
+            }
+        }
+    }
+    let mut seeds = Vec::new();
+    for i in retired {
+        if nodes[i].stats.count < min_area || nodes[i].cells.len() < 3 {
+            continue;
+        }
+        if let Some((_, n, d)) = nodes[i].stats.fit() {
+            seeds.push((std::mem::take(&mut nodes[i].cells), n, d));
+        }
+    }
+    seeds
+}
+
+/// Pixels of the seeds' inner cells (cells whose four neighbours belong to the same seed):
+/// cells on a seed's border may hold another surface's pixels, so they are left to the flood.
+fn inner_cell_pixels(grid: &Grid, seeds: &[(Vec<u32>, DVec3, f64)]) -> Vec<Vec<u32>> {
+    let cols = grid.cols();
+    let rows = grid.rows();
+    let mut seed_of_cell = vec![-1i32; cols * rows];
+    for (k, (cells, _, _)) in seeds.iter().enumerate() {
+        for &c in cells {
+            seed_of_cell[c as usize] = k as i32;
+        }
+    }
+    let mut out = vec![Vec::new(); seeds.len()];
+    for (c, &k) in seed_of_cell.iter().enumerate() {
+        if k < 0 {
+            continue;
+        }
+        let (x, y) = (c % cols, c / cols);
+        let same = |o: usize| seed_of_cell[o] == k;
+        let inner = (x == 0 || same(c - 1))
+            && (x + 1 == cols || same(c + 1))
+            && (y == 0 || same(c - cols))
+            && (y + 1 == rows || same(c + cols));
+        if inner {
+            out[k as usize].extend(grid.cell_pixels(c).map(|p| p as u32));
+        }
+    }
+    out
+}
+
+/// Priority flood: each pixel goes to the first plane that reaches it from its seed pixels
+/// through pixels within `grow_max_sigmas` of it, cheapest first, so that where two planes
+/// meet a pixel goes to the one it lies closer to.
+fn grow(grid: &Grid, planes: &[(DVec3, f64)], seeds: &[Vec<u32>], params: &InitParams) -> Vec<i32> {
+    let (w, h) = (grid.w, grid.h);
+    let residual = |k: usize, p: usize| {
+        let (n, d) = &planes[k];
+        (n.dot(grid.points[p]) + d).abs() / grid.sigma[p]
+    };
+    let max = params.grow_max_sigmas;
+    let mut heap: BinaryHeap<Reverse<(Key, u32, u32)>> = BinaryHeap::new();
+    for (k, pixels) in seeds.iter().enumerate() {
+        for &p in pixels {
+            let r = residual(k, p as usize);
+            if r <= max {
+                heap.push(Reverse((Key(r), p, k as u32)));
+            }
+        }
+    }
+    let mut labels = vec![-1i32; w * h];
+    while let Some(Reverse((_, p, k))) = heap.pop() {
+        let p = p as usize;
+        if labels[p] >= 0 {
+            continue;
+        }
+        labels[p] = k as i32;
+        let (x, y) = (p % w, p / w);
+        let mut visit = |q: usize| {
+            if labels[q] < 0 && grid.depth[q] > 0.0 {
+                let r = residual(k as usize, q);
+                if r <= max {
+                    heap.push(Reverse((Key(r), q as u32, k)));
+                }
+            }
+        };
+        if x > 0 {
+            visit(p - 1);
+        }
+        if x + 1 < w {
+            visit(p + 1);
+        }
+        if y > 0 {
+            visit(p - w);
+        }
+        if y + 1 < h {
+            visit(p + w);
+        }
+    }
+    labels
+}
+
+/// Per pixel, the chessboard distance to the nearest pixel where two regions touch. Neither
+/// the image border nor pixels of no region count as a boundary: a wall cut by the border is
+/// not thin, and noisy depth leaves isolated unlabelled pixels inside every plane.
+fn distance_to_other_label(labels: &[i32], w: usize, h: usize) -> Vec<u32> {
+    let touches = |p: usize| {
+        let (x, l) = (p % w, labels[p]);
+        let other = |q: usize| labels[q] >= 0 && labels[q] != l;
+        l >= 0
+            && ((x > 0 && other(p - 1))
+                || (x + 1 < w && other(p + 1))
+                || (p >= w && other(p - w))
+                || (p + w < labels.len() && other(p + w)))
+    };
+    let mut dist: Vec<u32> = (0..labels.len())
+        .map(|p| if touches(p) { 0 } else { u32::MAX })
+        .collect();
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            let mut d = dist[p];
+            let mut look = |q: usize| d = d.min(dist[q].saturating_add(1));
+            if x > 0 {
+                look(p - 1);
+            }
+            if y > 0 {
+                look(p - w);
+                if x > 0 {
+                    look(p - w - 1);
+                }
+                if x + 1 < w {
+                    look(p - w + 1);
+                }
+            }
+            dist[p] = d;
+        }
+    }
+    for y in (0..h).rev() {
+        for x in (0..w).rev() {
+            let p = y * w + x;
+            let mut d = dist[p];
+            let mut look = |q: usize| d = d.min(dist[q].saturating_add(1));
+            if x + 1 < w {
+                look(p + 1);
+            }
+            if y + 1 < h {
+                look(p + w);
+                if x + 1 < w {
+                    look(p + w + 1);
+                }
+                if x > 0 {
+                    look(p + w - 1);
+                }
+            }
+            dist[p] = d;
+        }
+    }
+    dist
+}
+
+/// The regions' planes refit on their pixels, and the pixels at least `core_px` from any
+/// other label; regions whose core is smaller than `min_core` (slivers along creases, where
+/// a row of cells that straddle the crease fits a plane between the two) are dropped.
+fn cores(
+    grid: &Grid,
+    labels: &[i32],
+    core_px: u32,
+    min_core: usize,
+) -> (Vec<(DVec3, f64)>, Vec<Vec<u32>>) {
+    let n = labels.iter().copied().max().map_or(0, |m| (m + 1) as usize);
+    let mut stats = vec![Stats::default(); n];
+    for (p, &l) in labels.iter().enumerate() {
+        if l >= 0 {
+            stats[l as usize].add(grid, p);
+        }
+    }
+    let dist = distance_to_other_label(labels, grid.w, grid.h);
+    let mut core = vec![Vec::new(); n];
+    for (p, &l) in labels.iter().enumerate() {
+        if l >= 0 && dist[p] >= core_px {
+            core[l as usize].push(p as u32);
+        }
+    }
+    let mut planes = Vec::new();
+    let mut seeds = Vec::new();
+    for (k, pixels) in core.into_iter().enumerate() {
+        if pixels.len() < min_core {
+            continue;
+        }
+        if let Some((_, n, d)) = stats[k].fit() {
+            planes.push((n, d));
+            seeds.push(pixels);
+        }
+    }
+    (planes, seeds)
+}
+
+/// Joins touching regions whose joint plane still fits (the greedy cell merging can leave
+/// one surface in two pieces), best fit first; returns compact labels.
+fn merge_regions(grid: &Grid, labels: Vec<i32>, params: &InitParams) -> Vec<i32> {
+    let n = labels.iter().copied().max().map_or(0, |m| (m + 1) as usize);
+    if n == 0 {
+        return labels;
+    }
+    let mut stats = vec![Stats::default(); n];
+    for (p, &l) in labels.iter().enumerate() {
+        if l >= 0 {
+            stats[l as usize].add(grid, p);
+        }
+    }
+    let mut touching = std::collections::BTreeSet::new();
+    for p in 0..labels.len() {
+        let (x, a) = (p % grid.w, labels[p]);
+        if a < 0 {
+            continue;
+        }
+        for q in [p + 1, p + grid.w] {
+            if (q == p + 1 && x + 1 == grid.w) || q >= labels.len() {
+                continue;
+            }
+            let b = labels[q];
+            if b >= 0 && b != a {
+                touching.insert((a.min(b) as usize, a.max(b) as usize));
+            }
+        }
+    }
+    let limit = params.merge_max_sigmas * params.merge_max_sigmas;
+    let mut pairs: Vec<(f64, usize, usize)> = touching
+        .into_iter()
+        .filter_map(|(a, b)| {
+            let (e, _, _) = stats[a].merged(&stats[b]).fit()?;
+            (e <= limit).then_some((e, a, b))
+        })
+        .collect();
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut uf = UnionFind::new(n);
+    for (_, a, b) in pairs {
+        let (ra, rb) = (uf.find(a), uf.find(b));
+        if ra == rb {
+            continue;
+        }
+        let joint = stats[ra].merged(&stats[rb]);
+        if joint.fit().is_some_and(|(e, _, _)| e <= limit) {
+            if let Some(r) = uf.union(ra, rb) {
+                stats[r] = joint;
+            }
+        }
+    }
+    let mut compact = vec![-1i32; n];
+    let mut next = 0;
+    labels
+        .iter()
+        .map(|&l| {
+            if l < 0 {
+                return -1;
+            }
+            let r = uf.find(l as usize);
+            if compact[r] < 0 {
+                compact[r] = next;
+                next += 1;
+            }
+            compact[r]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Intrinsics;
+    use glam::DVec2;
+    use rand::{Rng, SeedableRng};
+
+    /// Depth of a camera at the origin looking along +z into a corner: a floor below, a
+    /// wall ahead and a wall on the right, with Kinect-like noise and 1 cm steps.
+    fn corner_depth(camera: &Camera, seed: u64) -> Vec<f32> {
+        let planes = [
+            (DVec3::new(0.0, -1.0, 0.0), 1.2), // floor 1.2 m below (y down)
+            (DVec3::new(0.0, 0.0, -1.0), 3.0), // wall 3 m ahead
+            (DVec3::new(-1.0, 0.0, 0.0), 1.5), // wall 1.5 m to the right
+        ];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let k = camera.intrinsics;
+        (0..k.pixel_count())
+            .map(|p| {
+                let px = DVec2::new(
+                    (p % k.width as usize) as f64 + 0.5,
+                    (p / k.width as usize) as f64 + 0.5,
+                );
+                let ray = camera.ray_camera(px);
+                let z = planes
+                    .iter()
+                    .filter_map(|(n, d)| {
+                        let t = -d / n.dot(ray);
+                        (t > 0.0).then_some(t)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let noisy = z + 1.425e-3 * z * z * (rng.random::<f64>() * 2.0 - 1.0) * 1.7;
+                ((noisy / 0.005).round() * 0.005) as f32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_noisy_corner_segments_into_its_three_planes() {
+        let camera = Camera::new(Intrinsics::from_fov(160, 120, 60.0), glam::DMat4::IDENTITY);
+        let depth = corner_depth(&camera, 2);
+        let params = InitParams::default();
+        let seg = segment(&camera, &depth, &params);
+        let n = seg.labels.iter().copied().max().unwrap() + 1;
+        assert_eq!(n, 3, "{n} regions");
+        let labelled = seg.labels.iter().filter(|&&l| l >= 0).count();
+        assert!(
+            labelled as f64 > 0.9 * depth.len() as f64,
+            "{labelled} labelled"
+        );
+        // One label per surface, at the centre of each.
+        let at = |x: usize, y: usize| seg.labels[y * 160 + x];
+        assert_ne!(at(60, 110), at(60, 50));
+        assert_ne!(at(150, 50), at(60, 50));
+    }
+}

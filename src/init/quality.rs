@@ -1,0 +1,136 @@
+//! How well an initialization explains its own input, with no ground truth needed (what
+//! `topogs init` and `reconstruct` print on real captures): the share of each view's pixels
+//! with depth that lie on a plane, and how far the planes are from those pixels' depth.
+
+use glam::DVec2;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{plane_fit, InitResult};
+use crate::scene::Dataset;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ViewQuality {
+    pub name: String,
+    /// Pixels with a depth value.
+    pub depth_pixels: usize,
+    /// Of those, pixels labelled with a global plane.
+    pub planar_pixels: usize,
+    pub coverage: f64,
+    /// Median over its planar pixels of |depth (scale-corrected) - the plane's depth|, metres.
+    pub median_residual_m: f64,
+    /// The same against each region's own plane fitted in this view alone: the part of the
+    /// residual that is not pose or scale disagreement between views.
+    pub median_local_residual_m: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InitQuality {
+    pub views: Vec<ViewQuality>,
+    /// Median over the used views of their coverage.
+    pub median_coverage: f64,
+    pub min_coverage: f64,
+    pub max_coverage: f64,
+    /// Median over all planar pixels of all views of the depth residual, metres.
+    pub median_residual_m: f64,
+    /// The same against the regions' own per-view planes.
+    pub median_local_residual_m: f64,
+}
+
+impl std::fmt::Display for InitQuality {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "planes cover {:.0}% of the pixels with depth (median over views; {:.0}-{:.0}%), \
+             and fit their pixels' depth to {:.1} cm (median; each view's own region planes: \
+             {:.1} cm)",
+            100.0 * self.median_coverage,
+            100.0 * self.min_coverage,
+            100.0 * self.max_coverage,
+            100.0 * self.median_residual_m,
+            100.0 * self.median_local_residual_m,
+        )
+    }
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mid = values.len() / 2;
+    *values.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// Measures `result` against the depth of `dataset`'s views (the same views, in order).
+pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
+    let per_view: Vec<(ViewQuality, Vec<f64>, Vec<f64>)> = result
+        .views
+        .par_iter()
+        .filter(|v| v.skipped.is_none())
+        .filter_map(|v| {
+            let view = dataset.views.get(v.view)?;
+            let depth = view.depth.as_ref()?;
+            let labels = v.plane_labels();
+            if labels.len() != depth.len() {
+                return None;
+            }
+            let w = v.width as usize;
+            let scale = if v.depth_scale > 0.0 {
+                v.depth_scale
+            } else {
+                1.0
+            };
+            let residual = |pixel: DVec2, z: f64, normal: [f64; 3], d: f64| {
+                let n = glam::DVec3::from_array(normal);
+                plane_fit::plane_depth(&view.camera, pixel, n, d)
+                    .map_or(f64::INFINITY, |zp| (z - zp).abs())
+            };
+            let mut global = Vec::new();
+            let mut local = Vec::new();
+            let mut depth_pixels = 0;
+            for (p, (&z, &l)) in depth.iter().zip(&labels).enumerate() {
+                if !(z.is_finite() && z > 0.0) {
+                    continue;
+                }
+                depth_pixels += 1;
+                let Some(plane) = usize::try_from(l).ok().and_then(|l| result.planes.get(l)) else {
+                    continue;
+                };
+                let pixel = DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+                global.push(residual(pixel, z as f64 / scale, plane.normal, plane.d));
+                let own = usize::try_from(v.labels[p])
+                    .ok()
+                    .and_then(|r| v.regions.get(r))
+                    .and_then(|r| r.local_plane);
+                if let Some(own) = own {
+                    local.push(residual(pixel, z as f64, own.normal, own.d));
+                }
+            }
+            let planar_pixels = global.len();
+            let q = ViewQuality {
+                name: v.name.clone(),
+                depth_pixels,
+                planar_pixels,
+                coverage: planar_pixels as f64 / depth_pixels.max(1) as f64,
+                median_residual_m: median(&mut global.clone()),
+                median_local_residual_m: median(&mut local.clone()),
+            };
+            Some((q, global, local))
+        })
+        .collect();
+    let mut coverages: Vec<f64> = per_view.iter().map(|(q, _, _)| q.coverage).collect();
+    let mut all: Vec<f64> = per_view.iter().flat_map(|v| v.1.iter().copied()).collect();
+    let mut all_local: Vec<f64> = per_view.iter().flat_map(|v| v.2.iter().copied()).collect();
+    InitQuality {
+        median_coverage: median(&mut coverages),
+        min_coverage: coverages
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .min(1.0),
+        max_coverage: coverages.iter().copied().fold(0.0, f64::max),
+        median_residual_m: median(&mut all),
+        median_local_residual_m: median(&mut all_local),
+        views: per_view.into_iter().map(|(q, _, _)| q).collect(),
+    }
+}
