@@ -1,6 +1,7 @@
 //! File plumbing shared by every stage: JSON read with errors that name the file and the
 //! problem, atomic writes (temp file, fsync, rename) so a crash never leaves a half-written
-//! output or loses a previous save, PNG read/write at 8 and 16 bits, and float32 `.npy`.
+//! output or loses a previous save, PNG read/write at 8 and 16 bits (and JPEG read, for the
+//! RGB-D layouts that store colour so), and float32 `.npy`.
 //! Nothing here knows about scenes or models.
 
 use std::fs::{self, File};
@@ -132,24 +133,36 @@ fn open_image(path: &Path) -> Result<image::DynamicImage, IoError> {
         .map_err(|e| format_err(path, format!("corrupt or unsupported image: {e}")))
 }
 
-/// Reads any 8- or 16-bit colour or grey PNG as 8-bit RGB.
+/// Reads any 8- or 16-bit colour or grey PNG, or a JPEG, as 8-bit RGB.
 pub fn read_rgb8(path: &Path) -> Result<image::RgbImage, IoError> {
     Ok(open_image(path)?.to_rgb8())
 }
 
-/// Reads a single-channel 16-bit PNG (depth in mm, mask labels); refuses colour images so that
-/// a mislabelled file is not silently reinterpreted.
-pub fn read_gray16(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
-    let img = open_image(path)?;
-    match img {
-        image::DynamicImage::ImageLuma16(g) => {
-            let (w, h) = g.dimensions();
-            Ok((w, h, g.into_raw()))
-        }
-        image::DynamicImage::ImageLuma8(g) => {
-            let (w, h) = g.dimensions();
-            Ok((w, h, g.into_raw().into_iter().map(u16::from).collect()))
-        }
+/// A single-channel PNG with the bit depth it was stored at, so that a caller for whom 8 bits
+/// cannot be right (depth) can refuse it instead of reading 256 levels as millimetres.
+pub struct GrayImage {
+    pub width: u32,
+    pub height: u32,
+    pub bits: u8,
+    pub samples: Vec<u16>,
+}
+
+/// Reads a single-channel 8- or 16-bit PNG; refuses colour images so that a mislabelled file
+/// is not silently reinterpreted.
+pub fn read_gray(path: &Path) -> Result<GrayImage, IoError> {
+    match open_image(path)? {
+        image::DynamicImage::ImageLuma16(g) => Ok(GrayImage {
+            width: g.width(),
+            height: g.height(),
+            bits: 16,
+            samples: g.into_raw(),
+        }),
+        image::DynamicImage::ImageLuma8(g) => Ok(GrayImage {
+            width: g.width(),
+            height: g.height(),
+            bits: 8,
+            samples: g.into_raw().into_iter().map(u16::from).collect(),
+        }),
         other => Err(format_err(
             path,
             format!(
@@ -158,6 +171,23 @@ pub fn read_gray16(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
             ),
         )),
     }
+}
+
+/// Reads a single-channel PNG of labels (masks, plane ids); 8-bit labels are widened, as a
+/// label's value does not depend on the bit depth it was stored at.
+pub fn read_gray16(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
+    let g = read_gray(path)?;
+    Ok((g.width, g.height, g.samples))
+}
+
+/// Width and height from an image's header, without decoding its pixels.
+pub fn image_size(path: &Path) -> Result<(u32, u32), IoError> {
+    image::ImageReader::open(path)
+        .map_err(os(path))?
+        .with_guessed_format()
+        .map_err(|e| format_err(path, format!("cannot read image: {e}")))?
+        .into_dimensions()
+        .map_err(|e| format_err(path, format!("corrupt or unsupported image: {e}")))
 }
 
 /// A float32 array read from or written to `.npy` (little-endian, C order).

@@ -156,6 +156,7 @@ mod tests {
             root: None,
             views: Vec::new(),
             gt: None,
+            notes: Vec::new(),
         };
         Document::new(dataset, InitResult::default())
     }

@@ -433,6 +433,7 @@ mod tests {
             root: None,
             views: Vec::new(),
             gt: None,
+            notes: Vec::new(),
         };
         let w = TrainerWorker::spawn(
             ctx,

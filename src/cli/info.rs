@@ -1,9 +1,12 @@
 //! `topogs info DATASET`: what a dataset holds.
 
-use crate::scene::Dataset;
+use crate::scene::{Dataset, Layout};
 
 /// Print what a dataset holds: views, resolution, intrinsics, which priors are present,
 /// whether ground truth (gt/) exists, and the scene bounds.
+///
+/// Also the layout it was read as, and the loader's notes: rotations rounded in the file and
+/// made exact, frames skipped (lost tracking), default intrinsics assumed.
 ///
 /// Examples:
 ///   topogs info demo
@@ -11,7 +14,8 @@ use crate::scene::Dataset;
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct InfoArgs {
-    /// Dataset folder (transforms.json or sparse/0), a scene spec .json, or `demo`.
+    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes), a scene spec .json, or
+    /// `demo`.
     pub dataset: String,
 }
 
@@ -22,6 +26,9 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     println!("dataset    {}", d.name);
     if let Some(root) = &d.root {
         println!("folder     {}", root.display());
+        if let Some(layout) = Layout::detect(root) {
+            println!("layout     {}", layout.describe());
+        }
     } else {
         println!("folder     (generated in memory)");
     }
@@ -63,5 +70,8 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         "bounds     [{:.2}, {:.2}, {:.2}] .. [{:.2}, {:.2}, {:.2}] m",
         lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
     );
+    for n in &d.notes {
+        println!("note       {n}");
+    }
     Ok(())
 }

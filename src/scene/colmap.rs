@@ -1,15 +1,17 @@
 //! COLMAP sparse models (`sparse/0/cameras`, `images` as `.txt` or `.bin`): pinhole cameras
 //! (PINHOLE, SIMPLE_PINHOLE) and world-to-camera poses (quaternion w x y z, translation), which
-//! are OpenCV already. Other camera models are refused by name. Writers exist so that datasets
-//! can be converted and round trips tested; points are not used and written empty.
+//! are OpenCV already; quaternions a little off unit length are normalized and counted. Other
+//! camera models are refused by name. Writers exist so that datasets can be converted and round
+//! trips tested; points are not used and written empty.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DQuat, DVec3};
 
-use super::dataset::FrameRef;
-use super::priors::PriorPaths;
+use super::dataset::{FrameRef, Frames};
+use super::pose::{self, Corrections};
+use super::priors::{PriorPaths, DEFAULT_DEPTH_SCALE};
 use super::{invalid, Camera, Dataset, Intrinsics, SceneError};
 use crate::io::{self, IoError};
 
@@ -242,7 +244,7 @@ fn read_binary(dir: &Path) -> Result<(BTreeMap<i32, Intrinsics>, Vec<ImageEntry>
 }
 
 /// The frames of a COLMAP model folder (`sparse/0`), images under `<root>/images/`, by name.
-pub fn read(root: &Path, model_dir: &Path) -> Result<Vec<FrameRef>, SceneError> {
+pub fn read(root: &Path, model_dir: &Path) -> Result<Frames, SceneError> {
     let (cams, mut images) = if model_dir.join("cameras.bin").is_file() {
         read_binary(model_dir)?
     } else {
@@ -257,7 +259,8 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Vec<FrameRef>, SceneError> 
         return Err(invalid(&images_file, "the model has no images"));
     }
     images.sort_by(|a, b| a.name.cmp(&b.name));
-    images
+    let mut corrections = Corrections::default();
+    let frames = images
         .into_iter()
         .map(|e| {
             let k = *cams.get(&e.camera_id).ok_or_else(|| {
@@ -270,17 +273,9 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Vec<FrameRef>, SceneError> 
                 )
             })?;
             let [w, x, y, z] = e.q;
-            let qn = (w * w + x * x + y * y + z * z).sqrt();
-            if !qn.is_finite() || (qn - 1.0).abs() > 1e-3 {
-                return Err(invalid(
-                    &images_file,
-                    format!(
-                        "image {}: quaternion is not a unit rotation (|q| = {qn})",
-                        e.name
-                    ),
-                ));
-            }
-            let rotation = DMat3::from_quat(DQuat::from_xyzw(x, y, z, w).normalize());
+            let (rotation, deviation) = pose::rotation_from_quat(DQuat::from_xyzw(x, y, z, w))
+                .map_err(|p| invalid(&images_file, format!("image {}: {p}", e.name)))?;
+            corrections.add(deviation);
             let camera = Camera {
                 intrinsics: k,
                 rotation,
@@ -299,9 +294,14 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Vec<FrameRef>, SceneError> 
                 image_path,
                 camera,
                 priors: PriorPaths::default(),
+                depth_scale: DEFAULT_DEPTH_SCALE,
             })
         })
-        .collect()
+        .collect::<Result<_, SceneError>>()?;
+    Ok(Frames {
+        frames,
+        notes: corrections.note().into_iter().collect(),
+    })
 }
 
 fn quat_of(c: &Camera) -> [f64; 4] {

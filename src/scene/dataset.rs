@@ -41,6 +41,9 @@ pub struct Dataset {
     pub root: Option<PathBuf>,
     pub views: Vec<View>,
     pub gt: Option<GroundTruth>,
+    /// What the loader did that the user should hear about, one line each: rotations made
+    /// exact, frames skipped, defaults assumed. `topogs info` prints them.
+    pub notes: Vec<String>,
 }
 
 impl Dataset {
@@ -59,21 +62,64 @@ pub struct FrameRef {
     pub image_path: PathBuf,
     pub camera: super::Camera,
     pub priors: super::priors::PriorPaths,
+    /// Metres per unit of a 16-bit depth PNG.
+    pub depth_scale: f64,
+}
+
+/// What a format loader read: its frames in order and its notes for `Dataset::notes`.
+#[derive(Clone, Debug, Default)]
+pub struct Frames {
+    pub frames: Vec<FrameRef>,
+    pub notes: Vec<String>,
+}
+
+/// The on-disk layouts `Dataset::load` reads, in the order it tries them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    Nerfstudio,
+    Colmap,
+    ThreeDMatch,
+}
+
+impl Layout {
+    /// Which layout a folder holds, if any; the one test both `load` and `topogs info` use.
+    pub fn detect(root: &Path) -> Option<Layout> {
+        if root.join("transforms.json").is_file() {
+            Some(Layout::Nerfstudio)
+        } else if root.join("sparse").join("0").is_dir() {
+            Some(Layout::Colmap)
+        } else if threedmatch::is_layout(root) {
+            Some(Layout::ThreeDMatch)
+        } else {
+            None
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Layout::Nerfstudio => "nerfstudio transforms.json",
+            Layout::Colmap => "COLMAP sparse/0",
+            Layout::ThreeDMatch => "3DMatch / 7-Scenes (frame-*.color, .depth.png, .pose.txt)",
+        }
+    }
 }
 
 use std::path::Path;
 
 use rayon::prelude::*;
 
-use super::{colmap, invalid, nerfstudio, priors, SceneError};
+use super::{colmap, invalid, nerfstudio, priors, threedmatch, SceneError};
 use crate::io;
+
+const NOT_A_DATASET: &str = "not a dataset: expected transforms.json (nerfstudio), sparse/0/ \
+     (COLMAP) or frame-XXXXXX.color.png with .pose.txt (3DMatch / 7-Scenes) in this folder";
 
 /// Refuse images whose decoded size would exhaust memory before trying to decode them.
 const MAX_PIXELS: usize = 64 << 20;
 
 impl Dataset {
     /// `demo` (the built-in room, in memory), a scene spec `.json` (generated in memory), or a
-    /// dataset folder (nerfstudio `transforms.json` or COLMAP `sparse/0`).
+    /// dataset folder (nerfstudio `transforms.json`, COLMAP `sparse/0`, or 3DMatch / 7-Scenes).
     pub fn open(arg: &str) -> Result<Dataset, SceneError> {
         if arg == "demo" {
             return Dataset::demo();
@@ -94,17 +140,11 @@ impl Dataset {
         if !root.is_dir() {
             return Err(invalid(root, "no such dataset folder"));
         }
-        let transforms = root.join("transforms.json");
-        let sparse = root.join("sparse").join("0");
-        let frames = if transforms.is_file() {
-            nerfstudio::read(&transforms)?
-        } else if sparse.is_dir() {
-            colmap::read(root, &sparse)?
-        } else {
-            return Err(invalid(
-                root,
-                "not a dataset: expected transforms.json (nerfstudio) or sparse/0/ (COLMAP) in this folder",
-            ));
+        let Frames { frames, notes } = match Layout::detect(root) {
+            Some(Layout::Nerfstudio) => nerfstudio::read(&root.join("transforms.json"))?,
+            Some(Layout::Colmap) => colmap::read(root, &root.join("sparse").join("0"))?,
+            Some(Layout::ThreeDMatch) => threedmatch::read(root)?,
+            None => return Err(invalid(root, NOT_A_DATASET)),
         };
         let views: Vec<View> = frames
             .into_par_iter()
@@ -121,6 +161,7 @@ impl Dataset {
             root: Some(root.to_path_buf()),
             views,
             gt,
+            notes,
         })
     }
 
@@ -235,7 +276,7 @@ fn load_view(root: &Path, f: FrameRef) -> Result<View, SceneError> {
         depth: p
             .depth
             .as_deref()
-            .map(|p| priors::read_depth(p, size))
+            .map(|p| priors::read_depth(p, size, f.depth_scale))
             .transpose()?,
         normals: p
             .normals

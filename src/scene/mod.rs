@@ -7,11 +7,13 @@ pub mod camera;
 pub mod colmap;
 pub mod dataset;
 pub mod nerfstudio;
+pub mod pose;
 pub mod priors;
 pub mod synthetic;
+pub mod threedmatch;
 
 pub use camera::{Camera, Intrinsics};
-pub use dataset::{Dataset, GroundTruth, View};
+pub use dataset::{Dataset, GroundTruth, Layout, View};
 
 use crate::io::IoError;
 

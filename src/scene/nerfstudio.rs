@@ -1,14 +1,17 @@
 //! nerfstudio `transforms.json`: shared or per-frame pinhole intrinsics and OpenGL
 //! camera-to-world matrices (x right, y up, z backward), converted here to OpenCV
-//! world-to-camera. Distortion coefficients other than zero are refused, not ignored.
+//! world-to-camera. Distortion coefficients other than zero are refused, not ignored. Rotations
+//! rounded in the file are made exact (`pose`); `depth_unit_scale_factor` (metres per depth PNG
+//! unit, default 0.001) is carried to the depth reader.
 
 use std::path::Path;
 
 use glam::{DMat4, DVec4};
 use serde::{Deserialize, Serialize};
 
-use super::dataset::FrameRef;
-use super::priors::PriorPaths;
+use super::dataset::{FrameRef, Frames};
+use super::pose::{self, Corrections};
+use super::priors::{PriorPaths, DEFAULT_DEPTH_SCALE};
 use super::{invalid, Camera, Dataset, Intrinsics, SceneError};
 use crate::io;
 
@@ -52,6 +55,9 @@ struct Frame {
 struct Transforms {
     #[serde(flatten)]
     shared: Shared,
+    /// Metres per unit of the 16-bit depth PNGs (nerfstudio's name and default, 0.001).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    depth_unit_scale_factor: Option<f64>,
     frames: Vec<Frame>,
 }
 
@@ -126,13 +132,25 @@ fn intrinsics(
 }
 
 /// The frames of a `transforms.json`, in file order.
-pub fn read(path: &Path) -> Result<Vec<FrameRef>, SceneError> {
+pub fn read(path: &Path) -> Result<Frames, SceneError> {
     let t: Transforms = io::read_json(path)?;
     let root = path.parent().unwrap_or(Path::new("."));
     if t.frames.is_empty() {
         return Err(invalid(path, "the frame list is empty"));
     }
-    t.frames
+    let depth_scale = match t.depth_unit_scale_factor {
+        None => DEFAULT_DEPTH_SCALE,
+        Some(s) if s.is_finite() && s > 0.0 => s,
+        Some(s) => {
+            return Err(invalid(
+                path,
+                format!("depth_unit_scale_factor must be a positive number of metres per depth unit, is {s}"),
+            ))
+        }
+    };
+    let mut corrections = Corrections::default();
+    let frames = t
+        .frames
         .iter()
         .enumerate()
         .map(|(i, f)| {
@@ -152,20 +170,9 @@ pub fn read(path: &Path) -> Result<Vec<FrameRef>, SceneError> {
                 }
             };
             let c2w_gl = DMat4::from_cols(row(0), row(1), row(2), row(3)).transpose();
-            if !c2w_gl.is_finite() {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "frame {i} ({}): pose has a NaN or infinite entry",
-                        f.file_path
-                    ),
-                ));
-            }
-            let w2c = (c2w_gl * GL_FROM_CV).inverse();
-            let camera = Camera::new(k, w2c);
-            camera
-                .validate()
+            let (camera, deviation) = pose::camera_from_c2w(k, c2w_gl * GL_FROM_CV)
                 .map_err(|p| invalid(path, format!("frame {i} ({}): {p}", f.file_path)))?;
+            corrections.add(deviation);
             let image_path = root.join(&f.file_path);
             let name = image_path
                 .file_stem()
@@ -181,22 +188,50 @@ pub fn read(path: &Path) -> Result<Vec<FrameRef>, SceneError> {
                 image_path,
                 camera,
                 priors: explicit,
+                depth_scale,
             })
         })
-        .collect()
+        .collect::<Result<_, SceneError>>()?;
+    Ok(Frames {
+        frames,
+        notes: corrections.note().into_iter().collect(),
+    })
+}
+
+/// One frame of a `transforms.json` to write: its image at `images/<name>.png` and, when
+/// `depth`, its depth at `depth/<name>.png` (16-bit millimetres).
+pub struct Entry<'a> {
+    pub name: &'a str,
+    pub camera: Camera,
+    pub depth: bool,
 }
 
 /// Writes `transforms.json` for a dataset whose images live at `images/<name>.png`.
 pub fn write(path: &Path, dataset: &Dataset) -> Result<(), SceneError> {
-    let frames = dataset
+    let entries: Vec<Entry> = dataset
         .views
         .iter()
-        .map(|v| {
-            let k = v.camera.intrinsics;
-            let c2w_gl = v.camera.camera_to_world() * GL_FROM_CV;
+        .map(|v| Entry {
+            name: &v.name,
+            camera: v.camera,
+            depth: v.depth.is_some(),
+        })
+        .collect();
+    write_entries(path, &entries)
+}
+
+/// Writes `transforms.json` for frames laid out as `Entry` says. Depth is named per frame
+/// (`depth_file_path`) with its unit, so that nerfstudio itself reads it too, not only our
+/// stem matching.
+pub fn write_entries(path: &Path, entries: &[Entry]) -> Result<(), SceneError> {
+    let frames = entries
+        .iter()
+        .map(|e| {
+            let k = e.camera.intrinsics;
+            let c2w_gl = e.camera.camera_to_world() * GL_FROM_CV;
             let rows = (0..4).map(|r| c2w_gl.row(r).to_array().to_vec()).collect();
             Frame {
-                file_path: format!("images/{}.png", v.name),
+                file_path: format!("images/{}.png", e.name),
                 transform_matrix: rows,
                 intrinsics: Shared {
                     fl_x: Some(k.fx),
@@ -207,7 +242,7 @@ pub fn write(path: &Path, dataset: &Dataset) -> Result<(), SceneError> {
                     h: Some(k.height as f64),
                     ..Shared::default()
                 },
-                depth_file_path: None,
+                depth_file_path: e.depth.then(|| format!("depth/{}.png", e.name)),
                 mask_path: None,
                 normal_file_path: None,
             }
@@ -218,6 +253,7 @@ pub fn write(path: &Path, dataset: &Dataset) -> Result<(), SceneError> {
             camera_model: Some("OPENCV".into()),
             ..Shared::default()
         },
+        depth_unit_scale_factor: Some(DEFAULT_DEPTH_SCALE),
         frames,
     };
     let value = serde_json::to_value(&t).expect("plain data");

@@ -1,5 +1,6 @@
 //! Reading priors that sit next to the images, matched by file stem (DESIGN section 4):
-//! `depth/` (16-bit PNG millimetres or float32 `.npy` metres; 0 or NaN = unknown), `normals/`
+//! `depth/` (16-bit PNG, millimetres unless the dataset gives its unit, 0 or 65535 = unknown;
+//! or float32 `.npy` metres, 0 or NaN = unknown; 8-bit PNG refused), `normals/`
 //! (float32 HxWx3 `.npy` or 8-bit PNG (n+1)/2, camera frame), `masks/` (16-bit PNG labels).
 //! Each prior must match its image's size; a mismatch names the prior's file.
 
@@ -60,8 +61,18 @@ fn check_size(
     Ok(())
 }
 
-/// Depth in metres, 0 where unknown.
-pub fn read_depth(path: &Path, size: (u32, u32)) -> Result<Vec<f32>, SceneError> {
+/// Metres per unit of a 16-bit depth PNG when the dataset does not say: millimetres, the unit
+/// of every RGB-D layout we read except TUM's (which the importer converts).
+pub const DEFAULT_DEPTH_SCALE: f64 = 1e-3;
+
+/// The 16-bit value that 7-Scenes and other Kinect tools write where the sensor saw nothing;
+/// read as 65.535 m it would put a wall of points at the far end of every hole.
+pub const DEPTH_NONE_U16: u16 = u16::MAX;
+
+/// Depth in metres, 0 where unknown. `png_scale` is metres per unit of a 16-bit PNG (nerfstudio's
+/// `depth_unit_scale_factor`); 0 and 65535 are unknown. `.npy` is metres, non-finite or
+/// non-positive values unknown.
+pub fn read_depth(path: &Path, size: (u32, u32), png_scale: f64) -> Result<Vec<f32>, SceneError> {
     if is_npy(path) {
         let a = io::read_npy_f32(path)?;
         let (h, w) = match a.shape[..] {
@@ -79,9 +90,42 @@ pub fn read_depth(path: &Path, size: (u32, u32)) -> Result<Vec<f32>, SceneError>
             .map(|v| if v.is_finite() && v > 0.0 { v } else { 0.0 })
             .collect())
     } else {
-        let (w, h, v) = io::read_gray16(path)?;
-        check_size(path, "depth map", (w as usize, h as usize), size)?;
-        Ok(v.into_iter().map(|mm| mm as f32 * 1e-3).collect())
+        let g = io::read_gray(path)?;
+        if g.bits != 16 {
+            return Err(invalid(
+                path,
+                "depth PNG is 8-bit, which holds 256 levels, not depth: write depth as a 16-bit \
+                 grey PNG in millimetres (0 = no depth), e.g. numpy \
+                 (depth_m * 1000).astype(np.uint16), or as a float32 .npy in metres",
+            ));
+        }
+        check_size(
+            path,
+            "depth map",
+            (g.width as usize, g.height as usize),
+            size,
+        )?;
+        Ok(g.samples
+            .into_iter()
+            .map(|v| {
+                if v == DEPTH_NONE_U16 {
+                    0.0
+                } else {
+                    (v as f64 * png_scale) as f32
+                }
+            })
+            .collect())
+    }
+}
+
+/// Metres to the 16-bit millimetre PNG that `read_depth` reads back: unknown stays 0, and a
+/// depth too far for 16 bits becomes unknown too, since clamping it would invent a surface.
+pub fn depth_to_mm(z: f32) -> u16 {
+    let mm = (z * 1000.0).round();
+    if mm.is_finite() && mm > 0.0 && mm < DEPTH_NONE_U16 as f32 {
+        mm as u16
+    } else {
+        0
     }
 }
 
@@ -137,10 +181,7 @@ pub fn write_view_priors(root: &Path, view: &super::View) -> Result<(), SceneErr
     if let Some(d) = &view.depth {
         io::create_dir_all(&root.join("depth"))?;
         // Millimetres in 16 bits: up to 65 m, which covers any indoor scene.
-        let mm: Vec<u16> = d
-            .iter()
-            .map(|z| (z * 1000.0).round().clamp(0.0, 65535.0) as u16)
-            .collect();
+        let mm: Vec<u16> = d.iter().map(|&z| depth_to_mm(z)).collect();
         io::write_gray16_png(
             &root.join("depth").join(format!("{}.png", view.name)),
             w,

@@ -353,6 +353,7 @@ mod tests {
             root: None,
             views: vec![view],
             gt: None,
+            notes: Vec::new(),
         };
         (ds, init)
     }

@@ -98,6 +98,7 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
         root: None,
         views,
         gt: Some(gt),
+        notes: Vec::new(),
     };
     Ok(Synthetic {
         dataset,
