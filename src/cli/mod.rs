@@ -6,6 +6,7 @@ mod assemble;
 mod bench;
 mod eval;
 mod gui;
+mod import;
 mod info;
 mod init;
 mod reconstruct;
@@ -19,9 +20,10 @@ use clap::{Parser, Subcommand};
 /// TopoGS Studio: reconstruct a connected planar model (planes, edges, corners) of an indoor
 /// scene from posed photos.
 ///
-/// DATASET arguments take a folder (nerfstudio transforms.json or COLMAP sparse/0, with optional
-/// depth/, normals/ and masks/ priors), a scene spec .json (generated in memory), or the word
-/// `demo` for the built-in demo room.
+/// DATASET arguments take a folder (nerfstudio transforms.json, COLMAP sparse/0, or the 3DMatch /
+/// 7-Scenes frame-XXXXXX.color.png/.depth.png/.pose.txt layout, with optional depth/, normals/
+/// and masks/ priors), a scene spec .json (generated in memory), or the word `demo` for the
+/// built-in demo room. `topogs import` converts TUM RGB-D and ScanNet into such a folder.
 ///
 /// With no command, opens the desktop app on the demo room.
 ///
@@ -48,6 +50,7 @@ pub enum Command {
     Screenshot(gui::ScreenshotArgs),
     Synth(synth::SynthArgs),
     Info(info::InfoArgs),
+    Import(import::ImportArgs),
     Init(init::InitArgs),
     Reconstruct(reconstruct::ReconstructArgs),
     Assemble(assemble::AssembleArgs),
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
         Some(Command::Screenshot(a)) => gui::screenshot(a),
         Some(Command::Synth(a)) => synth::run(a),
         Some(Command::Info(a)) => info::run(a),
+        Some(Command::Import(a)) => import::run(a),
         Some(Command::Init(a)) => init::run(a),
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Eval(a)) => eval::run(a),

@@ -6,11 +6,14 @@
 pub mod camera;
 pub mod colmap;
 pub mod dataset;
+pub mod import;
 pub mod nerfstudio;
 pub mod pose;
 pub mod priors;
+pub mod scannet;
 pub mod synthetic;
 pub mod threedmatch;
+pub mod tum;
 
 pub use camera::{Camera, Intrinsics};
 pub use dataset::{Dataset, GroundTruth, Layout, View};
