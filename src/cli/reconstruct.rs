@@ -26,7 +26,8 @@ use crate::train::{metrics, plane_params, ply_out, StepStats, StepTimings, Train
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct ReconstructArgs {
-    /// Dataset folder (transforms.json or sparse/0 with depth priors), or `demo`.
+    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes, with depth priors), or
+    /// `demo`.
     pub dataset: String,
     /// Output folder (created).
     #[arg(long)]
