@@ -6,12 +6,17 @@
 pub mod camera;
 pub mod colmap;
 pub mod dataset;
+pub mod import;
 pub mod nerfstudio;
+pub mod pose;
 pub mod priors;
+pub mod scannet;
 pub mod synthetic;
+pub mod threedmatch;
+pub mod tum;
 
 pub use camera::{Camera, Intrinsics};
-pub use dataset::{Dataset, GroundTruth, View};
+pub use dataset::{Dataset, GroundTruth, Layout, View};
 
 use crate::io::IoError;
 
