@@ -180,3 +180,53 @@ fn mask_prior(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::synthetic::{generate_full, SceneSpec};
+
+    /// FNV-1a over the bits of every generated prior and image, so that a change anywhere in
+    /// the metric path shows up as a different number.
+    fn fingerprint(name: &str) -> u64 {
+        let mut spec = SceneSpec::builtin(name).unwrap();
+        spec.cameras.count = 3;
+        spec.cameras.width = 64;
+        spec.cameras.height = 48;
+        let s = generate_full(&spec).unwrap();
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |bytes: &[u8]| {
+            for b in bytes {
+                h = (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for v in &s.dataset.views {
+            eat(v.image.as_raw());
+            for z in v.depth.as_ref().unwrap() {
+                eat(&z.to_bits().to_le_bytes());
+            }
+            for n in v.normals.as_ref().unwrap() {
+                for c in n {
+                    eat(&c.to_bits().to_le_bytes());
+                }
+            }
+            for m in v.mask.as_ref().unwrap() {
+                eat(&m.to_le_bytes());
+            }
+        }
+        h
+    }
+
+    /// The metric (monocular-network) priors of the built-in rooms are bit-identical to what
+    /// the generator made before the sensor model existed: the numbers were taken at that
+    /// commit (eb16222), so tests and snapshots downstream keep their inputs.
+    #[test]
+    fn metric_priors_of_builtin_rooms_are_unchanged() {
+        for (name, want) in [
+            ("demo_room", 0xca2e_adc5_05e9_283e),
+            ("l_room", 0xd542_358c_4677_8b42),
+            ("cluttered", 0x69e0_c683_0751_98d9),
+        ] {
+            assert_eq!(fingerprint(name), want, "{name}: generated views changed");
+        }
+    }
+}
