@@ -1,11 +1,12 @@
 //! The synthetic scene generator, the built-in default dataset: a room with boxes from a scene
 //! spec, cameras placed inside it, a CPU ray caster for images and exact buffers, priors that
-//! imitate monocular networks and SAM, and exact ground truth (`StructuredModel`, mesh, per-view
-//! plane ids). Produces an ordinary `Dataset`, so every later stage treats it like real data.
+//! imitate monocular networks and SAM (or a structured-light RGB-D sensor's depth), and exact
+//! ground truth (`StructuredModel`, mesh, per-view plane ids). Produces an ordinary `Dataset`, so every later stage treats it like real data.
 
 pub mod cameras;
 pub mod noise;
 pub mod render;
+pub mod sensor;
 pub mod spec;
 pub mod texture;
 pub mod truth;
@@ -82,8 +83,8 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
                 camera: *cam,
                 image,
                 depth: Some(p.depth),
-                normals: Some(p.normals),
-                mask: Some(p.mask),
+                normals: p.normals,
+                mask: p.mask,
             }
         })
         .collect();

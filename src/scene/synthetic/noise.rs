@@ -1,5 +1,5 @@
 //! Priors that imitate what a monocular depth/normal network and a SAM-like segmenter give,
-//! made from the exact render: depth with a per-view scale error, a smooth low-frequency warp,
+//! made from the exact render (depth from an RGB-D sensor instead is `sensor`'s): depth with a per-view scale error, a smooth low-frequency warp,
 //! per-pixel noise and blurred depth edges; normals with angular noise; instance masks from the
 //! true plane ids with jittered boundaries and per-view arbitrary labels (optionally all walls in
 //! one label, so that init must split them by normal).
@@ -7,9 +7,10 @@
 use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr_lite::normal;
+pub(super) use rand_distr_lite::normal;
 
 use super::render::Render;
+use super::sensor;
 use super::spec::PriorSpec;
 use super::texture::value_noise;
 use crate::scene::Camera;
@@ -26,8 +27,10 @@ mod rand_distr_lite {
 
 pub struct Priors {
     pub depth: Vec<f32>,
-    pub normals: Vec<[f32; 3]>,
-    pub mask: Vec<u16>,
+    /// None when the spec asks for no normal prior (`priors.normals: false`).
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// None when the spec asks for no masks (`priors.masks: false`).
+    pub mask: Option<Vec<u16>>,
 }
 
 pub fn make(
@@ -42,10 +45,21 @@ pub fn make(
         camera.intrinsics.width as usize,
         camera.intrinsics.height as usize,
     );
+    // The metric path draws depth, normals and masks from one stream in this order, which
+    // keeps the built-in rooms' priors bit-identical to earlier versions.
+    let depth = if spec.depth_model == "sensor" {
+        sensor::depth(render, camera, &spec.sensor, seed)
+    } else {
+        depth_prior(render, w, h, spec, &mut rng)
+    };
     Priors {
-        depth: depth_prior(render, w, h, spec, &mut rng),
-        normals: normal_prior(render, camera, spec, &mut rng),
-        mask: mask_prior(render, w, h, spec, plane_is_wall, &mut rng),
+        depth,
+        normals: spec
+            .normals
+            .then(|| normal_prior(render, camera, spec, &mut rng)),
+        mask: spec
+            .masks
+            .then(|| mask_prior(render, w, h, spec, plane_is_wall, &mut rng)),
     }
 }
 

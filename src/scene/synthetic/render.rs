@@ -4,6 +4,7 @@
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
+use super::texture::Material;
 use super::truth::Truth;
 use super::world::{point_in_ring, World};
 use crate::scene::Camera;
@@ -17,6 +18,9 @@ pub struct Render {
     pub normal: Vec<DVec3>,
     /// Model plane id, -1 where nothing is hit.
     pub plane: Vec<i32>,
+    /// Luminance of the surface's albedo (before lighting), 0 where nothing is hit: the
+    /// sensor model drops depth on dark materials.
+    pub albedo: Vec<f32>,
 }
 
 /// The model plane a hit on a face belongs to: one candidate is the usual case; a face split
@@ -41,8 +45,8 @@ fn plane_of_hit(truth: &Truth, face: usize, point: DVec3) -> i32 {
     }
 }
 
-/// Colour, depth and normal of one pixel's hit.
-type Shaded = ([u8; 3], f32, DVec3);
+/// Colour, depth, normal and albedo luminance of one pixel's hit.
+type Shaded = ([u8; 3], f32, DVec3, f32);
 
 pub fn render(world: &World, truth: &Truth, camera: &Camera, light: DVec3) -> Render {
     let k = camera.intrinsics;
@@ -68,7 +72,7 @@ pub fn render(world: &World, truth: &Truth, camera: &Camera, light: DVec3) -> Re
                     let rgb = [c.x.round() as u8, c.y.round() as u8, c.z.round() as u8];
                     // Camera z of the hit equals t, since the ray direction has camera z = 1.
                     (
-                        Some((rgb, hit.t as f32, n)),
+                        Some((rgb, hit.t as f32, n, Material::luminance(albedo) as f32)),
                         plane_of_hit(truth, hit.face, hit.point),
                     )
                 })
@@ -80,10 +84,12 @@ pub fn render(world: &World, truth: &Truth, camera: &Camera, light: DVec3) -> Re
         depth: Vec::with_capacity(w * h),
         normal: Vec::with_capacity(w * h),
         plane: Vec::with_capacity(w * h),
+        albedo: Vec::with_capacity(w * h),
     };
     for (px, plane) in rows.into_iter().flatten() {
-        let (rgb, depth, normal) = px.unwrap_or(([0, 0, 0], 0.0, DVec3::ZERO));
+        let (rgb, depth, normal, albedo) = px.unwrap_or(([0, 0, 0], 0.0, DVec3::ZERO, 0.0));
         out.rgb.push(rgb);
+        out.albedo.push(albedo);
         out.depth.push(depth);
         out.normal.push(normal);
         out.plane.push(plane);

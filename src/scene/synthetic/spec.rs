@@ -102,31 +102,140 @@ fn default_layout() -> String {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PriorSpec {
-    /// Per-pixel depth noise, relative to depth (0.01 = 1%).
+    /// `metric` (what a monocular depth network gives: the fields below up to
+    /// `depth_edge_blur_px`) or `sensor` (a structured-light RGB-D camera: `sensor`).
+    pub depth_model: String,
+    /// Per-pixel depth noise, relative to depth (0.01 = 1%). Metric model only.
     pub depth_noise: f64,
-    /// Standard deviation of each view's depth scale error.
+    /// Standard deviation of each view's depth scale error. Metric model only.
     pub depth_scale_jitter: f64,
-    /// Amplitude of the smooth low-frequency relative depth warp.
+    /// Amplitude of the smooth low-frequency relative depth warp. Metric model only.
     pub depth_warp: f64,
     /// Radius (px) over which depth discontinuities are blurred, as monocular networks do.
+    /// Metric model only.
     pub depth_edge_blur_px: u32,
+    /// Whether views carry a normal prior (a real RGB-D capture has none).
+    pub normals: bool,
     pub normal_noise_deg: f64,
+    /// Whether views carry instance masks.
+    pub masks: bool,
     pub mask_boundary_jitter_px: f64,
     /// Give all room walls of a view one mask label, as SAM often does.
     pub merge_walls_in_masks: bool,
+    /// The structured-light sensor's parameters (used when `depth_model` is `sensor`).
+    pub sensor: SensorSpec,
 }
 
 impl Default for PriorSpec {
     fn default() -> Self {
         PriorSpec {
+            depth_model: "metric".into(),
             depth_noise: 0.01,
             depth_scale_jitter: 0.03,
             depth_warp: 0.02,
             depth_edge_blur_px: 1,
+            normals: true,
             normal_noise_deg: 4.0,
+            masks: true,
             mask_boundary_jitter_px: 1.0,
             merge_walls_in_masks: false,
+            sensor: SensorSpec::default(),
         }
+    }
+}
+
+/// A Kinect-v1-like structured-light depth camera (`sensor` module). The defaults are the
+/// published Kinect figures (`shared/REAL_DATA_NOTES.md` section 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSpec {
+    /// Axial noise at 1 m (m), the standard deviation of the output's error including
+    /// quantization; it grows as z^2, i.e. it is constant in disparity (Khoshelham &
+    /// Elberink 2012: 1.425e-3, measured on the sensor's quantized output).
+    pub noise_1m_m: f64,
+    /// Disparity quantization as the depth step at 1 m (m); the step grows as z^2
+    /// (the Kinect's raw-disparity fit: 3.07e-3). 0 leaves depth continuous.
+    pub step_1m_m: f64,
+    /// Radius (px) of the square over which the disparity noise is correlated, as the
+    /// sensor's block matching correlates neighbouring pixels; 0 gives independent pixels.
+    pub noise_blob_px: u32,
+    /// Projector-camera baseline (m), projector to the camera's right (+x) as on the
+    /// Kinect: background beside the left side of a foreground edge gets no depth. 0: no
+    /// shadows.
+    pub baseline_m: f64,
+    /// Shift of the depth map against the colour image (px, x then y), as an imperfect
+    /// depth-to-colour calibration leaves it.
+    pub misregistration_px: [i32; 2],
+    /// Nearer than this the sensor returns no depth (m).
+    pub min_range_m: f64,
+    /// Farther than this the sensor returns no depth (m).
+    pub max_range_m: f64,
+    /// Angles between surface normal and viewing ray (degrees) over which the share of
+    /// pixels without depth ramps from 0 to 1.
+    pub grazing_deg: [f64; 2],
+    /// Surfaces whose albedo luminance is below this (the `dark` material) absorb the
+    /// projector's infrared pattern.
+    pub dark_albedo: f64,
+    /// The share of such surfaces' pixels without depth; the holes come in blobs.
+    pub dark_dropout: f64,
+    /// Chance that a pixel within 1 px of a depth discontinuity takes a mix of the
+    /// foreground and background depth (a flying pixel).
+    pub flying_pixels: f64,
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        SensorSpec {
+            noise_1m_m: 1.425e-3,
+            step_1m_m: 3.07e-3,
+            noise_blob_px: 1,
+            baseline_m: 0.075,
+            misregistration_px: [2, 1],
+            min_range_m: 0.5,
+            max_range_m: 6.0,
+            grazing_deg: [70.0, 85.0],
+            dark_albedo: 0.12,
+            dark_dropout: 0.8,
+            flying_pixels: 0.5,
+        }
+    }
+}
+
+impl SensorSpec {
+    /// Checks the sensor parameters; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let in_range = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!(
+                    "priors.sensor.{name} {v} is out of range ({lo} to {hi})"
+                ))
+            }
+        };
+        in_range("noise_1m_m", self.noise_1m_m, 0.0, 0.1)?;
+        in_range("step_1m_m", self.step_1m_m, 0.0, 0.1)?;
+        if self.noise_blob_px > 8 {
+            return Err(format!(
+                "priors.sensor.noise_blob_px {} is out of range (0 to 8)",
+                self.noise_blob_px
+            ));
+        }
+        in_range("baseline_m", self.baseline_m, 0.0, 1.0)?;
+        if self.misregistration_px.iter().any(|v| v.abs() > 64) {
+            return Err(format!(
+                "priors.sensor.misregistration_px {:?} is out of range (-64 to 64 px)",
+                self.misregistration_px
+            ));
+        }
+        in_range("min_range_m", self.min_range_m, 0.0, 100.0)?;
+        in_range("max_range_m", self.max_range_m, self.min_range_m, 1000.0)?;
+        let [g0, g1] = self.grazing_deg;
+        in_range("grazing_deg[0]", g0, 0.0, 90.0)?;
+        in_range("grazing_deg[1]", g1, g0, 90.0)?;
+        in_range("dark_albedo", self.dark_albedo, 0.0, 1.0)?;
+        in_range("dark_dropout", self.dark_dropout, 0.0, 1.0)?;
+        in_range("flying_pixels", self.flying_pixels, 0.0, 1.0)
     }
 }
 
@@ -144,7 +253,7 @@ const BUILTIN: &[(&str, &str)] = &[
 ];
 
 pub const MATERIALS: &[&str] = &[
-    "plaster", "wood", "plain", "checker", "brick", "fabric", "random",
+    "plaster", "wood", "plain", "checker", "brick", "fabric", "dark", "random",
 ];
 
 impl SceneSpec {
@@ -298,7 +407,13 @@ impl SceneSpec {
         if finite.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err("priors: noise levels must be finite and non-negative".into());
         }
-        Ok(())
+        if p.depth_model != "metric" && p.depth_model != "sensor" {
+            return Err(format!(
+                "priors.depth_model '{}' is unknown (use metric or sensor)",
+                p.depth_model
+            ));
+        }
+        p.sensor.validate()
     }
 }
 

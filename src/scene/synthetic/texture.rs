@@ -13,6 +13,9 @@ pub enum Pattern {
     Checker,
     Brick,
     Fabric,
+    /// Black, IR-absorbing (leather, a television): the structured-light sensor sees little
+    /// of it. Never drawn by `random`, so existing scenes keep their looks.
+    Dark,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,6 +37,7 @@ impl Material {
             "checker" => (Pattern::Checker, DVec3::new(0.75, 0.72, 0.70)),
             "brick" => (Pattern::Brick, DVec3::new(0.66, 0.33, 0.25)),
             "fabric" => (Pattern::Fabric, DVec3::new(0.35, 0.45, 0.62)),
+            "dark" => (Pattern::Dark, DVec3::new(0.06, 0.06, 0.07)),
             _ => {
                 let patterns = [
                     Pattern::Checker,
@@ -95,12 +99,20 @@ impl Material {
                     0.9 + 0.2 * hash2(row as i64, ((q.x + shift) / 0.2).floor() as i64, s)
                 }
             }
+            // A faint grain keeps some photometric texture on the otherwise black surface.
+            Pattern::Dark => 1.0 + 0.4 * (value_noise(q * 12.0, s) - 0.5),
             Pattern::Fabric => {
                 0.9 + 0.15 * (value_noise(q * 30.0, s) - 0.5)
                     + 0.1 * (q.x * 60.0).sin() * (q.y * 60.0).sin()
             }
         };
         (self.base * f).clamp(DVec3::ZERO, DVec3::ONE)
+    }
+
+    /// Rec. 709 luminance of the albedo: what decides whether the sensor's infrared pattern
+    /// comes back (a stand-in, as the materials have no infrared reflectance of their own).
+    pub fn luminance(albedo: DVec3) -> f64 {
+        albedo.dot(DVec3::new(0.2126, 0.7152, 0.0722))
     }
 }
 
