@@ -8,7 +8,7 @@ use glam::{DVec2, DVec3};
 use topogs::model::geometry::PlaneFrame;
 use topogs::scene::synthetic::{self, SceneSpec};
 
-const SCENES: [&str; 3] = ["demo_room", "l_room", "cluttered"];
+const SCENES: [&str; 4] = ["demo_room", "l_room", "cluttered", "sensor_room"];
 
 fn plane_eq(model: &topogs::model::StructuredModel, id: usize) -> (DVec3, f64) {
     let p = &model.planes[model.plane_index(id).unwrap()];
@@ -159,8 +159,12 @@ fn geometry_seen_in_two_views_has_one_plane_id() {
                     let Some(hit) = s.world.intersect(ob, db) else {
                         continue;
                     };
-                    if (hit.point - x).length() > 1e-4 {
-                        continue; // occluded in b
+                    // x comes from f32 depth, within about 1e-6 m of the surface; a hit farther
+                    // off is a different point: occluded in b, even by the same box when x lies
+                    // a hair below its top edge and b's ray clips the top (0.07 mm off, seen in
+                    // sensor_room).
+                    if (hit.point - x).length() > 1e-5 {
+                        continue;
                     }
                     total += 1;
                     let planes = &s.planes_from_face[hit.face];

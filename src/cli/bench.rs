@@ -19,13 +19,14 @@ use crate::train::TrainConfig;
 /// (topology F-scores) of the paper, and the seconds each stage took.
 ///
 /// Examples:
-///   topogs bench                                  (the three built-in scenes, 6000 iterations)
+///   topogs bench                                  (demo_room, l_room, cluttered; 6000 iterations)
 ///   topogs bench demo_room --iters 1500 --ablate  (adds the "w/o Topo" and "w/o Geom" rows)
 ///   topogs bench assets/scenes/l_room.json --iters 0   (initial planes only, seconds)
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct BenchArgs {
-    /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered); default: all three.
+    /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered, sensor_room);
+    /// default: demo_room, l_room, cluttered.
     pub scenes: Vec<String>,
     /// Write every scene's metrics here as JSON: {scene: {row: metrics}}.
     #[arg(long)]
@@ -56,7 +57,7 @@ fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let names: Vec<String> = if args.scenes.is_empty() {
-        SceneSpec::builtin_names()
+        SceneSpec::bench_default_names()
             .into_iter()
             .map(String::from)
             .collect()

@@ -16,7 +16,7 @@ use anyhow::Context;
 #[command(verbatim_doc_comment)]
 pub struct SynthArgs {
     /// Scene spec JSON (format: DESIGN section 4 / README), or the name of a built-in scene:
-    /// demo, demo_room, l_room, cluttered.
+    /// demo, demo_room, l_room, cluttered, sensor_room (Kinect-like depth, no normals or masks).
     pub spec: String,
     /// Output dataset folder (created; files of the same name are replaced).
     #[arg(long)]

@@ -250,7 +250,16 @@ const BUILTIN: &[(&str, &str)] = &[
         "cluttered",
         include_str!("../../../assets/scenes/cluttered.json"),
     ),
+    (
+        "sensor_room",
+        include_str!("../../../assets/scenes/sensor_room.json"),
+    ),
 ];
+
+/// The built-in scenes `topogs bench` runs when given none: the rooms with network-like
+/// priors the paper's tables describe. `sensor_room` (structured-light depth, 640x480) is left
+/// out, as it would multiply the default bench's time and is not what the tables measure.
+const BENCH_DEFAULT: &[&str] = &["demo_room", "l_room", "cluttered"];
 
 pub const MATERIALS: &[&str] = &[
     "plaster", "wood", "plain", "checker", "brick", "fabric", "dark", "random",
@@ -259,6 +268,11 @@ pub const MATERIALS: &[&str] = &[
 impl SceneSpec {
     pub fn builtin_names() -> Vec<&'static str> {
         BUILTIN.iter().map(|(n, _)| *n).collect()
+    }
+
+    /// The built-in scenes a bench without arguments runs.
+    pub fn bench_default_names() -> Vec<&'static str> {
+        BENCH_DEFAULT.to_vec()
     }
 
     /// One of the scenes in `assets/scenes/` by name (`demo` is `demo_room`).
