@@ -1,5 +1,5 @@
 //! Priors that imitate what a monocular depth/normal network and a SAM-like segmenter give,
-//! made from the exact render: depth with a per-view scale error, a smooth low-frequency warp,
+//! made from the exact render (depth from an RGB-D sensor instead is `sensor`'s): depth with a per-view scale error, a smooth low-frequency warp,
 //! per-pixel noise and blurred depth edges; normals with angular noise; instance masks from the
 //! true plane ids with jittered boundaries and per-view arbitrary labels (optionally all walls in
 //! one label, so that init must split them by normal).
@@ -7,9 +7,10 @@
 use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr_lite::normal;
+pub(super) use rand_distr_lite::normal;
 
 use super::render::Render;
+use super::sensor;
 use super::spec::PriorSpec;
 use super::texture::value_noise;
 use crate::scene::Camera;
@@ -26,8 +27,10 @@ mod rand_distr_lite {
 
 pub struct Priors {
     pub depth: Vec<f32>,
-    pub normals: Vec<[f32; 3]>,
-    pub mask: Vec<u16>,
+    /// None when the spec asks for no normal prior (`priors.normals: false`).
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// None when the spec asks for no masks (`priors.masks: false`).
+    pub mask: Option<Vec<u16>>,
 }
 
 pub fn make(
@@ -42,10 +45,21 @@ pub fn make(
         camera.intrinsics.width as usize,
         camera.intrinsics.height as usize,
     );
+    // The metric path draws depth, normals and masks from one stream in this order, which
+    // keeps the built-in rooms' priors bit-identical to earlier versions.
+    let depth = if spec.depth_model == "sensor" {
+        sensor::depth(render, camera, &spec.sensor, seed)
+    } else {
+        depth_prior(render, w, h, spec, &mut rng)
+    };
     Priors {
-        depth: depth_prior(render, w, h, spec, &mut rng),
-        normals: normal_prior(render, camera, spec, &mut rng),
-        mask: mask_prior(render, w, h, spec, plane_is_wall, &mut rng),
+        depth,
+        normals: spec
+            .normals
+            .then(|| normal_prior(render, camera, spec, &mut rng)),
+        mask: spec
+            .masks
+            .then(|| mask_prior(render, w, h, spec, plane_is_wall, &mut rng)),
     }
 }
 
@@ -179,4 +193,54 @@ fn mask_prior(
             (k + 1) as u16
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::synthetic::{generate_full, SceneSpec};
+
+    /// FNV-1a over the bits of every generated prior and image, so that a change anywhere in
+    /// the metric path shows up as a different number.
+    fn fingerprint(name: &str) -> u64 {
+        let mut spec = SceneSpec::builtin(name).unwrap();
+        spec.cameras.count = 3;
+        spec.cameras.width = 64;
+        spec.cameras.height = 48;
+        let s = generate_full(&spec).unwrap();
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |bytes: &[u8]| {
+            for b in bytes {
+                h = (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for v in &s.dataset.views {
+            eat(v.image.as_raw());
+            for z in v.depth.as_ref().unwrap() {
+                eat(&z.to_bits().to_le_bytes());
+            }
+            for n in v.normals.as_ref().unwrap() {
+                for c in n {
+                    eat(&c.to_bits().to_le_bytes());
+                }
+            }
+            for m in v.mask.as_ref().unwrap() {
+                eat(&m.to_le_bytes());
+            }
+        }
+        h
+    }
+
+    /// The metric (monocular-network) priors of the built-in rooms are bit-identical to what
+    /// the generator made before the sensor model existed: the numbers were taken at that
+    /// commit (eb16222), so tests and snapshots downstream keep their inputs.
+    #[test]
+    fn metric_priors_of_builtin_rooms_are_unchanged() {
+        for (name, want) in [
+            ("demo_room", 0xca2e_adc5_05e9_283e),
+            ("l_room", 0xd542_358c_4677_8b42),
+            ("cluttered", 0x69e0_c683_0751_98d9),
+        ] {
+            assert_eq!(fingerprint(name), want, "{name}: generated views changed");
+        }
+    }
 }
