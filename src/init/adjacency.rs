@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use glam::{DVec2, DVec3};
 
-use super::params::InitParams;
+use super::params::{DepthNoise, InitParams};
 use super::plane_fit::plane_depth;
 use super::result::{
     Adjacency, AdjacencyObservation, Corner, CornerEnd, Line2, ObservationRef, ViewInit,
@@ -139,10 +139,14 @@ pub struct RegionPlane {
 }
 
 /// The kept adjacency observations of one view (`adjacency` still unset).
+/// `noise` is the view's depth noise: where two planes meet, a pixel within about one sigma
+/// of the crease may go to either, so the boundary is ragged by sigma(z) f / z pixels and
+/// the line test allows `line_noise_sigmas` of that on top of `line_max_rms_px`.
 pub fn view_observations(
     labels: &[i32],
     camera: &Camera,
     planes: &[Option<RegionPlane>],
+    noise: &DepthNoise,
     params: &InitParams,
 ) -> Vec<AdjacencyObservation> {
     let (w, h) = (
@@ -170,7 +174,19 @@ pub fn view_observations(
         let Some(line) = fit_line(&centres) else {
             continue;
         };
-        if line.rms > params.line_max_rms_px || line.length() < params.min_contact_px {
+        let depths: Vec<f64> = centres
+            .iter()
+            .filter_map(|&c| plane_depth(camera, c, pi.normal, pi.d))
+            .collect();
+        let z = depths.iter().sum::<f64>() / depths.len().max(1) as f64;
+        let focal = camera.intrinsics.fx.max(camera.intrinsics.fy);
+        let ragged = if z > 0.0 {
+            noise.sigma(z) * focal / z
+        } else {
+            0.0
+        };
+        let max_rms = params.line_max_rms_px + params.line_noise_sigmas * ragged;
+        if line.rms > max_rms || line.length() < params.min_contact_px {
             continue;
         }
         let ends = line.endpoints();

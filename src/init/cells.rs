@@ -240,7 +240,11 @@ struct Stats {
 }
 
 impl Stats {
+    /// Pixels without depth (filled holes) add nothing.
     fn add(&mut self, grid: &Grid, p: usize) {
+        if grid.depth[p] <= 0.0 {
+            return;
+        }
         let s = grid.sigma[p];
         self.m.add(grid.points[p], 1.0 / (s * s));
         self.count += 1.0;
@@ -429,8 +433,15 @@ fn inner_cell_pixels(grid: &Grid, seeds: &[(Vec<u32>, DVec3, f64)]) -> Vec<Vec<u
 /// Priority flood: each pixel goes to the first plane that reaches it from its seed pixels
 /// through pixels within `grow_max_sigmas` of it, cheapest first, so that where two planes
 /// meet a pixel goes to the one it lies closer to.
+///
+/// Pixels without depth inside a plane (dark or glossy material, speckle) are filled with the
+/// label that reaches them, at the cost of the pixel it came from, but only up to
+/// `hole_px` steps from a pixel with depth: a hole larger than that (a shadow band, the sky
+/// through a window) is left unlabelled. Filled pixels carry no depth into plane fitting.
 fn grow(grid: &Grid, planes: &[(DVec3, f64)], seeds: &[Vec<u32>], params: &InitParams) -> Vec<i32> {
     let (w, h) = (grid.w, grid.h);
+    let hole_px = params.hole_fill_px(grid.cell) as u16;
+    let mut hops = vec![0u16; w * h];
     let residual = |k: usize, p: usize| {
         let (n, d) = &planes[k];
         (n.dot(grid.points[p]) + d).abs() / grid.sigma[p]
@@ -446,19 +457,26 @@ fn grow(grid: &Grid, planes: &[(DVec3, f64)], seeds: &[Vec<u32>], params: &InitP
         }
     }
     let mut labels = vec![-1i32; w * h];
-    while let Some(Reverse((_, p, k))) = heap.pop() {
+    while let Some(Reverse((key, p, k))) = heap.pop() {
         let p = p as usize;
         if labels[p] >= 0 {
             continue;
         }
         labels[p] = k as i32;
         let (x, y) = (p % w, p / w);
+        let here = hops[p];
         let mut visit = |q: usize| {
-            if labels[q] < 0 && grid.depth[q] > 0.0 {
+            if labels[q] >= 0 {
+                return;
+            }
+            if grid.depth[q] > 0.0 {
                 let r = residual(k as usize, q);
                 if r <= max {
                     heap.push(Reverse((Key(r), q as u32, k)));
                 }
+            } else if here < hole_px && (hops[q] == 0 || hops[q] > here + 1) {
+                hops[q] = here + 1;
+                heap.push(Reverse((key, q as u32, k)));
             }
         };
         if x > 0 {

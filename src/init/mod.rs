@@ -293,19 +293,27 @@ fn fit_regions(
         .iter()
         .enumerate()
         .map(|(r, region)| {
-            let pts: Vec<DVec3> = region
-                .pixels
-                .iter()
-                .map(|&p| world_point(input, p))
+            // Filled holes are in the region but have no depth to fit.
+            let index_from_fitted: Vec<u32> = (0..region.pixels.len() as u32)
+                .filter(|&i| input.depth[region.pixels[i as usize] as usize] > 0.0)
                 .collect();
-            let depths: Vec<f64> = region
-                .pixels
+            let pixel = |i: &u32| region.pixels[*i as usize];
+            let pts: Vec<DVec3> = index_from_fitted
                 .iter()
-                .map(|&p| input.depth[p as usize] as f64)
+                .map(|i| world_point(input, pixel(i)))
+                .collect();
+            let depths: Vec<f64> = index_from_fitted
+                .iter()
+                .map(|i| input.depth[pixel(i) as usize] as f64)
                 .collect();
             let seed = params.seed ^ ((view as u64) << 32) ^ r as u64;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            plane_fit::fit_region(&pts, &depths, center, params, &seg.noise, &mut rng)
+            let mut fit =
+                plane_fit::fit_region(&pts, &depths, center, params, &seg.noise, &mut rng)?;
+            for i in &mut fit.inliers {
+                *i = index_from_fitted[*i as usize];
+            }
+            Some(fit)
         })
         .collect()
 }
@@ -502,8 +510,13 @@ fn view_result(
             })
         })
         .collect();
-    let observations =
-        adjacency::view_observations(&s.seg.labels, &s.input.camera, &planes, params);
+    let observations = adjacency::view_observations(
+        &s.seg.labels,
+        &s.input.camera,
+        &planes,
+        &s.seg.noise,
+        params,
+    );
     let corners = adjacency::find_corners(&observations, params.corner_radius_px);
     ViewInit {
         view: i,

@@ -53,7 +53,8 @@ pub struct InitParams {
     /// Side of the square cells in pixels; 0 picks width / 64 (10 px at 640x480), clamped to
     /// 4..20: small enough for a box face, large enough that a cell's plane is not noise.
     pub cell_px: usize,
-    /// A cell takes part only if this share of its pixels has depth.
+    /// A cell takes part only if this share of its pixels has depth (low, so that a dark
+    /// surface the sensor sees only in speckles still seeds a plane).
     pub cell_min_valid: f64,
     /// A cell is planar when its points' RMS distance to their plane is within this many
     /// sigmas of the noise at its depth.
@@ -67,6 +68,10 @@ pub struct InitParams {
     pub cell_link_angle_deg: f64,
     /// A pixel joins a plane while it lies within this many sigmas of it.
     pub grow_max_sigmas: f64,
+    /// Pixels without depth are labelled with the plane around them up to this many pixels
+    /// from a pixel with depth (dark materials and speckle leave holes inside planes); 0
+    /// picks the cell size.
+    pub max_hole_px: usize,
     /// Window for normals estimated from depth (views without a normal prior): a square of
     /// this metric half-size, so its pixel size shrinks with depth (2 to 12 px).
     pub normal_window_m: f64,
@@ -122,6 +127,10 @@ pub struct InitParams {
     /// Pairs whose boundary's total-least-squares line residual is above this are dropped
     /// (curved or noisy boundaries are not an intersection line).
     pub line_max_rms_px: f64,
+    /// Allowance on top of `line_max_rms_px` for the raggedness that depth noise gives a
+    /// boundary where two planes meet, in units of sigma(z) f / z pixels (see
+    /// `adjacency::view_observations`).
+    pub line_noise_sigmas: f64,
     /// Pairs whose boundary spans less than this along its line are dropped.
     pub min_contact_px: f64,
     /// Boundary pixels where the two regions' planes are further apart in depth than this share
@@ -155,11 +164,12 @@ impl Default for InitParams {
             depth_noise: DepthNoise::default(),
             estimate_noise: true,
             cell_px: 0,
-            cell_min_valid: 0.6,
+            cell_min_valid: 0.15,
             cell_max_sigmas: 3.0,
             merge_max_sigmas: 2.5,
             cell_link_angle_deg: 15.0,
             grow_max_sigmas: 3.0,
+            max_hole_px: 0,
             normal_window_m: 0.05,
             ransac_iters: 128,
             ransac_threshold_m: 0.02,
@@ -180,6 +190,7 @@ impl Default for InitParams {
             assoc_offset_rel_corrected: 0.03,
             adjacency_gap_px: 2,
             line_max_rms_px: 1.5,
+            line_noise_sigmas: 1.5,
             min_contact_px: 15.0,
             max_plane_gap_rel: 0.06,
             adjacency_min_angle_deg: 10.0,
@@ -229,6 +240,15 @@ impl DepthNoise {
 }
 
 impl InitParams {
+    /// How far holes are filled for cells of this side (see `max_hole_px`).
+    pub fn hole_fill_px(&self, cell: usize) -> usize {
+        if self.max_hole_px > 0 {
+            self.max_hole_px
+        } else {
+            cell
+        }
+    }
+
     /// The cell side for a view of this width (see `cell_px`).
     pub fn cell_size(&self, width: u32) -> usize {
         if self.cell_px > 0 {

@@ -137,9 +137,11 @@ fn connected_regions(
             pixels.push(p as u32);
             let (x, y) = (p % w, p / w);
             let mut visit = |q: usize| {
+                // A pixel without depth (a filled hole) joins whatever surrounds it.
+                let (dp, dq) = (input.depth[p], input.depth[q]);
                 if !seen[q]
                     && fine[q] == fine[p]
-                    && depth_continuous(input.depth[p], input.depth[q], jump_rel)
+                    && (dp <= 0.0 || dq <= 0.0 || depth_continuous(dp, dq, jump_rel))
                 {
                     seen[q] = true;
                     stack.push(q);
