@@ -168,7 +168,11 @@ pub fn view_observations(
         // the foot is on their intersection line.
         let pixels: Vec<u32> = pixels
             .into_iter()
-            .filter(|&p| plane_gap(camera, pixel_centre(p, w), pi, pj) <= params.max_plane_gap_rel)
+            .filter(|&p| {
+                let (rel, metres, z) = plane_gap(camera, pixel_centre(p, w), pi, pj);
+                rel <= params.max_plane_gap_rel
+                    && metres <= params.max_plane_gap_sigmas * noise.sigma(z)
+            })
             .collect();
         let centres: Vec<DVec2> = pixels.iter().map(|&p| pixel_centre(p, w)).collect();
         let Some(line) = fit_line(&centres) else {
@@ -214,15 +218,18 @@ fn pixel_centre(p: u32, w: usize) -> DVec2 {
     DVec2::new((p as usize % w) as f64 + 0.5, (p as usize / w) as f64 + 0.5)
 }
 
-/// |D_i - D_j| / min(D_i, D_j) at one pixel, D the two planes' depths (infinite where a ray
-/// misses one of them).
-fn plane_gap(camera: &Camera, pixel: DVec2, a: RegionPlane, b: RegionPlane) -> f64 {
+/// |D_i - D_j| / min(D_i, D_j), |D_i - D_j| and min(D_i, D_j) at one pixel, D the two planes'
+/// depths (infinite where a ray misses one of them).
+fn plane_gap(camera: &Camera, pixel: DVec2, a: RegionPlane, b: RegionPlane) -> (f64, f64, f64) {
     match (
         plane_depth(camera, pixel, a.normal, a.d),
         plane_depth(camera, pixel, b.normal, b.d),
     ) {
-        (Some(za), Some(zb)) => (za - zb).abs() / za.min(zb),
-        _ => f64::INFINITY,
+        (Some(za), Some(zb)) => {
+            let z = za.min(zb);
+            ((za - zb).abs() / z, (za - zb).abs(), z)
+        }
+        _ => (f64::INFINITY, f64::INFINITY, 0.0),
     }
 }
 

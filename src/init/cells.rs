@@ -237,6 +237,9 @@ fn planar_cells(
 struct Stats {
     m: Moments,
     count: f64,
+    /// Sum of each point's sigma, for the mean noise level.
+    sigma_sum: f64,
+    sigma_at_mean: f64,
 }
 
 impl Stats {
@@ -248,14 +251,20 @@ impl Stats {
         let s = grid.sigma[p];
         self.m.add(grid.points[p], 1.0 / (s * s));
         self.count += 1.0;
+        self.sigma_sum += s;
+        self.sigma_at_mean = self.sigma_sum / self.count;
     }
 
     fn merged(&self, other: &Stats) -> Stats {
         let mut m = self.m;
         m.merge(&other.m);
+        let count = self.count + other.count;
+        let sigma_sum = self.sigma_sum + other.sigma_sum;
         Stats {
             m,
-            count: self.count + other.count,
+            count,
+            sigma_sum,
+            sigma_at_mean: sigma_sum / count.max(1.0),
         }
     }
 
@@ -554,6 +563,22 @@ fn distance_to_other_label(labels: &[i32], w: usize, h: usize) -> Vec<u32> {
     dist
 }
 
+/// Whether a region's points span two directions clearly beyond the noise: a strip whose
+/// points are nearly collinear in 3D (a face seen edge-on, a row of terraces of quantized
+/// depth) fits planes of any tilt about its axis. The middle principal spread must exceed
+/// three sigmas of the noise at its mean depth, measured on the unweighted moments.
+fn wide_enough(stats: &Stats) -> bool {
+    if stats.m.weight <= 0.0 {
+        return false;
+    }
+    let mean = stats.m.mean();
+    let cov = stats.m.outer * (1.0 / stats.m.weight) - super::plane_fit::outer(mean, mean);
+    let (mut values, _) = super::plane_fit::symmetric_eigen(cov);
+    values.sort_by(f64::total_cmp);
+    // Weighted moments: the spread is a weighted one, fine for a yes/no on width.
+    values[1].max(0.0).sqrt() >= 3.0 * stats.sigma_at_mean
+}
+
 /// The regions' planes refit on their pixels, and the pixels at least `core_px` from any
 /// other label; regions whose core is smaller than `min_core` (slivers along creases, where
 /// a row of cells that straddle the crease fits a plane between the two) are dropped.
@@ -580,7 +605,7 @@ fn cores(
     let mut planes = Vec::new();
     let mut seeds = Vec::new();
     for (k, pixels) in core.into_iter().enumerate() {
-        if pixels.len() < min_core {
+        if pixels.len() < min_core || !wide_enough(&stats[k]) {
             continue;
         }
         if let Some((_, n, d)) = stats[k].fit() {

@@ -139,6 +139,10 @@ pub struct InitParams {
     /// addition to the paper, which leaves occlusions to the topology weight w_ij; without it
     /// a box face's foot and its sides make one bent boundary that the line test drops.)
     pub max_plane_gap_rel: f64,
+    /// The same gap in sigmas of the view's depth noise at that depth (both planes come from
+    /// the same view's depth, so its scale error cancels and only noise separates them): a
+    /// box 10 cm in front of a wall at 3 m is a 3% gap but seven sigmas of sensor noise.
+    pub max_plane_gap_sigmas: f64,
     /// Pairs of regions whose planes are closer to parallel than this make no adjacency: their
     /// intersection line is ill-conditioned, and such a pair is either one surface cut in two
     /// (a bent or noisy wall) or a step between parallel surfaces, never an edge. Assembly
@@ -193,6 +197,7 @@ impl Default for InitParams {
             line_noise_sigmas: 1.5,
             min_contact_px: 15.0,
             max_plane_gap_rel: 0.06,
+            max_plane_gap_sigmas: 4.0,
             adjacency_min_angle_deg: 10.0,
             corner_radius_px: 5.0,
         }

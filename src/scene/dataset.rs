@@ -118,13 +118,19 @@ const NOT_A_DATASET: &str = "not a dataset: expected transforms.json (nerfstudio
 const MAX_PIXELS: usize = 64 << 20;
 
 impl Dataset {
-    /// `demo` (the built-in room, in memory), a scene spec `.json` (generated in memory), or a
-    /// dataset folder (nerfstudio `transforms.json`, COLMAP `sparse/0`, or 3DMatch / 7-Scenes).
+    /// `demo` or another built-in scene name (generated in memory, unless a folder of that
+    /// name exists), a scene spec `.json` (generated in memory), or a dataset folder
+    /// (nerfstudio `transforms.json`, COLMAP `sparse/0`, or 3DMatch / 7-Scenes).
     pub fn open(arg: &str) -> Result<Dataset, SceneError> {
         if arg == "demo" {
             return Dataset::demo();
         }
         let path = Path::new(arg);
+        if !path.exists() {
+            if let Some(spec) = super::synthetic::SceneSpec::builtin(arg) {
+                return super::synthetic::generate(&spec);
+            }
+        }
         if path.is_file() && path.extension().is_some_and(|e| e == "json") {
             if path.file_name().is_some_and(|n| n == "transforms.json") {
                 return Dataset::load(path.parent().unwrap_or(Path::new(".")));
