@@ -273,6 +273,17 @@ impl Stats {
         let (n, d, rms) = self.m.plane_fast()?;
         Some((rms * rms * self.m.weight / self.count, n, d))
     }
+
+    /// The error of joining `other` to `self`: the larger of the joint plane's error and each
+    /// part's own error against that plane. The joint error alone would let a huge floor
+    /// swallow a strip of the wall beside it, since the strip's residuals are averaged over
+    /// all of the floor's points.
+    fn join(&self, other: &Stats) -> Option<(f64, Stats)> {
+        let joint = self.merged(other);
+        let (e, n, d) = joint.fit()?;
+        let part = |s: &Stats| s.m.mean_sq_distance(n, d) * s.m.weight / s.count.max(1.0);
+        Some((e.max(part(self)).max(part(other)), joint))
+    }
 }
 
 struct Node {
@@ -355,8 +366,8 @@ fn merge_cells(
             .iter()
             .filter(|&&b| nodes[b as usize].alive)
             .filter_map(|&b| {
-                let s = nodes[a].stats.merged(&nodes[b as usize].stats);
-                s.fit().map(|(e, _, _)| (e, b as usize, s))
+                let (e, s) = nodes[a].stats.join(&nodes[b as usize].stats)?;
+                Some((e, b as usize, s))
             })
             .min_by(|x, y| x.0.total_cmp(&y.0));
         match best {
@@ -649,7 +660,7 @@ fn merge_regions(grid: &Grid, labels: Vec<i32>, params: &InitParams) -> Vec<i32>
     let mut pairs: Vec<(f64, usize, usize)> = touching
         .into_iter()
         .filter_map(|(a, b)| {
-            let (e, _, _) = stats[a].merged(&stats[b]).fit()?;
+            let (e, _) = stats[a].join(&stats[b])?;
             (e <= limit).then_some((e, a, b))
         })
         .collect();
@@ -660,8 +671,10 @@ fn merge_regions(grid: &Grid, labels: Vec<i32>, params: &InitParams) -> Vec<i32>
         if ra == rb {
             continue;
         }
-        let joint = stats[ra].merged(&stats[rb]);
-        if joint.fit().is_some_and(|(e, _, _)| e <= limit) {
+        let Some((e, joint)) = stats[ra].join(&stats[rb]) else {
+            continue;
+        };
+        if e <= limit {
             if let Some(r) = uf.union(ra, rb) {
                 stats[r] = joint;
             }
@@ -693,12 +706,14 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// Depth of a camera at the origin looking along +z into a corner: a floor below, a
-    /// wall ahead and a wall on the right, with Kinect-like noise and 1 cm steps.
+    /// wall ahead and a wall on the right, with Kinect-like noise and 5 mm steps.
     fn corner_depth(camera: &Camera, seed: u64) -> Vec<f32> {
         let planes = [
-            (DVec3::new(0.0, -1.0, 0.0), 1.2), // floor 1.2 m below (y down)
-            (DVec3::new(0.0, 0.0, -1.0), 3.0), // wall 3 m ahead
-            (DVec3::new(-1.0, 0.0, 0.0), 1.5), // wall 1.5 m to the right
+            // The floor 0.6 m below (y down) from row 88, the wall 3 m ahead, the wall 1 m to
+            // the right from column 126.
+            (DVec3::new(0.0, -1.0, 0.0), 0.6),
+            (DVec3::new(0.0, 0.0, -1.0), 3.0),
+            (DVec3::new(-1.0, 0.0, 0.0), 1.0),
         ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let k = camera.intrinsics;

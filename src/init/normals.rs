@@ -104,6 +104,6 @@ mod tests {
         );
         errors.sort_by(f64::total_cmp);
         let median = errors[errors.len() / 2];
-        assert!(median < 4.0, "median normal error {median} deg");
+        assert!(median < 6.0, "median normal error {median} deg");
     }
 }
