@@ -160,7 +160,7 @@ pub fn smallest_eigen(a: DMat3) -> Option<(f64, DVec3)> {
         .max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()))?;
     let len = best.length();
     // A near-zero cross product means two eigenvalues coincide with lambda.
-    if !(len > 1e-12 * (p * p).max(1e-300)) {
+    if len.is_nan() || len <= 1e-12 * (p * p).max(1e-300) {
         return None;
     }
     Some((lambda, best / len))
