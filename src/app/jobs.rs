@@ -16,6 +16,8 @@ use crate::scene::Dataset;
 pub(super) struct Loaded {
     doc: Document,
     scene: SplatScene,
+    /// The world's up for the viewport's orbit (`orbit::world_up`).
+    up: glam::DVec3,
 }
 
 pub(super) enum JobResult {
@@ -69,7 +71,8 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
         doc
     };
     let scene = scene_for(&doc, generation);
-    Ok(Loaded { doc, scene })
+    let up = super::orbit::world_up(&doc.dataset, &doc.init);
+    Ok(Loaded { doc, scene, up })
 }
 
 fn absolute(p: &std::path::Path) -> String {
@@ -192,10 +195,19 @@ impl TopoApp {
                 let loaded = *loaded;
                 let (lo, hi) = loaded.doc.dataset.bounds();
                 self.view = ViewState {
-                    orbit: OrbitCamera::framing(lo, hi),
+                    orbit: OrbitCamera::framing_up(lo, hi, loaded.up),
                     show_timings: self.view.show_timings,
                     ..ViewState::default()
                 };
+                // A world that is not z-up is a capture in its first camera's frame, taken
+                // from inside the room; its bounds reach through windows and into far sensor
+                // noise, so the view from outside them shows the backs of walls. Start where
+                // the first camera stood instead, which is also what the inspector shows.
+                if loaded.up != glam::DVec3::Z {
+                    if let Some(v) = loaded.doc.dataset.views.first() {
+                        self.view.orbit.snap_to(&v.camera);
+                    }
+                }
                 // The new document's run starts from scratch (or from the project's
                 // checkpoint); the old one ends on its own.
                 self.training.discard();

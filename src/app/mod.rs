@@ -13,6 +13,7 @@ mod jobs;
 mod lines3d;
 mod menu;
 pub mod optimize;
+pub mod orbit;
 pub mod screenshot;
 pub mod splat_view;
 pub mod topology;

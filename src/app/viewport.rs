@@ -1,7 +1,6 @@
-//! The 3D viewport panel: an orbit camera (drag to orbit, right- or middle-drag to pan, scroll
-//! to zoom, snap to any training camera), the splat image from `splat_view`, and overlays drawn
-//! with egui's painter on top: camera frusta, the intersection lines of adjacencies (the
-//! selected one highlighted) and the assembled model's edges and vertices.
+//! The 3D viewport panel: the orbit camera (`orbit`), the splat image from `splat_view`, and
+//! overlays drawn with egui's painter on top: camera frusta, the intersection lines of
+//! adjacencies (the selected one highlighted) and the assembled model's edges and vertices.
 
 use std::sync::Arc;
 
@@ -9,99 +8,12 @@ use egui::{Color32, Pos2, Rect, Sense, Stroke};
 use glam::{DVec2, DVec3};
 
 use super::document::Document;
+pub use super::orbit::{world_up, OrbitCamera};
 use super::splat_view::{RenderMode, SplatCallback, SplatScene};
 use super::ViewState;
-use crate::scene::{Camera, Intrinsics};
 
 /// Renders are capped at this many pixels so lavapipe keeps up; the blit scales to the rect.
 const MAX_RENDER_PIXELS: f32 = 480.0 * 360.0;
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct OrbitCamera {
-    pub target: DVec3,
-    pub yaw: f64,
-    pub pitch: f64,
-    pub distance: f64,
-    pub fov_y_deg: f64,
-}
-
-impl OrbitCamera {
-    /// Looks at the middle of a bounding box from outside and above it.
-    pub fn framing(lo: DVec3, hi: DVec3) -> Self {
-        let size = (hi - lo).length().max(1.0);
-        OrbitCamera {
-            target: (lo + hi) * 0.5,
-            yaw: -2.2,
-            pitch: 0.75,
-            distance: 0.9 * size,
-            fov_y_deg: 55.0,
-        }
-    }
-
-    pub fn eye(&self) -> DVec3 {
-        let dir = DVec3::new(
-            self.pitch.cos() * self.yaw.cos(),
-            self.pitch.cos() * self.yaw.sin(),
-            self.pitch.sin(),
-        );
-        self.target + dir * self.distance
-    }
-
-    pub fn camera(&self, width: u32, height: u32) -> Camera {
-        let fy = 0.5 * height as f64 / (0.5 * self.fov_y_deg.to_radians()).tan();
-        let k = Intrinsics {
-            width,
-            height,
-            fx: fy,
-            fy,
-            cx: 0.5 * width as f64,
-            cy: 0.5 * height as f64,
-        };
-        Camera::look_at(k, self.eye(), self.target, DVec3::Z)
-    }
-
-    /// Places the orbit at a training camera: same eye, looking the same way.
-    pub fn snap_to(&mut self, cam: &Camera) {
-        let eye = cam.center();
-        let forward = cam.rotation.transpose() * DVec3::Z;
-        self.distance = 1.5;
-        self.target = eye + forward * self.distance;
-        let back = -forward;
-        self.pitch = back.z.clamp(-0.999, 0.999).asin();
-        self.yaw = back.y.atan2(back.x);
-        let k = cam.intrinsics;
-        self.fov_y_deg = (2.0 * (0.5 * k.height as f64 / k.fy).atan()).to_degrees();
-    }
-
-    fn handle_input(&mut self, response: &egui::Response, ui: &egui::Ui) -> bool {
-        let mut changed = false;
-        if response.dragged_by(egui::PointerButton::Primary) {
-            let d = response.drag_delta();
-            self.yaw -= d.x as f64 * 0.01;
-            self.pitch = (self.pitch + d.y as f64 * 0.01).clamp(-1.5, 1.5);
-            changed = true;
-        }
-        if response.dragged_by(egui::PointerButton::Secondary)
-            || response.dragged_by(egui::PointerButton::Middle)
-        {
-            let d = response.drag_delta();
-            let cam = self.camera(100, 100);
-            let right = cam.rotation.transpose() * DVec3::X;
-            let down = cam.rotation.transpose() * DVec3::Y;
-            let scale = self.distance * 0.002;
-            self.target += (-right * d.x as f64 - down * d.y as f64) * scale;
-            changed = true;
-        }
-        if response.hovered() {
-            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
-            if scroll != 0.0 {
-                self.distance = (self.distance * (-scroll as f64 * 0.002).exp()).clamp(0.05, 200.0);
-                changed = true;
-            }
-        }
-        changed
-    }
-}
 
 /// Which overlays the toolbar has switched on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
