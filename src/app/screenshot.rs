@@ -81,7 +81,24 @@ pub fn train(h: &mut Harness<'static, TopoApp>, iters: u32) -> Result<(), String
     }
 }
 
+/// kittest panics when wgpu finds no adapter; `topogs screenshot` says what is missing instead.
+fn check_adapter() -> Result<(), String> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    // The same backends as `wgpu_setup`.
+    desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
+    let instance = wgpu::Instance::new(desc);
+    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
+        .map(|_| ())
+        .map_err(|e| {
+            format!(
+                "no GPU adapter for the app's renderer ({e}); without a GPU, install Mesa's \
+                 lavapipe (apt-get install mesa-vulkan-drivers libvulkan1)"
+            )
+        })
+}
+
 fn prepare(source: &str, opts: &ShotOptions) -> Result<Harness<'static, TopoApp>, String> {
+    check_adapter()?;
     let mut h = harness(source, opts.size);
     if let Some(e) = h.state().error() {
         return Err(e.to_string());
