@@ -35,7 +35,7 @@ pub use optimize::TrainAction;
 use optimize::Training;
 use splat_view::{RenderMode, SplatScene, ViewportGpu};
 use viewport::{OrbitCamera, Overlays};
-pub use window::{render_viewport_on_thread, run_window, wgpu_setup, WindowOptions};
+pub use window::{build_app, render_viewport_on_thread, run_window, wgpu_setup, WindowOptions};
 
 /// What panels ask for; applied in `TopoApp::apply`, the only place that changes state.
 #[derive(Clone, Debug, PartialEq)]

@@ -74,25 +74,30 @@ pub fn run_window(source: String, opts: WindowOptions) -> Result<(), String> {
     eframe::run_native(
         "TopoGS Studio",
         options,
-        Box::new(move |cc| {
-            let mut app = TopoApp::new(cc, &source);
-            // In the window, frames must not wait for the splats: they render on a thread.
-            render_viewport_on_thread(cc);
-            if let Some(n) = opts.iters {
-                app.apply(super::UiAction::Train(super::TrainAction::SetIterations(n)));
-            }
-            app.start_when_loaded = opts.train;
-            app.orbit_each_frame = opts.orbit;
-            if let Some(t) = opts.time_slice {
-                app.set_time_slice((!t.is_zero()).then_some(t));
-            }
-            if opts.frame_stats {
-                app.frame_log = Some(super::frame_times::FrameLog::new(
-                    std::time::Duration::from_secs(5),
-                ));
-            }
-            Ok(Box::new(app))
-        }),
+        Box::new(move |cc| Ok(Box::new(build_app(cc, &source, &opts)))),
     )
     .map_err(|e| e.to_string())
+}
+
+/// The app as the window starts it on `source` (what `topogs gui [PATH]` opens): loading in
+/// the background, the viewport rendering on its own thread, and the options applied. The UI
+/// tests build it the same way.
+pub fn build_app(cc: &eframe::CreationContext<'_>, source: &str, opts: &WindowOptions) -> TopoApp {
+    let mut app = TopoApp::new(cc, source);
+    // In the window, frames must not wait for the splats: they render on a thread.
+    render_viewport_on_thread(cc);
+    if let Some(n) = opts.iters {
+        app.apply(super::UiAction::Train(super::TrainAction::SetIterations(n)));
+    }
+    app.start_when_loaded = opts.train;
+    app.orbit_each_frame = opts.orbit;
+    if let Some(t) = opts.time_slice {
+        app.set_time_slice((!t.is_zero()).then_some(t));
+    }
+    if opts.frame_stats {
+        app.frame_log = Some(super::frame_times::FrameLog::new(
+            std::time::Duration::from_secs(5),
+        ));
+    }
+    app
 }

@@ -5,16 +5,19 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-/// Open the desktop app on a dataset folder, a scene spec or the demo room.
+/// Open the desktop app on a dataset folder (any layout), a saved project, a scene spec or the
+/// demo room.
 ///
 /// Examples:
-///   topogs                   (the demo room)
+///   topogs                          (the demo room)
 ///   topogs gui data/l_room
+///   topogs gui data/sun3d_studyroom  (3DMatch / 7-Scenes: frame-*.color/.depth/.pose)
 ///   topogs gui demo --train --iters 600 --frame-stats --orbit
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct GuiArgs {
-    /// Dataset folder, scene spec .json, or `demo` (the default).
+    /// Dataset folder of any layout (nerfstudio, COLMAP, 3DMatch / 7-Scenes), a saved project
+    /// folder, a scene spec .json, or `demo` (the default).
     pub path: Option<String>,
     /// Start optimizing as soon as the dataset is open (as if Start were pressed).
     #[arg(long)]
@@ -49,16 +52,24 @@ impl Default for GuiArgs {
     }
 }
 
+impl GuiArgs {
+    /// What the window opens and with which options: `run` passes them to the window, and
+    /// the UI tests to `app::build_app`, so both start the app the same way.
+    pub fn window(&self) -> (String, crate::app::WindowOptions) {
+        let opts = crate::app::WindowOptions {
+            train: self.train,
+            iters: self.iters,
+            frame_stats: self.frame_stats,
+            orbit: self.orbit,
+            time_slice: Some(std::time::Duration::from_millis(self.gpu_slice_ms)),
+        };
+        (self.path.clone().unwrap_or_else(|| "demo".into()), opts)
+    }
+}
+
 pub fn run(args: GuiArgs) -> anyhow::Result<()> {
-    let opts = crate::app::WindowOptions {
-        train: args.train,
-        iters: args.iters,
-        frame_stats: args.frame_stats,
-        orbit: args.orbit,
-        time_slice: Some(std::time::Duration::from_millis(args.gpu_slice_ms)),
-    };
-    crate::app::run_window(args.path.unwrap_or_else(|| "demo".into()), opts)
-        .map_err(anyhow::Error::msg)
+    let (source, opts) = args.window();
+    crate::app::run_window(source, opts).map_err(anyhow::Error::msg)
 }
 
 /// Render the app with no window (the real app through the wgpu renderer) and write a PNG.
@@ -71,7 +82,8 @@ pub fn run(args: GuiArgs) -> anyhow::Result<()> {
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct ScreenshotArgs {
-    /// Dataset folder, scene spec .json, or `demo` (the default).
+    /// Dataset folder of any layout, a saved project folder, a scene spec .json, or `demo`
+    /// (the default).
     pub path: Option<String>,
     /// Output PNG.
     #[arg(long)]
