@@ -1,20 +1,48 @@
 //! The menu bar (File, Edit, render mode, overlays, Assemble) and the status bar (what is
-//! open, the model, frame time, errors).
+//! open, the model, frame time, errors, the loader's notes).
 
 use egui::Color32;
 
+use super::path_entry::{self, Native, PathEntry, PathPurpose, OPEN_WHAT};
 use super::splat_view::RenderMode;
 use super::{TopoApp, UiAction};
 
 impl TopoApp {
+    /// Asks the system dialog for a path; where none can open, says so and opens the in-app
+    /// path entry instead, so that the command is never silently lost.
+    fn choose(&mut self, purpose: PathPurpose, actions: &mut Vec<UiAction>) {
+        match path_entry::native(purpose) {
+            Native::Picked(p) => actions.push(purpose.action(&p.display().to_string())),
+            Native::Cancelled => {}
+            Native::Unavailable => {
+                self.error = Some(
+                    "the system's file dialog could not open (no desktop portal or zenity): \
+                     type the path instead"
+                        .into(),
+                );
+                self.path_entry = Some(PathEntry::new(purpose));
+            }
+        }
+    }
+
     pub(super) fn menu(&mut self, ui: &mut egui::Ui, actions: &mut Vec<UiAction>) {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
-                if ui.button("Open dataset folder...").clicked() {
-                    if let Some(p) = rfd::FileDialog::new().pick_folder() {
-                        actions.push(UiAction::Open(p.display().to_string()));
-                    }
+                if ui
+                    .button("Open dataset or project folder...")
+                    .on_hover_text(format!("Open {OPEN_WHAT}"))
+                    .clicked()
+                {
                     ui.close();
+                    self.choose(PathPurpose::Open, actions);
+                }
+                if ui
+                    .button("Open path...")
+                    .on_hover_text("Type the path of a dataset or project folder instead")
+                    .clicked()
+                {
+                    ui.close();
+                    self.path_entry = Some(PathEntry::new(PathPurpose::Open));
                 }
                 if ui.button("Open demo room").clicked() {
                     actions.push(UiAction::Open("demo".into()));
@@ -25,13 +53,8 @@ impl TopoApp {
                     .add_enabled(self.doc.is_some(), egui::Button::new("Save project..."))
                     .clicked()
                 {
-                    if let Some(p) = rfd::FileDialog::new()
-                        .set_title("Save project into folder")
-                        .pick_folder()
-                    {
-                        actions.push(UiAction::SaveProject(p));
-                    }
                     ui.close();
+                    self.choose(PathPurpose::SaveProject, actions);
                 }
                 let has_model = self.doc.as_ref().is_some_and(|d| d.model.is_some());
                 if ui
@@ -41,13 +64,8 @@ impl TopoApp {
                     )
                     .clicked()
                 {
-                    if let Some(p) = rfd::FileDialog::new()
-                        .set_title("Export the model into folder")
-                        .pick_folder()
-                    {
-                        actions.push(UiAction::ExportModel(p));
-                    }
                     ui.close();
+                    self.choose(PathPurpose::ExportModel, actions);
                 }
                 if ui
                     .add_enabled(
@@ -56,13 +74,8 @@ impl TopoApp {
                     )
                     .clicked()
                 {
-                    if let Some(p) = rfd::FileDialog::new()
-                        .set_file_name("gaussians.ply")
-                        .save_file()
-                    {
-                        actions.push(UiAction::ExportPly(p));
-                    }
                     ui.close();
+                    self.choose(PathPurpose::ExportPly, actions);
                 }
             });
             ui.menu_button("Edit", |ui| {
@@ -166,6 +179,29 @@ impl TopoApp {
                 ui.separator();
                 ui.colored_label(Color32::from_rgb(255, 110, 110), e);
             }
+            // Last, as it may be cut to the width that is left; the whole list on hover.
+            if let Some(d) = self.doc.as_ref().filter(|_| self.loading.is_none()) {
+                notes(ui, &d.dataset.notes, &d.init.warnings);
+            }
         });
     }
+}
+
+/// What the loader corrected or assumed (rotations made exact, frames skipped, default
+/// intrinsics) and the initialization's warnings: the first in the bar, all on hover.
+fn notes(ui: &mut egui::Ui, loader: &[String], init: &[String]) {
+    let all: Vec<&String> = loader.iter().chain(init).collect();
+    let Some(first) = all.first() else { return };
+    ui.separator();
+    let more = match all.len() {
+        1 => String::new(),
+        n => format!(" (+{} more)", n - 1),
+    };
+    let list = all
+        .iter()
+        .map(|n| format!("- {n}"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    ui.add(egui::Label::new(format!("note: {first}{more}")).truncate())
+        .on_hover_text(list);
 }

@@ -14,6 +14,7 @@ mod lines3d;
 mod menu;
 pub mod optimize;
 pub mod orbit;
+pub mod path_entry;
 pub mod screenshot;
 pub mod splat_view;
 pub mod topology;
@@ -122,6 +123,8 @@ pub struct TopoApp {
     full_frames: FrameTimes,
     /// `topogs gui --frame-stats`: frame times printed every few seconds.
     frame_log: Option<frame_times::FrameLog>,
+    /// The in-app path window (File > Open path..., or where the system dialog cannot open).
+    path_entry: Option<path_entry::PathEntry>,
 }
 
 /// The current planes of a document in assembly's terms: the optimizer's once it ran.
@@ -158,6 +161,7 @@ impl TopoApp {
             frames: FrameTimes::default(),
             full_frames: FrameTimes::default(),
             frame_log: None,
+            path_entry: None,
         };
         if app.gpu.is_none() {
             app.error = Some("no wgpu device: the viewport needs the wgpu renderer".into());
@@ -178,6 +182,11 @@ impl TopoApp {
 
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
+    }
+
+    /// Whether the in-app path window is open.
+    pub fn path_entry_open(&self) -> bool {
+        self.path_entry.is_some()
     }
 
     /// Gaussians in the viewport (0 before anything is loaded).
@@ -321,11 +330,15 @@ impl TopoApp {
                     if self.loading.is_some() {
                         ui.spinner();
                     } else {
-                        ui.label("Open a dataset folder (File > Open) or drop one here.");
+                        ui.label(format!(
+                            "Open {} (File > Open) or drop one here.",
+                            path_entry::OPEN_WHAT
+                        ));
                     }
                 });
             });
         }
+        path_entry::show(&ctx, &mut self.path_entry, &mut actions);
         for a in actions {
             self.apply(a);
         }
