@@ -22,7 +22,7 @@ use std::collections::BinaryHeap;
 
 use glam::DVec3;
 
-use super::integral::{camera_points, PointIntegral};
+use super::integral::{view_table, PointIntegral};
 use super::params::{DepthNoise, InitParams};
 use super::plane_fit::Moments;
 use super::unionfind::UnionFind;
@@ -104,14 +104,7 @@ fn cell_ratios(
 /// sensor depth often lies within one disparity level, so its RMS says little about the
 /// terraces that a larger region spans. 1 when no cell has depth.
 pub fn estimate_noise_scale(camera: &Camera, depth: &[f32], params: &InitParams) -> f64 {
-    let (w, h) = (
-        camera.intrinsics.width as usize,
-        camera.intrinsics.height as usize,
-    );
-    let points = camera_points(camera, depth);
-    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
-    let table = PointIntegral::new(&points, &valid, w, h);
-    scale_from_table(&table, params)
+    scale_from_table(&view_table(camera, depth).1, params)
 }
 
 fn scale_from_table(table: &PointIntegral, params: &InitParams) -> f64 {
@@ -133,9 +126,7 @@ pub fn segment(camera: &Camera, depth: &[f32], params: &InitParams) -> CellSegme
         camera.intrinsics.width as usize,
         camera.intrinsics.height as usize,
     );
-    let points = camera_points(camera, depth);
-    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
-    let table = PointIntegral::new(&points, &valid, w, h);
+    let (points, table) = view_table(camera, depth);
     let noise = if params.estimate_noise {
         params.depth_noise.scaled(scale_from_table(&table, params))
     } else {

@@ -25,6 +25,15 @@ pub fn camera_points(camera: &Camera, depth: &[f32]) -> Vec<DVec3> {
         .collect()
 }
 
+/// A view's camera-frame points and their table, every pixel with depth counting.
+pub fn view_table(camera: &Camera, depth: &[f32]) -> (Vec<DVec3>, PointIntegral) {
+    let k = camera.intrinsics;
+    let points = camera_points(camera, depth);
+    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
+    let table = PointIntegral::new(&points, &valid, k.width as usize, k.height as usize);
+    (points, table)
+}
+
 /// Ten running sums per table entry: count, x, y, z, xx, xy, xz, yy, yz, zz.
 pub struct PointIntegral {
     stride: usize,

@@ -10,7 +10,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::integral::{camera_points, PointIntegral};
+use super::integral::view_table;
 use super::params::DepthNoise;
 use crate::scene::Camera;
 
@@ -24,9 +24,7 @@ pub fn from_depth(camera: &Camera, depth: &[f32], noise: &DepthNoise, window_m: 
         camera.intrinsics.width as usize,
         camera.intrinsics.height as usize,
     );
-    let points = camera_points(camera, depth);
-    let valid: Vec<bool> = depth.iter().map(|&z| z > 0.0).collect();
-    let table = PointIntegral::new(&points, &valid, w, h);
+    let (points, table) = view_table(camera, depth);
     let f = camera.intrinsics.fx.max(camera.intrinsics.fy);
     (0..w * h)
         .into_par_iter()
