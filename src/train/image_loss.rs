@@ -72,11 +72,33 @@ pub fn rgb_loss(
     ssim_weight: f32,
     grad: Option<(&mut [f32], f32)>,
 ) -> RgbLoss {
-    let n = (w * h) as f32;
+    rgb_loss_weighted(rendered, target, w, h, ssim_weight, None, grad)
+}
+
+/// L_rgb as the weighted mean over pixels: sum_p m_p l(p) / sum_p m_p, with l(p) the pixel's
+/// L1 and D-SSIM (its window still reads its neighbours, weighted or not). `weights` (H*W)
+/// None is all ones, which is `rgb_loss`; all zeros gives 0 and no gradient.
+pub fn rgb_loss_weighted(
+    rendered: &[f32],
+    target: &[f32],
+    w: usize,
+    h: usize,
+    ssim_weight: f32,
+    weights: Option<&[f32]>,
+    grad: Option<(&mut [f32], f32)>,
+) -> RgbLoss {
+    let m = |p: usize| weights.map_or(1.0, |m| m[p]);
+    let n = match weights {
+        Some(m) => m.iter().map(|&v| v as f64).sum::<f64>() as f32,
+        None => (w * h) as f32,
+    };
+    if n <= 0.0 {
+        return RgbLoss::default();
+    }
     let k = window();
     let mut l1 = 0.0f64;
-    for (a, b) in rendered.iter().zip(target) {
-        l1 += (a - b).abs() as f64;
+    for (i, (a, b)) in rendered.iter().zip(target).enumerate() {
+        l1 += (m(i / 3) * (a - b).abs()) as f64;
     }
     let l1 = (l1 / (3.0 * n as f64)) as f32;
     let mut ssim_sum = 0.0f64;
@@ -107,10 +129,12 @@ pub fn rgb_loss(
             let b1 = ux * ux + uy * uy + C1;
             let b2 = sxx + syy + C2;
             let s = a1 * a2 / (b1 * b2);
-            ssim_sum += s as f64;
-            g_mu[p] = s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2);
-            g_xx[p] = -s / b2;
-            g_xy[p] = 2.0 * s / a2;
+            let mp = m(p);
+            ssim_sum += (mp * s) as f64;
+            // The pixel's weight scales its SSIM's gradient maps before their blur.
+            g_mu[p] = mp * s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2);
+            g_xx[p] = mp * -s / b2;
+            g_xy[p] = mp * 2.0 * s / a2;
         }
         if grad.is_some() {
             let (bm, bxx, bxy) = (
@@ -136,7 +160,7 @@ pub fn rgb_loss(
                 0.0
             };
             // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
-            g[i] += scale * inv * ((1.0 - ssim_weight) * sign - ssim_weight * dssim[i]);
+            g[i] += scale * inv * ((1.0 - ssim_weight) * m(i / 3) * sign - ssim_weight * dssim[i]);
         }
     }
     RgbLoss {
@@ -146,18 +170,31 @@ pub fn rgb_loss(
     }
 }
 
-/// Peak signal-to-noise ratio (dB) of images in [0, 1].
+/// Peak signal-to-noise ratio (dB) of images in [0, 1] (HxWx3).
 pub fn psnr(rendered: &[f32], target: &[f32]) -> f64 {
-    let mse = rendered
-        .iter()
-        .zip(target)
-        .map(|(a, b)| {
-            let d = (a.clamp(0.0, 1.0) - b) as f64;
-            d * d
-        })
-        .sum::<f64>()
-        / rendered.len().max(1) as f64;
-    -10.0 * mse.max(1e-12).log10()
+    psnr_where(rendered, target, |_| true).unwrap_or(120.0)
+}
+
+/// PSNR (dB) over the pixels `keep(pixel index)` selects, of images in [0, 1] (HxWx3): the
+/// plane pixels' PSNR of a real capture, whose clutter no plane explains. None when it selects
+/// no pixel.
+pub fn psnr_where(rendered: &[f32], target: &[f32], keep: impl Fn(usize) -> bool) -> Option<f64> {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for (p, (a, b)) in rendered
+        .chunks_exact(3)
+        .zip(target.chunks_exact(3))
+        .enumerate()
+    {
+        if !keep(p) {
+            continue;
+        }
+        for c in 0..3 {
+            let d = (a[c].clamp(0.0, 1.0) - b[c]) as f64;
+            sum += d * d;
+        }
+        count += 3;
+    }
+    (count > 0).then(|| -10.0 * (sum / count as f64).max(1e-12).log10())
 }
 
 #[cfg(test)]
@@ -205,9 +242,54 @@ mod tests {
     }
 
     #[test]
+    fn weighted_rgb_gradient_matches_finite_differences_and_ones_are_the_plain_loss() {
+        let (a, b, w, h) = images();
+        let ones = vec![1.0; w * h];
+        let plain = rgb_loss(&a, &b, w, h, 0.2, None);
+        let same = rgb_loss_weighted(&a, &b, w, h, 0.2, Some(&ones), None);
+        assert!((plain.loss - same.loss).abs() < 1e-6, "{plain:?} {same:?}");
+        // The left half counts, the right half not.
+        let m: Vec<f32> = (0..w * h)
+            .map(|p| if p % w < w / 2 { 1.0 } else { 0.0 })
+            .collect();
+        let mut g = vec![0.0; a.len()];
+        rgb_loss_weighted(&a, &b, w, h, 0.2, Some(&m), Some((&mut g, 1.0)));
+        let value = |x: &[f32]| rgb_loss_weighted(x, &b, w, h, 0.2, Some(&m), None).loss;
+        // Pixels in the counted half, at its edge (window reaches both) and far in the other.
+        for &i in &[0usize, 3 * 5, 3 * (w + 6) + 1, 3 * (2 * w + 12) + 2] {
+            let eps = 1e-3;
+            let (mut p, mut q) = (a.clone(), a.clone());
+            p[i] += eps;
+            q[i] -= eps;
+            let fd = (value(&p) - value(&q)) / (2.0 * eps);
+            assert!(
+                (fd - g[i]).abs() < 2e-3 * g[i].abs().max(1e-3) + 2e-5,
+                "pixel value {i}: analytic {}, finite difference {fd}",
+                g[i]
+            );
+        }
+        let zero = vec![0.0; w * h];
+        assert_eq!(
+            rgb_loss_weighted(&a, &b, w, h, 0.2, Some(&zero), None).loss,
+            0.0
+        );
+    }
+
+    #[test]
     fn psnr_of_a_uniform_error_of_one_tenth_is_20_db() {
         let a = vec![0.5; 30];
         let b = vec![0.6; 30];
         assert!((psnr(&a, &b) - 20.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn psnr_where_counts_only_the_selected_pixels() {
+        // Pixel 0 is off by 0.1, pixel 1 by 0.01: 20 dB on the first, 40 dB on the second.
+        let a = vec![0.5; 6];
+        let b = vec![0.6, 0.6, 0.6, 0.51, 0.51, 0.51];
+        assert!((psnr_where(&a, &b, |p| p == 0).unwrap() - 20.0).abs() < 1e-3);
+        assert!((psnr_where(&a, &b, |p| p == 1).unwrap() - 40.0).abs() < 1e-3);
+        assert!(psnr_where(&a, &b, |_| false).is_none());
+        assert_eq!(psnr_where(&a, &b, |_| true), Some(psnr(&a, &b)));
     }
 }

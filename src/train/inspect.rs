@@ -1,7 +1,12 @@
 //! What a trainer reports about its state without changing it: per-adjacency mu / sigma2 / w,
-//! the viewer's snapshot, held-out PSNR, plane depth and the finiteness check.
+//! the viewer's snapshot, held-out PSNR (on all pixels and on the plane pixels), how far the
+//! planes moved, plane depth and the finiteness check.
 
-use super::image_loss::psnr;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::image_loss::psnr_where;
+use super::planes::PlaneState;
 use super::topo::Plane;
 use super::trainer::{AdjacencyStats, Snapshot, Trainer};
 use super::TrainError;
@@ -56,12 +61,56 @@ impl Trainer {
 
     /// PSNR (dB) of each held-out view, in `eval_views` order.
     pub fn heldout_psnr(&mut self) -> Result<Vec<f64>, TrainError> {
+        Ok(self
+            .heldout_psnr_split()?
+            .iter()
+            .map(|p| p.all_db)
+            .collect())
+    }
+
+    /// PSNR of each held-out view on all its pixels and on the pixels its initialization
+    /// labelled with a plane (the init labels, not the resolved ones, so that the pixel set
+    /// stays the same before and after training and between runs), in `eval_views` order.
+    pub fn heldout_psnr_split(&mut self) -> Result<Vec<HeldoutPsnr>, TrainError> {
         let mut out = Vec::new();
         for v in self.eval_views.clone() {
             let img = self.render(v)?;
-            out.push(psnr(&img.rgb, &self.views[v].target));
+            let (target, labels) = (&self.views[v].target, &self.views[v].plane_of_pixel);
+            let planar = labels.iter().filter(|&&p| p >= 0).count();
+            out.push(HeldoutPsnr {
+                view: v,
+                all_db: psnr_where(&img.rgb, target, |_| true).unwrap_or(120.0),
+                plane_db: psnr_where(&img.rgb, target, |p| labels[p] >= 0),
+                plane_share: planar as f64 / labels.len().max(1) as f64,
+            });
         }
         Ok(out)
+    }
+
+    /// How far the planes moved from `before` (the same planes earlier, e.g. at the start):
+    /// the turn of each active plane's normal and how far the centre of its Gaussians lies
+    /// from the earlier plane (an offset change measured where the plane's content is, not at
+    /// the world origin, where a small turn of a distant wall reads as metres).
+    pub fn plane_motion(&self, before: &[PlaneState]) -> PlaneMotion {
+        let pivots = self.plane_pivots();
+        let (mut turns, mut shifts) = (Vec::new(), Vec::new());
+        for ((now, old), c) in self.planes.iter().zip(before).zip(&pivots) {
+            if !now.active {
+                continue;
+            }
+            let (n0, n1) = (DVec3::from_array(old.normal), DVec3::from_array(now.normal));
+            turns.push(n0.dot(n1).clamp(-1.0, 1.0).acos().to_degrees());
+            shifts.push((n0.dot(*c) + old.d).abs());
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        PlaneMotion {
+            planes: turns.len(),
+            mean_turn_deg: mean(&turns),
+            max_turn_deg: max(&turns),
+            mean_shift_m: mean(&shifts),
+            max_shift_m: max(&shifts),
+        }
     }
 
     /// Rendered depth and the camera of view `v` for metrics.
@@ -91,4 +140,25 @@ impl Trainer {
                 .iter()
                 .all(|p| p.normal.iter().all(|v| v.is_finite()) && p.d.is_finite())
     }
+}
+
+/// One held-out view's PSNR (see `Trainer::heldout_psnr_split`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HeldoutPsnr {
+    pub view: usize,
+    pub all_db: f64,
+    /// None when the view has no plane pixel.
+    pub plane_db: Option<f64>,
+    /// Share of the view's pixels with a plane label.
+    pub plane_share: f64,
+}
+
+/// How far the active planes moved (see `Trainer::plane_motion`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlaneMotion {
+    pub planes: usize,
+    pub mean_turn_deg: f64,
+    pub max_turn_deg: f64,
+    pub mean_shift_m: f64,
+    pub max_shift_m: f64,
 }

@@ -1,5 +1,5 @@
-//! Checks of a trainer's state against synthetic ground truth (`Dataset::gt`): held-out PSNR,
-//! depth errors of the render and of the planes on ground-truth planar pixels of held-out
+//! Checks of a trainer's state: held-out PSNR on all pixels and on the plane pixels (no ground
+//! truth needed), and against synthetic ground truth (`Dataset::gt`): depth errors of the render and of the planes on ground-truth planar pixels of held-out
 //! views, plane normal and offset errors (each plane matched to the ground-truth plane most of
 //! its pixels show), and the mean mu_ij over adjacencies that are ground-truth edges. The same
 //! function run before training gives the initialization's numbers.
@@ -17,6 +17,13 @@ use crate::scene::Dataset;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub psnr_heldout_db: Option<f64>,
+    /// The same on the pixels the held-out views' initialization labels with a plane: what
+    /// the planes' Gaussians render, apart from the clutter no plane explains.
+    #[serde(default)]
+    pub psnr_heldout_plane_db: Option<f64>,
+    /// Share of the held-out views' pixels with a plane label (mean over the views).
+    #[serde(default)]
+    pub heldout_plane_share: Option<f64>,
     /// Mean |rendered depth - true depth| (m) on the true planar pixels of held-out views that
     /// are rendered (alpha over a half) and carry a plane label whose plane is in front.
     pub render_depth_error_m: Option<f64>,
@@ -65,8 +72,12 @@ fn true_depth(ds: &Dataset, t: &Trainer, v: usize) -> Option<Vec<f32>> {
 
 /// Evaluates the trainer's current state (see the module documentation).
 pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError> {
+    let psnr = t.heldout_psnr_split()?;
+    let plane_db: Vec<f64> = psnr.iter().filter_map(|p| p.plane_db).collect();
     let mut e = Evaluation {
-        psnr_heldout_db: mean(&t.heldout_psnr()?),
+        psnr_heldout_db: mean(&psnr.iter().map(|p| p.all_db).collect::<Vec<_>>()),
+        psnr_heldout_plane_db: mean(&plane_db),
+        heldout_plane_share: mean(&psnr.iter().map(|p| p.plane_share).collect::<Vec<_>>()),
         ..Default::default()
     };
     let Some(gt) = ds.gt.as_ref() else {

@@ -26,6 +26,7 @@ mod update;
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
 pub use checkpoint::{checkpoint_info, CheckpointInfo};
 pub use config::{LossDevice, TrainConfig};
+pub use inspect::{HeldoutPsnr, PlaneMotion};
 pub use planes::{plane_params, PlaneState};
 pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
 
