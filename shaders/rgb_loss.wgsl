@@ -8,13 +8,15 @@
 //   maps_h     horizontal blur of the gradient maps                     -> scratch (3 per pixel)
 //   grad_v     vertical blur, then dL/dx into the RGB of `upstream`, leaving the rest of it
 // x is the rendered colour (the first three channels of the rasterizer's image, two vec4 per
-// pixel), y the target (three floats per pixel).
+// pixel), y the target (three floats per pixel). Each pixel's loss is weighted by `weights`
+// (all ones unless the loss is restricted to some pixels; `inv_count` is then 1 / (3 sum)):
+// the weight scales the pixel's L1 term and its SSIM's gradient maps before their blur.
 
 struct Params {
     width: u32,
     height: u32,
     ssim_weight: f32,
-    // 1 / (3 * pixels): the mean over pixels and channels.
+    // 1 / (3 * sum of the pixel weights): the weighted mean over pixels and channels.
     inv_count: f32,
     // The 11 normalised window weights (the CPU reference's f32 values).
     window: array<vec4<f32>, 3>,
@@ -27,6 +29,7 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> maps: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> upstream: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> partials: array<vec2<f32>>;
+@group(0) @binding(7) var<storage, read> weights: array<f32>;
 
 const RADIUS: i32 = 5;
 const C1: f32 = 0.0001;
@@ -117,11 +120,12 @@ fn ssim_v(
         let b1 = ux * ux + uy * uy + C1;
         let b2 = sxx + syy + C2;
         let s = a1 * a2 / (b1 * b2);
-        maps[3u * p] = vec4<f32>(s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2), 0.0);
-        maps[3u * p + 1u] = vec4<f32>(-s / b2, 0.0);
-        maps[3u * p + 2u] = vec4<f32>(2.0 * s / a2, 0.0);
+        let wt = weights[p];
+        maps[3u * p] = vec4<f32>(wt * s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2), 0.0);
+        maps[3u * p + 1u] = vec4<f32>(wt * -s / b2, 0.0);
+        maps[3u * p + 2u] = vec4<f32>(wt * 2.0 * s / a2, 0.0);
         let d = abs(rendered(p) - target_at(p));
-        sums = vec2<f32>(s.x + s.y + s.z, d.x + d.y + d.z);
+        sums = wt * vec2<f32>(s.x + s.y + s.z, d.x + d.y + d.z);
     }
     // Every thread takes part in the reduction, inside the image or not.
     s_sums[li] = sums;
@@ -192,7 +196,7 @@ fn grad_v(
     // d(SSIM)/dx per channel; D-SSIM = 1 - SSIM, so its gradient is minus this.
     let dssim = b[0] + 2.0 * x * b[1] + y * b[2];
     let lambda = params.ssim_weight;
-    let g = params.inv_count * ((1.0 - lambda) * sign(x - y) - lambda * dssim);
+    let g = params.inv_count * ((1.0 - lambda) * weights[p] * sign(x - y) - lambda * dssim);
     let keep = upstream[2u * p].w;
     upstream[2u * p] = vec4<f32>(g, keep);
 }

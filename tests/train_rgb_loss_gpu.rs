@@ -1,6 +1,7 @@
 //! L_rgb on the GPU against its CPU reference: the same value and the same gradient, written
 //! into the RGB channels of the upstream buffer without touching the other five, on images
-//! whose sizes are not multiples of the workgroup and narrower than the SSIM window.
+//! whose sizes are not multiples of the workgroup and narrower than the SSIM window, and with
+//! per-pixel weights (the loss restricted to some pixels).
 
 mod common;
 
@@ -8,7 +9,7 @@ use common::storage_buffer;
 use rand::{Rng, SeedableRng};
 use topogs::gpu::{read_buffer, GpuContext, GpuOptions};
 use topogs::splat::IMAGE_CHANNELS;
-use topogs::train::image_loss::rgb_loss;
+use topogs::train::image_loss::{rgb_loss, rgb_loss_weighted};
 use topogs::train::image_loss_gpu::GpuRgbLoss;
 
 fn ctx() -> GpuContext {
@@ -131,4 +132,66 @@ fn clearing_the_upstream_zeroes_everything_but_rgb() {
             .iter()
             .all(|&g| g == 0.0));
     }
+}
+
+#[test]
+fn weighted_gpu_rgb_loss_matches_the_weighted_cpu_reference() {
+    let ctx = ctx();
+    let (w, h) = (29, 17);
+    let c = case(w, h, 5);
+    // A disc of pixels counts, the rest not, as with a view's plane pixels.
+    let m: Vec<f32> = (0..w * h)
+        .map(|p| {
+            let (x, y) = ((p % w) as f32 - 10.0, (p / w) as f32 - 8.0);
+            if x * x + y * y < 40.0 {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut g_cpu = vec![0.0f32; 3 * w * h];
+    let cpu = rgb_loss_weighted(
+        &c.rgb,
+        &c.target,
+        w,
+        h,
+        0.2,
+        Some(&m),
+        Some((&mut g_cpu, 1.0)),
+    );
+    let image = storage_buffer(&ctx, &c.image);
+    let upstream = storage_buffer(&ctx, &vec![0.0; w * h * IMAGE_CHANNELS]);
+    let mut loss = GpuRgbLoss::new(&ctx);
+    loss.set_weights(&ctx, Some(&m));
+    loss.run(&ctx, &image, &c.target, w, h, 0.2, &upstream, false);
+    let gpu = loss.finish(&ctx).unwrap();
+    assert!(
+        (gpu.loss - cpu.loss).abs() < 1e-5 * cpu.loss.abs().max(1.0),
+        "loss GPU {} CPU {}",
+        gpu.loss,
+        cpu.loss
+    );
+    let up: Vec<f32> = bytemuck::pod_collect_to_vec(
+        &read_buffer(&ctx, &upstream, 0, (4 * w * h * IMAGE_CHANNELS) as u64).unwrap(),
+    );
+    let scale = g_cpu.iter().fold(0.0f32, |a, g| a.max(g.abs()));
+    for p in 0..w * h {
+        for k in 0..3 {
+            let (got, want) = (up[p * IMAGE_CHANNELS + k], g_cpu[3 * p + k]);
+            assert!(
+                (got - want).abs() <= 1e-3 * scale,
+                "pixel {p}: {got} vs {want}"
+            );
+        }
+    }
+    // Back to all ones: the plain loss again.
+    loss.set_weights(&ctx, None);
+    loss.run(&ctx, &image, &c.target, w, h, 0.2, &upstream, false);
+    let plain = rgb_loss(&c.rgb, &c.target, w, h, 0.2, None);
+    let again = loss.finish(&ctx).unwrap();
+    assert!(
+        (again.loss - plain.loss).abs() < 1e-5,
+        "{again:?} vs {plain:?}"
+    );
 }

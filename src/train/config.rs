@@ -55,6 +55,9 @@ pub struct TrainConfig {
     pub geo_device: LossDevice,
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
+    /// L_rgb only on the pixels the initialization labelled with a plane (a per-pixel weight),
+    /// so that clutter no plane explains pulls no Gaussian. Off by default: TODO measured.
+    pub rgb_plane_pixels_only: bool,
     /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
     pub scale_weight: f32,
     /// Weight of |D - D_pi| (metres) in L_geo: 1, so a centimetre costs about what a 1% colour
@@ -128,6 +131,7 @@ impl Default for TrainConfig {
             plane_depth: true,
             geo_device: LossDevice::Auto,
             ssim_weight: 0.2,
+            rgb_plane_pixels_only: false,
             scale_weight: 100.0,
             geo_depth_weight: 1.0,
             geo_normal_weight: 0.1,

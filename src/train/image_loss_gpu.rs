@@ -2,7 +2,8 @@
 //! `image_loss::rgb_loss`, computed from the rasterizer's image buffer where it lies, its
 //! gradient written into the RGB channels of the rasterizer's upstream buffer, so neither the
 //! image nor the gradient crosses to the CPU. Only per-workgroup sums of SSIM and |x - y| are
-//! read back, for the loss value.
+//! read back, for the loss value. Per-pixel weights (`set_weights`, as `rgb_loss_weighted`)
+//! restrict it to some pixels, such as the planes' (`TrainConfig::rgb_plane_pixels_only`).
 
 use super::image_loss::{window, RgbLoss};
 use crate::gpu::{
@@ -37,8 +38,12 @@ pub struct GpuRgbLoss {
     scratch: GrowBuffer,
     maps: GrowBuffer,
     partials: GrowBuffer,
-    /// Workgroups of the last `run`, and its weight: what `finish` needs.
-    last: Option<(u32, f32, usize)>,
+    weights: GrowBuffer,
+    /// What `weights` holds: (pixels, their sum, whether set by `set_weights`); None: nothing.
+    weights_held: Option<(usize, f32, bool)>,
+    /// Workgroups of the last `run`, its weight and the sum of its pixel weights: what
+    /// `finish` needs.
+    last: Option<(u32, f32, f32)>,
 }
 
 impl GpuRgbLoss {
@@ -59,7 +64,24 @@ impl GpuRgbLoss {
             scratch: GrowBuffer::storage(d, "rgb loss scratch"),
             maps: GrowBuffer::storage(d, "rgb loss maps"),
             partials: GrowBuffer::storage(d, "rgb loss partial sums"),
+            weights: GrowBuffer::storage(d, "rgb loss pixel weights"),
+            weights_held: None,
             last: None,
+        }
+    }
+
+    /// Per-pixel weights (H*W) for the following `run`s, or None for all ones (the default).
+    pub fn set_weights(&mut self, ctx: &GpuContext, weights: Option<&[f32]>) {
+        match weights {
+            Some(w) => {
+                self.weights.ensure(&ctx.device, 4 * w.len().max(1) as u64);
+                ctx.queue
+                    .write_buffer(&self.weights.buffer, 0, bytemuck::cast_slice(w));
+                let sum = w.iter().map(|&v| v as f64).sum::<f64>() as f32;
+                self.weights_held = Some((w.len(), sum, true));
+            }
+            None if matches!(self.weights_held, Some((_, _, true))) => self.weights_held = None,
+            None => {}
         }
     }
 
@@ -87,13 +109,36 @@ impl GpuRgbLoss {
         self.scratch.ensure(d, 16 * 5 * n as u64);
         self.maps.ensure(d, 16 * 3 * n as u64);
         self.partials.ensure(d, 8 * groups as u64);
+        let weight_sum = match self.weights_held {
+            Some((len, sum, true)) => {
+                assert_eq!(len, n, "pixel weights are not {width}x{height}");
+                sum
+            }
+            Some((len, sum, false)) if len == n => sum,
+            _ => {
+                // All ones, uploaded once per image size.
+                self.weights.ensure(d, 4 * n as u64);
+                ctx.queue.write_buffer(
+                    &self.weights.buffer,
+                    0,
+                    bytemuck::cast_slice(&vec![1.0f32; n]),
+                );
+                self.weights_held = Some((n, n as f32, false));
+                n as f32
+            }
+        };
         let mut window12 = [0.0f32; 12];
         window12[..11].copy_from_slice(&window());
         let params = Params {
             width: width as u32,
             height: height as u32,
             ssim_weight,
-            inv_count: 1.0 / (3.0 * n as f32),
+            // No pixel counts: no loss and no gradient.
+            inv_count: if weight_sum > 0.0 {
+                1.0 / (3.0 * weight_sum)
+            } else {
+                0.0
+            },
             window: window12,
         };
         ctx.queue
@@ -111,7 +156,7 @@ impl GpuRgbLoss {
                 label: Some("rgb loss"),
                 timestamp_writes: None,
             });
-            let buffers: [(u32, &wgpu::Buffer); 7] = [
+            let buffers: [(u32, &wgpu::Buffer); 8] = [
                 (0, &self.params),
                 (1, image),
                 (2, &self.target.buffer),
@@ -119,13 +164,14 @@ impl GpuRgbLoss {
                 (4, &self.maps.buffer),
                 (5, upstream),
                 (6, &self.partials.buffer),
+                (7, &self.weights.buffer),
             ];
             // Each entry point's derived layout holds only the bindings it uses.
             let stages: [(&wgpu::ComputePipeline, &[u32]); 4] = [
                 (&self.moments_h, &[0, 1, 2, 3]),
-                (&self.ssim_v, &[0, 1, 2, 3, 4, 6]),
+                (&self.ssim_v, &[0, 1, 2, 3, 4, 6, 7]),
                 (&self.maps_h, &[0, 4, 3]),
-                (&self.grad_v, &[0, 1, 2, 3, 5]),
+                (&self.grad_v, &[0, 1, 2, 3, 5, 7]),
             ];
             let (gx, gy) = grid(groups);
             for (pipeline, used) in stages {
@@ -140,13 +186,13 @@ impl GpuRgbLoss {
             }
         }
         ctx.queue.submit([enc.finish()]);
-        self.last = Some((groups, ssim_weight, n));
+        self.last = Some((groups, ssim_weight, weight_sum));
     }
 
     /// The value of the last `run` (blocks until the GPU has done it). Sums the per-workgroup
     /// partials in f64, as the CPU reference sums its pixels.
     pub fn finish(&mut self, ctx: &GpuContext) -> Result<RgbLoss, GpuError> {
-        let Some((groups, ssim_weight, n)) = self.last.take() else {
+        let Some((groups, ssim_weight, weight_sum)) = self.last.take() else {
             return Ok(RgbLoss::default());
         };
         let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&read_buffer(
@@ -160,7 +206,10 @@ impl GpuRgbLoss {
             ssim += s[0] as f64;
             l1 += s[1] as f64;
         }
-        let count = 3.0 * n as f64;
+        if weight_sum <= 0.0 {
+            return Ok(RgbLoss::default());
+        }
+        let count = 3.0 * weight_sum as f64;
         let (ssim, l1) = ((ssim / count) as f32, (l1 / count) as f32);
         Ok(RgbLoss {
             loss: (1.0 - ssim_weight) * l1 + ssim_weight * (1.0 - ssim),

@@ -81,6 +81,14 @@ impl Trainer {
                 .queue
                 .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
         }
+        if self.config.rgb_plane_pixels_only {
+            let weights: Vec<f32> = self.views[v]
+                .plane_of_pixel
+                .iter()
+                .map(|&p| if p >= 0 { 1.0 } else { 0.0 })
+                .collect();
+            self.rgb_loss.set_weights(&self.ctx, Some(&weights));
+        }
         self.rgb_loss.run(
             &self.ctx,
             image,
