@@ -16,7 +16,25 @@ pub struct AnchorParams {
     /// Grid stride in pixels inside planar regions (the paper's "(H/4, W/4)" grid: 4).
     pub stride_px: u32,
     /// Grid stride for free Gaussians on pixels with no plane but a depth prior; 0: none.
+    /// They belong to no plane (plane id -1): L_geo pulls them only where they render onto a
+    /// plane's pixels, L_topo and plane control never see them.
     pub free_stride_px: u32,
+    /// Free Gaussians are made only when the planes cover less than this share of the pixels
+    /// with depth (`init::quality`, median over the views; above 1: always). Measured over
+    /// 300 iterations on the SUN3D study room (5 real 640x480 frames, planes on 86% of the
+    /// depth pixels, held-out frame 0): without free Gaussians the held-out PSNR is 18.35 dB
+    /// on all pixels and 19.39 dB on the plane pixels (15.85 dB off them); with them at stride
+    /// 4 (8.8k more, 51.1k in all, 16% slower steps) 19.25 and 19.57 dB (18.26 dB off the
+    /// planes). Clutter drags no plane either way (L_rgb moves none): the trained planes of
+    /// the two runs differ by 0.008 degrees and 0.4 mm on average, and both moved about 0.1
+    /// degrees and 0.15 cm from init; without free Gaussians, clutter pixels get only what
+    /// plane Gaussians reach by moving and densifying. L_rgb on the plane pixels only
+    /// (`TrainConfig::rgb_plane_pixels_only`) is worse: 15.35 dB on all pixels (10.4 off the
+    /// planes), 19.21 dB on the plane pixels. The synthetic rooms' planes cover 98-100% of
+    /// their depth pixels, so they keep their behaviour; forced on sensor_room (10 views, 150
+    /// iterations, 2.5k free Gaussians), PSNR and the plane errors against ground truth did
+    /// not change (18.03 against 18.02 dB; 5.24 degrees and 0.445 m mean in both).
+    pub free_below_coverage: f64,
     /// In-plane standard deviation as a share of the grid spacing on the plane: 0.6 overlaps
     /// neighbours enough that the initial render has few holes. Wider ones bias the rendered
     /// depth of a slanted plane toward the camera (front-to-back compositing lets the nearer
@@ -42,13 +60,30 @@ impl Default for AnchorParams {
     fn default() -> Self {
         AnchorParams {
             stride_px: 4,
-            free_stride_px: 0,
+            free_stride_px: 4,
+            free_below_coverage: 0.95,
             footprint: 0.6,
             flat_ratio: 0.02,
             opacity: 0.9,
             sh_degree: 3,
             cell: 0.6,
             max_gaussians: 300_000,
+        }
+    }
+}
+
+impl AnchorParams {
+    /// The free-Gaussian stride for this dataset and initialization: `free_stride_px`, or 0
+    /// when the planes cover at least `free_below_coverage` of the pixels with depth.
+    pub fn free_stride_for(&self, dataset: &Dataset, init: &InitResult) -> u32 {
+        if self.free_stride_px == 0 || self.free_below_coverage > 1.0 {
+            return self.free_stride_px;
+        }
+        let coverage = crate::init::quality::measure(init, dataset).median_coverage;
+        if coverage < self.free_below_coverage {
+            self.free_stride_px
+        } else {
+            0
         }
     }
 }
@@ -194,6 +229,7 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
         plane_ids: Vec::new(),
         coeffs,
     };
+    let free_stride = params.free_stride_for(dataset, init);
     let mut cands = Vec::new();
     // Free Gaussians go after the planar ones: (mean, scale, colour).
     let mut free: Vec<(DVec3, f64, [u8; 3])> = Vec::new();
@@ -229,7 +265,7 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
                 order: cands.len(),
             });
         }
-        if params.free_stride_px == 0 {
+        if free_stride == 0 {
             continue;
         }
         let Some(depth) = view.depth.as_ref() else {
@@ -240,14 +276,14 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
         } else {
             1.0
         };
-        for (x, y) in grid(view, params.free_stride_px) {
+        for (x, y) in grid(view, free_stride) {
             let i = (y * w + x) as usize;
             let z = depth[i] as f64 / scale_fix;
             if plane_of[i] >= 0 || !(z.is_finite() && z > 1e-3) {
                 continue;
             }
             let (origin, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
-            let s = params.footprint * params.free_stride_px as f64 * z / f;
+            let s = params.footprint * free_stride as f64 * z / f;
             let rgb = view.image.get_pixel(x, y).0;
             free.push((origin + dir * z, s, rgb));
         }
@@ -438,6 +474,41 @@ mod tests {
         assert!(anchored_gaussians(&ds, &init, &AnchorParams::default())
             .gaussians
             .is_empty());
+    }
+
+    #[test]
+    fn free_gaussians_fill_pixels_without_a_plane_only_when_the_planes_cover_too_little() {
+        let (mut ds, mut init) = wall_scene();
+        ds.views[0].depth = Some(vec![3.0; 16 * 12]);
+        // The top four rows hold no plane: the planes cover two thirds of the depth.
+        init.views[0].labels[..64].fill(-1);
+        let a = anchored_gaussians(&ds, &init, &AnchorParams::default());
+        let free: Vec<usize> = (0..a.plane_ids.len())
+            .filter(|&g| a.plane_ids[g] < 0)
+            .collect();
+        // Grid row y = 2 (x = 2, 6, 10, 14) is free, rows 6 and 10 planar.
+        assert_eq!((free.len(), a.plane_ids.len()), (4, 12));
+        for &g in &free {
+            let m = Vec3::from_array(a.gaussians.means[g]);
+            assert!(
+                (m.y - 3.0).abs() < 1e-4,
+                "free mean {m} is not at the depth prior"
+            );
+            assert!(a.gaussians.is_valid(g));
+        }
+        let covered = AnchorParams {
+            free_below_coverage: 0.6,
+            ..Default::default()
+        };
+        assert!(anchored_gaussians(&ds, &init, &covered)
+            .plane_ids
+            .iter()
+            .all(|&p| p >= 0));
+        let none = AnchorParams {
+            free_stride_px: 0,
+            ..Default::default()
+        };
+        assert_eq!(anchored_gaussians(&ds, &init, &none).plane_ids.len(), 8);
     }
 
     #[test]

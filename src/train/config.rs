@@ -56,7 +56,11 @@ pub struct TrainConfig {
     /// D-SSIM share of L_rgb (3DGS: 0.2).
     pub ssim_weight: f32,
     /// L_rgb only on the pixels the initialization labelled with a plane (a per-pixel weight),
-    /// so that clutter no plane explains pulls no Gaussian. Off by default: TODO measured.
+    /// so that clutter no plane explains pulls no Gaussian. Off by default: on the SUN3D study
+    /// room (300 iterations) it gave 15.35 dB held-out PSNR on all pixels and 19.21 dB on the
+    /// plane pixels, against 18.35 / 19.39 dB without it and 19.25 / 19.57 dB with free
+    /// Gaussians on the pixels no plane holds (`AnchorParams::free_below_coverage`), and it
+    /// moved the planes no differently.
     pub rgb_plane_pixels_only: bool,
     /// lambda_2 of the total: PGSR's 100 on the mean smallest scale (metres).
     pub scale_weight: f32,
