@@ -52,6 +52,10 @@ fn reconstruct_writes_gaussians_checkpoint_report_and_model_that_other_commands_
     ]);
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("held-out PSNR"), "{stdout}");
+    assert!(
+        stdout.contains("planes cover"),
+        "no init quality line: {stdout}"
+    );
     for f in [
         "gaussians.ply",
         "checkpoint.bin",
@@ -68,6 +72,22 @@ fn reconstruct_writes_gaussians_checkpoint_report_and_model_that_other_commands_
     assert_eq!(report["iterations"], 9);
     let psnr = report["psnr_heldout_db"].as_f64().unwrap();
     assert!(psnr > 5.0 && psnr.is_finite(), "PSNR {psnr}");
+    // The masks label nearly every pixel with a plane, so the plane pixels' PSNR is close.
+    let plane_psnr = report["psnr_heldout_plane_db"].as_f64().unwrap();
+    assert!(
+        (plane_psnr - psnr).abs() < 3.0,
+        "PSNR {psnr}, on plane pixels {plane_psnr}"
+    );
+    let share = report["heldout_plane_share"].as_f64().unwrap();
+    assert!(share > 0.8 && share <= 1.0, "plane share {share}");
+    let coverage = report["init_quality"]["median_coverage"].as_f64().unwrap();
+    assert!(coverage > 0.9, "init coverage {coverage}");
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["model"]["edges"],
+        model["edges"].as_array().unwrap().len()
+    );
     assert!(
         report["seconds"]["step_parts"]["backward"]
             .as_f64()

@@ -51,6 +51,14 @@ pub struct ReconstructArgs {
     /// unbiased depth).
     #[arg(long, value_enum, default_value_t = DepthArg::Plane)]
     pub depth: DepthArg,
+    /// Grid stride (pixels) of free Gaussians, which start from the depth prior on pixels no
+    /// plane holds and belong to no plane; 0: none. Without it: 4 px when the planes cover
+    /// less than 95% of the pixels with depth (real rooms' clutter), else none.
+    #[arg(long)]
+    pub free_stride: Option<u32>,
+    /// L_rgb only on the pixels the initialization labelled with a plane.
+    #[arg(long)]
+    pub rgb_planes_only: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -177,16 +185,30 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     io::write_json_atomic(&a.out.join("init.json"), &init.summary())?;
     let t_init = t0.elapsed().as_secs_f64();
-    let config = TrainConfig {
+    let quality = init::quality::measure(&init, &ds);
+    println!(
+        "init: {} planes, {} adjacencies; {quality}",
+        init.planes.len(),
+        init.adjacencies.len()
+    );
+    let mut config = TrainConfig {
         iters: a.iters,
         seed: a.seed,
         topo: !a.no_topo,
         geo: !a.no_geo,
         holdout: a.holdout,
         plane_depth: a.depth == DepthArg::Plane,
+        rgb_plane_pixels_only: a.rgb_planes_only,
         ..Default::default()
     };
+    if let Some(stride) = a.free_stride {
+        // Asked for: whatever the planes cover.
+        config.anchor.free_stride_px = stride;
+        config.anchor.free_below_coverage = 2.0;
+    }
     let mut t = trainer(&ds, &init, config.clone())?;
+    let free_start = t.plane_ids().iter().filter(|&&p| p < 0).count();
+    let planes_start = t.planes().to_vec();
     let before = metrics::evaluate(&mut t, &ds)?;
     let TrainRun {
         trainer: mut t,
@@ -196,6 +218,8 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         seconds: t_train,
     } = train(t, &ds, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
+    let motion = t.plane_motion(&planes_start);
+    let free_end = t.plane_ids().iter().filter(|&&p| p < 0).count();
     ply_out::write_gaussians_ply(&a.out.join("gaussians.ply"), t.gaussians(), t.plane_ids())?;
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
@@ -216,14 +240,22 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         "final_losses": { "rgb": losses.rgb, "scale": losses.scale, "geo": losses.geo,
                           "topo": losses.topo },
         "gaussians": t.gaussians().len(),
+        "free_gaussians": { "start": free_start, "end": free_end },
+        "init_quality": quality,
         "psnr_heldout_db": after.psnr_heldout_db,
+        "psnr_heldout_plane_db": after.psnr_heldout_plane_db,
+        "heldout_plane_share": after.heldout_plane_share,
+        "plane_motion": motion,
+        "model": { "planes": asm.model.planes.len(), "edges": asm.model.edges.len(),
+                   "vertices": asm.model.vertices.len() },
         "metrics": { "before": before, "after": after },
         "adjacencies": t.adjacency_stats(),
         "planes": t.planes(),
     });
     io::write_json_atomic(&a.out.join("report.json"), &report)?;
     println!(
-        "{}: {} iterations in {:.1} s ({:.2} it/s), {} Gaussians",
+        "{}: {} iterations in {:.1} s ({:.2} it/s), {} Gaussians ({free_end} free; {free_start} \
+         at the start)",
         ds.name,
         a.iters,
         t_train,
@@ -235,10 +267,24 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         parts.render, parts.losses, parts.backward, parts.update, parts.structure
     );
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.0}%", 100.0 * x));
     println!(
-        "held-out PSNR {} dB (start {})",
+        "held-out PSNR {} dB on all pixels, {} dB on plane pixels (start {} / {}); planes \
+         cover {} of the held-out pixels",
         f(after.psnr_heldout_db),
-        f(before.psnr_heldout_db)
+        f(after.psnr_heldout_plane_db),
+        f(before.psnr_heldout_db),
+        f(before.psnr_heldout_plane_db),
+        pct(after.heldout_plane_share)
+    );
+    println!(
+        "planes moved: normals {:.2} deg mean ({:.2} max), offsets at their Gaussians {:.2} cm \
+         mean ({:.2} max) over {} planes",
+        motion.mean_turn_deg,
+        motion.max_turn_deg,
+        100.0 * motion.mean_shift_m,
+        100.0 * motion.max_shift_m,
+        motion.planes
     );
     println!(
         "depth error: render {} m, planes {} m (init planes {} m)",
