@@ -132,9 +132,6 @@ pub fn segment(camera: &Camera, depth: &[f32], params: &InitParams) -> CellSegme
     } else {
         params.depth_noise
     };
-    if std::env::var("TOPOGS_DEBUG").is_ok() {
-        eprintln!("noise scale {}", noise.per_m2 / params.depth_noise.per_m2);
-    }
     let sigma: Vec<f64> = depth.iter().map(|&z| noise.sigma(z as f64)).collect();
     let grid = Grid {
         w,
@@ -148,35 +145,13 @@ pub fn segment(camera: &Camera, depth: &[f32], params: &InitParams) -> CellSegme
     let min_area = (params.min_region_frac * (w * h) as f64).ceil().max(1.0);
     let seeds = merge_cells(&grid, &cells, params, min_area);
     let planes: Vec<(DVec3, f64)> = seeds.iter().map(|(_, n, d)| (*n, *d)).collect();
-    let debug = std::env::var("TOPOGS_DEBUG").is_ok();
-    let show = |what: &str, l: &[i32]| {
-        if debug {
-            let n = l.iter().copied().max().unwrap_or(-1) + 1;
-            let mut sizes = vec![0; n.max(0) as usize];
-            l.iter()
-                .filter(|&&x| x >= 0)
-                .for_each(|&x| sizes[x as usize] += 1);
-            eprintln!("{what}: {n} regions {sizes:?}");
-        }
-    };
-    if debug {
-        eprintln!(
-            "planar cells {} of {}; seeds {:?}",
-            cells.iter().flatten().count(),
-            cells.len(),
-            seeds.iter().map(|s| s.0.len()).collect::<Vec<_>>()
-        );
-    }
     let labels = grow(&grid, &planes, &inner_cell_pixels(&grid, &seeds), params);
-    show("grow", &labels);
     let labels = merge_regions(&grid, labels, params);
-    show("merge", &labels);
     // A second flood from the regions' cores with their refit planes: slivers go, and each
     // boundary settles against planes fitted to whole regions rather than to cells.
     let core_px = grid.cell.max(2) as u32;
     let (planes, seeds) = cores(&grid, &labels, core_px, (min_area / 4.0).ceil() as usize);
     let labels = grow(&grid, &planes, &seeds, params);
-    show("second grow", &labels);
     CellSegmentation { labels, noise }
 }
 
