@@ -449,7 +449,6 @@ fn grow(grid: &Grid, planes: &[(DVec3, f64)], seeds: &[Vec<u32>], params: &InitP
             continue;
         }
         labels[p] = k as i32;
-        let (x, y) = (p % w, p / w);
         let here = hops[p];
         let mut visit = |q: usize| {
             if labels[q] >= 0 {
@@ -465,17 +464,8 @@ fn grow(grid: &Grid, planes: &[(DVec3, f64)], seeds: &[Vec<u32>], params: &InitP
                 heap.push(Reverse((key, q as u32, k)));
             }
         };
-        if x > 0 {
-            visit(p - 1);
-        }
-        if x + 1 < w {
-            visit(p + 1);
-        }
-        if y > 0 {
-            visit(p - w);
-        }
-        if y + 1 < h {
-            visit(p + w);
+        for q in super::neighbours4(p, w, h) {
+            visit(q);
         }
     }
     labels

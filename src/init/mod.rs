@@ -69,6 +69,19 @@ pub struct InitProgress {
     pub total: usize,
 }
 
+/// The 4-neighbours of row-major pixel `p` in a `w` x `h` image: left, right, up, down.
+pub(crate) fn neighbours4(p: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (p % w, p / w);
+    [
+        (x > 0).then(|| p - 1),
+        (x + 1 < w).then(|| p + 1),
+        (y > 0).then(|| p - w),
+        (y + 1 < h).then(|| p + w),
+    ]
+    .into_iter()
+    .flatten()
+}
+
 /// One view's priors as the stage uses them: depth with NaN and negatives turned into 0
 /// (unknown), normals as unit vectors (estimated from depth when the view has none; empty
 /// when its segmentation does not use normals).

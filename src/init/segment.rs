@@ -135,7 +135,6 @@ fn connected_regions(
         let mut pixels = Vec::new();
         while let Some(p) = stack.pop() {
             pixels.push(p as u32);
-            let (x, y) = (p % w, p / w);
             let mut visit = |q: usize| {
                 // A pixel without depth (a filled hole) joins whatever surrounds it.
                 let (dp, dq) = (input.depth[p], input.depth[q]);
@@ -147,17 +146,8 @@ fn connected_regions(
                     stack.push(q);
                 }
             };
-            if x > 0 {
-                visit(p - 1);
-            }
-            if x + 1 < w {
-                visit(p + 1);
-            }
-            if y > 0 {
-                visit(p - w);
-            }
-            if y + 1 < h {
-                visit(p + w);
+            for q in super::neighbours4(p, w, h) {
+                visit(q);
             }
         }
         if pixels.len() >= min_area {
