@@ -67,10 +67,17 @@ fn check_exact_recovery(name: &str, views: usize) {
     let mv = match_vertices(m, gt, TOL);
     let me = match_edges(m, gt, TOL);
     let mut partial_vertices = 0;
+    let mut inferred_vertices = 0;
     for (i, x) in mv.iter().enumerate() {
         let p = m.vertices[i].position.into();
         match x {
             Some(k) if obs.vertices[*k] => {}
+            // Gap closing may only infer a corner that is really there.
+            Some(_) if m.vertices[i].inferred => inferred_vertices += 1,
+            _ if m.vertices[i].inferred => failures.push(format!(
+                "inferred vertex {i} {:?} {:?} is no GT vertex",
+                m.vertices[i].position, m.vertices[i].planes
+            )),
             _ if m.vertices[i].planes.len() == 2
                 && (0..gt.edges.len())
                     .any(|e| !obs.edges[e] && near_gt_edge(gt, e, p, TOL, OPEN_END_OVERRUN)) =>
@@ -84,10 +91,12 @@ fn check_exact_recovery(name: &str, views: usize) {
         }
     }
     let mut partial_edges = 0;
+    let mut inferred_edges = 0;
     for (i, x) in me.iter().enumerate() {
         let [a, b] = edge_ends(m, i);
         match x {
             Some(k) if obs.edges[*k] => {}
+            Some(_) if m.edges[i].inferred => inferred_edges += 1,
             _ if (0..gt.edges.len()).any(|e| {
                 !obs.edges[e]
                     && gt.edges[e].planes == m.edges[i].planes
@@ -128,9 +137,22 @@ fn check_exact_recovery(name: &str, views: usize) {
         .iter()
         .filter(|g| matches!(g, Gap::OpenEnd { .. }))
         .count();
+    // Every corner that gap closing can infer (three planes seen near it) is in the model.
+    let inferable = inferable_vertices(&ex.dataset, &ex.init, &obs, 0.03);
+    for (k, &inf) in inferable.iter().enumerate() {
+        if inf && gv[k].is_none() {
+            failures.push(format!(
+                "inferable GT vertex {k} {:?} {:?} not inferred",
+                gt.vertices[k].position, gt.vertices[k].planes
+            ));
+        }
+    }
     println!(
         "  {partial_edges} edge pieces and {partial_vertices} vertices lie on unobserved GT \
-         edges; {open} open edge ends reported as gaps; {bounded} planes area-checked"
+         edges; {inferred_vertices} inferred vertices and {inferred_edges} inferred edges are GT \
+         elements ({} GT vertices inferable); {open} open edge ends reported as gaps; \
+         {bounded} planes area-checked",
+        count(&inferable)
     );
     // Same counts: no GT vertex or edge is matched twice.
     let mut hit: Vec<usize> = mv.iter().flatten().copied().collect();

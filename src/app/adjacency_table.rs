@@ -86,12 +86,25 @@ pub fn rows(doc: &Document) -> Vec<Row> {
 }
 
 fn decision_buttons(ui: &mut egui::Ui, current: Decision) -> Option<Decision> {
+    labelled_decision_buttons(ui, current, ["Accept", "Reject", "Auto"])
+}
+
+/// Accept / Reject / Auto as selectable labels, the current one highlighted; `labels` name
+/// them in that order (the Gaps panel words them for corners).
+pub(super) fn labelled_decision_buttons(
+    ui: &mut egui::Ui,
+    current: Decision,
+    labels: [&str; 3],
+) -> Option<Decision> {
     let mut out = None;
-    for (d, label, colour) in [
-        (Decision::Accept, "Accept", Color32::from_rgb(60, 200, 90)),
-        (Decision::Reject, "Reject", Color32::from_rgb(230, 70, 70)),
-        (Decision::Auto, "Auto", Color32::from_gray(190)),
-    ] {
+    for ((d, colour), label) in [
+        (Decision::Accept, Color32::from_rgb(60, 200, 90)),
+        (Decision::Reject, Color32::from_rgb(230, 70, 70)),
+        (Decision::Auto, Color32::from_gray(190)),
+    ]
+    .into_iter()
+    .zip(labels)
+    {
         let text = if current == d {
             RichText::new(label).strong().color(colour)
         } else {

@@ -26,6 +26,9 @@ pub fn pair(a: usize, b: usize) -> PlanePair {
 pub enum Command {
     /// Set the decisions of several adjacencies at once (one undo step).
     SetDecisions(Vec<(PlanePair, Decision)>),
+    /// Accept, reject or leave to the evidence the gap closing at one inferred corner (its
+    /// three planes).
+    SetCornerDecision([usize; 3], Decision),
     SetModel(Option<Box<StructuredModel>>),
 }
 
@@ -107,6 +110,11 @@ impl Document {
                     self.decisions.set(p[0], p[1], d);
                 }
                 Command::SetDecisions(inverse)
+            }
+            Command::SetCornerDecision(t, d) => {
+                let old = self.decisions.corner(t);
+                self.decisions.set_corner(t, d);
+                Command::SetCornerDecision(t, old)
             }
             Command::SetModel(m) => {
                 let old = self.model.take().map(Box::new);

@@ -180,7 +180,14 @@ impl TopoApp {
         match l.rx.try_recv() {
             Ok(JobResult::Assembled(Ok(a))) => {
                 let gaps = a.gaps.len();
-                self.assembly_note = Some(format!("{gaps} gaps reported"));
+                let inferred = a.closings.iter().filter(|c| c.closed()).count();
+                self.assembly_note = Some(format!(
+                    "{gaps} gaps left, {inferred} corners inferred (see Gaps)"
+                ));
+                self.assembly_report = super::gaps_panel::AssemblyReport {
+                    gaps: a.gaps.clone(),
+                    closings: a.closings.clone(),
+                };
                 if let Some(d) = &mut self.doc {
                     d.apply(Command::SetModel(Some(Box::new(a.model))));
                 }

@@ -9,6 +9,7 @@
 pub mod adjacency_table;
 pub mod document;
 pub mod frame_times;
+pub mod gaps_panel;
 mod jobs;
 mod lines3d;
 mod menu;
@@ -106,6 +107,8 @@ pub struct TopoApp {
     error: Option<String>,
     /// What the last assembly reported beyond the model (gaps, warnings), for the status bar.
     assembly_note: Option<String>,
+    /// The last assembly's gaps and gap-closing candidates, for the Gaps panel.
+    assembly_report: gaps_panel::AssemblyReport,
     generation: u64,
     /// The device eframe opened, shared with the trainer thread.
     gpu: Option<GpuContext>,
@@ -151,6 +154,7 @@ impl TopoApp {
             loading: None,
             error: None,
             assembly_note: None,
+            assembly_report: Default::default(),
             generation: 0,
             repaint: Some(cc.egui_ctx.clone()),
             gpu,
@@ -178,6 +182,11 @@ impl TopoApp {
 
     pub fn document(&self) -> Option<&Document> {
         self.doc.as_ref()
+    }
+
+    /// The last assembly's gaps and gap-closing candidates (the Gaps panel's rows).
+    pub fn assembly_report(&self) -> &gaps_panel::AssemblyReport {
+        &self.assembly_report
     }
 
     pub fn error(&self) -> Option<&str> {
@@ -318,6 +327,9 @@ impl TopoApp {
                         view_inspector::show(ui, doc, &mut self.view, &mut actions)
                     });
                     ui.separator();
+                    if doc.model.is_some() {
+                        gaps_panel::show(ui, doc, &self.assembly_report, &mut actions);
+                    }
                     ui.heading("Adjacencies");
                     adjacency_table::show(ui, doc, &mut self.view, &mut actions);
                 });

@@ -1,14 +1,14 @@
 //! What the app shows about each adjacency: the projected intersection line l_ij of the current
 //! planes (the initial ones, or the optimizer's once it ran; see `Document::plane`) in a view,
-//! and mu_ij, sigma2_ij and w_ij of its boundary pixels B_ij, taken from the optimizer's own
-//! `train::topo::topo_term` so that the numbers on screen are the ones L_topo uses.
+//! and mu_ij, sigma2_ij and w_ij of its boundary pixels B_ij, from `model::residual`, the one
+//! definition that L_topo and assembly's verification use, so the numbers on screen are theirs.
 
 use glam::{DVec2, DVec3};
 
 use crate::init::{AdjacencyObservation, PlaneParams};
 use crate::model::geometry::two_plane_line;
+use crate::model::residual::residual;
 use crate::scene::Camera;
-use crate::train::topo::{topo_term, Plane};
 
 /// The paper's temperature for w_ij (`TrainConfig::topo_tau`'s default).
 pub const TAU: f64 = 50.0;
@@ -42,14 +42,11 @@ pub fn edge_stats(
     b: &PlaneParams,
     obs: &AdjacencyObservation,
 ) -> Option<EdgeStats> {
-    let plane = |p: &PlaneParams| Plane {
-        n: DVec3::from(p.normal),
-        d: p.d,
-    };
-    let t = topo_term(camera, plane(a), plane(b), &obs.boundary, TAU)?;
+    let plane = |p: &PlaneParams| (DVec3::from(p.normal), p.d);
+    let r = residual(camera, plane(a), plane(b), &obs.boundary)?;
     Some(EdgeStats {
-        mu: t.mu,
-        sigma2: t.sigma2,
-        w: t.w,
+        mu: r.mu,
+        sigma2: r.sigma2,
+        w: r.weight(TAU),
     })
 }

@@ -1,6 +1,7 @@
 //! The 3D viewport panel: the orbit camera (`orbit`), the splat image from `splat_view`, and
 //! overlays drawn with egui's painter on top: camera frusta, the intersection lines of
-//! adjacencies (the selected one highlighted) and the assembled model's edges and vertices.
+//! adjacencies (the selected one highlighted) and the assembled model's edges and vertices
+//! (those that gap closing inferred dashed and hollow, in blue).
 
 use std::sync::Arc;
 
@@ -131,13 +132,27 @@ pub fn show(
                     m.vertex_index(id)
                         .map(|i| DVec3::from(m.vertices[i].position))
                 };
-                if let (Some(a), Some(b)) = (p(e.vertices[0]), p(e.vertices[1])) {
+                let (Some(a), Some(b)) = (p(e.vertices[0]), p(e.vertices[1])) else {
+                    continue;
+                };
+                if e.inferred {
+                    // Dashed: gap closing extended it past what the views observed.
+                    if let (Some(p), Some(q)) = (to_screen(a), to_screen(b)) {
+                        let stroke = Stroke::new(2.0, Color32::from_rgb(120, 200, 255));
+                        painter.add(egui::Shape::dashed_line(&[p, q], stroke, 7.0, 5.0));
+                    }
+                } else {
                     segment(a, b, Stroke::new(2.0, Color32::from_rgb(255, 255, 255)));
                 }
             }
             for v in &m.vertices {
                 if let Some(p) = to_screen(DVec3::from(v.position)) {
-                    painter.circle_filled(p, 3.5, Color32::from_rgb(255, 140, 0));
+                    if v.inferred {
+                        let stroke = Stroke::new(2.0, Color32::from_rgb(120, 200, 255));
+                        painter.circle_stroke(p, 4.5, stroke);
+                    } else {
+                        painter.circle_filled(p, 3.5, Color32::from_rgb(255, 140, 0));
+                    }
                 }
             }
         }

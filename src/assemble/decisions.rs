@@ -25,10 +25,12 @@ pub enum Decision {
     Reject,
 }
 
-/// Decisions per unordered plane pair, stored as (smaller id, larger id).
+/// Decisions per unordered plane pair, stored as (smaller id, larger id), and per inferred
+/// corner (gap closing, `close`), keyed by its three planes ascending.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Decisions {
     by_pair: BTreeMap<(usize, usize), Decision>,
+    by_corner: BTreeMap<[usize; 3], Decision>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +45,15 @@ pub enum DecisionError {
 #[serde(deny_unknown_fields)]
 struct DecisionsFile {
     decisions: Vec<DecisionEntry>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    corners: Vec<CornerEntry>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CornerEntry {
+    planes: [usize; 3],
+    decision: Decision,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -86,7 +97,29 @@ impl Decisions {
     }
 
     pub fn is_empty(&self) -> bool {
-        self.by_pair.is_empty()
+        self.by_pair.is_empty() && self.by_corner.is_empty()
+    }
+
+    /// The decision on closing a gap at the corner of three planes (any order).
+    pub fn corner(&self, planes: [usize; 3]) -> Decision {
+        let mut k = planes;
+        k.sort_unstable();
+        self.by_corner.get(&k).copied().unwrap_or_default()
+    }
+
+    pub fn set_corner(&mut self, planes: [usize; 3], decision: Decision) {
+        let mut k = planes;
+        k.sort_unstable();
+        if decision == Decision::Auto {
+            self.by_corner.remove(&k);
+        } else {
+            self.by_corner.insert(k, decision);
+        }
+    }
+
+    /// Corners with a decision other than `Auto`, ascending.
+    pub fn corners(&self) -> impl Iterator<Item = ([usize; 3], Decision)> + '_ {
+        self.by_corner.iter().map(|(k, v)| (*k, *v))
     }
 
     /// Reads `decisions.json`. A pair named twice, or a plane paired with itself, is refused
@@ -113,6 +146,20 @@ impl Decisions {
             }
             out.set(a, b, e.decision);
         }
+        for (k, e) in file.corners.iter().enumerate() {
+            let mut t = e.planes;
+            t.sort_unstable();
+            if t[0] == t[1] || t[1] == t[2] {
+                return Err(invalid(format!(
+                    "corner decision {k} names a plane twice: {:?}",
+                    e.planes
+                )));
+            }
+            if out.by_corner.contains_key(&t) {
+                return Err(invalid(format!("corner {t:?} is decided twice")));
+            }
+            out.set_corner(t, e.decision);
+        }
         Ok(out)
     }
 
@@ -124,6 +171,10 @@ impl Decisions {
                     planes: [a, b],
                     decision,
                 })
+                .collect(),
+            corners: self
+                .corners()
+                .map(|(planes, decision)| CornerEntry { planes, decision })
                 .collect(),
         };
         io::write_json_atomic(path, &file)
@@ -151,6 +202,16 @@ impl Decisions {
                          intersection line"
                     ));
                 }
+            }
+        }
+        for (t, _) in self.corners() {
+            if t[2] >= planes.len() {
+                return Err(format!(
+                    "corner decision {t:?} names plane {}, which does not exist (the model has \
+                     {} planes)",
+                    t[2],
+                    planes.len()
+                ));
             }
         }
         Ok(())

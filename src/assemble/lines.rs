@@ -9,7 +9,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use glam::{DMat3, DVec2, DVec3};
 
-use super::verify::{pixel_centre, project_line, Line3};
+use super::extent::{self, covered};
+use super::verify::Line3;
 use super::{AssembleParams, Gap};
 use crate::init::{InitResult, PlaneParams};
 use crate::model::geometry::three_plane_point;
@@ -20,12 +21,16 @@ pub struct Vertex {
     pub position: DVec3,
     /// Planes through it, ascending: three or more at a corner, two at an open edge end.
     pub planes: Vec<usize>,
+    /// Made by gap closing (`close`), not observed.
+    pub inferred: bool,
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Edge {
     pub vertices: [usize; 2],
     pub planes: [usize; 2],
+    /// Extended or joined by gap closing (`close`) beyond what the views observed.
+    pub inferred: bool,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -138,6 +143,7 @@ fn merge_points(
             Vertex {
                 position: least_squares_point(planes, &ids).unwrap_or(mean),
                 planes: ids,
+                inferred: false,
             }
         })
         .collect()
@@ -153,9 +159,8 @@ fn least_squares_point(planes: &[PlaneParams], ids: &[usize]) -> Option<DVec3> {
     (a.determinant().abs() > 1e-9).then(|| a.inverse() * b)
 }
 
-/// Parameter intervals of `line` covered by the adjacency's boundary pixels, merged over views.
-/// Within one view, consecutive back-projected pixels further apart than `extent_gap_px`
-/// pixel footprints split the extent: that is where an occluder (or the end) cut the boundary.
+/// Parameter intervals of `line` observed by the adjacency's boundary pixels, over all views,
+/// with outer ends that do not creep with the number of views (`extent`).
 pub fn observed_extent(
     line: &Line3,
     init: &InitResult,
@@ -163,68 +168,8 @@ pub fn observed_extent(
     adjacency: usize,
     params: &AssembleParams,
 ) -> Vec<(f64, f64)> {
-    let mut intervals = Vec::new();
-    for &r in &init.adjacencies[adjacency].observations {
-        let camera = &cameras[r.view];
-        let Some(l) = project_line(camera, line) else {
-            continue;
-        };
-        let along = DVec2::new(-l.y, l.x);
-        let back = |c: DVec2| {
-            let (o, d) = camera.ray_world(c);
-            line.param_nearest_ray(o, d)
-        };
-        let mut samples: Vec<(f64, f64)> = init
-            .observation(r)
-            .boundary
-            .iter()
-            .filter_map(|&p| {
-                let c = pixel_centre(p);
-                if (l.x * c.x + l.y * c.y + l.z).abs() > params.extent_max_dist_px {
-                    return None;
-                }
-                let t = back(c)?;
-                let step = (back(c + along)? - t).abs();
-                Some((t, step))
-            })
-            .collect();
-        samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut start = None;
-        for k in 0..samples.len() {
-            let (t, step) = samples[k];
-            let s = *start.get_or_insert(t);
-            let split = samples
-                .get(k + 1)
-                .is_none_or(|&(tn, sn)| tn - t > params.extent_gap_px * step.max(sn));
-            if split {
-                intervals.push((s, t));
-                start = None;
-            }
-        }
-    }
-    merge_intervals(intervals)
-}
-
-fn merge_intervals(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    v.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut out: Vec<(f64, f64)> = Vec::new();
-    for (a, b) in v {
-        match out.last_mut() {
-            Some(last) if a <= last.1 => last.1 = last.1.max(b),
-            _ => out.push((a, b)),
-        }
-    }
-    out
-}
-
-fn covered(intervals: &[(f64, f64)], lo: f64, hi: f64) -> Vec<(f64, f64)> {
-    intervals
-        .iter()
-        .filter_map(|&(a, b)| {
-            let (a, b) = (a.max(lo), b.min(hi));
-            (b > a).then_some((a, b))
-        })
-        .collect()
+    let spans = extent::view_spans(line, init, cameras, adjacency, params);
+    extent::robust_extent(&spans, params.end_window_m)
 }
 
 /// One end of a segment on a line: an existing vertex, or an open end at parameter t.
@@ -314,6 +259,7 @@ pub fn skeleton(
                     vertices.push(Vertex {
                         position: line.at(t),
                         planes: vec![a, b],
+                        inferred: false,
                     });
                     gaps.push(Gap::OpenEnd {
                         vertex: vertices.len() - 1,
@@ -327,6 +273,7 @@ pub fn skeleton(
                 edges.push(Edge {
                     vertices: ids,
                     planes: [a, b],
+                    inferred: false,
                 });
             }
         }
@@ -335,7 +282,7 @@ pub fn skeleton(
 }
 
 /// Drops unused vertices and renumbers (edges and gaps follow).
-fn compact(vertices: Vec<Vertex>, mut edges: Vec<Edge>, mut gaps: Vec<Gap>) -> Skeleton {
+pub(super) fn compact(vertices: Vec<Vertex>, mut edges: Vec<Edge>, mut gaps: Vec<Gap>) -> Skeleton {
     let used: BTreeSet<usize> = edges.iter().flat_map(|e| e.vertices).collect();
     let mut new_from_old = vec![usize::MAX; vertices.len()];
     let mut kept = Vec::new();

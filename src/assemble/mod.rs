@@ -6,7 +6,9 @@
 //! contours, faces enclosed by edges, gaps). `testing` builds exact inputs from synthetic
 //! ground truth. Deterministic: the same inputs give the same model, bit for bit.
 
+pub mod close;
 pub mod decisions;
+pub mod extent;
 pub mod fusion;
 pub mod lines;
 pub mod state;
@@ -18,6 +20,7 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub use close::{Closing, ClosingKind, ClosingVerdict};
 pub use decisions::{Decision, Decisions};
 pub use verify::{AdjacencyReport, Verdict};
 
@@ -44,6 +47,9 @@ pub struct AssembleParams {
     /// Within one view, back-projected boundary pixels further apart along the line than this
     /// many pixel footprints split the observed extent.
     pub extent_gap_px: f64,
+    /// An open end is the median of the views' own ends within this distance of the outermost
+    /// (`extent`), so that it does not creep outward as views are added.
+    pub end_window_m: f64,
     /// A piece of a line between two vertices observed over at least this share of its length
     /// becomes one edge; less, and only its observed parts are kept.
     pub min_cover: f64,
@@ -64,6 +70,14 @@ pub struct AssembleParams {
     pub sliver_m: f64,
     /// Polygon points this close to a vertex are moved onto it.
     pub snap_eps_m: f64,
+    /// Gap closing (`close`): off keeps every unobserved corner open, as the paper does.
+    pub gap_closing: bool,
+    /// An inferred corner must lie within this of each of its three planes' observed regions.
+    pub close_max_dist_m: f64,
+    /// An open end moves at most this far to reach an inferred corner.
+    pub close_max_extend_m: f64,
+    /// Two open ends of one line facing each other across at most this are joined.
+    pub bridge_max_m: f64,
 }
 
 impl Default for AssembleParams {
@@ -75,6 +89,7 @@ impl Default for AssembleParams {
             vertex_merge_m: 0.005,
             extent_max_dist_px: 4.0,
             extent_gap_px: 4.0,
+            end_window_m: 0.1,
             min_cover: 0.5,
             snap_m: 0.1,
             min_edge_m: 0.02,
@@ -84,6 +99,10 @@ impl Default for AssembleParams {
             min_piece_m2: 0.01,
             sliver_m: 0.05,
             snap_eps_m: 1e-5,
+            gap_closing: true,
+            close_max_dist_m: 0.05,
+            close_max_extend_m: 1.0,
+            bridge_max_m: 0.25,
         }
     }
 }
@@ -120,6 +139,9 @@ pub struct Assembly {
     pub adjacencies: Vec<AdjacencyReport>,
     pub planes: Vec<PlaneReport>,
     pub gaps: Vec<Gap>,
+    /// Every gap-closing candidate with its evidence, closed or not (`close`).
+    #[serde(default)]
+    pub closings: Vec<Closing>,
     /// Decisions naming a pair that initialization never saw adjacent, and similar notes.
     pub warnings: Vec<String>,
 }
@@ -192,13 +214,23 @@ pub fn assemble(
         .collect();
     let skeleton = lines::skeleton(planes, init, cameras, &kept, params);
     let per_view = fusion::view_polygons(init);
+    let frames: Vec<_> = planes.iter().map(fusion::frame).collect();
+    let fused: Vec<_> = (0..planes.len())
+        .into_par_iter()
+        .map(|i| fusion::fused_region(i, &frames[i], init, cameras, params, &per_view))
+        .collect();
+    let (skeleton, closings) = if params.gap_closing {
+        let regions = close::Regions {
+            frames: &frames,
+            fused: &fused,
+        };
+        close::close_gaps(skeleton, planes, &regions, decisions, params)
+    } else {
+        (skeleton, Vec::new())
+    };
     let boundaries: Vec<fusion::PlaneBoundary> = (0..planes.len())
         .into_par_iter()
-        .map(|i| {
-            let frame = fusion::frame(&planes[i]);
-            let fused = fusion::fused_region(i, &frame, init, cameras, params, &per_view);
-            fusion::plane_boundary(i, &frame, &fused, &skeleton, params)
-        })
+        .map(|i| fusion::plane_boundary(i, &frames[i], &fused[i], &skeleton, params))
         .collect();
 
     let mut gaps = skeleton.gaps.clone();
@@ -212,7 +244,7 @@ pub fn assemble(
             d: planes[i].d,
             polygons: b.polygons,
         };
-        let frame = fusion::frame(&planes[i]);
+        let frame = &frames[i];
         plane_reports.push(PlaneReport {
             plane: i,
             faces: b.faces,
@@ -231,6 +263,7 @@ pub fn assemble(
                 id,
                 vertices: e.vertices,
                 planes: e.planes,
+                inferred: e.inferred,
             })
             .collect(),
         vertices: skeleton
@@ -241,6 +274,7 @@ pub fn assemble(
                 id,
                 position: v.position.to_array(),
                 planes: v.planes.clone(),
+                inferred: v.inferred,
             })
             .collect(),
     };
@@ -249,6 +283,7 @@ pub fn assemble(
         adjacencies,
         planes: plane_reports,
         gaps,
+        closings,
         warnings,
     })
 }

@@ -11,6 +11,7 @@ use super::decisions::{plane_angle_deg, Decision, Decisions};
 use super::AssembleParams;
 use crate::init::{AdjacencyObservation, InitResult, PlaneParams};
 use crate::model::geometry::two_plane_line;
+use crate::model::residual::residual;
 use crate::scene::Camera;
 
 /// A 3D line: a point and a unit direction.
@@ -74,21 +75,16 @@ pub fn pixel_centre(p: [u32; 2]) -> DVec2 {
     DVec2::new(p[0] as f64 + 0.5, p[1] as f64 + 0.5)
 }
 
-/// mu of one observation: mean distance (px) of its B_ij pixel centres to the projected line.
-pub fn observation_mu(camera: &Camera, line: &Line3, obs: &AdjacencyObservation) -> Option<f64> {
-    let l = project_line(camera, line)?;
-    if obs.boundary.is_empty() {
-        return None;
-    }
-    let sum: f64 = obs
-        .boundary
-        .iter()
-        .map(|&p| {
-            let c = pixel_centre(p);
-            (l.x * c.x + l.y * c.y + l.z).abs()
-        })
-        .sum();
-    Some(sum / obs.boundary.len() as f64)
+/// mu of one observation: the mean distance (px) of its B_ij pixel centres to the image of
+/// the planes' intersection line (`model::residual`, the same number L_topo and the app use).
+pub fn observation_mu(
+    camera: &Camera,
+    a: &PlaneParams,
+    b: &PlaneParams,
+    obs: &AdjacencyObservation,
+) -> Option<f64> {
+    let plane = |p: &PlaneParams| (DVec3::from(p.normal), p.d);
+    residual(camera, plane(a), plane(b), &obs.boundary).map(|r| r.mu)
 }
 
 /// Why an adjacency was kept or dropped.
@@ -145,8 +141,12 @@ pub fn verify(
                 .observations
                 .iter()
                 .filter_map(|&r| {
-                    let line = line.as_ref()?;
-                    observation_mu(&cameras[r.view], line, init.observation(r))
+                    observation_mu(
+                        &cameras[r.view],
+                        &planes[a],
+                        &planes[b],
+                        init.observation(r),
+                    )
                 })
                 .collect();
             mus.sort_by(f64::total_cmp);

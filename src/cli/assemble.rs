@@ -22,8 +22,10 @@ use crate::scene::Dataset;
 ///   topogs assemble demo --out out/demo
 ///   topogs assemble out/demo --out out/demo2 --decisions decisions.json
 ///
-/// decisions.json: {"decisions": [{"planes": [0, 3], "decision": "reject"}]}
-/// ("accept" | "reject" | "auto"; planes are global plane ids, see assembly.json).
+/// decisions.json: {"decisions": [{"planes": [0, 3], "decision": "reject"}],
+///                  "corners": [{"planes": [0, 3, 5], "decision": "reject"}]}
+/// ("accept" | "reject" | "auto"; planes are global plane ids, see assembly.json;
+/// "corners" decide on gap closing at an inferred corner, listed under "closings").
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct AssembleArgs {
@@ -38,6 +40,11 @@ pub struct AssembleArgs {
     /// For a dataset with ground truth: assemble from the exact planes and observations.
     #[arg(long)]
     pub exact: bool,
+    /// Leave every corner that no view observed open (the paper's behaviour); by default
+    /// such corners are inferred where the planes' observed regions all reach them, marked
+    /// "inferred" in model.json and listed with their evidence in assembly.json.
+    #[arg(long)]
+    pub no_gap_closing: bool,
 }
 
 struct Input {
@@ -99,7 +106,10 @@ pub fn run(args: AssembleArgs) -> anyhow::Result<()> {
         &s.init,
         &s.cameras,
         &decisions,
-        &AssembleParams::default(),
+        &AssembleParams {
+            gap_closing: !args.no_gap_closing,
+            ..Default::default()
+        },
     )
     .with_context(|| match &args.decisions {
         Some(p) => format!("assembling with {}", p.display()),
@@ -124,6 +134,7 @@ pub(super) fn report(asm: &Assembly) -> serde_json::Value {
         "adjacencies": asm.adjacencies,
         "planes": asm.planes,
         "gaps": asm.gaps,
+        "closings": asm.closings,
         "warnings": asm.warnings,
     })
 }
@@ -134,14 +145,18 @@ pub(super) fn print_summary(asm: &Assembly, gt: Option<&StructuredModel>) {
     let bounded = (0..m.planes.len())
         .filter(|&i| m.plane_area(i) > 0.0)
         .count();
+    let closed = asm.closings.iter().filter(|c| c.closed()).count();
+    let inferred = m.vertices.iter().filter(|v| v.inferred).count();
     println!(
         "adjacencies {} observed, {kept} kept; model {} planes ({bounded} with polygons), {} \
-         edges, {} vertices; {} gaps",
+         edges, {} vertices ({inferred} inferred); {} gaps left, {closed} closed of {} \
+         candidates",
         asm.adjacencies.len(),
         m.planes.len(),
         m.edges.len(),
         m.vertices.len(),
-        asm.gaps.len()
+        asm.gaps.len(),
+        asm.closings.len()
     );
     if let Some(gt) = gt {
         println!(

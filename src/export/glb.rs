@@ -2,7 +2,7 @@
 //! writer keeps the layout under our control for the validator). One node and mesh per plane
 //! (triangles with a NORMAL, a material colour per plane, `extras` with the plane's id, normal,
 //! d and area), one node `edges` with a LINES primitive over the model vertices (`extras`: each
-//! edge's vertices and plane pair), one node `vertices` with a POINTS primitive (`extras`: each
+//! edge's vertices, plane pair and whether gap closing inferred it), one node `vertices` with a POINTS primitive (`extras`: each
 //! vertex's planes). A plane without polygons keeps its node, without a mesh, so that the node
 //! count per plane is the model's. Positions are float32 (glTF has no doubles).
 
@@ -154,7 +154,7 @@ pub fn to_gltf(model: &StructuredModel) -> (Value, Vec<u8>) {
             nodes.push(json!({
                 "name": "edges", "mesh": meshes.len() - 1,
                 "extras": { "kind": "edges", "edges": model.edges.iter().map(|e| json!({
-                    "id": e.id, "vertices": e.vertices, "planes": e.planes
+                    "id": e.id, "vertices": e.vertices, "planes": e.planes, "inferred": e.inferred
                 })).collect::<Vec<_>>() }
             }));
         }
@@ -170,7 +170,7 @@ pub fn to_gltf(model: &StructuredModel) -> (Value, Vec<u8>) {
         nodes.push(json!({
             "name": "vertices", "mesh": meshes.len() - 1,
             "extras": { "kind": "vertices", "vertices": model.vertices.iter().map(|v| json!({
-                "id": v.id, "planes": v.planes
+                "id": v.id, "planes": v.planes, "inferred": v.inferred
             })).collect::<Vec<_>>() }
         }));
     }

@@ -6,6 +6,7 @@
 
 pub mod geometry;
 pub mod mesh;
+pub mod residual;
 
 use std::path::Path;
 
@@ -39,6 +40,9 @@ pub struct ModelEdge {
     pub id: usize,
     pub vertices: [usize; 2],
     pub planes: [usize; 2],
+    /// Made longer (or joined) by gap closing than any view observed it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub inferred: bool,
 }
 
 /// A corner: a point where the listed planes (three or more, or two at an open edge end) meet.
@@ -47,6 +51,9 @@ pub struct ModelVertex {
     pub id: usize,
     pub position: [f64; 3],
     pub planes: Vec<usize>,
+    /// A corner no view observed, inferred by gap closing from its planes.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub inferred: bool,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -1,15 +1,12 @@
-//! L_topo (paper Eq. 4-5): for one view's adjacency observation of planes i and j, the image of
-//! their intersection line l_ij, the distances d(p, l_ij) of the shared boundary pixels B_ij,
-//! their mean mu_ij and variance sigma2_ij, the weight w_ij = exp(-(mu + sigma2) / tau), and the
-//! gradient of mu_ij with respect to both planes' (n, d). w_ij is held constant in the gradient.
-//!
-//! The line's image needs no 3D points: in camera coordinates a pixel ray q meets plane k at
-//! depth -d_k / (n_k . q), so q sees the line when d_i (n_j . q) - d_j (n_i . q) = 0, i.e. the
-//! line's back-projected plane has normal m = d_i n_j - d_j n_i and its image is l = K^-T m.
-//! This is exact (the paper projects two points; same line) and smooth in the planes.
+//! L_topo (paper Eq. 4-5): for one view's adjacency observation of planes i and j, mu_ij and
+//! sigma2_ij of the shared boundary pixels B_ij against the image l_ij of the planes'
+//! intersection line (`model::residual`, the one definition that assembly and the app use
+//! too), the weight w_ij = exp(-(mu + sigma2) / tau), and the gradient of mu_ij with respect
+//! to both planes' (n, d). w_ij is held constant in the gradient.
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 
+use crate::model::residual::{line_image, residual_of};
 use crate::scene::Camera;
 
 /// World-space plane n . X + d = 0.
@@ -43,15 +40,6 @@ pub struct TopoTerm {
     pub dmu_dj: PlaneGrad,
 }
 
-fn k_matrix(cam: &Camera) -> DMat3 {
-    let k = &cam.intrinsics;
-    DMat3::from_cols(
-        DVec3::new(k.fx, 0.0, 0.0),
-        DVec3::new(0.0, k.fy, 0.0),
-        DVec3::new(k.cx, k.cy, 1.0),
-    )
-}
-
 /// The statistics of B_ij (`boundary`, integer pixels, centres at +0.5) against the projected
 /// intersection of `pi` and `pj`; None when the planes are (nearly) parallel or the line's
 /// image is degenerate (it passes through the camera centre).
@@ -62,49 +50,29 @@ pub fn topo_term(
     boundary: &[[u32; 2]],
     tau: f64,
 ) -> Option<TopoTerm> {
-    if boundary.is_empty() || pi.n.cross(pj.n).length() < 1e-3 {
-        return None;
-    }
-    let r = cam.rotation;
-    let c = cam.center();
-    let (nci, ncj) = (r * pi.n, r * pj.n);
-    let (dci, dcj) = (pi.n.dot(c) + pi.d, pj.n.dot(c) + pj.d);
-    let m = dci * ncj - dcj * nci;
-    let k_inv_t = k_matrix(cam).inverse().transpose();
-    let l = k_inv_t * m;
-    let norm = (l.x * l.x + l.y * l.y).sqrt();
-    if norm.is_nan() || norm <= 1e-12 * l.length().max(1e-300) {
-        return None;
-    }
-    let dist = |p: &[u32; 2]| {
-        let x = DVec3::new(p[0] as f64 + 0.5, p[1] as f64 + 0.5, 1.0);
-        (l.dot(x) / norm, x)
-    };
-    let nb = boundary.len() as f64;
-    let mut mu = 0.0;
-    let mut sq = 0.0;
+    let li = line_image(cam, (pi.n, pi.d), (pj.n, pj.d))?;
+    let res = residual_of(&li, boundary)?;
+    let (l, norm) = (li.l, li.norm);
     let mut dmu_dl = DVec3::ZERO;
-    for p in boundary {
-        let (s, x) = dist(p);
-        mu += s.abs();
-        sq += s * s;
+    for &p in boundary {
+        let (s, x) = li.signed_distance(p);
         // d|s|/dl = sign(s) (x / |l01| - s (l0, l1, 0) / |l01|^2)
         let ds = x / norm - s * DVec3::new(l.x, l.y, 0.0) / (norm * norm);
         dmu_dl += s.signum() * ds;
     }
-    mu /= nb;
-    let sigma2 = (sq / nb - mu * mu).max(0.0);
-    dmu_dl /= nb;
+    dmu_dl /= boundary.len() as f64;
     // l = K^-T m, so dL/dm = K^-1 dL/dl.
-    let g_m = k_inv_t.transpose() * dmu_dl;
+    let g_m = li.k_inv_t.transpose() * dmu_dl;
+    let ([nci, ncj], [dci, dcj]) = (li.n_cam, li.d_cam);
     let (g_nci, g_ncj) = (-dcj * g_m, dci * g_m);
     let (g_dci, g_dcj) = (ncj.dot(g_m), -nci.dot(g_m));
     // n_c = R n and d_c = n . C + d.
-    let rt = r.transpose();
+    let rt = cam.rotation.transpose();
+    let c = cam.center();
     Some(TopoTerm {
-        mu,
-        sigma2,
-        w: (-(mu + sigma2) / tau).exp(),
+        mu: res.mu,
+        sigma2: res.sigma2,
+        w: res.weight(tau),
         dmu_di: PlaneGrad {
             n: rt * g_nci + c * g_dci,
             d: g_dci,
@@ -172,6 +140,26 @@ mod tests {
             "shifted boundary: mu {}",
             far.mu
         );
+    }
+
+    #[test]
+    fn training_assembly_and_the_app_see_the_same_mu() {
+        let cam = camera();
+        let (a, b) = planes();
+        let obs = crate::init::AdjacencyObservation {
+            boundary: boundary(&cam, 3.0),
+            ..Default::default()
+        };
+        let params = |p: Plane| crate::init::PlaneParams {
+            normal: p.n.to_array(),
+            d: p.d,
+        };
+        let t = topo_term(&cam, a, b, &obs.boundary, 50.0).unwrap();
+        let asm = crate::assemble::verify::observation_mu(&cam, &params(a), &params(b), &obs);
+        let app = crate::app::topology::edge_stats(&cam, &params(a), &params(b), &obs).unwrap();
+        assert!(t.mu > 2.0, "mu {}", t.mu);
+        assert_eq!(asm, Some(t.mu));
+        assert_eq!((app.mu, app.sigma2, app.w), (t.mu, t.sigma2, t.w));
     }
 
     #[test]

@@ -199,3 +199,57 @@ pub fn near_gt_edge(gt: &StructuredModel, e: usize, x: DVec3, tol: f64, overrun:
     let t = (x - a).dot(dir);
     (a + t * dir).distance(x) <= tol && t >= -overrun && t <= len + overrun
 }
+
+/// Ground-truth vertices that no view observes as a corner but that gap closing should infer:
+/// three or more planes, each seen (ground-truth labels, exact depth) within `near` of the
+/// vertex in some view, and one of its edges observed as an adjacency.
+pub fn inferable_vertices(ds: &Dataset, init: &InitResult, obs: &Observed, near: f64) -> Vec<bool> {
+    let gt = &ds.gt.as_ref().unwrap().model;
+    let planes = planes_of(gt);
+    gt.vertices
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            if obs.vertices[k] || v.planes.len() < 3 {
+                return false;
+            }
+            let x = DVec3::from(v.position);
+            let edge_seen = gt.edges.iter().any(|e| {
+                let mut pair = e.planes;
+                pair.sort_unstable();
+                e.vertices.contains(&v.id) && init.adjacencies.iter().any(|a| a.planes == pair)
+            });
+            edge_seen
+                && v.planes
+                    .iter()
+                    .all(|&p| plane_seen_near(ds, &planes[p], p, x, near))
+        })
+        .collect()
+}
+
+fn plane_seen_near(ds: &Dataset, plane: &PlaneParams, p: usize, x: DVec3, near: f64) -> bool {
+    let n = DVec3::from(plane.normal);
+    ds.views.iter().enumerate().any(|(view, v)| {
+        let cam = &v.camera;
+        let Some(ids) = ds.gt.as_ref().unwrap().plane_ids[view].as_ref() else {
+            return false;
+        };
+        let Some((q, z)) = cam.project(x) else {
+            return false;
+        };
+        let (w, h) = (cam.intrinsics.width as i64, cam.intrinsics.height as i64);
+        let r = (cam.intrinsics.fx * near / z).ceil() as i64 + 1;
+        let (cx, cy) = (q.x.floor() as i64, q.y.floor() as i64);
+        (cy - r..=cy + r).any(|py| {
+            (cx - r..=cx + r).any(|px| {
+                if px < 0 || py < 0 || px >= w || py >= h || ids[(py * w + px) as usize] != p as i32
+                {
+                    return false;
+                }
+                let (o, d) = cam.ray_world(glam::DVec2::new(px as f64 + 0.5, py as f64 + 0.5));
+                let s = -(n.dot(o) + plane.d) / n.dot(d);
+                (o + s * d).distance(x) <= near
+            })
+        })
+    })
+}

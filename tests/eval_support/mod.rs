@@ -128,6 +128,7 @@ fn add_cuboid_topology(
                     id: corner(i, j, k),
                     position: [pick(i, 0), pick(j, 1), pick(k, 2)],
                     planes: vec![face[0][i], face[1][j], face[2][k]],
+                    inferred: false,
                 });
             }
         }
@@ -147,6 +148,7 @@ fn add_cuboid_topology(
                     id,
                     vertices: [start, end],
                     planes: [face[b][sb], face[c][sc]],
+                    inferred: false,
                 });
             }
         }

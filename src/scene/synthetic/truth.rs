@@ -260,6 +260,7 @@ fn edges_and_vertices(planes: &[ModelPlane]) -> (Vec<ModelEdge>, Vec<ModelVertex
                 id,
                 position: planes_point(planes, &ids, *x).to_array(),
                 planes: ids,
+                inferred: false,
             }
         })
         .collect();
@@ -282,6 +283,7 @@ fn edges_and_vertices(planes: &[ModelPlane]) -> (Vec<ModelEdge>, Vec<ModelVertex
                     id: edges.len(),
                     vertices: [w[0].1, w[1].1],
                     planes: [i, j],
+                    inferred: false,
                 });
             }
         }
