@@ -23,16 +23,27 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
         stdout.contains("Table 1") && stdout.contains("Table 2"),
         "{stdout}"
     );
+    for truth in ["observed truth", "all of the truth"] {
+        assert!(
+            stdout.contains(&format!("Table 2, {truth}")),
+            "{truth}: {stdout}"
+        );
+    }
     for row in ["init", "ours", "w/o Topo", "w/o Geom"] {
         let label = format!("demo_room / {row}");
-        // Once in each table and once in the seconds.
-        assert_eq!(stdout.matches(&label).count(), 3, "{label}: {stdout}");
+        // Once in each table of each truth (observed, all) and once in the seconds.
+        assert_eq!(stdout.matches(&label).count(), 5, "{label}: {stdout}");
     }
     assert!(stdout.contains("it/s"), "{stdout}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    assert!(v["demo_room"]["w/o Geom"]["chamfer_cm"].is_f64());
-    let m = &v["demo_room"]["init"];
+    assert!(v["demo_room"]["w/o Geom"]["observed"]["chamfer_cm"].is_f64());
+    assert_eq!(v["demo_room"]["ours"]["observed"]["truth"], "observed");
+    assert_eq!(v["demo_room"]["ours"]["all"]["truth"], "all");
+    // Fewer GT elements to find when only the observed ones count.
+    let gt_edges = |t: &str| v["demo_room"]["init"][t]["topology"]["0.1"]["edges"]["gt"].as_u64();
+    assert!(gt_edges("observed").unwrap() < gt_edges("all").unwrap());
+    let m = &v["demo_room"]["init"]["observed"];
     let cd = m["chamfer_cm"].as_f64().unwrap();
     // The initial planes of the demo room are centimetres off, not metres.
     assert!(cd > 0.0 && cd < 10.0, "chamfer {cd} cm");

@@ -5,7 +5,7 @@
 mod common;
 mod eval_support;
 
-use topogs::eval::{evaluate_ground_truth, EvalParams};
+use topogs::eval::{evaluate_ground_truth, EvalParams, Truth};
 use topogs::scene::synthetic::generate;
 use topogs::scene::GroundTruth;
 
@@ -19,7 +19,8 @@ fn ground_truth(name: &str) -> GroundTruth {
 fn a_generated_rooms_ground_truth_scores_perfectly_against_itself() {
     for name in ["demo_room", "l_room"] {
         let gt = ground_truth(name);
-        let (m, _) = evaluate_ground_truth(&gt.model, &gt, &EvalParams::default()).unwrap();
+        let (m, _) =
+            evaluate_ground_truth(&gt.model, &gt, Truth::All, &EvalParams::default()).unwrap();
         assert_eq!((m.chamfer_cm, m.fscore_pct), (0.0, 100.0), "{name}");
         assert_eq!((m.voi, m.ri, m.sc), (0.0, 1.0, 1.0), "{name}");
         assert_eq!(m.planar_fidelity_cm, 0.0, "{name}");
@@ -56,7 +57,7 @@ fn removing_a_generated_wall_loses_exactly_its_vertices_and_edges() {
     let lost_vertices = gt.model.vertices.len() - pred.vertices.len();
     let lost_edges = gt.model.edges.len() - pred.edges.len();
     assert!(lost_vertices > 0 && lost_edges > 0);
-    let (m, _) = evaluate_ground_truth(&pred, &gt, &EvalParams::default()).unwrap();
+    let (m, _) = evaluate_ground_truth(&pred, &gt, Truth::All, &EvalParams::default()).unwrap();
     for (t, s) in &m.topology {
         assert_eq!(s.vertices.matched, pred.vertices.len(), "vertices at {t} m");
         assert_eq!(s.edges.matched, pred.edges.len(), "edges at {t} m");
@@ -78,6 +79,8 @@ fn the_eval_command_reads_a_saved_synthetic_dataset() {
         .arg(dir.path())
         .arg("--out")
         .arg(&out)
+        // The whole GT against the whole GT: two tiny views observe only part of it.
+        .arg("--all")
         .output()
         .unwrap();
     assert!(
@@ -87,6 +90,7 @@ fn the_eval_command_reads_a_saved_synthetic_dataset() {
     );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["truth"], "all");
     assert_eq!(json["fscore_pct"], 100.0);
     assert_eq!(json["pred_points"], 200_000);
 }

@@ -1,6 +1,7 @@
 //! `topogs bench [SCENES...] [--iters N] [--ablate]`: synthesize each scene, initialize,
 //! reconstruct, assemble and evaluate, and print the paper's Table 1 and Table 2 with seconds
-//! per stage. Rows per scene: "init" (the initial planes assembled), "ours" (trained with
+//! per stage, each table twice: against the observed truth (what the views see) and against
+//! all of it. Rows per scene: "init" (the initial planes assembled), "ours" (trained with
 //! every loss) and with `--ablate` "w/o Topo" and "w/o Geom", all from the same seed.
 
 use std::path::PathBuf;
@@ -9,14 +10,15 @@ use std::time::Instant;
 use anyhow::Context;
 
 use crate::assemble::{self, Decisions};
-use crate::eval::{self, report, EvalParams};
+use crate::eval::{self, report, EvalParams, Metrics, Truth};
 use crate::init::{self, InitParams, PlaneParams};
 use crate::scene::synthetic::{self, SceneSpec};
 use crate::train::TrainConfig;
 
 /// Benchmark the pipeline on synthetic scenes against their exact ground truth: synthesize,
 /// initialize, reconstruct (--iters), assemble, evaluate; print Table 1 (geometry, planar, segmentation) and Table 2
-/// (topology F-scores) of the paper, and the seconds each stage took.
+/// (topology F-scores) of the paper, against the observed truth (what the views see) and
+/// against all of it, and the seconds each stage took.
 ///
 /// Examples:
 ///   topogs bench                                  (demo_room, l_room, cluttered; 6000 iterations)
@@ -28,7 +30,8 @@ pub struct BenchArgs {
     /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered, sensor_room);
     /// default: demo_room, l_room, cluttered.
     pub scenes: Vec<String>,
-    /// Write every scene's metrics here as JSON: {scene: {row: metrics}}.
+    /// Write every scene's metrics here as JSON: {scene: {row: {"observed": metrics, "all":
+    /// metrics}}}.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Training iterations per reconstruction (the paper: 6000); 0 evaluates the initial
@@ -40,6 +43,45 @@ pub struct BenchArgs {
     pub ablate: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+}
+
+/// The bench's two truths, in the order their tables print.
+const TRUTHS: [Truth; 2] = [Truth::Observed, Truth::All];
+
+/// Table 1 and Table 2 of one truth, a row per scene and variant.
+#[derive(Default)]
+struct Tables {
+    table1: Vec<String>,
+    table2: Vec<String>,
+}
+
+impl Tables {
+    fn push(&mut self, label: &str, m: &Metrics) {
+        if self.table1.is_empty() {
+            self.table1.push(report::table1_header());
+            self.table2.push(report::table2_header(m));
+        }
+        self.table1.push(report::table1_row(label, m));
+        self.table2.push(report::table2_row(label, m));
+    }
+
+    fn print(&self, truth: Truth) {
+        let which = match truth {
+            Truth::Observed => "observed truth: what the views see",
+            Truth::All => "all of the truth",
+        };
+        println!(
+            "Table 1, {which} (CD, Acc, Comp in cm; F-score at 5 cm in %; planar top-20 in cm)"
+        );
+        for l in &self.table1 {
+            println!("{l}");
+        }
+        println!("\nTable 2, {which} (topology F-scores)");
+        for l in &self.table2 {
+            println!("{l}");
+        }
+        println!();
+    }
 }
 
 /// The reconstructions a bench trains per scene: (row label, L_topo, L_geo).
@@ -64,8 +106,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         args.scenes.clone()
     };
-    let mut table1 = vec![report::table1_header()];
-    let mut table2 = Vec::new();
+    let mut tables: [Tables; 2] = Default::default();
+    let mut notes = Vec::new();
     let mut timings = Vec::new();
     let mut all = serde_json::Map::new();
     for name in &names {
@@ -95,23 +137,38 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .gt
             .as_ref()
             .context("synthetic scenes carry ground truth")?;
+        notes.push(format!(
+            "{}: {}",
+            spec.name,
+            eval::truth::choose(
+                &gt.model,
+                gt.mesh
+                    .as_ref()
+                    .context("synthetic scenes carry a GT mesh")?,
+                gt.observed.as_ref(),
+                Truth::Observed
+            )
+            .note
+        ));
         let mut rows = serde_json::Map::new();
         let mut add_row = |row: &str, model: &crate::model::StructuredModel, clock: String| {
-            let (m, et) = eval::evaluate_ground_truth(model, gt, &EvalParams::default())?;
             let label = format!("{} / {row}", spec.name);
-            table1.push(report::table1_row(&label, &m));
-            if table2.is_empty() {
-                table2.push(report::table2_header(&m));
+            let mut by_truth = serde_json::Map::new();
+            let mut eval_seconds = 0.0;
+            for (truth, tables) in TRUTHS.iter().zip(tables.iter_mut()) {
+                let (m, et) =
+                    eval::evaluate_ground_truth(model, gt, *truth, &EvalParams::default())?;
+                tables.push(&label, &m);
+                eval_seconds += et.total;
+                by_truth.insert(
+                    truth.name().to_string(),
+                    serde_json::to_value(&m).expect("plain data"),
+                );
             }
-            table2.push(report::table2_row(&label, &m));
             timings.push(format!(
-                "{label:<24} synth {t_synth:>6.2} s   init {t_init:>6.2} s   {clock}   eval {:>6.2} s",
-                et.total
+                "{label:<24} synth {t_synth:>6.2} s   init {t_init:>6.2} s   {clock}   eval {eval_seconds:>6.2} s"
             ));
-            rows.insert(
-                row.to_string(),
-                serde_json::to_value(&m).expect("plain data"),
-            );
+            rows.insert(row.to_string(), serde_json::Value::Object(by_truth));
             anyhow::Ok(())
         };
         add_row(
@@ -147,15 +204,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         all.insert(spec.name.clone(), serde_json::Value::Object(rows));
     }
-    println!("Table 1 (CD, Acc, Comp in cm; F-score at 5 cm in %; planar top-20 in cm)");
-    for l in &table1 {
+    for l in &notes {
         println!("{l}");
     }
-    println!("\nTable 2 (topology F-scores)");
-    for l in &table2 {
-        println!("{l}");
+    println!();
+    for (truth, tables) in TRUTHS.iter().zip(&tables) {
+        tables.print(*truth);
     }
-    println!("\nSeconds per stage (\"init\" rows: the initial planes assembled, no training)");
+    println!("Seconds per stage (\"init\" rows: the initial planes assembled, no training)");
     for l in &timings {
         println!("{l}");
     }

@@ -1,12 +1,13 @@
-//! `topogs eval PRED_MODEL.json GT_DIR [--out metrics.json]`: score a predicted model against a
-//! dataset's ground truth, print the table and the time taken, write `metrics.json`. The
-//! metrics themselves are `topogs::eval`'s.
+//! `topogs eval PRED_MODEL.json GT_DIR [--out metrics.json] [--all]`: score a predicted model
+//! against a dataset's ground truth (the part the views observe, or all of it with `--all`),
+//! print which truth, the table and the time taken, write `metrics.json`. The metrics
+//! themselves are `topogs::eval`'s.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::eval::{self, report, EvalParams};
+use crate::eval::{self, report, EvalParams, Truth};
 use crate::io;
 use crate::model::StructuredModel;
 
@@ -16,8 +17,13 @@ use crate::model::StructuredModel;
 pub struct EvalArgs {
     /// Predicted model (model.json, a StructuredModel).
     pub pred: PathBuf,
-    /// Dataset folder holding gt/ (model.json + mesh.ply), or the gt/ folder itself.
+    /// Dataset folder holding gt/ (model.json + mesh.ply, and observed.json: what the views
+    /// observe), or the gt/ folder itself.
     pub gt: PathBuf,
+    /// Score against all of the ground truth, not only what the views observe (the default;
+    /// without gt/observed.json, an older dataset, all of it is used either way).
+    #[arg(long)]
+    pub all: bool,
     /// Where to write the metrics JSON.
     #[arg(long, default_value = "metrics.json")]
     pub out: PathBuf,
@@ -37,14 +43,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         seed: args.seed,
         ..EvalParams::default()
     };
-    let (metrics, timings) = eval::evaluate_timed(&pred, &gt.model, &gt.mesh, &params)
-        .with_context(|| {
-            format!(
-                "evaluating {} against {}",
-                io::show(&args.pred),
-                io::show(&gt.dir)
-            )
-        })?;
+    let truth = if args.all {
+        Truth::All
+    } else {
+        Truth::Observed
+    };
+    let chosen = eval::truth::choose(&gt.model, &gt.mesh, gt.observed.as_ref(), truth);
+    println!("{}", chosen.note);
+    let (metrics, timings) = eval::evaluate_chosen(&pred, &chosen, &params).with_context(|| {
+        format!(
+            "evaluating {} against {}",
+            io::show(&args.pred),
+            io::show(&gt.dir)
+        )
+    })?;
     print!("{}", report::summary(&metrics));
     println!(
         "evaluated {} x {} points in {:.2} s ({})",

@@ -14,6 +14,7 @@ pub mod report;
 pub mod sampling;
 pub mod segmentation;
 pub mod topology;
+pub mod truth;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,6 +29,7 @@ use crate::model::{ModelError, StructuredModel};
 use crate::scene::GroundTruth;
 
 pub use topology::{MatchCounts, TopologyScores};
+pub use truth::Truth;
 
 /// The protocol's knobs; `Default` is the paper's (AirPlanes') protocol.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -73,6 +75,13 @@ impl Default for EvalParams {
 /// segmentation and topology scores as fractions, as the paper's tables print them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
+    /// Which ground truth these scores are against: "observed" (what the views see) or "all".
+    /// Files written before the field existed were scored against all of it.
+    #[serde(default = "truth_all")]
+    pub truth: Truth,
+    /// How many GT elements the views observe, where the ground truth says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observed: Option<crate::scene::observed::ObservedCounts>,
     pub chamfer_cm: f64,
     pub fscore_pct: f64,
     pub accuracy_cm: f64,
@@ -91,6 +100,10 @@ pub struct Metrics {
     pub pred_points: usize,
     pub gt_points: usize,
     pub params: EvalParams,
+}
+
+fn truth_all() -> Truth {
+    Truth::All
 }
 
 /// One scored GT plane of the planar metrics and the predicted plane it was matched to.
@@ -141,10 +154,13 @@ pub fn evaluate(
 }
 
 /// The entry point for `bench` and the pipeline's report: scores against a dataset's ground
-/// truth, tessellating the GT model when the dataset carries no mesh.
+/// truth, the observed part or all of it (`truth`; observed falls back to all where the dataset
+/// does not say what was observed, and `Metrics::truth` says which was used), tessellating the
+/// GT model when the dataset carries no mesh.
 pub fn evaluate_ground_truth(
     pred: &StructuredModel,
     gt: &GroundTruth,
+    truth: Truth,
     params: &EvalParams,
 ) -> Result<(Metrics, EvalTimings), EvalError> {
     let built;
@@ -155,7 +171,20 @@ pub fn evaluate_ground_truth(
             &built
         }
     };
-    evaluate_timed(pred, &gt.model, mesh, params)
+    let chosen = truth::choose(&gt.model, mesh, gt.observed.as_ref(), truth);
+    evaluate_chosen(pred, &chosen, params)
+}
+
+/// Scores against a chosen truth and records which it was in the metrics.
+pub fn evaluate_chosen(
+    pred: &StructuredModel,
+    chosen: &truth::ChosenTruth,
+    params: &EvalParams,
+) -> Result<(Metrics, EvalTimings), EvalError> {
+    let (mut m, t) = evaluate_timed(pred, &chosen.model, &chosen.mesh, params)?;
+    m.truth = chosen.truth;
+    m.observed = chosen.counts;
+    Ok((m, t))
 }
 
 /// `evaluate` with the seconds each part took.
@@ -233,6 +262,8 @@ pub fn evaluate_timed(
 
     let cm = |m: f64| m * 100.0;
     let metrics = Metrics {
+        truth: Truth::All,
+        observed: None,
         chamfer_cm: cm(geo.chamfer),
         fscore_pct: 100.0 * geo.fscore,
         accuracy_cm: cm(geo.accuracy),
@@ -285,6 +316,8 @@ pub struct GroundTruthFiles {
     pub dir: PathBuf,
     pub model: StructuredModel,
     pub mesh: PlaneMesh,
+    /// `observed.json`, when the ground truth says what the views observe.
+    pub observed: Option<crate::scene::Observed>,
 }
 
 /// Reads `model.json` and `mesh.ply` from a dataset folder's `gt/`, or from `dir` itself when
@@ -313,9 +346,19 @@ pub fn load_ground_truth(dir: &Path) -> Result<GroundTruthFiles, EvalError> {
     }
     let model = StructuredModel::load(&gt_dir.join("model.json"))?;
     let mesh = PlaneMesh::load_ply(&gt_dir.join("mesh.ply"))?;
+    let observed_path = gt_dir.join(crate::scene::dataset::OBSERVED_FILE);
+    let observed = if observed_path.is_file() {
+        Some(
+            crate::scene::Observed::load(&observed_path)
+                .map_err(|e| EvalError::InvalidGroundTruth(e.to_string()))?,
+        )
+    } else {
+        None
+    };
     Ok(GroundTruthFiles {
         dir: gt_dir,
         model,
         mesh,
+        observed,
     })
 }

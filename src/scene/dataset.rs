@@ -25,6 +25,9 @@ pub struct View {
     pub mask: Option<Vec<u16>>,
 }
 
+/// The file in `gt/` that says what the views observe of the ground truth.
+pub const OBSERVED_FILE: &str = "observed.json";
+
 /// Exact geometry of a synthetic scene, or whatever `gt/` holds for a real one.
 #[derive(Clone, Debug)]
 pub struct GroundTruth {
@@ -32,6 +35,9 @@ pub struct GroundTruth {
     pub mesh: Option<PlaneMesh>,
     /// Per view (same order as `Dataset::views`), the model plane id per pixel, -1 for none.
     pub plane_ids: Vec<Option<Vec<i32>>>,
+    /// What the views observe of `model` (`gt/observed.json`); None for a dataset written
+    /// before it existed, which evaluation then scores against all of the truth.
+    pub observed: Option<super::Observed>,
 }
 
 #[derive(Clone, Debug)]
@@ -195,6 +201,9 @@ impl Dataset {
             if let Some(mesh) = &gt.mesh {
                 mesh.save_ply(&g.join("mesh.ply"))?;
             }
+            if let Some(observed) = &gt.observed {
+                observed.save(&g.join(OBSERVED_FILE))?;
+            }
             for (v, ids) in self.views.iter().zip(&gt.plane_ids) {
                 if let Some(ids) = ids {
                     // Stored as id + 1 so that 0 can mean "no surface".
@@ -335,9 +344,16 @@ fn load_gt(root: &Path, views: &[View]) -> Result<Option<GroundTruth>, SceneErro
             Ok(Some(px.into_iter().map(|x| x as i32 - 1).collect()))
         })
         .collect::<Result<_, SceneError>>()?;
+    let observed_path = g.join(OBSERVED_FILE);
+    let observed = if observed_path.is_file() {
+        Some(super::Observed::load(&observed_path)?)
+    } else {
+        None
+    };
     Ok(Some(GroundTruth {
         model,
         mesh,
         plane_ids,
+        observed,
     }))
 }

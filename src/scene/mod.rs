@@ -8,6 +8,7 @@ pub mod colmap;
 pub mod dataset;
 pub mod import;
 pub mod nerfstudio;
+pub mod observed;
 pub mod pose;
 pub mod priors;
 pub mod scannet;
@@ -17,6 +18,7 @@ pub mod tum;
 
 pub use camera::{Camera, Intrinsics};
 pub use dataset::{Dataset, GroundTruth, Layout, View};
+pub use observed::Observed;
 
 use crate::io::IoError;
 

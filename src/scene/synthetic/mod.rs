@@ -5,6 +5,7 @@
 
 pub mod cameras;
 pub mod noise;
+pub mod observed;
 pub mod render;
 pub mod sensor;
 pub mod spec;
@@ -89,10 +90,26 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
         })
         .collect();
     let mesh = PlaneMesh::from_model(&truth.model);
+    let view_truths: Vec<observed::ViewTruth> = views
+        .iter()
+        .zip(&exact)
+        .map(|(v, r)| observed::ViewTruth {
+            name: v.name.clone(),
+            camera: v.camera,
+            plane_ids: &r.plane,
+        })
+        .collect();
+    let observed = observed::record(
+        &world,
+        &truth.model,
+        &view_truths,
+        &crate::scene::observed::ObservedParams::default(),
+    );
     let gt = GroundTruth {
         plane_ids: exact.iter().map(|r| Some(r.plane.clone())).collect(),
         model: truth.model.clone(),
         mesh: Some(mesh),
+        observed: Some(observed),
     };
     let dataset = Dataset {
         name: spec.name.clone(),
