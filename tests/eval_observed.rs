@@ -68,10 +68,20 @@ fn the_observed_truth_is_a_part_of_the_whole_truth() {
     assert!(c.vertices <= c.vertices_total);
     assert_eq!(seen.planes.len(), c.planes);
     assert!(seen.planes.len() < model.planes.len());
-    for p in &seen.planes {
-        let whole = &model.planes[model.plane_index(p.id).unwrap()];
-        assert_eq!(p, whole, "observed planes are kept whole");
+    // Planes are cut to what the views see: never more than the whole, and the floor (behind
+    // the boxes) less.
+    let mut cut = 0;
+    for (k, p) in seen.planes.iter().enumerate() {
+        let whole = model.plane_index(p.id).unwrap();
+        let (a, w) = (seen.plane_area(k), model.plane_area(whole));
+        assert!(a > 0.0 && a <= w + 1e-6, "plane {}: {a} of {w} m2", p.id);
+        assert_eq!(
+            (p.normal, p.d),
+            (model.planes[whole].normal, model.planes[whole].d)
+        );
+        cut += usize::from(a < w - 1e-4);
     }
+    assert!(cut >= 1, "no plane is seen only in part");
     // Every observed edge lies on a GT edge of the same two planes, within it.
     for e in &seen.edges {
         let end = |k: usize| {
@@ -113,6 +123,61 @@ fn on_the_demo_room_a_fifth_of_the_planes_and_half_of_the_vertices_are_never_see
         .filter(|e| e.observed && e.segments != [[0.0, 1.0]])
         .count();
     assert!(partial >= 3, "{partial} partly seen edges");
+}
+
+/// Whether a camera sees the point: in front of its plane, inside the image, nothing between.
+fn sees(world: &World, cam: &Camera, x: DVec3, normal: DVec3, d: f64) -> bool {
+    let k = cam.intrinsics;
+    let c = cam.center();
+    let Some((p, _)) = cam.project(x) else {
+        return false;
+    };
+    let inside = p.x >= 0.0 && p.y >= 0.0 && p.x < k.width as f64 && p.y < k.height as f64;
+    let clear = world
+        .intersect(c, x - c)
+        .is_none_or(|h| h.t >= 1.0 - 1e-4 / (x - c).length());
+    normal.dot(c) + d > 0.0 && inside && clear
+}
+
+#[test]
+fn a_point_is_in_a_planes_observed_region_exactly_when_a_view_sees_it() {
+    use geo::Contains;
+    use topogs::model::geometry::PlaneFrame;
+    let spec = common::small_spec("demo_room", 8, 160, 120);
+    let world = World::build(&spec);
+    let ds = generate(&spec).unwrap();
+    let (model, obs) = observed_of(&ds);
+    let cams: Vec<Camera> = ds.views.iter().map(|v| v.camera).collect();
+    let (mut agree, mut total, mut seen_points) = (0usize, 0usize, 0usize);
+    for (p, o) in model.planes.iter().zip(&obs.planes) {
+        let frame = PlaneFrame::new(p.normal.into(), p.d);
+        let region: Vec<_> = o.polygons.iter().map(|q| frame.to_geo(q)).collect();
+        let n = DVec3::from(p.normal);
+        for x in topogs::eval::sampling::sample_plane(p, 300, p.id as u64) {
+            let q = frame.to_2d(x);
+            let inside = region
+                .iter()
+                .any(|r| r.contains(&geo::Point::new(q.x, q.y)));
+            // Only views that show the plane at all count (as in the recorder).
+            let seen = o
+                .views
+                .iter()
+                .any(|v| sees(&world, &cams[v.view], x, n, p.d));
+            total += 1;
+            agree += usize::from(inside == seen);
+            seen_points += usize::from(seen);
+        }
+    }
+    println!("{agree} of {total} sample points agree, {seen_points} seen");
+    // Points within rounding of a shadow line may go either way; nothing else may.
+    assert!(
+        agree as f64 >= 0.995 * total as f64,
+        "{agree} of {total} agree"
+    );
+    assert!(
+        seen_points > total / 2 && seen_points < total,
+        "{seen_points} of {total} seen"
+    );
 }
 
 /// An empty room with one box, and one camera in front of the box looking at it.

@@ -4,7 +4,6 @@
 //! with the chosen model; the metrics themselves are computed elsewhere in `eval`.
 
 use std::borrow::Cow;
-use std::collections::BTreeSet;
 
 use serde::{Deserialize, Serialize};
 
@@ -44,8 +43,8 @@ pub struct ChosenTruth<'a> {
     pub note: String,
 }
 
-/// The GT model and mesh for `truth`. The observed mesh is the GT mesh's triangles on observed
-/// planes (planes are kept whole, docs/METRICS.md), so it stays whatever `mesh.ply` holds.
+/// The GT model and mesh for `truth`. The observed mesh is the observed model's tessellation
+/// (its planes cut to what the views see, docs/METRICS.md).
 pub fn choose<'a>(
     model: &'a StructuredModel,
     mesh: &'a PlaneMesh,
@@ -78,8 +77,7 @@ pub fn choose<'a>(
         },
         (Truth::Observed, Some(o)) => {
             let restricted = o.restrict(model);
-            let kept: BTreeSet<u32> = restricted.planes.iter().map(|p| p.id as u32).collect();
-            let mesh = restrict_mesh(mesh, &kept);
+            let mesh = PlaneMesh::from_model(&restricted);
             let c = counts.unwrap_or_default();
             ChosenTruth {
                 note: format!(
@@ -95,19 +93,4 @@ pub fn choose<'a>(
             }
         }
     }
-}
-
-/// The triangles of `mesh` whose plane id is in `planes`.
-pub fn restrict_mesh(mesh: &PlaneMesh, planes: &BTreeSet<u32>) -> PlaneMesh {
-    let mut out = PlaneMesh::default();
-    for (i, &id) in mesh.plane_ids.iter().enumerate() {
-        if !planes.contains(&id) {
-            continue;
-        }
-        let base = out.positions.len() as u32;
-        out.positions.extend(mesh.triangle(i));
-        out.triangles.push([base, base + 1, base + 2]);
-        out.plane_ids.push(id);
-    }
-    out
 }

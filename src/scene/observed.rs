@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{invalid, SceneError};
 use crate::io;
-use crate::model::{ModelEdge, ModelVertex, StructuredModel};
+use crate::model::{ModelEdge, ModelVertex, Polygon3, StructuredModel};
 
 /// The `version` this code writes; files with a higher one are refused (their fields may mean
 /// something this code does not know).
@@ -64,6 +64,11 @@ pub struct PlaneObservation {
     pub observed: bool,
     /// Views that show the plane at all (any pixel), with their pixel counts.
     pub views: Vec<ViewPixels>,
+    /// The part of the plane's polygons that those views see (world coordinates, like
+    /// `model.json`'s); empty when not recorded, and the observed truth then keeps the plane
+    /// whole.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub polygons: Vec<Polygon3>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -187,8 +192,8 @@ impl Observed {
         }
     }
 
-    /// The observed truth: observed planes kept whole (see docs/METRICS.md for why), each
-    /// observed edge cut to its seen segments, and the vertices that are observed or end a
+    /// The observed truth: observed planes cut to the part the views see (whole where the file
+    /// records no region; docs/METRICS.md), each observed edge cut to its seen segments, and the vertices that are observed or end a
     /// seen segment. A segment end inside an edge becomes a new vertex on the edge's two planes
     /// (an open end, as assembly makes where the views stop seeing an edge); new vertex ids
     /// follow the largest GT id. Elements naming something the model lacks are left out, so
@@ -198,6 +203,12 @@ impl Observed {
             list.collect()
         };
         let plane_seen = flag(&mut self.planes.iter().map(|p| (p.id, p.observed)));
+        let region: BTreeMap<usize, &Vec<Polygon3>> = self
+            .planes
+            .iter()
+            .filter(|p| !p.polygons.is_empty())
+            .map(|p| (p.id, &p.polygons))
+            .collect();
         let vertex_seen = flag(&mut self.vertices.iter().map(|v| (v.id, v.observed)));
         let edge_obs: BTreeMap<usize, &EdgeObservation> =
             self.edges.iter().map(|e| (e.id, e)).collect();
@@ -206,7 +217,13 @@ impl Observed {
             .planes
             .iter()
             .filter(|p| plane_seen.get(&p.id).copied().unwrap_or(false))
-            .cloned()
+            .map(|p| {
+                let mut p = p.clone();
+                if let Some(seen) = region.get(&p.id) {
+                    p.polygons = seen.to_vec();
+                }
+                p
+            })
             .collect();
         let has_plane = |id: usize| planes.iter().any(|p| p.id == id);
         let vertex_index_from_id: BTreeMap<usize, usize> = model

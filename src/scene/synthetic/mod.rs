@@ -6,6 +6,7 @@
 pub mod cameras;
 pub mod noise;
 pub mod observed;
+pub mod observed_region;
 pub mod render;
 pub mod sensor;
 pub mod spec;

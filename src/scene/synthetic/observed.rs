@@ -4,13 +4,15 @@
 //! is seen in a view when it projects inside the image, nothing lies between it and the camera
 //! (a ray cast against the world's faces) and each of its planes shows in the few pixels around
 //! it (so a plane facing away, or hidden right beside the point, does not count). An edge
-//! stretch counts when it is seen without a break over a minimum length in the image.
+//! stretch counts when it is seen without a break over a minimum length in the image. The part
+//! of an observed plane that the views see is computed exactly in `observed_region`.
 
 use std::collections::BTreeMap;
 
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
+use super::observed_region::observed_region;
 use super::world::World;
 use crate::model::StructuredModel;
 use crate::scene::observed::{
@@ -259,9 +261,10 @@ pub fn record(
             on_observed.extend(vx.planes.iter().copied());
         }
     }
+    let all_views = views;
     let planes: Vec<PlaneObservation> = model
         .planes
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(k, p)| {
             let views: Vec<ViewPixels> = plane_pixels
@@ -274,9 +277,16 @@ pub fn record(
                 })
                 .collect();
             let enough = views.iter().any(|v| v.pixels >= params.min_plane_px as f64);
+            let observed = enough || on_observed.contains(&p.id);
+            let cameras: Vec<&Camera> = views.iter().map(|v| &all_views[v.view].camera).collect();
             PlaneObservation {
                 id: p.id,
-                observed: enough || on_observed.contains(&p.id),
+                observed,
+                polygons: if observed {
+                    observed_region(world, p, &cameras)
+                } else {
+                    Vec::new()
+                },
                 views,
             }
         })
