@@ -57,11 +57,15 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     );
     match &d.gt {
         Some(gt) => println!(
-            "gt         yes: {} planes, {} edges, {} vertices{}",
+            "gt         yes: {} planes, {} edges, {} vertices{}{}",
             gt.model.planes.len(),
             gt.model.edges.len(),
             gt.model.vertices.len(),
-            if gt.mesh.is_some() { ", mesh" } else { "" }
+            if gt.mesh.is_some() { ", mesh" } else { "" },
+            gt.observed.as_ref().map_or(
+                "; no observed.json (scored against all of it)".to_string(),
+                |o| format!("; the views observe {}", o.counts(&gt.model))
+            )
         ),
         None => println!("gt         no"),
     }

@@ -50,6 +50,12 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         gt.model.edges.len(),
         gt.model.vertices.len()
     );
+    if let Some(o) = &gt.observed {
+        println!(
+            "the views observe {} (gt/observed.json)",
+            o.counts(&gt.model)
+        );
+    }
     println!(
         "generated in {t_gen:.2} s (render, priors, ground truth), written in {:.2} s to {}",
         t1.elapsed().as_secs_f64(),
