@@ -241,6 +241,7 @@ impl Observed {
                 id,
                 position: v.position,
                 planes: v.planes.iter().copied().filter(|&p| has_plane(p)).collect(),
+                inferred: false,
             });
         };
         for v in &model.vertices {
@@ -284,6 +285,7 @@ impl Observed {
                         id,
                         position: a.lerp(b, t).to_array(),
                         planes: e.planes.to_vec(),
+                        inferred: false,
                     });
                     id
                 };
@@ -293,6 +295,7 @@ impl Observed {
                     id: edges.len(),
                     vertices: [va, vb],
                     planes: e.planes,
+                    inferred: false,
                 });
             }
         }
