@@ -1,5 +1,6 @@
 // Projection and culling, one thread per Gaussian: camera-space mean, 2D covariance with
-// gsplat's clamped Jacobian and 0.3 blur, conic, 3.33-sigma radii, view-dependent colour from
+// gsplat's clamped Jacobian and 0.3 blur, conic, radii out to where
+// alpha falls under 1/255 (at most 3.33 sigma), view-dependent colour from
 // SH, world normal, and the number of tiles touched. Also writes the extra element at index N
 // (zero) so that the exclusive scan of `tiles_hit` ends with the intersection total.
 
@@ -78,7 +79,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let c01 = cov[1][0];
     let det = max(c00 * c11 - c01 * c01, 1e-10);
     let xy = vec2<f32>(frame.fx * t.x * rz + frame.cx, frame.fy * t.y * rz + frame.cy);
-    let radius = ceil(3.33 * sqrt(vec2<f32>(c00, c11)));
+    // Past k sigmas, alpha = opacity exp(-k^2 / 2) is under ALPHA_MIN and the compositor skips
+    // the splat, so bounds from the opacity drop only tile keys that shade no pixel (gsplat's
+    // 3.33 is k at opacity 1). Under ALPHA_MIN everywhere: no tile at all.
+    let k = min(3.33, sqrt(2.0 * log(max(opacity / ALPHA_MIN, 1.0))));
+    if k <= 0.0 {
+        return;
+    }
+    let radius = ceil(k * sqrt(vec2<f32>(c00, c11)));
     if xy.x + radius.x <= 0.0 || xy.x - radius.x >= f32(frame.width) || xy.y + radius.y <= 0.0
         || xy.y - radius.y >= f32(frame.height) {
         return;
