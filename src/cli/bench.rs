@@ -40,6 +40,8 @@ pub struct BenchArgs {
     pub ablate: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[command(flatten)]
+    pub speed: super::bench_speed::SpeedArgs,
 }
 
 /// The reconstructions a bench trains per scene: (row label, L_topo, L_geo).
@@ -56,6 +58,9 @@ fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if args.speed.speed {
+        return super::bench_speed::run(&args.speed, &args.scenes);
+    }
     let names: Vec<String> = if args.scenes.is_empty() {
         SceneSpec::bench_default_names()
             .into_iter()

@@ -15,6 +15,7 @@ use crate::gpu::{GpuContext, GpuOptions};
 use crate::init::{self, InitParams, InitResult};
 use crate::io;
 use crate::scene::Dataset;
+use crate::train::memory::{self, mib};
 use crate::train::{metrics, plane_params, ply_out, StepStats, StepTimings, TrainConfig, Trainer};
 
 /// Reconstruct a dataset: planar initialization, then plane-anchored Gaussians optimized with
@@ -59,6 +60,11 @@ pub struct ReconstructArgs {
     /// L_rgb only on the pixels the initialization labelled with a plane.
     #[arg(long)]
     pub rgb_planes_only: bool,
+    /// Wait between the stages of each step and print where the time went (ms per step per
+    /// stage, and GPU timestamps of the rasterizer's stages where the adapter has them).
+    /// Slower: off, a step waits only where it needs data back.
+    #[arg(long)]
+    pub profile: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -121,11 +127,14 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
             s.gaussians,
             (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
         ));
-        // The bar is hidden off a terminal; long runs still say where they are in a log.
+        // The bar is hidden off a terminal; long runs still say where they are in a log, with
+        // the resident memory (step 500 too: the leak check compares it with the end).
         let tenth = (config.iters / 10).max(1);
-        if !quiet_log && config.iters >= 100 && (s.iteration + 1).is_multiple_of(tenth) {
+        let logged = (s.iteration + 1).is_multiple_of(tenth) || s.iteration + 1 == 500;
+        if !quiet_log && config.iters >= 100 && logged {
             eprintln!(
-                "{label}: {}/{} stage {} rgb {:.4} geo {:.4} topo {:.2} | {} G | {:.2} it/s",
+                "{label}: {}/{} stage {} rgb {:.4} geo {:.4} topo {:.2} | {} G | {:.2} it/s | \
+                 {} MiB resident",
                 s.iteration + 1,
                 config.iters,
                 s.stage,
@@ -133,7 +142,8 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
                 s.losses.geo,
                 s.losses.topo,
                 s.gaussians,
-                (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
+                (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64(),
+                mib(memory::process_memory().0)
             );
         }
         last = Some(s);
@@ -207,6 +217,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         config.anchor.free_below_coverage = 2.0;
     }
     let mut t = trainer(&ds, &init, config.clone())?;
+    t.set_profiling(a.profile);
     let free_start = t.plane_ids().iter().filter(|&&p| p < 0).count();
     let planes_start = t.planes().to_vec();
     let before = metrics::evaluate(&mut t, &ds)?;
@@ -263,8 +274,48 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         t.gaussians().len()
     );
     println!(
-        "step time: render {:.1} s, losses {:.1} s, backward {:.1} s, update {:.1} s, structure {:.1} s",
-        parts.render, parts.losses, parts.backward, parts.update, parts.structure
+        "step time: render {:.1} s, losses {:.1} s, backward {:.1} s, update {:.1} s, structure \
+         {:.1} s{}",
+        parts.render,
+        parts.losses,
+        parts.backward,
+        parts.update,
+        parts.structure,
+        if a.profile {
+            ""
+        } else {
+            " (without --profile a stage's GPU work may be counted in a later stage)"
+        }
+    );
+    if a.profile {
+        let per = |s: f64| 1e3 * s / a.iters.max(1) as f64;
+        println!(
+            "profile, ms per step: render {:.1}, losses {:.1}, backward {:.1}, update {:.1}, \
+             structure {:.1}",
+            per(parts.render),
+            per(parts.losses),
+            per(parts.backward),
+            per(parts.update),
+            per(parts.structure)
+        );
+        let adapter = &t.context().adapter_info.name;
+        match t.stage_times()? {
+            Some(g) => println!(
+                "GPU timestamps of the last step ({adapter}): projection {:.1} ms, sorts {:.1} \
+                 ms, compositing {:.1} ms, backward {:.1} ms",
+                g.projection, g.sort, g.forward, g.backward
+            ),
+            None => println!("GPU timestamps: not offered by {adapter}"),
+        }
+    }
+    let mem = memory::sample(&t.context().device);
+    println!(
+        "memory: peak resident {} MiB, resident now {} MiB, GPU buffers {} MiB in {} buffers \
+         (0 where the backend does not count)",
+        mib(mem.peak_resident),
+        mib(mem.resident),
+        mem.gpu_buffer_bytes / (1024 * 1024),
+        mem.gpu_buffers
     );
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.0}%", 100.0 * x));

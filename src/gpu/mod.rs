@@ -6,7 +6,7 @@
 mod buffer;
 mod shader;
 
-pub use buffer::{read_buffer, GrowBuffer};
+pub use buffer::{read_buffer, GrowBuffer, ReadBack};
 pub use shader::{ShaderSource, CONSTANTS};
 
 use std::sync::Arc;

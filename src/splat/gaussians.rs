@@ -2,7 +2,7 @@
 //! on the GPU (`GaussianBuffers`, what the rasterizer and a trainer work on), plus the flat
 //! gradient buffer the backward pass writes (`GaussianGrads`, layout in `GradLayout`).
 
-use crate::gpu::{read_buffer, GpuContext, GpuError};
+use crate::gpu::{read_buffer, GpuContext, GpuError, ReadBack};
 use wgpu::util::DeviceExt;
 
 /// Gaussians in the parameterisation the rasterizer differentiates: means (world), unnormalised
@@ -248,10 +248,26 @@ impl GaussianGrads {
     }
 
     pub fn read(&self, ctx: &GpuContext) -> Result<HostGrads, GpuError> {
+        self.read_with(ctx, &mut ReadBack::new("grads read-back"))
+    }
+
+    /// As `read`, through a staging buffer the caller keeps (a trainer reads every step), and
+    /// both buffers in one submission and one wait.
+    pub fn read_with(&self, ctx: &GpuContext, rb: &mut ReadBack) -> Result<HostGrads, GpuError> {
         let l = self.layout;
         let n = l.count;
-        let all = download(ctx, &self.buffer, l.total())?;
-        let d = download(ctx, &self.densify, 2 * n)?;
+        if n == 0 {
+            return Ok(HostGrads::default());
+        }
+        let mut raw = rb.read_many(
+            ctx,
+            &[
+                (&self.buffer, 0, 4 * l.total() as u64),
+                (&self.densify, 0, 8 * n as u64),
+            ],
+        )?;
+        let d: Vec<f32> = bytemuck::pod_collect_to_vec(&raw.pop().expect("two ranges"));
+        let all: Vec<f32> = bytemuck::pod_collect_to_vec(&raw.pop().expect("two ranges"));
         let v3 = |o: usize| -> Vec<[f32; 3]> { bytemuck::cast_slice(&all[o..o + 3 * n]).to_vec() };
         Ok(HostGrads {
             means: v3(l.means()),

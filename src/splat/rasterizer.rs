@@ -11,7 +11,7 @@ use super::{
     DepthMode, GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions,
     IMAGE_CHANNELS,
 };
-use crate::gpu::{read_buffer, GpuContext, GrowBuffer, GRAD2D_STRIDE, TILE_SIZE};
+use crate::gpu::{read_buffer, GpuContext, GrowBuffer, ReadBack, GRAD2D_STRIDE, TILE_SIZE};
 use crate::scene::Camera;
 
 /// A forward pass's result. `image` is the rasterizer's own buffer ([H*W][8] f32, see
@@ -99,6 +99,7 @@ pub struct Rasterizer {
     pub(super) image: GrowBuffer,
     pub(super) raster_state: GrowBuffer,
     grad2d: GrowBuffer,
+    count_readback: ReadBack,
     frame: Option<Frame>,
     pub(super) timer: Option<Timer>,
     pub(super) slicing: Option<Slicing>,
@@ -130,6 +131,7 @@ impl Rasterizer {
             image: GrowBuffer::storage(d, "image"),
             raster_state: GrowBuffer::storage(d, "raster_state"),
             grad2d: GrowBuffer::storage(d, "grad2d"),
+            count_readback: ReadBack::new("intersection count"),
             frame: None,
             timer: None,
             slicing: None,
@@ -322,7 +324,9 @@ impl Rasterizer {
         }
         self.arena.flush(&ctx.queue);
         ctx.queue.submit([enc.finish()]);
-        let total = read_buffer(ctx, &self.hits_in_depth_order.buffer, 4 * n64, 4)?;
+        let total = self
+            .count_readback
+            .read(ctx, &self.hits_in_depth_order.buffer, 4 * n64, 4)?;
         let m = u32::from_le_bytes([total[0], total[1], total[2], total[3]]);
         uniform.num_isect = m;
 

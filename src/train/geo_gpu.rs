@@ -9,7 +9,7 @@ use glam::DVec3;
 use super::geo::{GeoLoss, GeoParams};
 use super::topo::{Plane, PlaneGrad};
 use crate::gpu::WORKGROUP_SIZE;
-use crate::gpu::{bind_group, grid, read_buffer, GpuContext, GpuError, GrowBuffer, ShaderSource};
+use crate::gpu::{bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource};
 use crate::scene::Camera;
 
 const SOURCE: ShaderSource = ShaderSource {
@@ -61,6 +61,7 @@ pub struct GpuGeoLoss {
     hist: GrowBuffer,
     sel: GrowBuffer,
     out: GrowBuffer,
+    readback: ReadBack,
     /// Plane count of the last `run`: what `finish` needs.
     last: Option<usize>,
 }
@@ -84,6 +85,7 @@ impl GpuGeoLoss {
             residual: GrowBuffer::storage(d, "geo loss residuals"),
             hist: GrowBuffer::storage(d, "geo loss histograms"),
             sel: GrowBuffer::storage(d, "geo loss medians"),
+            readback: ReadBack::new("geo loss read-back"),
             out: GrowBuffer::storage(d, "geo loss plane gradients and sums"),
             last: None,
         }
@@ -255,7 +257,7 @@ impl GpuGeoLoss {
         let Some(np) = self.last.take() else {
             return Ok((GeoLoss::default(), Vec::new()));
         };
-        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&read_buffer(
+        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&self.readback.read(
             ctx,
             &self.out.buffer,
             0,

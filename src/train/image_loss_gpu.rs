@@ -7,7 +7,7 @@
 
 use super::image_loss::{window, RgbLoss};
 use crate::gpu::{
-    bind_group, grid, read_buffer, GpuContext, GpuError, GrowBuffer, ShaderSource, WORKGROUP_SIZE,
+    bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource, WORKGROUP_SIZE,
 };
 
 const SOURCE: ShaderSource = ShaderSource {
@@ -39,6 +39,7 @@ pub struct GpuRgbLoss {
     maps: GrowBuffer,
     partials: GrowBuffer,
     weights: GrowBuffer,
+    readback: ReadBack,
     /// What `weights` holds: (pixels, their sum, whether set by `set_weights`); None: nothing.
     weights_held: Option<(usize, f32, bool)>,
     /// Workgroups of the last `run`, its weight and the sum of its pixel weights: what
@@ -65,6 +66,7 @@ impl GpuRgbLoss {
             maps: GrowBuffer::storage(d, "rgb loss maps"),
             partials: GrowBuffer::storage(d, "rgb loss partial sums"),
             weights: GrowBuffer::storage(d, "rgb loss pixel weights"),
+            readback: ReadBack::new("rgb loss read-back"),
             weights_held: None,
             last: None,
         }
@@ -195,7 +197,7 @@ impl GpuRgbLoss {
         let Some((groups, ssim_weight, weight_sum)) = self.last.take() else {
             return Ok(RgbLoss::default());
         };
-        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&read_buffer(
+        let raw: Vec<f32> = bytemuck::pod_collect_to_vec(&self.readback.read(
             ctx,
             &self.partials.buffer,
             0,

@@ -15,6 +15,7 @@ pub mod geo_gpu;
 pub mod image_loss;
 pub mod image_loss_gpu;
 mod inspect;
+pub mod memory;
 pub mod metrics;
 mod pixel_losses;
 pub mod planes;

@@ -60,7 +60,7 @@ impl Trainer {
                 &self.upstream,
             );
         } else if self.config.geo {
-            let image: Vec<f32> = bytemuck::pod_collect_to_vec(&crate::gpu::read_buffer(
+            let image: Vec<f32> = bytemuck::pod_collect_to_vec(&self.image_readback.read(
                 &self.ctx,
                 image,
                 0,

@@ -162,6 +162,14 @@ pub struct Trainer {
     pub(super) geo_loss: GpuGeoLoss,
     /// Where L_geo runs (`TrainConfig::geo_device` resolved against the adapter).
     pub(super) geo_on_gpu: bool,
+    /// Wait for the GPU between the stages of a step so that `StepTimings` says where the
+    /// time goes (`set_profiling`); off, a step waits only where it needs data back.
+    pub(super) profiling: bool,
+    /// (tile, Gaussian) pairs of the last step's forward.
+    pub(super) last_intersections: u32,
+    /// Staging kept between steps for the gradients and (CPU L_geo) the image: see `ReadBack`.
+    pub(super) grads_readback: crate::gpu::ReadBack,
+    pub(super) image_readback: crate::gpu::ReadBack,
 }
 
 fn split_views(n: usize, holdout: usize) -> (Vec<usize>, Vec<usize>) {
@@ -293,6 +301,10 @@ impl Trainer {
             last: StepStats::default(),
             upstream,
             config,
+            profiling: false,
+            last_intersections: 0,
+            grads_readback: crate::gpu::ReadBack::new("grads read-back"),
+            image_readback: crate::gpu::ReadBack::new("image read-back"),
         })
     }
 
@@ -304,6 +316,28 @@ impl Trainer {
     /// (the app's trainer thread sets this; None, the default, is fastest).
     pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
         self.raster.set_time_slice(budget);
+    }
+
+    /// Per-stage waits (see `StepTimings`) and GPU timestamps (`stage_times`, where the
+    /// adapter has them). Off by default: the waits cost time on every step.
+    pub fn set_profiling(&mut self, on: bool) {
+        self.profiling = on;
+        self.raster.set_profiling(on);
+    }
+
+    /// GPU time per rasterizer stage of the last step (None unless profiling on an adapter
+    /// with timestamps). Blocks.
+    pub fn stage_times(&self) -> Result<Option<crate::splat::StageTimes>, TrainError> {
+        Ok(self.raster.stage_times()?)
+    }
+
+    /// (tile, Gaussian) pairs the last step's forward produced.
+    pub fn last_intersections(&self) -> u32 {
+        self.last_intersections
+    }
+
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
     }
 
     pub fn iteration(&self) -> u32 {
@@ -417,14 +451,16 @@ impl Trainer {
         };
         if !self.host.is_empty() {
             let out = self.raster.forward(&self.buffers, &cam, &opts)?;
-            // Waited for so that the stage times say where the time goes.
-            self.ctx.wait()?;
+            self.last_intersections = out.num_intersections;
+            if self.profiling {
+                self.ctx.wait()?;
+            }
             lap(&mut timings.render);
             self.pixel_losses(v, &out.image, &mut losses, &mut plane_grads)?;
             lap(&mut timings.losses);
             self.raster
                 .backward(&self.buffers, &self.upstream, &self.grads)?;
-            host_grads = Some(self.grads.read(&self.ctx)?);
+            host_grads = Some(self.grads.read_with(&self.ctx, &mut self.grads_readback)?);
             lap(&mut timings.backward);
         }
         if stage == 2 {

@@ -1,0 +1,370 @@
+//! `topogs bench --speed`: how fast a training step is on this adapter. Per scene (the demo at
+//! 320x240, `sensor_room` at 640x480; 1M Gaussians at 1280x720 on a GPU adapter only) it
+//! trains `--steps` iterations of a schedule of that length twice, once with a wait between
+//! the stages (ms per stage, GPU timestamps where the adapter has them) and once as
+//! `reconstruct` trains (it/s), and prints Gaussians/s, the memory traffic a step implies and
+//! the resident and GPU buffer memory at the start and end (the leak check). With
+//! `--baseline BIN` it also times `BIN reconstruct` against this binary's, interleaved, so
+//! that the machine's load falls on both alike.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::Context;
+use glam::DVec3;
+use rand::{Rng, SeedableRng};
+
+use crate::gpu::{GpuContext, GpuOptions};
+use crate::init::{self, InitParams};
+use crate::scene::synthetic::{self, SceneSpec};
+use crate::scene::{Camera, Intrinsics};
+use crate::splat::{GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderOptions};
+use crate::train::memory::{self, mib, MemorySample};
+use crate::train::{StepTimings, TrainConfig, Trainer};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct SpeedArgs {
+    /// Measure training speed instead of quality (see `topogs bench --help`): it/s, ms per
+    /// stage, Gaussians/s, implied memory traffic, memory at start and end.
+    #[arg(long)]
+    pub speed: bool,
+    /// With --speed: iterations per measurement (a schedule of that length, as
+    /// `reconstruct --iters N` runs it).
+    #[arg(long, default_value_t = 100)]
+    pub steps: u32,
+    /// With --speed: an older `topogs` binary to time beside this one, by
+    /// `reconstruct SCENE --iters STEPS` in turns (`--reps` times each).
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
+    /// With --speed --baseline: runs of each binary, alternated.
+    #[arg(long, default_value_t = 2)]
+    pub reps: u32,
+}
+
+/// Sums of a run's step timings and its clock.
+struct Measured {
+    steps: u32,
+    seconds: f64,
+    parts: StepTimings,
+    gaussians: usize,
+    intersections: u64,
+    start: MemorySample,
+    end: MemorySample,
+    /// GPU timestamps of the last step's stages, where the adapter has them.
+    gpu_stages: Option<String>,
+    /// Resident MiB at eight points of the run ("step:MiB").
+    trend: Vec<String>,
+}
+
+fn train_for(t: &mut Trainer, steps: u32) -> anyhow::Result<Measured> {
+    let start = memory::sample(&t.context().device);
+    let mut parts = StepTimings::default();
+    let clock = Instant::now();
+    let mut done = 0;
+    let mut trend = Vec::new();
+    while !t.done() && done < steps {
+        let s = t.step()?;
+        parts.render += s.timings.render;
+        parts.losses += s.timings.losses;
+        parts.backward += s.timings.backward;
+        parts.update += s.timings.update;
+        parts.structure += s.timings.structure;
+        done += 1;
+        if done % (steps / 8).max(1) == 0 {
+            trend.push(format!("{done}:{}", mib(memory::process_memory().0)));
+        }
+    }
+    t.context().wait()?;
+    let seconds = clock.elapsed().as_secs_f64();
+    anyhow::ensure!(t.all_finite(), "training produced a non-finite parameter");
+    Ok(Measured {
+        steps: done,
+        seconds,
+        parts,
+        gaussians: t.gaussians().len(),
+        intersections: t.last_intersections() as u64,
+        start,
+        end: memory::sample(&t.context().device),
+        trend,
+        gpu_stages: t.stage_times()?.map(|g| {
+            format!(
+                "projection {:.1} ms, sorts {:.1} ms, compositing {:.1} ms, backward {:.1} ms",
+                g.projection, g.sort, g.forward, g.backward
+            )
+        }),
+    })
+}
+
+/// Bytes a step moves, roughly: every parameter read by projection and both backward kernels,
+/// gradients and Adam state written and read, 64-byte projected splats written once and read
+/// once per tile key in compositing and its backward, the key/value pairs read and written by
+/// each radix pass, and the image with its upstream gradient.
+fn traffic_bytes(gaussians: usize, floats_per_gaussian: usize, keys: u64, pixels: u64) -> f64 {
+    let n = gaussians as f64;
+    let params = 4.0 * floats_per_gaussian as f64 * n;
+    let per_gaussian = 3.0 * params + 2.0 * params + 64.0 * 3.0 * n;
+    let sort_passes = 8.0 + 2.0 * 8.0;
+    let per_key = 64.0 * 2.0 + 8.0 * 2.0 * sort_passes / 2.0;
+    let per_pixel = 32.0 * 4.0;
+    per_gaussian + per_key * keys as f64 + per_pixel * pixels as f64
+}
+
+fn row(label: &str, t: &Trainer, m: &Measured, timers: Option<&Measured>, pixels: u64) -> String {
+    let it_s = m.steps as f64 / m.seconds.max(1e-9);
+    let floats = 14 + 3 * t.gaussians().coeffs();
+    let traffic = traffic_bytes(m.gaussians, floats, m.intersections, pixels) * it_s;
+    let stages = timers.map_or("-".into(), |p| {
+        let ms = |s: f64| 1e3 * s / p.steps.max(1) as f64;
+        format!(
+            "{:>6.1} {:>6.1} {:>6.1} {:>6.1} {:>6.1}",
+            ms(p.parts.render),
+            ms(p.parts.losses),
+            ms(p.parts.backward),
+            ms(p.parts.update),
+            ms(p.parts.structure)
+        )
+    });
+    format!(
+        "| {label:<22} | {:>6} | {:>6.2} | {:>8.0} | {stages} | {:>5.2} | {:>6}->{:<6} | {:>5}->{:<5} |",
+        m.gaussians,
+        it_s,
+        m.gaussians as f64 * it_s / 1e3,
+        traffic / 1e9,
+        mib(m.start.resident),
+        mib(m.end.resident),
+        format!("{:.0}", m.start.gpu_buffer_bytes as f64 / 1048576.0),
+        format!("{:.0}", m.end.gpu_buffer_bytes as f64 / 1048576.0),
+    )
+}
+
+const HEADER: &str = "| scene                  | Gauss. | it/s   | kGauss/s | render losses backw. update struct. | GB/s  | RSS MiB        | GPU buf MiB  |";
+
+fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyhow::Result<()> {
+    let spec = SceneSpec::resolve(name)?;
+    let dataset = synthetic::generate(&spec)?;
+    let init = init::run(&dataset, &InitParams::default(), &|_| {})?;
+    let px = dataset
+        .views
+        .first()
+        .map_or(0, |v| (v.image.width() * v.image.height()) as u64);
+    let config = TrainConfig {
+        iters: args.steps,
+        ..Default::default()
+    };
+    let ctx = GpuContext::headless(GpuOptions::default())?;
+    let label = format!(
+        "{} {}x{}",
+        spec.name,
+        dataset.views[0].image.width(),
+        dataset.views[0].image.height()
+    );
+    let mut t = Trainer::new(ctx.clone(), &dataset, &init, config.clone())?;
+    t.set_profiling(true);
+    let profiled = train_for(&mut t, args.steps)?;
+    let mut t = Trainer::new(ctx, &dataset, &init, config.clone())?;
+    let plain = train_for(&mut t, args.steps)?;
+    lines.push(row(&label, &t, &plain, Some(&profiled), px));
+    if t.context().caps.subgroups {
+        // The backward's other path, one atomic per pixel instead of subgroup sums first:
+        // which is faster depends on the adapter.
+        let ctx = GpuContext::headless(GpuOptions {
+            allow_subgroups: false,
+            ..Default::default()
+        })?;
+        let mut t = Trainer::new(ctx, &dataset, &init, config.clone())?;
+        let m = train_for(&mut t, args.steps)?;
+        lines.push(row(&format!("{label} no subgr."), &t, &m, None, px));
+    }
+    lines.push(format!(
+        "  {label}: resident MiB by step: {}; GPU buffers {} -> {}, bind groups {} -> {}",
+        plain.trend.join(" "),
+        plain.start.gpu_buffers,
+        plain.end.gpu_buffers,
+        plain.start.gpu_bind_groups,
+        plain.end.gpu_bind_groups
+    ));
+    if let Some(g) = profiled.gpu_stages.as_ref() {
+        lines.push(format!("  {label}: GPU timestamps per step: {g}"));
+    }
+    Ok(())
+}
+
+/// `benches/raster.rs`'s room-like cloud: `n` splats of SH degree 3 in a 4 x 3 x 3 m box in
+/// front of the camera, sized to cover the image a few layers deep.
+fn random_room(n: usize, width: u32, height: u32) -> (HostGaussians, Camera) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+    let k = Intrinsics::from_fov(width, height, 70.0);
+    let cam = Camera::look_at(
+        k,
+        DVec3::new(0.0, -1.0, 0.0),
+        DVec3::new(0.0, 3.0, 0.0),
+        DVec3::Z,
+    );
+    let size = (0.06 * (1e4 / n as f64).powf(1.0 / 3.0)) as f32;
+    let mut g = HostGaussians {
+        sh_degree: 3,
+        ..Default::default()
+    };
+    for _ in 0..n {
+        g.means.push([
+            rng.random_range(-2.0..2.0),
+            rng.random_range(1.5..4.5),
+            rng.random_range(-1.5..1.5),
+        ]);
+        g.quats
+            .push(std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+        g.log_scales.push(std::array::from_fn(|_| {
+            size.ln() + rng.random_range(-0.5..0.5)
+        }));
+        g.logit_opacities.push(rng.random_range(-1.0..3.0));
+        g.sh.extend((0..48).map(|c| {
+            if c < 3 {
+                rng.random_range(-1.0..1.0)
+            } else {
+                rng.random_range(-0.1..0.1)
+            }
+        }));
+    }
+    (g, cam)
+}
+
+/// A forward and backward of `n` random Gaussians at 1280x720 (GPU adapters only).
+fn million(n: usize, lines: &mut Vec<String>) -> anyhow::Result<()> {
+    let ctx = GpuContext::headless(GpuOptions::default())?;
+    if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
+        lines.push(format!(
+            "  {n} Gaussians at 1280x720: skipped on a CPU adapter ({})",
+            ctx.adapter_info.name
+        ));
+        return Ok(());
+    }
+    let (g, cam) = random_room(n, 1280, 720);
+    let buffers = GaussianBuffers::upload(&ctx, &g);
+    let grads = GaussianGrads::new(&ctx, &buffers);
+    let upstream = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("bench upstream"),
+        size: 4 * 8 * 1280 * 720,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut r = Rasterizer::new(&ctx);
+    let opts = RenderOptions::default();
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let c = Instant::now();
+        r.forward(&buffers, &cam, &opts)?;
+        r.backward(&buffers, &upstream, &grads)?;
+        ctx.wait()?;
+        best = best.min(c.elapsed().as_secs_f64());
+    }
+    lines.push(format!(
+        "  {n} Gaussians at 1280x720: forward+backward {:.1} ms (best of 5)",
+        1e3 * best
+    ));
+    Ok(())
+}
+
+/// `BIN reconstruct SCENE --iters N`'s printed it/s.
+fn reconstruct_it_s(bin: &Path, scene: &str, steps: u32, out: &Path) -> anyhow::Result<f64> {
+    let o = Command::new(bin)
+        .args(["reconstruct", scene, "--iters", &steps.to_string(), "--out"])
+        .arg(out)
+        .output()
+        .with_context(|| format!("running {}", bin.display()))?;
+    let text = String::from_utf8_lossy(&o.stdout);
+    anyhow::ensure!(
+        o.status.success(),
+        "{} reconstruct {scene} failed: {}",
+        bin.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // "NAME: N iterations in S s (X it/s), ..."
+    let line = text
+        .lines()
+        .find(|l| l.contains(" it/s)"))
+        .context("no it/s line in reconstruct's output")?;
+    let before = &line[..line.find(" it/s)").expect("found above")];
+    let x = before.rsplit('(').next().unwrap_or_default();
+    Ok(x.trim().parse()?)
+}
+
+fn baseline(
+    bin: &Path,
+    scenes: &[String],
+    args: &SpeedArgs,
+    lines: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let me = std::env::current_exe()?;
+    let dir = std::env::temp_dir().join(format!("topogs-bench-speed-{}", std::process::id()));
+    lines.push(format!(
+        "\n`reconstruct SCENE --iters {}` it/s, {} runs each, alternated (baseline {})",
+        args.steps,
+        args.reps,
+        bin.display()
+    ));
+    for scene in scenes {
+        let (mut old, mut new) = (Vec::new(), Vec::new());
+        for _ in 0..args.reps {
+            old.push(reconstruct_it_s(bin, scene, args.steps, &dir.join("old"))?);
+            new.push(reconstruct_it_s(&me, scene, args.steps, &dir.join("new"))?);
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let fmt = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        lines.push(format!(
+            "  {scene:<12} baseline {} (mean {:.2})   this {} (mean {:.2})   x{:.2}",
+            fmt(&old),
+            mean(&old),
+            fmt(&new),
+            mean(&new),
+            mean(&new) / mean(&old).max(1e-9)
+        ));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+pub fn run(args: &SpeedArgs, scenes: &[String]) -> anyhow::Result<()> {
+    let scenes: Vec<String> = if scenes.is_empty() {
+        vec!["demo_room".into(), "sensor_room".into()]
+    } else {
+        scenes.to_vec()
+    };
+    let ctx = GpuContext::headless(GpuOptions::default())?;
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let mut lines = vec![
+        format!("adapter: {}", ctx.describe()),
+        format!(
+            "{} steps per measurement; load average {}",
+            args.steps,
+            load.split_whitespace()
+                .take(3)
+                .collect::<Vec<_>>()
+                .join(" ")
+        ),
+        "stage columns: ms per step with a wait between stages; it/s without".into(),
+        HEADER.into(),
+        "|---|---|---|---|---|---|---|---|".into(),
+    ];
+    drop(ctx);
+    for s in &scenes {
+        let from = lines.len();
+        measure_scene(s, args, &mut lines)?;
+        for l in &lines[from..] {
+            eprintln!("{l}");
+        }
+    }
+    million(1_000_000, &mut lines)?;
+    if let Some(bin) = &args.baseline {
+        baseline(bin, &scenes, args, &mut lines)?;
+    }
+    for l in &lines {
+        println!("{l}");
+    }
+    Ok(())
+}

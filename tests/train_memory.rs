@@ -1,0 +1,83 @@
+//! Per-step allocation (issue 16, item 6): the read-backs a training step makes go through
+//! staging buffers kept between calls, so that steps between two densifications create no
+//! GPU buffer that outlives them, and `ReadBack` returns the same bytes as the one-off
+//! `read_buffer`. The resident-memory trend over hundreds of steps is measured, not asserted,
+//! by `topogs bench --speed --steps N` (it prints resident MiB at eight points of the run).
+
+mod common;
+
+use topogs::gpu::{read_buffer, GpuContext, GpuOptions, ReadBack};
+use topogs::init::{self, InitParams};
+use topogs::scene::synthetic;
+use topogs::train::memory;
+use topogs::train::{TrainConfig, Trainer};
+
+fn ctx() -> GpuContext {
+    GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)")
+}
+
+#[test]
+fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
+    let ctx = ctx();
+    let a: Vec<f32> = (0..1000).map(|i| i as f32 * 0.5).collect();
+    let b: Vec<f32> = (0..37).map(|i| -(i as f32)).collect();
+    let ba = common::storage_buffer(&ctx, &a);
+    let bb = common::storage_buffer(&ctx, &b);
+    let mut rb = ReadBack::new("test read-back");
+    // Odd sizes and an offset: the ranges are packed at 8-byte steps inside one staging buffer.
+    let got = rb
+        .read_many(&ctx, &[(&ba, 40, 4 * 13), (&bb, 0, 4 * 37), (&ba, 0, 4)])
+        .unwrap();
+    assert_eq!(got[0], read_buffer(&ctx, &ba, 40, 4 * 13).unwrap());
+    assert_eq!(got[1], bytemuck::cast_slice::<f32, u8>(&b));
+    assert_eq!(got[2], bytemuck::cast_slice::<f32, u8>(&a[..1]));
+    let buffers = memory::sample(&ctx.device).gpu_buffers;
+    for _ in 0..20 {
+        rb.read(&ctx, &ba, 0, 4 * 1000).unwrap();
+    }
+    ctx.wait().unwrap();
+    assert_eq!(
+        memory::sample(&ctx.device).gpu_buffers,
+        buffers,
+        "reads through a kept staging buffer created buffers"
+    );
+}
+
+#[test]
+fn training_steps_between_densifications_leave_no_buffer_behind() {
+    let spec = common::small_spec("demo_room", 3, 96, 72);
+    let ds = synthetic::generate(&spec).unwrap();
+    let init = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
+    // A long schedule: its first densification (5% in) is past the steps run here.
+    let mut config = TrainConfig {
+        iters: 6000,
+        holdout: 0,
+        ..Default::default()
+    };
+    config.anchor.sh_degree = 1;
+    let mut t = Trainer::new(ctx(), &ds, &init, config).unwrap();
+    // The first steps grow the rasterizer's buffers to this view's sizes.
+    for _ in 0..4 {
+        t.step().unwrap();
+    }
+    t.context().wait().unwrap();
+    let start = memory::sample(&t.context().device);
+    for _ in 0..8 {
+        let s = t.step().unwrap();
+        assert!(s.densified.is_none() && s.plane_control.is_none());
+    }
+    t.context().wait().unwrap();
+    let end = memory::sample(&t.context().device);
+    assert!(
+        end.gpu_buffers <= start.gpu_buffers,
+        "live GPU buffers grew from {} to {} over 8 steps",
+        start.gpu_buffers,
+        end.gpu_buffers
+    );
+    assert!(
+        end.gpu_bind_groups <= start.gpu_bind_groups,
+        "live bind groups grew from {} to {} over 8 steps",
+        start.gpu_bind_groups,
+        end.gpu_bind_groups
+    );
+}
