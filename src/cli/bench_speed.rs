@@ -53,7 +53,7 @@ struct Measured {
     end: MemorySample,
     /// GPU timestamps of the last step's stages, where the adapter has them.
     gpu_stages: Option<String>,
-    /// Resident MiB at eight points of the run ("step:MiB").
+    /// Resident MiB at eight points of the run ("step:MiB (anonymous, shared, malloc'd)").
     trend: Vec<String>,
 }
 
@@ -72,7 +72,14 @@ fn train_for(t: &mut Trainer, steps: u32) -> anyhow::Result<Measured> {
         parts.structure += s.timings.structure;
         done += 1;
         if done % (steps / 8).max(1) == 0 {
-            trend.push(format!("{done}:{}", mib(memory::process_memory().0)));
+            let (anon, shmem, heap) = memory::breakdown();
+            trend.push(format!(
+                "{done}:{} (anon {} shmem {} malloc {})",
+                mib(memory::process_memory().0),
+                mib(anon),
+                mib(shmem),
+                mib(heap)
+            ));
         }
     }
     t.context().wait()?;

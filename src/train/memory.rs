@@ -37,6 +37,47 @@ pub fn process_memory() -> (Option<u64>, Option<u64>) {
     }
 }
 
+/// Where the resident memory is, for finding what grows: anonymous and shared-memory pages
+/// (`/proc/self/status` RssAnon, RssShmem) and the bytes malloc has handed out and not had
+/// back (glibc's `mallinfo2`: in use in the arenas plus mmapped blocks; None off glibc).
+pub fn breakdown() -> (Option<u64>, Option<u64>, Option<u64>) {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    (
+        status_field(&s, "RssAnon:"),
+        status_field(&s, "RssShmem:"),
+        heap_in_use(),
+    )
+}
+
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn heap_in_use() -> Option<u64> {
+    /// glibc's `struct mallinfo2` (all size_t).
+    #[repr(C)]
+    struct MallInfo2 {
+        arena: usize,
+        ordblks: usize,
+        smblks: usize,
+        hblks: usize,
+        hblkhd: usize,
+        usmblks: usize,
+        fsmblks: usize,
+        uordblks: usize,
+        fordblks: usize,
+        keepcost: usize,
+    }
+    extern "C" {
+        fn mallinfo2() -> MallInfo2;
+    }
+    // SAFETY: mallinfo2 takes no arguments and returns a plain struct by value (glibc >= 2.33).
+    let m = unsafe { mallinfo2() };
+    Some((m.uordblks + m.hblkhd) as u64)
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn heap_in_use() -> Option<u64> {
+    None
+}
+
 /// The process's memory and `device`'s buffer memory now.
 pub fn sample(device: &wgpu::Device) -> MemorySample {
     let (resident, peak_resident) = process_memory();
