@@ -43,6 +43,10 @@ pub struct BenchArgs {
     pub ablate: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Also score every row's planes assembled without gap closing (rows "... no gc"), to
+    /// see what closing the unobserved corners changes.
+    #[arg(long)]
+    pub gap_closing_rows: bool,
     #[command(flatten)]
     pub speed: super::bench_speed::SpeedArgs,
 }
@@ -181,6 +185,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             &assembly.model,
             format!("train        -          assemble {t_asm:>6.2} s"),
         )?;
+        let open = |planes: &[PlaneParams]| {
+            let params = assemble::AssembleParams {
+                gap_closing: false,
+                ..Default::default()
+            };
+            assemble::assemble(planes, &init, &cameras, &Decisions::new(), &params)
+        };
+        if args.gap_closing_rows {
+            add_row("init no gc", &open(&planes)?.model, String::new())?;
+        }
         for (row, topo, geo) in variants(&args) {
             let config = TrainConfig {
                 iters: args.iters,
@@ -193,7 +207,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
             let run = super::reconstruct::train(t, &dataset, &label)?;
             let t = Instant::now();
-            let (asm, _) = super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
+            let (asm, state) =
+                super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
             let t_asm = t.elapsed().as_secs_f64();
             add_row(
                 row,
@@ -206,6 +221,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                     args.iters as f64 / run.seconds.max(1e-9)
                 ),
             )?;
+            if args.gap_closing_rows {
+                let label = format!("{row} no gc");
+                add_row(&label, &open(&state.planes())?.model, String::new())?;
+            }
         }
         all.insert(spec.name.clone(), serde_json::Value::Object(rows));
     }
