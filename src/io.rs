@@ -43,8 +43,17 @@ pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
 }
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
-    let text = fs::read_to_string(path).map_err(os(path))?;
-    serde_json::from_str(&text).map_err(|e| {
+    let bytes = fs::read(path).map_err(os(path))?;
+    parse_json(path, &bytes)
+}
+
+/// Parses JSON already read from `path` (which names it in errors).
+pub fn parse_json<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, IoError> {
+    let text = std::str::from_utf8(bytes).map_err(|e| IoError::Json {
+        path: show(path),
+        message: format!("not UTF-8 text: {e}"),
+    })?;
+    serde_json::from_str(text).map_err(|e| {
         // Python's json module writes NaN and Infinity, which JSON does not have: say so.
         let hint = ["NaN", "Infinity"]
             .iter()
@@ -54,6 +63,14 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
             path: show(path),
             message: format!("{e}{}", hint.unwrap_or_default()),
         }
+    })
+}
+
+/// FNV-1a, 64 bits: a project manifest's check that a file is the one it wrote (against
+/// torn or flipped bytes, not against an adversary).
+pub fn checksum(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     })
 }
 

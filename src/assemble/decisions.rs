@@ -93,6 +93,16 @@ impl Decisions {
     /// (which of two contradicting lines was meant cannot be guessed).
     pub fn load(path: &Path) -> Result<Self, DecisionError> {
         let file: DecisionsFile = io::read_json(path)?;
+        Self::from_file(file, path)
+    }
+
+    /// Parses `decisions.json` already read from `path` (which names it in errors).
+    pub fn from_json(path: &Path, bytes: &[u8]) -> Result<Self, DecisionError> {
+        let file: DecisionsFile = io::parse_json(path, bytes)?;
+        Self::from_file(file, path)
+    }
+
+    fn from_file(file: DecisionsFile, path: &Path) -> Result<Self, DecisionError> {
         let invalid = |problem: String| DecisionError::Invalid {
             path: io::show(path),
             problem,
@@ -117,6 +127,11 @@ impl Decisions {
     }
 
     pub fn save(&self, path: &Path) -> Result<(), IoError> {
+        io::write_atomic(path, &self.to_json())
+    }
+
+    /// The bytes `save` writes.
+    pub fn to_json(&self) -> Vec<u8> {
         let file = DecisionsFile {
             decisions: self
                 .iter()
@@ -126,7 +141,7 @@ impl Decisions {
                 })
                 .collect(),
         };
-        io::write_json_atomic(path, &file)
+        serde_json::to_vec_pretty(&file).expect("serializing plain data cannot fail")
     }
 
     /// Checks the decisions against the planes they will be applied to: every plane named

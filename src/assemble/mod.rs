@@ -11,6 +11,7 @@ pub mod fusion;
 pub mod lines;
 pub mod state;
 pub mod testing;
+pub mod validate;
 pub mod verify;
 
 use std::collections::BTreeMap;
@@ -134,6 +135,8 @@ pub enum AssembleError {
     BadPlane { plane: usize },
     #[error("decisions: {0}")]
     Decisions(String),
+    #[error("inconsistent initialization: {0}")]
+    Inconsistent(String),
 }
 
 fn check_inputs(
@@ -161,6 +164,10 @@ fn check_inputs(
             cameras: cameras.len(),
         });
     }
+    // The stages index by the file's numbers; a hand-edited or truncated file must fail here.
+    init.validate()
+        .and_then(|()| validate::check_cameras(init, cameras))
+        .map_err(AssembleError::Inconsistent)?;
     decisions
         .check(planes, params.min_angle_deg)
         .map_err(AssembleError::Decisions)

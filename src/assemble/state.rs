@@ -36,18 +36,8 @@ impl AssembleState {
     pub fn load(dir: &Path) -> Result<Self, IoError> {
         let path = dir.join(STATE_FILE);
         let state: AssembleState = io::read_json(&path)?;
-        if let Some(p) = &state.planes {
-            if p.len() != state.init.planes.len() {
-                return Err(io::format_err(
-                    &path,
-                    format!(
-                        "has {} planes but its initialization has {} global planes",
-                        p.len(),
-                        state.init.planes.len()
-                    ),
-                ));
-            }
-        }
+        super::validate::check_state(&state.init, &state.cameras, state.planes.as_deref())
+            .map_err(|e| io::format_err(&path, e))?;
         Ok(state)
     }
 

@@ -312,3 +312,172 @@ pub struct SummaryCorner {
     pub position: [f64; 2],
     pub planes: Vec<usize>,
 }
+
+/// Checks a file's `InitResult` against itself before anything indexes by its numbers: every
+/// region, plane, adjacency, observation and corner end it names exists, labels cover the
+/// image, and every number is finite. The message names the field and its index.
+impl InitResult {
+    pub fn validate(&self) -> Result<(), String> {
+        let init = self;
+        let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
+        let (n_views, n_planes, n_adj) =
+            (init.views.len(), init.planes.len(), init.adjacencies.len());
+        for (vi, v) in init.views.iter().enumerate() {
+            let at = format!("views[{vi}]");
+            if v.view != vi {
+                return Err(format!(
+                    "{at}.view is {}, expected its position {vi}",
+                    v.view
+                ));
+            }
+            let pixels = (v.width as usize)
+                .checked_mul(v.height as usize)
+                .filter(|&p| p <= crate::scene::MAX_PIXELS)
+                .ok_or_else(|| format!("{at} is {}x{}, too large", v.width, v.height))?;
+            if !(v.labels.len() == pixels || v.skipped.is_some() && v.labels.is_empty()) {
+                return Err(format!(
+                    "{at}.labels has {} entries for a {}x{} view",
+                    v.labels.len(),
+                    v.width,
+                    v.height
+                ));
+            }
+            if !v.depth_scale.is_finite() || v.depth_scale <= 0.0 {
+                return Err(format!("{at}.depth_scale is {}", v.depth_scale));
+            }
+            let n_regions = v.regions.len();
+            if let Some((i, l)) = v
+                .labels
+                .iter()
+                .enumerate()
+                .find(|(_, &l)| l < -1 || l >= 0 && l as usize >= n_regions)
+            {
+                return Err(format!(
+                    "{at}.labels[{i}] is {l}, the view has {n_regions} regions"
+                ));
+            }
+            for (ri, r) in v.regions.iter().enumerate() {
+                if r.plane.is_some_and(|p| p >= n_planes) {
+                    return Err(format!(
+                        "{at}.regions[{ri}].plane is {}, there are {n_planes} planes",
+                        r.plane.unwrap_or_default()
+                    ));
+                }
+                let lp_ok = r
+                    .local_plane
+                    .is_none_or(|p| finite(&p.normal) && p.d.is_finite());
+                if !finite(&r.centroid) || !r.inlier_ratio.is_finite() || !lp_ok {
+                    return Err(format!("{at}.regions[{ri}] holds a non-finite number"));
+                }
+            }
+            let n_obs = v.observations.len();
+            for (oi, o) in v.observations.iter().enumerate() {
+                let at = format!("{at}.observations[{oi}]");
+                if let Some(r) = o.regions.iter().find(|&&r| r >= n_regions) {
+                    return Err(format!(
+                        "{at}.regions names region {r}, the view has {n_regions}"
+                    ));
+                }
+                if let Some(p) = o.planes.iter().find(|&&p| p >= n_planes) {
+                    return Err(format!("{at}.planes names plane {p}, there are {n_planes}"));
+                }
+                if o.adjacency >= n_adj {
+                    return Err(format!(
+                        "{at}.adjacency is {}, there are {n_adj} adjacencies",
+                        o.adjacency
+                    ));
+                }
+                if let Some(b) = o
+                    .boundary
+                    .iter()
+                    .find(|b| b[0] >= v.width || b[1] >= v.height)
+                {
+                    return Err(format!(
+                        "{at}.boundary holds pixel {b:?}, outside the {}x{} view",
+                        v.width, v.height
+                    ));
+                }
+                let nums = [
+                    o.line.point[0],
+                    o.line.point[1],
+                    o.line.direction[0],
+                    o.line.direction[1],
+                    o.rms_px,
+                    o.length_px,
+                    o.endpoints[0][0],
+                    o.endpoints[0][1],
+                    o.endpoints[1][0],
+                    o.endpoints[1][1],
+                ];
+                if !finite(&nums) {
+                    return Err(format!("{at} holds a non-finite number"));
+                }
+            }
+            for (ci, c) in v.corners.iter().enumerate() {
+                let at = format!("{at}.corners[{ci}]");
+                if let Some(e) = c.ends.iter().find(|e| e.observation >= n_obs || e.end > 1) {
+                    return Err(format!(
+                        "{at} names end {} of observation {}, the view has {n_obs} observations",
+                        e.end, e.observation
+                    ));
+                }
+                if let Some(p) = c.planes.iter().find(|&&p| p >= n_planes) {
+                    return Err(format!("{at}.planes names plane {p}, there are {n_planes}"));
+                }
+                if !finite(&c.position) {
+                    return Err(format!("{at}.position is not finite"));
+                }
+            }
+        }
+        for (pi, p) in init.planes.iter().enumerate() {
+            let at = format!("planes[{pi}]");
+            if p.id != pi {
+                return Err(format!("{at}.id is {}, expected its position {pi}", p.id));
+            }
+            let n = p.normal;
+            let len2 = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+            if !finite(&n) || !p.d.is_finite() || !p.rms_m.is_finite() || (len2 - 1.0).abs() > 1e-3
+            {
+                return Err(format!(
+                    "{at} has a non-unit or non-finite normal or offset"
+                ));
+            }
+            if let Some(v) = p.views.iter().find(|&&v| v >= n_views) {
+                return Err(format!("{at}.views names view {v}, there are {n_views}"));
+            }
+            if let Some(r) = p.regions.iter().find(|r| {
+                init.views
+                    .get(r.view)
+                    .is_none_or(|v| r.region >= v.regions.len())
+            }) {
+                return Err(format!(
+                    "{at}.regions names region {} of view {}, which does not exist",
+                    r.region, r.view
+                ));
+            }
+        }
+        for (ai, a) in init.adjacencies.iter().enumerate() {
+            let at = format!("adjacencies[{ai}]");
+            if a.id != ai {
+                return Err(format!("{at}.id is {}, expected its position {ai}", a.id));
+            }
+            if a.planes[0] >= a.planes[1] || a.planes[1] >= n_planes {
+                return Err(format!(
+                    "{at}.planes is {:?}: must be two ascending plane ids under {n_planes}",
+                    a.planes
+                ));
+            }
+            if let Some(r) = a.observations.iter().find(|r| {
+                init.views
+                    .get(r.view)
+                    .is_none_or(|v| r.index >= v.observations.len())
+            }) {
+                return Err(format!(
+                    "{at}.observations names observation {} of view {}, which does not exist",
+                    r.index, r.view
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -115,7 +115,7 @@ const NOT_A_DATASET: &str = "not a dataset: expected transforms.json (nerfstudio
      (COLMAP) or frame-XXXXXX.color.png with .pose.txt (3DMatch / 7-Scenes) in this folder";
 
 /// Refuse images whose decoded size would exhaust memory before trying to decode them.
-const MAX_PIXELS: usize = 64 << 20;
+pub const MAX_PIXELS: usize = 64 << 20;
 
 impl Dataset {
     /// `demo` or another built-in scene name (generated in memory, unless a folder of that

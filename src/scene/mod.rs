@@ -16,7 +16,7 @@ pub mod threedmatch;
 pub mod tum;
 
 pub use camera::{Camera, Intrinsics};
-pub use dataset::{Dataset, GroundTruth, Layout, View};
+pub use dataset::{Dataset, GroundTruth, Layout, View, MAX_PIXELS};
 
 use crate::io::IoError;
 

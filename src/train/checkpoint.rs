@@ -76,12 +76,145 @@ fn header<'a>(bytes: &'a [u8], path: &Path) -> Result<(Header, &'a [u8]), TrainE
 /// Reads a checkpoint's header; `path` only names it in errors.
 pub fn checkpoint_info(bytes: &[u8], path: &Path) -> Result<CheckpointInfo, TrainError> {
     let (h, _) = header(bytes, path)?;
-    Ok(CheckpointInfo {
+    Ok(info_of(&h))
+}
+
+fn info_of(h: &Header) -> CheckpointInfo {
+    CheckpointInfo {
         iteration: h.iteration,
         iters: h.config.iters,
         gaussians: h.count,
         planes: h.planes.len(),
-    })
+    }
+}
+
+/// Floats per Gaussian in each body section, in file order: the Gaussians' means, quats,
+/// log-scales, logit opacities and SH, then each one's Adam m and v.
+fn section_widths(sh_degree: u32) -> [usize; 15] {
+    let k = 3 * sh_coeffs(sh_degree);
+    [3, 4, 3, 1, k, 3, 3, 4, 4, 3, 3, 1, 1, k, k]
+}
+
+/// Everything in the header that the trainer later indexes by, checked against itself and
+/// the `planes` global planes of the initialization it is resumed for.
+fn check_header(h: &Header, path: &Path, planes: usize) -> Result<(), TrainError> {
+    if h.planes.len() != planes {
+        return Err(bad(
+            path,
+            format!(
+                "written for another initialization ({} planes, this one has {planes})",
+                h.planes.len()
+            ),
+        ));
+    }
+    if h.plane_ids.len() != h.count {
+        return Err(bad(
+            path,
+            format!("{} plane ids for {} Gaussians", h.plane_ids.len(), h.count),
+        ));
+    }
+    if h.sh_degree > 3 {
+        return Err(bad(path, format!("SH degree {} (at most 3)", h.sh_degree)));
+    }
+    if let Some((g, id)) = h
+        .plane_ids
+        .iter()
+        .enumerate()
+        .find(|(_, &id)| id < -1 || id >= 0 && id as usize >= planes)
+    {
+        return Err(bad(
+            path,
+            format!("plane_ids[{g}] is {id}, there are {planes} planes"),
+        ));
+    }
+    for (i, p) in h.planes.iter().enumerate() {
+        let finite = p.normal.iter().all(|x| x.is_finite()) && p.d.is_finite();
+        if p.id != i || !finite || p.merged_into.is_some_and(|m| m >= planes) {
+            return Err(bad(
+                path,
+                format!("planes[{i}] has a wrong id, a non-finite number or a merge into no plane"),
+            ));
+        }
+    }
+    let adam_len = 4 * planes;
+    if h.plane_adam.m.len() != adam_len || h.plane_adam.v.len() != adam_len {
+        return Err(bad(
+            path,
+            format!(
+                "plane_adam holds {} and {} moments, expected {adam_len}",
+                h.plane_adam.m.len(),
+                h.plane_adam.v.len()
+            ),
+        ));
+    }
+    let moments_ok = h.plane_adam.m.iter().all(|x| x.is_finite())
+        && h.plane_adam.v.iter().all(|x| x.is_finite() && *x >= 0.0);
+    if !moments_ok {
+        return Err(bad(
+            path,
+            "plane_adam holds a non-finite or negative moment",
+        ));
+    }
+    Ok(())
+}
+
+/// The body as its 15 sections of floats, after checking its size and that every value is
+/// finite (and every second moment non-negative): a flipped bit in an exponent would
+/// otherwise resume training on NaN.
+fn body_sections(h: &Header, blob: &[u8], path: &Path) -> Result<Vec<Vec<f32>>, TrainError> {
+    let n = h.count;
+    let widths = section_widths(h.sh_degree);
+    let need = widths
+        .iter()
+        .sum::<usize>()
+        .checked_mul(n)
+        .and_then(|x| x.checked_mul(4))
+        .ok_or_else(|| bad(path, format!("{n} Gaussians is not a plausible count")))?;
+    if blob.len() != need {
+        return Err(bad(
+            path,
+            format!("{} data bytes, expected {need}", blob.len()),
+        ));
+    }
+    let mut off = 0;
+    let mut out = Vec::with_capacity(widths.len());
+    for (s, &w) in widths.iter().enumerate() {
+        let bytes = &blob[off..off + 4 * w * n];
+        off += 4 * w * n;
+        let vals: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        // Sections 6, 8, ... are the second moments v.
+        let second_moment = s >= 5 && (s - 5) % 2 == 1;
+        if let Some(i) = vals
+            .iter()
+            .position(|v| !v.is_finite() || second_moment && *v < 0.0)
+        {
+            return Err(bad(
+                path,
+                format!(
+                    "body section {s} value {i} is {}, not a usable number",
+                    vals[i]
+                ),
+            ));
+        }
+        out.push(vals);
+    }
+    Ok(out)
+}
+
+/// Checks a whole checkpoint, header and body, for an initialization of `planes` global
+/// planes, without a GPU (a project checks the checkpoint it holds when it opens).
+pub fn validate_checkpoint(
+    bytes: &[u8],
+    path: &Path,
+    planes: usize,
+) -> Result<CheckpointInfo, TrainError> {
+    let (h, blob) = header(bytes, path)?;
+    check_header(&h, path, planes)?;
+    body_sections(&h, blob, path)?;
+    Ok(info_of(&h))
 }
 
 impl Trainer {
@@ -157,38 +290,10 @@ impl Trainer {
         path: &Path,
     ) -> Result<Trainer, TrainError> {
         let (h, blob) = header(bytes, path)?;
-        if h.planes.len() != init.planes.len() || h.plane_ids.len() != h.count {
-            return Err(bad(
-                path,
-                "written for another initialization (plane counts differ)",
-            ));
-        }
-        let n = h.count;
-        if h.sh_degree > 3 {
-            return Err(bad(path, format!("SH degree {} (at most 3)", h.sh_degree)));
-        }
+        check_header(&h, path, init.planes.len())?;
         let k = 3 * sh_coeffs(h.sh_degree);
-        let widths = [3, 4, 3, 1, k, 3, 3, 4, 4, 3, 3, 1, 1, k, k];
-        let need = widths
-            .iter()
-            .sum::<usize>()
-            .checked_mul(n)
-            .and_then(|x| x.checked_mul(4))
-            .ok_or_else(|| bad(path, format!("{n} Gaussians is not a plausible count")))?;
-        if blob.len() != need {
-            return Err(bad(
-                path,
-                format!("{} data bytes, expected {need}", blob.len()),
-            ));
-        }
-        let mut off = 0;
-        let mut take = |w: usize| -> Vec<f32> {
-            let s = &blob[off..off + 4 * w * n];
-            off += 4 * w * n;
-            s.chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-                .collect()
-        };
+        let mut sections = body_sections(&h, blob, path)?.into_iter();
+        let mut take = |_w: usize| sections.next().unwrap_or_default();
         let host = HostGaussians {
             means: bytemuck::cast_slice(&take(3)).to_vec(),
             quats: bytemuck::cast_slice(&take(4)).to_vec(),

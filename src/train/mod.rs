@@ -24,7 +24,7 @@ pub mod trainer;
 mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
-pub use checkpoint::{checkpoint_info, CheckpointInfo};
+pub use checkpoint::{checkpoint_info, validate_checkpoint, CheckpointInfo};
 pub use config::{LossDevice, TrainConfig};
 pub use inspect::{HeldoutPsnr, PlaneMotion};
 pub use planes::{plane_params, PlaneState};
