@@ -140,11 +140,25 @@ pub fn write_gray16_png(path: &Path, width: u32, height: u32, v: &[u16]) -> Resu
     encode_png(path, width, height, image::ExtendedColorType::L16, &bytes)
 }
 
+/// Largest image side and decoded size we accept: a header claiming more is refused before
+/// the pixels are allocated (a 16384 x 16384 16-bit image is 512 MiB).
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+const MAX_IMAGE_ALLOC: u64 = 1 << 30;
+
+fn image_limits() -> image::Limits {
+    let mut l = image::Limits::default();
+    l.max_image_width = Some(MAX_IMAGE_SIDE);
+    l.max_image_height = Some(MAX_IMAGE_SIDE);
+    l.max_alloc = Some(MAX_IMAGE_ALLOC);
+    l
+}
+
 fn open_image(path: &Path) -> Result<image::DynamicImage, IoError> {
     let reader = image::ImageReader::open(path).map_err(os(path))?;
-    let reader = reader
+    let mut reader = reader
         .with_guessed_format()
         .map_err(|e| format_err(path, format!("cannot read image: {e}")))?;
+    reader.limits(image_limits());
     reader
         .decode()
         .map_err(|e| format_err(path, format!("corrupt or unsupported image: {e}")))

@@ -98,6 +98,24 @@ impl StructuredModel {
                     p.id
                 ));
             }
+            // Tessellation (export, evaluation) assumes rings it can triangulate: an empty
+            // ring sent earcut into a capacity overflow.
+            for (k, poly) in p.polygons.iter().enumerate() {
+                let rings = std::iter::once(&poly.outer).chain(&poly.holes);
+                for (r, ring) in rings.enumerate() {
+                    let finite = ring.iter().flatten().all(|c| c.is_finite());
+                    if ring.len() < 3 || !finite {
+                        return Err(format!(
+                            "plane {} polygon {k} ring {r} ({}) has {} points{}: a ring needs \
+                             at least 3 finite points",
+                            p.id,
+                            if r == 0 { "outer" } else { "a hole" },
+                            ring.len(),
+                            if finite { "" } else { ", some not finite" }
+                        ));
+                    }
+                }
+            }
         }
         for e in &self.edges {
             for v in e.vertices {

@@ -57,6 +57,12 @@ fn intrinsics_of(
             ))
         }
     };
+    if ![fx, fy, cx, cy].iter().all(|v| v.is_finite()) || fx <= 0.0 || fy <= 0.0 {
+        return Err(invalid(
+            path,
+            format!("{model} camera has non-finite or non-positive parameters {p:?}"),
+        ));
+    }
     if w == 0 || h == 0 || w > 16384 || h > 16384 {
         return Err(invalid(
             path,
@@ -255,6 +261,11 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Frames, SceneError> {
     } else {
         "images.txt"
     });
+    let cameras_file = model_dir.join(if model_dir.join("cameras.bin").is_file() {
+        "cameras.bin"
+    } else {
+        "cameras.txt"
+    });
     if images.is_empty() {
         return Err(invalid(&images_file, "the model has no images"));
     }
@@ -267,8 +278,10 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Frames, SceneError> {
                 invalid(
                     &images_file,
                     format!(
-                        "image {} names camera {}, which does not exist",
-                        e.name, e.camera_id
+                        "image {} names camera {}, which {} does not have",
+                        e.name,
+                        e.camera_id,
+                        cameras_file.display()
                     ),
                 )
             })?;
@@ -284,6 +297,20 @@ pub fn read(root: &Path, model_dir: &Path) -> Result<Frames, SceneError> {
             camera
                 .validate()
                 .map_err(|p| invalid(&images_file, format!("image {}: {p}", e.name)))?;
+            // A name is a path under images/: an absolute one or one climbing out with `..`
+            // would read a file outside the dataset.
+            let relative = Path::new(&e.name);
+            if e.name.is_empty()
+                || relative.is_absolute()
+                || relative
+                    .components()
+                    .any(|c| !matches!(c, std::path::Component::Normal(_)))
+            {
+                return Err(invalid(
+                    &images_file,
+                    format!("image name '{}' is not a path under images/", e.name),
+                ));
+            }
             let image_path = root.join("images").join(&e.name);
             let name = image_path
                 .file_stem()

@@ -151,6 +151,9 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
     })
 }
 
+/// More Gaussians than any scene this tool trains (a 3DGS capture has a few million).
+pub const MAX_VERTICES: usize = 50_000_000;
+
 /// Reads 3DGS Gaussians from a PLY file.
 pub fn read_ply(path: &Path) -> Result<PlyGaussians, IoError> {
     let bytes = std::fs::read(path).map_err(|e| format_err(path, e.to_string()))?;
@@ -199,32 +202,50 @@ pub fn read_ply(path: &Path) -> Result<PlyGaussians, IoError> {
         format_err(path, format!("{} f_rest properties do not make an SH degree of 0 to 3 (expected 0, 9, 24 or 45)", rest.len()))
     })?;
 
-    // Decode the vertex table into rows of f64.
+    // Decode the vertex table into rows of f64. The header's count is checked against the
+    // file's size and a sane maximum before anything is allocated: a corrupt or hostile
+    // header claiming 4e9 vertices must be an error, not an abort on allocation.
     let np = v.props.len();
-    let mut table = vec![
-        0.0f64;
-        v.count
-            .checked_mul(np)
-            .ok_or_else(|| format_err(path, "vertex count overflows"))?
-    ];
+    if v.count > MAX_VERTICES {
+        return Err(format_err(
+            path,
+            format!(
+                "the header claims {} vertices, more than the {MAX_VERTICES} this reader takes",
+                v.count
+            ),
+        ));
+    }
+    let overflow = || format_err(path, "element sizes overflow");
+    let row: usize = v.props.iter().map(|p| p.1.size()).sum();
+    let mut skip = 0usize;
+    for e in &h.elements[..vi] {
+        let size = e
+            .count
+            .checked_mul(e.props.iter().map(|p| p.1.size()).sum::<usize>())
+            .ok_or_else(overflow)?;
+        skip = skip.checked_add(size).ok_or_else(overflow)?;
+    }
+    let start = h.body_start.checked_add(skip).ok_or_else(overflow)?;
+    // At least a digit and a separator per ascii value.
+    let need_bytes = v
+        .count
+        .checked_mul(if h.binary { row } else { 2 * np })
+        .ok_or_else(overflow)?;
+    let have = bytes
+        .len()
+        .saturating_sub(if h.binary { start } else { h.body_start });
+    if have < need_bytes {
+        return Err(format_err(
+            path,
+            format!(
+                "truncated: {} vertices need {}{need_bytes} bytes of data, the file has {have}",
+                v.count,
+                if h.binary { "" } else { "at least " },
+            ),
+        ));
+    }
+    let mut table = vec![0.0f64; v.count * np];
     if h.binary {
-        let skip: usize = h.elements[..vi]
-            .iter()
-            .map(|e| e.count * e.props.iter().map(|p| p.1.size()).sum::<usize>())
-            .sum();
-        let row: usize = v.props.iter().map(|p| p.1.size()).sum();
-        let start = h.body_start + skip;
-        let need_bytes = v.count * row;
-        if bytes.len() < start + need_bytes {
-            return Err(format_err(
-                path,
-                format!(
-                    "truncated: {} vertices need {need_bytes} bytes of data, the file has {}",
-                    v.count,
-                    bytes.len().saturating_sub(start)
-                ),
-            ));
-        }
         let mut o = start;
         for r in 0..v.count {
             for (c, (_, ty)) in v.props.iter().enumerate() {
