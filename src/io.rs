@@ -154,6 +154,14 @@ fn image_limits() -> image::Limits {
 }
 
 fn open_image(path: &Path) -> Result<image::DynamicImage, IoError> {
+    // The header first, so that a refused size is named rather than "exceeds limit".
+    let (w, h) = image_size(path)?;
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(format_err(
+            path,
+            format!("the header claims {w}x{h} pixels, more than {MAX_IMAGE_SIDE} on a side"),
+        ));
+    }
     let reader = image::ImageReader::open(path).map_err(os(path))?;
     let mut reader = reader
         .with_guessed_format()

@@ -110,7 +110,7 @@ fn file_open_path_opens_the_sun3d_capture_and_the_inspector_shows_a_real_view() 
     h.get_by_label("Open").click();
     h.run_steps(2);
     assert!(!h.state().path_entry_open(), "Open closes the path window");
-    wait_idle(&mut h);
+    wait_idle(&mut h).expect("the app settles");
     assert_sun3d_open(&mut h);
     // To view 2 with the inspector's buttons, and the viewport to its camera.
     h.get_by_label(">").click();
@@ -155,7 +155,7 @@ fn topogs_gui_on_the_folder_opens_it_as_the_window_does() {
         .wgpu_setup(topogs::app::wgpu_setup())
         .build_eframe(move |cc| topogs::app::build_app(cc, &source, &opts));
     h.state_mut().view_state().show_timings = false;
-    wait_idle(&mut h);
+    wait_idle(&mut h).expect("the app settles");
     assert_sun3d_open(&mut h);
     assert_eq!(
         h.state_mut().view_state().view,
@@ -248,6 +248,6 @@ fn without_a_display_file_open_says_so_and_offers_the_path_window() {
         !h.state().path_entry_open(),
         "Enter opens and closes the window"
     );
-    wait_idle(&mut h);
+    wait_idle(&mut h).expect("the app settles");
     assert_sun3d_open(&mut h);
 }

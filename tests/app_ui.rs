@@ -61,7 +61,7 @@ fn with_the_viewport_rendering_on_its_own_thread_the_splats_arrive() {
             topogs::app::render_viewport_on_thread(cc);
             app
         });
-    topogs::app::screenshot::wait_idle(&mut h);
+    topogs::app::screenshot::wait_idle(&mut h).expect("the app settles");
     let start = Instant::now();
     let mut cover = 0.0;
     while start.elapsed() < Duration::from_secs(120) {
@@ -193,7 +193,7 @@ fn a_dataset_that_fails_to_load_shows_the_error_and_keeps_the_scene() {
     let planes = h.state().document().unwrap().init.planes.len();
     h.state_mut()
         .apply(UiAction::Open("/nonexistent/dataset".into()));
-    topogs::app::screenshot::wait_idle(&mut h);
+    topogs::app::screenshot::wait_idle(&mut h).expect("the app settles");
     let err = h.state().error().expect("an error is shown").to_string();
     assert!(err.contains("/nonexistent/dataset"), "{err}");
     assert_eq!(
@@ -211,7 +211,7 @@ fn a_dataset_that_fails_to_load_shows_the_error_and_keeps_the_scene() {
 fn press_assemble(h: &mut egui_kittest::Harness<'static, topogs::app::TopoApp>) {
     h.get_by_label("Assemble").click();
     h.run_steps(2);
-    topogs::app::screenshot::wait_idle(h);
+    topogs::app::screenshot::wait_idle(h).expect("the app settles");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
 }
 
@@ -285,6 +285,12 @@ fn saving_then_opening_a_project_restores_decisions_and_model() {
     let dir = tempfile::tempdir().unwrap();
     h.state_mut()
         .apply(UiAction::SaveProject(dir.path().to_path_buf()));
+    // The save runs on its own thread, the window keeps drawing.
+    assert!(
+        !h.state().is_idle(),
+        "the save is in flight after the click"
+    );
+    topogs::app::screenshot::wait_idle(&mut h).expect("the save ends");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     let (model, init) = {
         let d = h.state().document().unwrap();
@@ -309,6 +315,7 @@ fn exporting_from_the_app_writes_the_model_files_and_a_loadable_ply() {
     let model_dir = dir.path().join("model");
     h.state_mut()
         .apply(UiAction::ExportModel(model_dir.clone()));
+    topogs::app::screenshot::wait_idle(&mut h).expect("the export ends");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     for f in ["model.json", "model.glb", "model.obj", "model.mtl"] {
         assert!(
@@ -318,10 +325,12 @@ fn exporting_from_the_app_writes_the_model_files_and_a_loadable_ply() {
     }
     let ply = dir.path().join("gaussians.ply");
     h.state_mut().apply(UiAction::ExportPly(ply.clone()));
+    topogs::app::screenshot::wait_idle(&mut h).expect("the export ends");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     let back = topogs::splat::ply::read_ply(&ply).expect("the PLY loads in the project's reader");
-    let expected = h.state().document().map(|_| ()).and(Some(()));
-    assert!(expected.is_some());
+    // Every Gaussian the viewport shows, none culled as invalid on the way back.
+    assert_eq!(back.culled, 0);
+    assert_eq!(back.gaussians.len(), h.state().gaussian_count());
     assert!(
         back.gaussians.len() > 1000,
         "{} Gaussians",
@@ -432,9 +441,13 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
     h.state_mut()
         .apply(UiAction::SaveProject(dir.path().to_path_buf()));
     // The save waits for the trainer's checkpoint.
-    topogs::app::screenshot::wait_idle(&mut h);
+    topogs::app::screenshot::wait_idle(&mut h).expect("the app settles");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    assert!(dir.path().join("checkpoint.bin").is_file());
+    let saved = topogs::project::Project::load(dir.path()).expect("the saved project opens");
+    assert!(
+        saved.checkpoint.is_some(),
+        "the project holds the trainer's checkpoint"
+    );
     let mut h2 = harness(dir.path().to_str().unwrap(), SIZE);
     let d2 = h2.state().document().expect("the project opens");
     assert_eq!(topogs::app::current_planes(d2), planes);
@@ -455,8 +468,9 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
     assert!(wait_training(&mut h2, Duration::from_secs(600)));
     h2.state_mut()
         .apply(UiAction::SaveProject(dir.path().to_path_buf()));
-    topogs::app::screenshot::wait_idle(&mut h2);
-    assert!(!dir.path().join("checkpoint.bin").exists());
+    topogs::app::screenshot::wait_idle(&mut h2).expect("the app settles");
+    let saved = topogs::project::Project::load(dir.path()).expect("the saved project opens");
+    assert!(saved.checkpoint.is_none());
 }
 
 #[test]

@@ -1,13 +1,25 @@
 //! Broken inputs give a non-zero exit and one line naming the file and the problem, never a
-//! panic. Each case starts from a small valid dataset and breaks one thing.
+//! panic; inputs that are odd but valid (NaN depth, views of mixed sizes) load. Each case
+//! starts from a small valid dataset and breaks one thing. Every case runs and the test lists
+//! all that failed, so one broken reader does not hide the others.
 
+mod bad_input_support;
 mod common;
+
+use bad_input_support as more;
 
 use std::fs;
 use std::path::Path;
 use std::process::Command;
 
 use topogs::scene::{colmap, synthetic, Dataset};
+
+/// What a case must do: fail with one line holding all these words, or succeed.
+#[derive(Clone, Copy)]
+enum Expect {
+    Fails(&'static [&'static str]),
+    Loads,
+}
 
 fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
     let mut v: serde_json::Value =
@@ -197,6 +209,51 @@ fn cases() -> Vec<(
     ]
 }
 
+fn all_cases() -> Vec<(&'static str, Break, &'static [&'static str], Expect)> {
+    cases()
+        .into_iter()
+        .map(|(n, b, a, w)| (n, b, a, Expect::Fails(w)))
+        .chain(more::cases())
+        .collect()
+}
+
+/// Runs one case; the problem, if it did not do what it must.
+fn run_case(base: &Path, breaker: Break, args: &[&str], expect: Expect) -> Result<(), String> {
+    let work = tempfile::tempdir().unwrap();
+    let dir = work.path().join("ds");
+    copy_dir(base, &dir);
+    breaker(&dir);
+    let args: Vec<String> = args
+        .iter()
+        .map(|a| a.replace("DIR", dir.to_str().unwrap()))
+        .collect();
+    let out = Command::new(env!("CARGO_BIN_EXE_topogs"))
+        .args(&args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if stderr.contains("panicked") {
+        return Err(format!("panicked: {stderr}"));
+    }
+    let words = match expect {
+        Expect::Loads if out.status.success() => return Ok(()),
+        Expect::Loads => return Err(format!("expected success, got {stderr}")),
+        Expect::Fails(_) if out.status.success() => {
+            return Err("expected failure, got success".into())
+        }
+        Expect::Fails(w) => w,
+    };
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    if lines.len() != 1 || !lines[0].starts_with("error: ") {
+        return Err(format!("expected one 'error: ' line, got {stderr}"));
+    }
+    let missing: Vec<&&str> = words.iter().filter(|w| !lines[0].contains(**w)).collect();
+    if !missing.is_empty() {
+        return Err(format!("error lacks {missing:?}: {}", lines[0]));
+    }
+    Ok(())
+}
+
 #[test]
 fn every_broken_dataset_is_refused_with_a_one_line_error_naming_the_file() {
     let base = tempfile::tempdir().unwrap();
@@ -209,38 +266,49 @@ fn every_broken_dataset_is_refused_with_a_one_line_error_naming_the_file() {
         Dataset::load(base.path()).is_ok(),
         "the unbroken dataset must load"
     );
-    let all = cases();
-    assert!(all.len() >= 12);
-    for (name, breaker, args, words) in all {
-        let work = tempfile::tempdir().unwrap();
-        let dir = work.path().join("ds");
-        copy_dir(base.path(), &dir);
-        breaker(&dir);
-        let args: Vec<String> = args
-            .iter()
-            .map(|a| a.replace("DIR", dir.to_str().unwrap()))
-            .collect();
-        let out = Command::new(env!("CARGO_BIN_EXE_topogs"))
-            .args(&args)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success(),
-            "{name}: expected failure, got success"
-        );
-        assert!(!stderr.contains("panicked"), "{name}: panicked: {stderr}");
-        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        assert_eq!(lines.len(), 1, "{name}: expected one line, got {stderr}");
-        assert!(lines[0].starts_with("error: "), "{name}: {stderr}");
-        for w in words {
-            assert!(
-                lines[0].contains(w),
-                "{name}: error lacks '{w}': {}",
-                lines[0]
-            );
-        }
-    }
+    let all = all_cases();
+    assert!(all.len() >= 30, "{} cases", all.len());
+    let failures: Vec<String> = all
+        .iter()
+        .filter_map(|(name, breaker, args, expect)| {
+            run_case(base.path(), *breaker, args, *expect)
+                .err()
+                .map(|e| format!("- {name}: {e}"))
+        })
+        .collect();
+    println!("{} cases, {} failed", all.len(), failures.len());
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed:\n{}",
+        failures.len(),
+        all.len(),
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn a_non_utf8_dataset_path_is_refused_without_a_panic() {
+    use std::os::unix::ffi::OsStrExt;
+    let arg = std::ffi::OsStr::from_bytes(b"/tmp/\xff\xfe-topogs");
+    let out = Command::new(env!("CARGO_BIN_EXE_topogs"))
+        .arg("info")
+        .arg(arg)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+    // clap's own message, with its usage lines: it says what is wrong with the argument.
+    assert!(
+        stderr
+            .lines()
+            .next()
+            .unwrap_or("")
+            .contains("invalid UTF-8"),
+        "{stderr}"
+    );
 }
 
 fn copy_dir(from: &Path, to: &Path) {

@@ -37,4 +37,37 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
     // The initial planes of the demo room are centimetres off, not metres.
     assert!(cd > 0.0 && cd < 10.0, "chamfer {cd} cm");
     assert!(m["topology"]["0.5"]["plane_f"].as_f64().unwrap() > 0.5);
+    // The trained rows are trained: found by their label (the tables' layout may change),
+    // their numbers are finite and not a copy of the init row's.
+    let numbers = |line: &str| -> Vec<f64> {
+        line.split(['|', ' ', '\t'])
+            .filter_map(|w| w.trim_end_matches('%').parse::<f64>().ok())
+            .collect()
+    };
+    for table in ["Table 1", "Table 2"] {
+        let text = &stdout[stdout.find(table).unwrap()..];
+        let row = |label: &str| {
+            let line = text
+                .lines()
+                .find(|l| l.contains(&format!("demo_room / {label}")))
+                .unwrap_or_else(|| panic!("{table}: no {label} row: {stdout}"));
+            numbers(line.split_once(label).unwrap().1)
+        };
+        let init = row("init");
+        assert!(
+            !init.is_empty() && init.iter().all(|x| x.is_finite()),
+            "{table}: {init:?}"
+        );
+        for trained in ["ours", "w/o Topo", "w/o Geom"] {
+            let r = row(trained);
+            assert_eq!(r.len(), init.len(), "{table} {trained}: {r:?} vs {init:?}");
+            assert!(r.iter().all(|x| x.is_finite()), "{table} {trained}: {r:?}");
+            assert_ne!(r, init, "{table}: the {trained} row equals the init row");
+        }
+    }
+    let ours = v["demo_room"]["ours"]["chamfer_cm"].as_f64().unwrap();
+    assert!(
+        ours.is_finite() && ours < 2.0 * cd,
+        "chamfer {cd} -> {ours} cm after training"
+    );
 }

@@ -155,18 +155,29 @@ fn export_into_a_read_only_folder_fails_without_partial_files() {
     let ro = dir.path().join("ro");
     std::fs::create_dir(&ro).unwrap();
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
-    // Root ignores permission bits: then the folder is writable and the check is meaningless,
-    // so say so instead of passing silently.
+    // Root (as CI runs) ignores permission bits; /proc refuses new files even to root, so
+    // the same assertions run there instead of returning early.
     let probe = ro.join(".probe");
-    if std::fs::write(&probe, b"").is_ok() {
+    let target = if std::fs::write(&probe, b"").is_ok() {
         std::fs::remove_file(&probe).unwrap();
-        println!("running as a user that ignores permission bits (root): read-only case shown by export_into_an_unwritable_folder_fails_cleanly instead");
-        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
-        return;
-    }
-    let err = export_all(&m, &ro).unwrap_err().to_string();
+        println!("permission bits ignored (root): exporting into /proc instead");
+        std::path::PathBuf::from("/proc")
+    } else {
+        ro.clone()
+    };
+    let before: Vec<_> = std::fs::read_dir(&target)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let err = export_all(&m, &target).unwrap_err().to_string();
     assert!(err.contains("model.json"), "{err}");
-    assert_eq!(std::fs::read_dir(&ro).unwrap().count(), 0);
+    let left: Vec<_> = std::fs::read_dir(&target)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().contains("model") || n.to_string_lossy().ends_with(".tmp"))
+        .filter(|n| !before.contains(n))
+        .collect();
+    assert!(left.is_empty(), "partial files left: {left:?}");
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
 }
 

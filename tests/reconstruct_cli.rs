@@ -71,7 +71,16 @@ fn reconstruct_writes_gaussians_checkpoint_report_and_model_that_other_commands_
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["iterations"], 9);
     let psnr = report["psnr_heldout_db"].as_f64().unwrap();
-    assert!(psnr > 5.0 && psnr.is_finite(), "PSNR {psnr}");
+    let start = report["metrics"]["before"]["psnr_heldout_db"]
+        .as_f64()
+        .unwrap();
+    // Nine steps on the demo room must not make the held-out views worse than the anchored
+    // Gaussians it started from, and the start itself is a picture of the room, not noise.
+    assert!(psnr.is_finite() && start > 15.0, "PSNR {start} -> {psnr}");
+    assert!(
+        psnr >= start - 0.05,
+        "held-out PSNR fell: {start} -> {psnr}"
+    );
     // The masks label nearly every pixel with a plane, so the plane pixels' PSNR is close.
     let plane_psnr = report["psnr_heldout_plane_db"].as_f64().unwrap();
     assert!(

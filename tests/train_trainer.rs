@@ -9,6 +9,7 @@ use topogs::init::{self, InitParams, InitResult};
 use topogs::scene::synthetic;
 use topogs::scene::Dataset;
 use topogs::train::image_loss::rgb_loss;
+use topogs::train::topo::{topo_term, Plane};
 use topogs::train::{LossDevice, TrainConfig, Trainer};
 
 fn scene(views: usize) -> (Dataset, InitResult) {
@@ -61,8 +62,10 @@ fn training_lowers_the_photometric_loss_and_keeps_parameters_finite() {
         stages.push(s.stage);
     }
     let after: f32 = (0..4).map(|v| rgb_of(&mut t, &ds, v)).sum();
+    println!("L_rgb summed over the views: {before} -> {after}");
+    // A real decrease, not a rounding-level one: 40 steps must remove a tenth of the loss.
     assert!(
-        after < before,
+        after < 0.9 * before,
         "L_rgb summed over the views: {before} -> {after}"
     );
     assert!(t.all_finite());
@@ -83,9 +86,40 @@ fn snapshot_reports_planes_adjacencies_and_a_copy_of_the_gaussians() {
         !s.adjacencies.is_empty(),
         "the demo room has adjacent walls"
     );
+    // Each adjacency's statistics are the mean over its views' observations of Eq. 4-5's
+    // terms, recomputed here from the initialization's B_ij and the trainer's planes.
+    let planes: Vec<Plane> = t.planes().iter().map(|p| p.plane()).collect();
     for a in &s.adjacencies {
         assert!(a.mu >= 0.0 && a.w > 0.0 && a.w <= 1.0);
-        assert!((a.w - (-(a.mu + a.sigma2) / 50.0).exp()).abs() < 0.2);
+        let terms: Vec<_> = init
+            .views
+            .iter()
+            .flat_map(|v| v.observations.iter().map(move |o| (v.view, o)))
+            .filter(|(_, o)| o.adjacency == a.id)
+            .filter_map(|(v, o)| {
+                let [i, j] = o.planes;
+                topo_term(&ds.views[v].camera, planes[i], planes[j], &o.boundary, 50.0)
+            })
+            .collect();
+        assert_eq!(terms.len(), a.observations, "adjacency {}", a.id);
+        let k = terms.len() as f64;
+        let mean = |f: &dyn Fn(&topogs::train::topo::TopoTerm) -> f64| {
+            terms.iter().map(f).sum::<f64>() / k
+        };
+        let (mu, sigma2, w) = (mean(&|t| t.mu), mean(&|t| t.sigma2), mean(&|t| t.w));
+        assert!(
+            (a.mu - mu).abs() < 1e-9,
+            "adjacency {}: mu {} vs {mu}",
+            a.id,
+            a.mu
+        );
+        assert!((a.sigma2 - sigma2).abs() < 1e-9, "adjacency {}", a.id);
+        assert!(
+            (a.w - w).abs() < 1e-12,
+            "adjacency {}: w {} vs {w}",
+            a.id,
+            a.w
+        );
     }
 }
 

@@ -1,8 +1,11 @@
 //! Work that takes longer than a frame and is not training: opening a dataset or project
 //! (loading, initialization, the anchored Gaussians for the viewport) and assembling the
 //! model, each on its own thread that sends its result back over a channel; and saving a
-//! project. A failed load reports its error and the previous document stays open.
+//! project or exporting a model or the Gaussians, also on a thread of its own (`Writing`), so
+//! that tens of megabytes never freeze the window: the status bar shows its progress, and
+//! its error, if any. A failed load reports its error and the previous document stays open.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver};
 use std::sync::Arc;
 
@@ -30,6 +33,31 @@ pub(super) struct Job {
     pub what: String,
     rx: Receiver<JobResult>,
     pub started: std::time::Instant,
+}
+
+/// A save or export on its own thread: what it is, its progress (parts written of parts),
+/// and its result when done.
+pub(super) struct Writing {
+    pub what: String,
+    done: Arc<AtomicUsize>,
+    total: Arc<AtomicUsize>,
+    rx: Receiver<Result<(), String>>,
+    pub started: std::time::Instant,
+}
+
+impl Writing {
+    /// "what (k of n)" for the status bar.
+    pub fn label(&self) -> String {
+        let (k, n) = (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        );
+        if n > 0 {
+            format!("{} ({k} of {n} files)", self.what)
+        } else {
+            self.what.clone()
+        }
+    }
 }
 
 /// The Gaussians the viewport shows for a document before training: one flat splat per
@@ -169,9 +197,90 @@ impl TopoApp {
             }),
             checkpoint,
         };
-        match p.save(&dir) {
-            Ok(()) => self.error = None,
-            Err(e) => self.error = Some(format!("could not save the project: {e}")),
+        let what = format!("Saving the project into {}", dir.display());
+        self.write_in_background(what, move |progress| {
+            p.save_with_progress(&dir, progress)
+                .map_err(|e| format!("could not save the project: {e}"))
+        });
+    }
+
+    /// Runs `work` on its own thread; `work` reports (parts done, parts) as it goes. One write
+    /// at a time: a second is refused with a message rather than racing the first.
+    fn write_in_background(
+        &mut self,
+        what: String,
+        work: impl FnOnce(crate::project::SaveProgress) -> Result<(), String> + Send + 'static,
+    ) {
+        if let Some(w) = &self.writing {
+            self.error = Some(format!(
+                "{} is still running; try again when it ends",
+                w.what
+            ));
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let done = Arc::new(AtomicUsize::new(0));
+        let total = Arc::new(AtomicUsize::new(0));
+        let (d, t) = (done.clone(), total.clone());
+        let repaint = self.repaint.clone();
+        std::thread::spawn(move || {
+            let progress = move |k: usize, n: usize| {
+                d.store(k, Ordering::Relaxed);
+                t.store(n, Ordering::Relaxed);
+            };
+            let _ = tx.send(work(&progress));
+            if let Some(ctx) = repaint {
+                ctx.request_repaint();
+            }
+        });
+        self.writing = Some(Writing {
+            what,
+            done,
+            total,
+            rx,
+            started: std::time::Instant::now(),
+        });
+    }
+
+    pub(super) fn export_model(&mut self, dir: std::path::PathBuf) {
+        let Some(m) = self.doc.as_ref().and_then(|d| d.model.clone()) else {
+            return;
+        };
+        let what = format!("Exporting the model into {}", dir.display());
+        self.write_in_background(what, move |_| {
+            crate::io::create_dir_all(&dir)
+                .map_err(|e| e.to_string())
+                .and_then(|_| crate::export::export_all(&m, &dir).map_err(|e| e.to_string()))
+                .map(|_| ())
+                .map_err(|e| format!("could not export: {e}"))
+        });
+    }
+
+    pub(super) fn export_ply(&mut self, path: std::path::PathBuf) {
+        let Some(s) = self.scene.clone() else { return };
+        let what = format!("Exporting the Gaussians to {}", path.display());
+        self.write_in_background(what, move |_| {
+            crate::splat::ply::write_ply(&path, &s.gaussians, &[("plane_id", &s.plane_ids)])
+                .map_err(|e| format!("could not export: {e}"))
+        });
+    }
+
+    pub(super) fn poll_writing(&mut self) {
+        let Some(w) = &self.writing else { return };
+        match w.rx.try_recv() {
+            Ok(Ok(())) => {
+                self.error = None;
+                self.writing = None;
+            }
+            Ok(Err(e)) => {
+                self.error = Some(e);
+                self.writing = None;
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.error = Some(format!("{} stopped unexpectedly", w.what));
+                self.writing = None;
+            }
         }
     }
 

@@ -160,6 +160,15 @@ impl TopoApp {
                 ui.spinner();
                 ui.label("saving the project (after the trainer's step in flight)");
             }
+            if let Some(w) = &self.writing {
+                ui.separator();
+                ui.spinner();
+                ui.label(format!(
+                    "{} {:.0} s",
+                    w.label(),
+                    w.started.elapsed().as_secs_f64()
+                ));
+            }
             if self.view.show_timings {
                 let (what, times) = if self.full_frames.max().is_some() {
                     ("frame", &self.full_frames)

@@ -114,6 +114,8 @@ pub struct TopoApp {
     training: Training,
     /// A project save waiting for the trainer's checkpoint.
     pending_save: Option<std::path::PathBuf>,
+    /// A save or export running on its own thread (`jobs::Writing`).
+    writing: Option<jobs::Writing>,
     /// Start training once the document is open (`topogs gui --train`).
     start_when_loaded: bool,
     /// `topogs gui --orbit`: the viewport turns every frame (a stand-in for a dragging user).
@@ -156,6 +158,7 @@ impl TopoApp {
             gpu,
             training: Training::default(),
             pending_save: None,
+            writing: None,
             start_when_loaded: false,
             orbit_each_frame: false,
             frames: FrameTimes::default(),
@@ -173,7 +176,7 @@ impl TopoApp {
     /// Whether loading and saving have finished (successfully or not); the headless tests
     /// wait on it.
     pub fn is_idle(&self) -> bool {
-        self.loading.is_none() && self.pending_save.is_none()
+        self.loading.is_none() && self.pending_save.is_none() && self.writing.is_none()
     }
 
     pub fn document(&self) -> Option<&Document> {
@@ -243,27 +246,9 @@ impl TopoApp {
             UiAction::Open(path) => self.open(path),
             UiAction::Assemble => self.start_assembly(),
             UiAction::SaveProject(dir) => self.save_project(&dir),
-            UiAction::ExportModel(dir) => {
-                if let Some(m) = self.doc.as_ref().and_then(|d| d.model.as_ref()) {
-                    let r = crate::io::create_dir_all(&dir)
-                        .map_err(|e| e.to_string())
-                        .and_then(|_| {
-                            crate::export::export_all(m, &dir).map_err(|e| e.to_string())
-                        });
-                    self.error = r.err().map(|e| format!("could not export: {e}"));
-                }
-            }
+            UiAction::ExportModel(dir) => self.export_model(dir),
             UiAction::Train(a) => self.apply_train(a),
-            UiAction::ExportPly(path) => {
-                if let Some(s) = &self.scene {
-                    let r = crate::splat::ply::write_ply(
-                        &path,
-                        &s.gaussians,
-                        &[("plane_id", &s.plane_ids)],
-                    );
-                    self.error = r.err().map(|e| format!("could not export: {e}"));
-                }
-            }
+            UiAction::ExportPly(path) => self.export_ply(path),
         }
     }
 
@@ -272,6 +257,7 @@ impl TopoApp {
         let started = Instant::now();
         let ctx = ui.ctx().clone();
         self.poll_loading();
+        self.poll_writing();
         self.poll_training();
         let mut actions = Vec::new();
         if self.start_when_loaded && self.doc.is_some() {
@@ -346,7 +332,11 @@ impl TopoApp {
             self.view.orbit.yaw += 0.01;
             ctx.request_repaint();
         }
-        if self.loading.is_some() || self.training.building || self.pending_save.is_some() {
+        if self.loading.is_some()
+            || self.training.building
+            || self.pending_save.is_some()
+            || self.writing.is_some()
+        {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
         self.frames.record(Instant::now(), started.elapsed());

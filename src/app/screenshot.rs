@@ -28,14 +28,27 @@ pub fn harness(source: &str, size: (f32, f32)) -> Harness<'static, TopoApp> {
         .wgpu_setup(super::wgpu_setup())
         .build_eframe(move |cc| TopoApp::new(cc, &source));
     h.state_mut().view_state().show_timings = false;
-    wait_idle(&mut h);
+    // A load that never ends is an error in the window, which `topogs screenshot` reports.
+    if let Err(e) = wait_idle(&mut h) {
+        h.state_mut().error = Some(e);
+    }
     h
 }
 
-/// Steps the app until its background work is done (loading, initialization).
-pub fn wait_idle(h: &mut Harness<'static, TopoApp>) {
+/// How long loading, initialization or a save may take before the wait fails.
+pub const IDLE_TIMEOUT: Duration = Duration::from_secs(600);
+
+/// Steps the app until its background work is done (loading, initialization, saving);
+/// an error when it is still busy after `IDLE_TIMEOUT`.
+pub fn wait_idle(h: &mut Harness<'static, TopoApp>) -> Result<(), String> {
     let start = std::time::Instant::now();
-    while !h.state().is_idle() && start.elapsed().as_secs() < 600 {
+    while !h.state().is_idle() {
+        if start.elapsed() > IDLE_TIMEOUT {
+            return Err(format!(
+                "the app was still busy after {} s (loading, initializing or saving)",
+                IDLE_TIMEOUT.as_secs()
+            ));
+        }
         std::thread::sleep(std::time::Duration::from_millis(50));
         h.step();
     }
@@ -43,6 +56,7 @@ pub fn wait_idle(h: &mut Harness<'static, TopoApp>) {
     for _ in 0..3 {
         h.step();
     }
+    Ok(())
 }
 
 /// Steps the app until the trainer has stopped (schedule done, paused or failed) and its last
