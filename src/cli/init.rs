@@ -1,6 +1,7 @@
 //! `topogs init DATASET --out DIR`: run initialization (paper 3.1) and write `init.json`
 //! (DESIGN section 4), a per-view overlay PNG and plane-label PNG, the timing, and, when the
-//! dataset has ground truth, a short report against it (also `gt_report.json`).
+//! dataset has ground truth, a short report against it (also `gt_report.json`); with
+//! `--project DIR`, a project folder holding the initialization.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -37,6 +38,10 @@ pub struct InitArgs {
     /// Ignore the dataset's masks and use the built-in segmentation.
     #[arg(long)]
     pub no_masks: bool,
+    /// Also save a project folder with this initialization, which `topogs gui DIR` opens
+    /// without initializing again (an existing project there is replaced, crash-safely).
+    #[arg(long)]
+    pub project: Option<PathBuf>,
 }
 
 pub fn run(args: InitArgs) -> anyhow::Result<()> {
@@ -112,5 +117,21 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing the report into {}", args.out.display()))?;
     }
     println!("wrote {}", args.out.join("init.json").display());
+    if let Some(dir) = &args.project {
+        // Printed before the save starts: the kill test times its kills from this line.
+        println!("saving the project into {}", dir.display());
+        let project = crate::project::Project {
+            dataset: args.dataset.clone(),
+            init: result,
+            decisions: Default::default(),
+            model: None,
+            trained: None,
+            checkpoint: None,
+        };
+        project
+            .save(dir)
+            .with_context(|| format!("saving the project into {}", dir.display()))?;
+        println!("saved the project");
+    }
     Ok(())
 }
