@@ -259,6 +259,17 @@ impl TopoApp {
         self.poll_loading();
         self.poll_writing();
         self.poll_training();
+        // A GPU error outside any scope (validation, out of memory, device loss) would have
+        // been wgpu's panic; it is a dialog instead, and the device stays unusable.
+        if let Some(e) = self.gpu.as_ref().and_then(|g| g.errors.first()) {
+            egui::Window::new("GPU error")
+                .collapsible(false)
+                .resizable(false)
+                .show(&ctx, |ui| {
+                    ui.label(e);
+                    ui.label("Save the project (File > Save project) and restart the app.");
+                });
+        }
         let mut actions = Vec::new();
         if self.start_when_loaded && self.doc.is_some() {
             self.start_when_loaded = false;

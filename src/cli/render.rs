@@ -121,6 +121,13 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     }
     let g = loaded.gaussians;
     let ctx = GpuContext::headless(GpuOptions::default())?;
+    // The largest of the Gaussians' buffers (SH, or the quaternions at degree 0) must fit
+    // before the upload, which cannot report a buffer the device refuses.
+    let per_gaussian = (4 * 3 * crate::splat::sh_coeffs(g.sh_degree)).max(16) as u64;
+    ctx.fits(
+        &format!("{} Gaussians", g.len()),
+        per_gaussian * g.len() as u64,
+    )?;
     let mut raster = Rasterizer::new(&ctx);
     let buf = GaussianBuffers::upload(&ctx, &g);
     let opts = RenderOptions {

@@ -9,7 +9,7 @@ mod shader;
 pub use buffer::{read_buffer, GrowBuffer};
 pub use shader::{ShaderSource, CONSTANTS};
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// Workgroup size of every one-dimensional kernel (one thread per element).
 pub const WORKGROUP_SIZE: u32 = 256;
@@ -70,7 +70,7 @@ pub enum GpuError {
     )]
     NoAdapter(String),
     #[error("could not open the GPU device on {adapter}: {source}")]
-    Device {
+    Open {
         adapter: String,
         source: wgpu::RequestDeviceError,
     },
@@ -84,7 +84,33 @@ pub enum GpuError {
     Map(String),
     #[error("GPU device lost or out of memory: {0}")]
     Lost(String),
+    /// What wgpu reported outside any error scope (validation, out of memory) or the device's
+    /// loss, returned by the next `wait` instead of wgpu's default handler panicking.
+    #[error("GPU error: {0}")]
+    Device(String),
 }
+
+/// The first GPU error of a device that no error scope caught, or its loss. Sticky: once an
+/// object is invalid every later result built on it is too, so each later `wait` fails.
+#[derive(Clone, Debug, Default)]
+pub struct DeviceErrors(Arc<Mutex<Option<String>>>);
+
+impl DeviceErrors {
+    fn record(&self, what: String) {
+        log::error!("{what}");
+        if let Ok(mut slot) = self.0.lock() {
+            slot.get_or_insert(what);
+        }
+    }
+
+    pub fn first(&self) -> Option<String> {
+        self.0.lock().ok().and_then(|s| s.clone())
+    }
+}
+
+/// Environment variable that lowers the largest buffer the device allows (bytes), to try a
+/// small GPU's out-of-memory path on any machine (tests set it).
+pub const MAX_BUFFER_ENV: &str = "TOPOGS_GPU_MAX_BUFFER_BYTES";
 
 /// Which optional paths the kernels take on this device. Each `false` selects a fallback that
 /// every adapter supports, so the two settings of each give the same results (up to float
@@ -126,6 +152,8 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub adapter_info: Arc<wgpu::AdapterInfo>,
     pub caps: GpuCaps,
+    /// Errors wgpu reported outside any scope, and the device's loss.
+    pub errors: DeviceErrors,
 }
 
 impl GpuContext {
@@ -150,7 +178,7 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         }))
-        .map_err(|source| GpuError::Device {
+        .map_err(|source| GpuError::Open {
             adapter: name,
             source,
         })?;
@@ -185,9 +213,15 @@ impl GpuContext {
         }
         // Big scenes need big buffers (1M Gaussians of degree-3 SH is 192 MB), so take what the
         // adapter allows rather than WebGPU's conservative defaults.
+        let cap = std::env::var(MAX_BUFFER_ENV)
+            .ok()
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(u64::MAX);
         let limits = wgpu::Limits {
-            max_storage_buffer_binding_size: adapter_limits.max_storage_buffer_binding_size,
-            max_buffer_size: adapter_limits.max_buffer_size,
+            max_storage_buffer_binding_size: adapter_limits
+                .max_storage_buffer_binding_size
+                .min(cap),
+            max_buffer_size: adapter_limits.max_buffer_size.min(cap),
             max_compute_workgroups_per_dimension: adapter_limits
                 .max_compute_workgroups_per_dimension,
             ..wgpu::Limits::default()
@@ -222,11 +256,60 @@ impl GpuContext {
             },
             caps.timestamps
         );
+        // wgpu's default for an error outside a scope is a panic, which took down the CLI or
+        // the window on a too-large PLY or a densification past the adapter's limits.
+        let errors = DeviceErrors::default();
+        let e = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |err: wgpu::Error| {
+            let what = match &err {
+                wgpu::Error::OutOfMemory { .. } => format!("out of GPU memory: {err}"),
+                _ => err.to_string(),
+            };
+            // wgpu's message spans lines ("Caused by:" and its causes): one line for the CLI.
+            let line: Vec<&str> = what
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && *l != "Caused by:")
+                .collect();
+            e.record(line.join(": "));
+        }));
+        let e = errors.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            if reason != wgpu::DeviceLostReason::Destroyed {
+                e.record(format!("the GPU device was lost ({reason:?}): {message}"));
+            }
+        });
         GpuContext {
             device,
             queue,
             adapter_info: Arc::new(info),
             caps,
+            errors,
+        }
+    }
+
+    /// Whether one buffer of `bytes` fits the device's limits; the error says what needs how
+    /// much. For callers that create buffers with `create_buffer_init`, which panics (not
+    /// records) when the buffer it would fill is invalid.
+    pub fn fits(&self, what: &str, bytes: u64) -> Result<(), GpuError> {
+        let l = self.device.limits();
+        let max = l
+            .max_buffer_size
+            .min(l.max_storage_buffer_binding_size as u64);
+        if bytes > max {
+            return Err(GpuError::Device(format!(
+                "{what} needs a {bytes}-byte buffer, {} allows {max}",
+                self.adapter_info.name
+            )));
+        }
+        Ok(())
+    }
+
+    /// The first error the device reported outside any scope, if any.
+    pub fn check(&self) -> Result<(), GpuError> {
+        match self.errors.first() {
+            Some(e) => Err(GpuError::Device(e)),
+            None => Ok(()),
         }
     }
 
@@ -252,6 +335,7 @@ impl GpuContext {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
-            .map_err(|e| GpuError::Lost(e.to_string()))
+            .map_err(|e| GpuError::Lost(e.to_string()))?;
+        self.check()
     }
 }
