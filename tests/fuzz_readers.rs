@@ -21,6 +21,8 @@ use topogs::scene::{colmap, import, priors, scannet, synthetic, tum, Dataset};
 use topogs::splat::HostGaussians;
 
 const CASES: usize = 2000;
+/// Imports written to disk per importer (the rest are read only).
+const WRITES: usize = 100;
 
 fn small_dataset() -> Dataset {
     synthetic::generate(&common::small_spec("demo_room", 2, 32, 24)).unwrap()
@@ -302,13 +304,20 @@ fn fuzz_tum_and_scannet_importers() {
         .iter()
         .map(|n| (src.join(n), Kind::Text))
         .collect();
+    // The lists are what is mutated; writing the dataset (an fsync per file) is tried on the
+    // first cases that parse only, so that the suite's time goes to reading.
+    let mut written = 0;
     fuzz(
         "TUM import",
-        cases(CASES / 2),
+        cases(CASES),
         &targets,
         &in_folder(&src),
         &mut |_| {
             let s = tum::read(&src, &tum::TumOptions::default()).map_err(err)?;
+            written += 1;
+            if written > WRITES {
+                return Ok(());
+            }
             import::write(&s, &out, &|| {}).map_err(err)
         },
     );
@@ -335,13 +344,18 @@ fn fuzz_tum_and_scannet_importers() {
         targets.push((p, Kind::Text));
     }
     let out = dir.path().join("out2");
+    let mut written = 0;
     fuzz(
         "ScanNet import",
-        cases(CASES / 2),
+        cases(CASES),
         &targets,
         &in_folder(&src),
         &mut |_| {
             let s = scannet::read(&src, &import::Selection::default()).map_err(err)?;
+            written += 1;
+            if written > WRITES {
+                return Ok(());
+            }
             import::write(&s, &out, &|| {}).map_err(err)
         },
     );
@@ -499,7 +513,7 @@ fn fuzz_checkpoint_and_project() {
     // rewritten to match, so each file's own validation must catch them).
     fuzz(
         "project (damaged)",
-        cases(CASES / 2),
+        cases(CASES),
         &targets,
         &in_folder(&pdir),
         &mut |_| Project::load(&pdir).map(|_| ()).map_err(err),
