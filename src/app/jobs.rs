@@ -73,6 +73,23 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
     let doc = if crate::project::is_project(path) {
         let p = crate::project::Project::load(path).map_err(|e| e.to_string())?;
         let dataset = Dataset::open(&p.dataset).map_err(|e| e.to_string())?;
+        // The dataset may have changed since the save: everything after this indexes the
+        // dataset's views by the initialization's.
+        let cameras: Vec<crate::scene::Camera> = dataset.views.iter().map(|v| v.camera).collect();
+        if p.init.views.len() != cameras.len() {
+            return Err(format!(
+                "{arg}: the project's initialization has {} views, its dataset {} now has {}",
+                p.init.views.len(),
+                p.dataset,
+                cameras.len()
+            ));
+        }
+        crate::assemble::validate::check_cameras(&p.init, &cameras).map_err(|e| {
+            format!(
+                "{arg}: the project does not match its dataset {}: {e}",
+                p.dataset
+            )
+        })?;
         let mut doc = Document::new(dataset, p.init);
         doc.decisions = p.decisions;
         doc.model = p.model;

@@ -293,9 +293,7 @@ impl GpuContext {
     /// records) when the buffer it would fill is invalid.
     pub fn fits(&self, what: &str, bytes: u64) -> Result<(), GpuError> {
         let l = self.device.limits();
-        let max = l
-            .max_buffer_size
-            .min(l.max_storage_buffer_binding_size as u64);
+        let max = l.max_buffer_size.min(l.max_storage_buffer_binding_size);
         if bytes > max {
             return Err(GpuError::Device(format!(
                 "{what} needs a {bytes}-byte buffer, {} allows {max}",
