@@ -43,8 +43,17 @@ pub fn format_err(path: &Path, problem: impl Into<String>) -> IoError {
 }
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
-    let text = fs::read_to_string(path).map_err(os(path))?;
-    serde_json::from_str(&text).map_err(|e| {
+    let bytes = fs::read(path).map_err(os(path))?;
+    parse_json(path, &bytes)
+}
+
+/// Parses JSON already read from `path` (which names it in errors).
+pub fn parse_json<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, IoError> {
+    let text = std::str::from_utf8(bytes).map_err(|e| IoError::Json {
+        path: show(path),
+        message: format!("not UTF-8 text: {e}"),
+    })?;
+    serde_json::from_str(text).map_err(|e| {
         // Python's json module writes NaN and Infinity, which JSON does not have: say so.
         let hint = ["NaN", "Infinity"]
             .iter()
@@ -54,6 +63,14 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
             path: show(path),
             message: format!("{e}{}", hint.unwrap_or_default()),
         }
+    })
+}
+
+/// FNV-1a, 64 bits: a project manifest's check that a file is the one it wrote (against
+/// torn or flipped bytes, not against an adversary).
+pub fn checksum(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     })
 }
 
@@ -123,11 +140,33 @@ pub fn write_gray16_png(path: &Path, width: u32, height: u32, v: &[u16]) -> Resu
     encode_png(path, width, height, image::ExtendedColorType::L16, &bytes)
 }
 
+/// Largest image side and decoded size we accept: a header claiming more is refused before
+/// the pixels are allocated (a 16384 x 16384 16-bit image is 512 MiB).
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+const MAX_IMAGE_ALLOC: u64 = 1 << 30;
+
+fn image_limits() -> image::Limits {
+    let mut l = image::Limits::default();
+    l.max_image_width = Some(MAX_IMAGE_SIDE);
+    l.max_image_height = Some(MAX_IMAGE_SIDE);
+    l.max_alloc = Some(MAX_IMAGE_ALLOC);
+    l
+}
+
 fn open_image(path: &Path) -> Result<image::DynamicImage, IoError> {
+    // The header first, so that a refused size is named rather than "exceeds limit".
+    let (w, h) = image_size(path)?;
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(format_err(
+            path,
+            format!("the header claims {w}x{h} pixels, more than {MAX_IMAGE_SIDE} on a side"),
+        ));
+    }
     let reader = image::ImageReader::open(path).map_err(os(path))?;
-    let reader = reader
+    let mut reader = reader
         .with_guessed_format()
         .map_err(|e| format_err(path, format!("cannot read image: {e}")))?;
+    reader.limits(image_limits());
     reader
         .decode()
         .map_err(|e| format_err(path, format!("corrupt or unsupported image: {e}")))

@@ -126,6 +126,16 @@ impl Decisions {
     /// (which of two contradicting lines was meant cannot be guessed).
     pub fn load(path: &Path) -> Result<Self, DecisionError> {
         let file: DecisionsFile = io::read_json(path)?;
+        Self::from_file(file, path)
+    }
+
+    /// Parses `decisions.json` already read from `path` (which names it in errors).
+    pub fn from_json(path: &Path, bytes: &[u8]) -> Result<Self, DecisionError> {
+        let file: DecisionsFile = io::parse_json(path, bytes)?;
+        Self::from_file(file, path)
+    }
+
+    fn from_file(file: DecisionsFile, path: &Path) -> Result<Self, DecisionError> {
         let invalid = |problem: String| DecisionError::Invalid {
             path: io::show(path),
             problem,
@@ -164,6 +174,11 @@ impl Decisions {
     }
 
     pub fn save(&self, path: &Path) -> Result<(), IoError> {
+        io::write_atomic(path, &self.to_json())
+    }
+
+    /// The bytes `save` writes.
+    pub fn to_json(&self) -> Vec<u8> {
         let file = DecisionsFile {
             decisions: self
                 .iter()
@@ -177,7 +192,7 @@ impl Decisions {
                 .map(|(planes, decision)| CornerEntry { planes, decision })
                 .collect(),
         };
-        io::write_json_atomic(path, &file)
+        serde_json::to_vec_pretty(&file).expect("serializing plain data cannot fail")
     }
 
     /// Checks the decisions against the planes they will be applied to: every plane named

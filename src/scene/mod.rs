@@ -17,7 +17,7 @@ pub mod threedmatch;
 pub mod tum;
 
 pub use camera::{Camera, Intrinsics};
-pub use dataset::{Dataset, GroundTruth, Layout, View};
+pub use dataset::{Dataset, GroundTruth, Layout, View, MAX_PIXELS};
 pub use observed::Observed;
 
 use crate::io::IoError;
