@@ -153,6 +153,26 @@ pub fn visible_in_view(world: &World, plane: &ModelPlane, camera: &Camera) -> Mu
     in_frustum.difference(&geo::unary_union(&shadows))
 }
 
+/// The union of many regions, two at a time in a balanced tree. One overlay of every view's
+/// rings at once took minutes at 200 views (each view's region is nearly the same as its
+/// neighbours', so the single overlay meets a crowd of almost coincident edges); pairs keep
+/// each overlay small and the intermediate unions simple.
+fn union_all(mut parts: Vec<MultiPolygon<f64>>) -> MultiPolygon<f64> {
+    parts.retain(|p| !p.0.is_empty());
+    while parts.len() > 1 {
+        let mut next = Vec::with_capacity(parts.len().div_ceil(2));
+        let mut it = parts.into_iter();
+        while let Some(a) = it.next() {
+            next.push(match it.next() {
+                Some(b) => a.union(&b),
+                None => a,
+            });
+        }
+        parts = next;
+    }
+    parts.pop().unwrap_or_else(|| MultiPolygon::new(vec![]))
+}
+
 /// The union of what `cameras` see of the plane, as world polygons (pieces under a square
 /// millimetre dropped).
 pub fn observed_region(world: &World, plane: &ModelPlane, cameras: &[&Camera]) -> Vec<Polygon3> {
@@ -161,7 +181,7 @@ pub fn observed_region(world: &World, plane: &ModelPlane, cameras: &[&Camera]) -
         .iter()
         .map(|cam| visible_in_view(world, plane, cam))
         .collect();
-    geo::unary_union(&seen)
+    union_all(seen)
         .0
         .iter()
         .filter(|p| p.unsigned_area() > MIN_PIECE_M2)
