@@ -132,15 +132,30 @@ fn plane_tuple(p: &PlaneParams) -> (DVec3, f64) {
     (DVec3::from(p.normal), p.d)
 }
 
-/// The best corner candidate for one open end: the third plane whose point is nearest ahead,
-/// with the evidence of all three planes. (triple, point, extension, distances)
+/// A corner an open end could close at: its three planes (ascending), the point, and the
+/// distance from the point to each plane's observed region.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    triple: [usize; 3],
+    point: DVec3,
+    dist: [f64; 3],
+}
+
+impl Candidate {
+    fn worst(&self) -> f64 {
+        self.dist.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+/// The best corner candidate for one open end: the third plane whose point has the strongest
+/// evidence (the smallest largest distance to the three planes' observed regions).
 fn corner_candidate(
     end: &OpenEnd,
     sk: &Skeleton,
     planes: &[PlaneParams],
     regions: &Regions,
     params: &AssembleParams,
-) -> Option<([usize; 3], DVec3, f64, [f64; 3])> {
+) -> Option<Candidate> {
     let u = sk.vertices[end.vertex].position;
     let w = sk.vertices[end.other].position;
     let length = u.distance(w);
@@ -150,7 +165,7 @@ fn corner_candidate(
     let dir = (u - w) / length;
     let [a, b] = end.planes;
     let min_sin = params.min_angle_deg.to_radians().sin();
-    let mut best: Option<([usize; 3], DVec3, f64, [f64; 3])> = None;
+    let mut best: Option<Candidate> = None;
     for c in 0..planes.len() {
         if c == a || c == b {
             continue;
@@ -182,13 +197,13 @@ fn corner_candidate(
         }
         let mut t = [a, b, c];
         t.sort_unstable();
-        let dist = t.map(|i| regions.distance(i, p));
-        let score = dist.iter().copied().fold(0.0, f64::max);
-        if best
-            .as_ref()
-            .is_none_or(|(_, _, _, bd)| score < bd.iter().copied().fold(0.0, f64::max))
-        {
-            best = Some((t, p, s, dist));
+        let c = Candidate {
+            triple: t,
+            point: p,
+            dist: t.map(|i| regions.distance(i, p)),
+        };
+        if best.as_ref().is_none_or(|b| c.worst() < b.worst()) {
+            best = Some(c);
         }
     }
     best
@@ -206,16 +221,17 @@ pub fn close_gaps(
     let mut closings = Vec::new();
     let mut closed_vertices: BTreeSet<usize> = BTreeSet::new();
     // Corners first: group the open ends by the triple they would close at.
-    let mut by_triple: BTreeMap<[usize; 3], Vec<(OpenEnd, DVec3, f64, [f64; 3])>> = BTreeMap::new();
+    let mut by_triple: BTreeMap<[usize; 3], Vec<(OpenEnd, Candidate)>> = BTreeMap::new();
     for end in open_ends(&sk) {
-        if let Some((t, p, s, dist)) = corner_candidate(&end, &sk, planes, regions, params) {
-            by_triple.entry(t).or_default().push((end, p, s, dist));
+        if let Some(c) = corner_candidate(&end, &sk, planes, regions, params) {
+            by_triple.entry(c.triple).or_default().push((end, c));
         }
     }
     for (triple, ends) in by_triple {
         let decision = decisions.corner(triple);
-        let point = three_plane_point(triple.map(|i| plane_tuple(&planes[i]))).unwrap_or(ends[0].1);
-        let dist = ends[0].3;
+        let point =
+            three_plane_point(triple.map(|i| plane_tuple(&planes[i]))).unwrap_or(ends[0].1.point);
+        let dist = ends[0].1.dist;
         let strong = dist.iter().all(|&d| d <= params.close_max_dist_m);
         let verdict = match decision {
             Decision::Reject => ClosingVerdict::Rejected,

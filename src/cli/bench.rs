@@ -207,8 +207,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
             let run = super::reconstruct::train(t, &dataset, &label)?;
             let t = Instant::now();
-            let (asm, state) =
-                super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
+            let (asm, state) = super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
             let t_asm = t.elapsed().as_secs_f64();
             add_row(
                 row,
