@@ -10,7 +10,7 @@ use topogs::assemble::ClosingVerdict;
 fn press_assemble(h: &mut egui_kittest::Harness<'static, topogs::app::TopoApp>) {
     h.get_by_label("Assemble").click();
     h.run_steps(2);
-    wait_idle(h);
+    wait_idle(h).expect("the app settles");
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
 }
 
