@@ -85,7 +85,9 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
             }
         }
     }
-    let ours = v["demo_room"]["ours"]["chamfer_cm"].as_f64().unwrap();
+    let ours = v["demo_room"]["ours"]["observed"]["chamfer_cm"]
+        .as_f64()
+        .unwrap();
     assert!(
         ours.is_finite() && ours < 2.0 * cd,
         "chamfer {cd} -> {ours} cm after training"
