@@ -70,6 +70,7 @@ fn main() {
         allow_float_atomics: !fallback,
         allow_subgroups: !fallback && !no_subgroups,
         allow_timestamps: true,
+        allow_params_in_storage: true,
     };
     let ctx = match GpuContext::headless(opts) {
         Ok(c) => c,

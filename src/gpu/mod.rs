@@ -62,6 +62,19 @@ pub fn bind_group(
 /// Storage buffers a splat kernel binds at most; the WebGPU default of 8 is enough on purpose.
 pub const NEEDED_STORAGE_BUFFERS: u32 = 8;
 
+/// Storage bindings a kernel needs when its parameters are in storage too.
+pub const PARAMS_IN_STORAGE_BUFFERS: u32 = NEEDED_STORAGE_BUFFERS + 1;
+
+/// The buffer usage of a per-call parameter buffer on this device.
+pub fn params_usage(caps: GpuCaps) -> wgpu::BufferUsages {
+    let storage = if caps.params_in_storage {
+        wgpu::BufferUsages::STORAGE
+    } else {
+        wgpu::BufferUsages::empty()
+    };
+    wgpu::BufferUsages::UNIFORM | storage | wgpu::BufferUsages::COPY_DST
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
     #[error(
@@ -124,6 +137,15 @@ pub struct GpuCaps {
     pub subgroups: bool,
     /// GPU timestamps for per-stage timings (benchmarks only).
     pub timestamps: bool,
+    /// Per-call parameters (frame, pass and loss parameters) bound as read-only storage
+    /// instead of uniforms, on a CPU adapter. With our kernels reading uniform buffers,
+    /// lavapipe (Mesa 22.3, which specializes shaders on the uniform values it reads) kept
+    /// about 2.4 MiB of heap per training step for the device's life; one rasterize-backward
+    /// dispatch alone kept about 730 KiB, with the same values every time. With the
+    /// parameters in storage the heap stays flat (`tests/train_memory.rs`); the steps run
+    /// 10-25% slower there, the price of a long run not running out of memory. GPUs keep
+    /// uniforms.
+    pub params_in_storage: bool,
 }
 
 /// Caller's wishes for `GpuContext::headless`; tests use them to force the fallbacks.
@@ -132,6 +154,9 @@ pub struct GpuOptions {
     pub allow_float_atomics: bool,
     pub allow_subgroups: bool,
     pub allow_timestamps: bool,
+    /// Parameters in storage on a CPU adapter ([`GpuCaps::params_in_storage`]); off only to
+    /// measure the uniform path there.
+    pub allow_params_in_storage: bool,
 }
 
 impl Default for GpuOptions {
@@ -140,6 +165,7 @@ impl Default for GpuOptions {
             allow_float_atomics: true,
             allow_subgroups: true,
             allow_timestamps: true,
+            allow_params_in_storage: true,
         }
     }
 }
@@ -218,6 +244,14 @@ impl GpuContext {
             .and_then(|v| v.parse::<u64>().ok())
             .unwrap_or(u64::MAX);
         let limits = wgpu::Limits {
+            // One more storage binding per kernel where the parameters move to storage.
+            max_storage_buffers_per_shader_stage: if opts.allow_params_in_storage
+                && Self::wants_params_in_storage(adapter)
+            {
+                PARAMS_IN_STORAGE_BUFFERS
+            } else {
+                wgpu::Limits::default().max_storage_buffers_per_shader_stage
+            },
             max_storage_buffer_binding_size: adapter_limits
                 .max_storage_buffer_binding_size
                 .min(cap),
@@ -229,6 +263,13 @@ impl GpuContext {
         Ok((want & have, limits))
     }
 
+    /// Whether kernels on `adapter` should read their parameters from storage (see
+    /// [`GpuCaps::params_in_storage`]): a CPU adapter that allows the extra storage binding.
+    pub fn wants_params_in_storage(adapter: &wgpu::Adapter) -> bool {
+        adapter.get_info().device_type == wgpu::DeviceType::Cpu
+            && adapter.limits().max_storage_buffers_per_shader_stage >= PARAMS_IN_STORAGE_BUFFERS
+    }
+
     /// Wraps a device that someone else opened (e.g. egui-wgpu's render state). The optional
     /// paths follow the features that device was created with.
     pub fn from_device(adapter: &wgpu::Adapter, device: wgpu::Device, queue: wgpu::Queue) -> Self {
@@ -237,6 +278,9 @@ impl GpuContext {
             float_atomics: f.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC),
             subgroups: f.contains(wgpu::Features::SUBGROUP),
             timestamps: f.contains(wgpu::Features::TIMESTAMP_QUERY),
+            params_in_storage: adapter.get_info().device_type == wgpu::DeviceType::Cpu
+                && device.limits().max_storage_buffers_per_shader_stage
+                    >= PARAMS_IN_STORAGE_BUFFERS,
         };
         let info = adapter.get_info();
         log::info!(

@@ -93,7 +93,11 @@ impl ShaderSource {
                 ACCUMULATE_PLAIN
             });
         }
-        s.push_str(self.source);
+        if caps.params_in_storage {
+            s.push_str(&self.source.replace("var<uniform>", "var<storage, read>"));
+        } else {
+            s.push_str(self.source);
+        }
         s
     }
 

@@ -102,11 +102,11 @@ const SLOT: usize = 256;
 const SLOTS: usize = 1024;
 
 impl ParamArena {
-    pub fn new(device: &wgpu::Device) -> Self {
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+    pub fn new(ctx: &GpuContext) -> Self {
+        let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("params"),
             size: (SLOT * SLOTS) as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: crate::gpu::params_usage(ctx.caps),
             mapped_at_creation: false,
         });
         ParamArena {

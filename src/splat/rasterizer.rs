@@ -118,7 +118,7 @@ impl Rasterizer {
         Rasterizer {
             ctx: ctx.clone(),
             p: Pipelines::new(ctx),
-            arena: ParamArena::new(d),
+            arena: ParamArena::new(ctx),
             scratch: SortScratch::new(d),
             projected: GrowBuffer::storage(d, "projected"),
             tiles_hit: GrowBuffer::storage(d, "tiles_hit"),

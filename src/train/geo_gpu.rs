@@ -77,7 +77,7 @@ impl GpuGeoLoss {
             params: d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("geo loss params"),
                 size: SLOT * SHIFTS.len() as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                usage: crate::gpu::params_usage(ctx.caps),
                 mapped_at_creation: false,
             }),
             labels: GrowBuffer::storage(d, "geo loss labels"),

@@ -58,7 +58,7 @@ impl GpuRgbLoss {
             params: d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("rgb loss params"),
                 size: std::mem::size_of::<Params>() as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                usage: crate::gpu::params_usage(ctx.caps),
                 mapped_at_creation: false,
             }),
             target: GrowBuffer::storage(d, "rgb loss target"),
