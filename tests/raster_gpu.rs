@@ -212,9 +212,29 @@ fn fallback_paths_without_float_atomics_or_subgroups_match_reference() {
         allow_float_atomics: false,
         allow_subgroups: false,
         allow_timestamps: false,
+        allow_params_in_storage: true,
     });
     assert!(!ctx.caps.float_atomics && !ctx.caps.subgroups);
     let (g, cam) = random_scene(2000, 99, 73, 1, 4);
+    compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
+}
+
+/// The parameters read from uniforms, as on a GPU: on a CPU adapter they are read from
+/// storage by default, so without this case CI (lavapipe) would never run the GPU's path.
+#[test]
+fn parameters_in_uniforms_match_reference() {
+    let ctx = gpu_with(GpuOptions {
+        allow_params_in_storage: false,
+        ..Default::default()
+    });
+    assert!(!ctx.caps.params_in_storage);
+    if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
+        assert!(
+            gpu().caps.params_in_storage,
+            "a CPU adapter reads the parameters from storage by default"
+        );
+    }
+    let (g, cam) = random_scene(2000, 99, 73, 1, 6);
     compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
 }
 

@@ -196,6 +196,18 @@ fn gpu_geo_loss_matches_without_float_atomics_or_subgroups() {
     check(&ctx, 61, 43, 3);
 }
 
+/// The GPU's path: parameters in a uniform buffer (a CPU adapter reads them from storage).
+#[test]
+fn gpu_geo_loss_matches_with_the_parameters_in_uniforms() {
+    let ctx = GpuContext::headless(GpuOptions {
+        allow_params_in_storage: false,
+        ..GpuOptions::default()
+    })
+    .expect("a GPU adapter (lavapipe in CI)");
+    assert!(!ctx.caps.params_in_storage);
+    check(&ctx, 61, 43, 4);
+}
+
 #[test]
 fn a_view_without_planar_pixels_gives_zero() {
     let ctx = GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)");

@@ -1,8 +1,9 @@
 //! Per-step allocation (issue 16, item 6): the read-backs a training step makes go through
 //! staging buffers kept between calls, so that steps between two densifications create no
 //! GPU buffer that outlives them, and `ReadBack` returns the same bytes as the one-off
-//! `read_buffer`. The resident-memory trend over hundreds of steps is measured, not asserted,
-//! by `topogs bench --speed --steps N` (it prints resident MiB at eight points of the run).
+//! `read_buffer`; and the heap stays flat from step to step (the lavapipe leak of issue 16,
+//! gone with the parameters in storage). The resident-memory trend over hundreds of steps is
+//! printed by `topogs bench --speed --steps N`.
 
 mod common;
 
@@ -43,8 +44,17 @@ fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
     );
 }
 
-#[test]
-fn training_steps_between_densifications_leave_no_buffer_behind() {
+/// The heap is the process's: the tests that train run one at a time, so that one's
+/// allocations are not counted in another's growth.
+static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Heap bytes in use (glibc) after `steps` training steps past a warm-up, on a device opened
+/// with `opts`, and the memory samples around them.
+fn train_steps(
+    opts: GpuOptions,
+    steps: usize,
+) -> (Option<f64>, memory::MemorySample, memory::MemorySample) {
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     let spec = common::small_spec("demo_room", 3, 96, 72);
     let ds = synthetic::generate(&spec).unwrap();
     let init = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
@@ -55,19 +65,60 @@ fn training_steps_between_densifications_leave_no_buffer_behind() {
         ..Default::default()
     };
     config.anchor.sh_degree = 1;
-    let mut t = Trainer::new(ctx(), &ds, &init, config).unwrap();
+    let ctx = GpuContext::headless(opts).expect("a GPU adapter (lavapipe in CI)");
+    let mut t = Trainer::new(ctx, &ds, &init, config).unwrap();
     // The first steps grow the rasterizer's buffers to this view's sizes.
     for _ in 0..4 {
         t.step().unwrap();
     }
     t.context().wait().unwrap();
     let start = memory::sample(&t.context().device);
-    for _ in 0..8 {
+    let heap0 = memory::breakdown().2;
+    for _ in 0..steps {
         let s = t.step().unwrap();
         assert!(s.densified.is_none() && s.plane_control.is_none());
     }
     t.context().wait().unwrap();
     let end = memory::sample(&t.context().device);
+    let growth = heap0
+        .zip(memory::breakdown().2)
+        .map(|(a, b)| (b as f64 - a as f64) / steps as f64);
+    (growth, start, end)
+}
+
+/// The heap stays flat over training steps. On lavapipe with the parameters in uniform
+/// buffers it grew by about 2.4 MiB a step on the demo (issue 16), held for the device's
+/// life; that path is measured and printed here, not asserted, since the growth is the
+/// driver's.
+#[test]
+fn the_heap_does_not_grow_per_training_step() {
+    let (growth, ..) = train_steps(GpuOptions::default(), 12);
+    let (uniform, ..) = train_steps(
+        GpuOptions {
+            allow_params_in_storage: false,
+            ..Default::default()
+        },
+        12,
+    );
+    let kib = |g: Option<f64>| g.map_or("unknown".to_string(), |g| format!("{:.1}", g / 1024.0));
+    println!(
+        "heap growth per step: {} KiB (default), {} KiB (parameters in uniforms)",
+        kib(growth),
+        kib(uniform)
+    );
+    if let Some(g) = growth {
+        // A few KiB a step is allocator noise; the leak was hundreds.
+        assert!(
+            g < 32.0 * 1024.0,
+            "the heap grew {:.1} KiB a step",
+            g / 1024.0
+        );
+    }
+}
+
+#[test]
+fn training_steps_between_densifications_leave_no_buffer_behind() {
+    let (_, start, end) = train_steps(GpuOptions::default(), 8);
     assert!(
         end.gpu_buffers <= start.gpu_buffers,
         "live GPU buffers grew from {} to {} over 8 steps",

@@ -43,7 +43,11 @@ fn case(w: usize, h: usize, seed: u64) -> Case {
 }
 
 fn check(w: usize, h: usize, seed: u64) {
-    let ctx = ctx();
+    check_on(&ctx(), w, h, seed);
+}
+
+fn check_on(ctx: &GpuContext, w: usize, h: usize, seed: u64) {
+    let ctx = ctx.clone();
     let c = case(w, h, seed);
     let mut g_cpu = vec![0.0f32; 3 * w * h];
     let cpu = rgb_loss(&c.rgb, &c.target, w, h, 0.2, Some((&mut g_cpu, 1.0)));
@@ -103,6 +107,18 @@ fn check(w: usize, h: usize, seed: u64) {
 #[test]
 fn gpu_rgb_loss_matches_the_cpu_reference() {
     check(37, 23, 1);
+}
+
+/// The GPU's path: parameters in a uniform buffer (a CPU adapter reads them from storage).
+#[test]
+fn gpu_rgb_loss_matches_with_the_parameters_in_uniforms() {
+    let ctx = GpuContext::headless(GpuOptions {
+        allow_params_in_storage: false,
+        ..GpuOptions::default()
+    })
+    .expect("a GPU adapter (lavapipe in CI)");
+    assert!(!ctx.caps.params_in_storage);
+    check_on(&ctx, 37, 23, 4);
 }
 
 #[test]
