@@ -42,8 +42,7 @@ pub fn edge_stats(
     b: &PlaneParams,
     obs: &AdjacencyObservation,
 ) -> Option<EdgeStats> {
-    let plane = |p: &PlaneParams| (DVec3::from(p.normal), p.d);
-    let r = residual(camera, plane(a), plane(b), &obs.boundary)?;
+    let r = residual(camera, a.as_tuple(), b.as_tuple(), &obs.boundary)?;
     Some(EdgeStats {
         mu: r.mu,
         sigma2: r.sigma2,

@@ -128,10 +128,6 @@ fn open_ends(sk: &Skeleton) -> Vec<OpenEnd> {
     out
 }
 
-fn plane_tuple(p: &PlaneParams) -> (DVec3, f64) {
-    (DVec3::from(p.normal), p.d)
-}
-
 /// A corner an open end could close at: its three planes (ascending), the point, and the
 /// distance from the point to each plane's observed region.
 #[derive(Clone, Copy, Debug)]
@@ -174,7 +170,7 @@ fn corner_candidate(
         if DVec3::from(planes[c].normal).dot(dir).abs() < min_sin {
             continue;
         }
-        let Some(p) = three_plane_point([a, b, c].map(|i| plane_tuple(&planes[i]))) else {
+        let Some(p) = three_plane_point([a, b, c].map(|i| planes[i].as_tuple())) else {
             continue;
         };
         let s = (p - u).dot(dir);
@@ -230,7 +226,7 @@ pub fn close_gaps(
     for (triple, ends) in by_triple {
         let decision = decisions.corner(triple);
         let point =
-            three_plane_point(triple.map(|i| plane_tuple(&planes[i]))).unwrap_or(ends[0].1.point);
+            three_plane_point(triple.map(|i| planes[i].as_tuple())).unwrap_or(ends[0].1.point);
         let dist = ends[0].1.dist;
         let strong = dist.iter().all(|&d| d <= params.close_max_dist_m);
         let verdict = match decision {

@@ -83,8 +83,7 @@ pub fn observation_mu(
     b: &PlaneParams,
     obs: &AdjacencyObservation,
 ) -> Option<f64> {
-    let plane = |p: &PlaneParams| (DVec3::from(p.normal), p.d);
-    residual(camera, plane(a), plane(b), &obs.boundary).map(|r| r.mu)
+    residual(camera, a.as_tuple(), b.as_tuple(), &obs.boundary).map(|r| r.mu)
 }
 
 /// Why an adjacency was kept or dropped.

@@ -66,6 +66,13 @@ pub struct PlaneParams {
     pub d: f64,
 }
 
+impl PlaneParams {
+    /// (normal, d) as the geometry helpers (`model::residual`, `three_plane_point`) take it.
+    pub fn as_tuple(&self) -> (glam::DVec3, f64) {
+        (glam::DVec3::from(self.normal), self.d)
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GlobalPlane {
     pub id: usize,
