@@ -22,8 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::assemble::decisions::DecisionError;
 use crate::assemble::Decisions;
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
 use crate::io::{self, IoError};
+use crate::model::geometry::Plane;
 use crate::model::StructuredModel;
 
 pub const PROJECT_FILE: &str = "project.json";
@@ -77,7 +78,7 @@ pub struct FileEntry {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainedPlanes {
     pub iteration: u32,
-    pub planes: Vec<PlaneParams>,
+    pub planes: Vec<Plane>,
 }
 
 /// Everything a project folder holds, in memory.
@@ -353,6 +354,7 @@ fn sync_dir(dir: &Path) {
 mod tests {
     use super::*;
     use crate::init::GlobalPlane;
+    use glam::DVec3;
 
     fn project(planes: usize) -> Project {
         Project {
@@ -361,8 +363,7 @@ mod tests {
                 planes: (0..planes)
                     .map(|id| GlobalPlane {
                         id,
-                        normal: [0.0, 0.0, 1.0],
-                        d: id as f64,
+                        plane: Plane::new(DVec3::Z, id as f64),
                         ..Default::default()
                     })
                     .collect(),
@@ -373,8 +374,8 @@ mod tests {
             trained: Some(TrainedPlanes {
                 iteration: 42,
                 planes: (0..planes)
-                    .map(|i| PlaneParams {
-                        normal: [0.0, 0.6, 0.8],
+                    .map(|i| Plane {
+                        normal: DVec3::new(0.0, 0.6, 0.8),
                         d: -(i as f64),
                     })
                     .collect(),

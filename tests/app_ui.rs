@@ -427,7 +427,7 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
         current
             .iter()
             .zip(&doc.init.planes)
-            .any(|(c, i)| c.d != i.d || c.normal != i.normal),
+            .any(|(c, i)| c.d != i.plane.d || c.normal != i.plane.normal),
         "one step moved some plane"
     );
     assert!(

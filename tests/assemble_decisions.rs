@@ -8,8 +8,8 @@ use std::sync::OnceLock;
 
 use assemble_support::*;
 use glam::DVec3;
-use topogs::assemble::verify::Line3;
 use topogs::assemble::{assemble, AssembleParams, Decision, Decisions, Verdict};
+use topogs::model::geometry::Line3;
 use topogs::model::StructuredModel;
 
 fn room() -> &'static Exact {
@@ -58,7 +58,7 @@ fn rejecting_an_adjacency_removes_its_edge_and_its_trimming() {
         .iter()
         .find_map(|e| {
             let [a, b] = e.planes;
-            let line = Line3::of_planes(&ex.planes[a], &ex.planes[b]).unwrap();
+            let line = ex.planes[a].meet(&ex.planes[b]).unwrap();
             (segments_on_line(&auto, a, &line) > 0 && segments_on_line(&auto, b, &line) > 0)
                 .then_some((a, b, line))
         })
@@ -152,12 +152,7 @@ fn accepting_two_parallel_planes_is_refused_with_the_reason() {
     // Floor and ceiling of the room are parallel.
     let (floor, ceiling) = (0..ex.planes.len())
         .flat_map(|i| (i + 1..ex.planes.len()).map(move |j| (i, j)))
-        .find(|&(i, j)| {
-            DVec3::from(ex.planes[i].normal)
-                .dot(DVec3::from(ex.planes[j].normal))
-                .abs()
-                > 0.9999
-        })
+        .find(|&(i, j)| ex.planes[i].normal.dot(ex.planes[j].normal).abs() > 0.9999)
         .unwrap();
     let mut d = Decisions::new();
     d.set(floor, ceiling, Decision::Accept);

@@ -114,7 +114,7 @@ fn inferred_corners_on_the_demo_are_evidenced_and_can_be_rejected() {
     for v in &inferred {
         let x = DVec3::from(v.position);
         for &p in &v.planes {
-            let n = DVec3::from(planes[p].normal);
+            let n = planes[p].normal;
             assert!(
                 (n.dot(x) + planes[p].d).abs() < 1e-6,
                 "vertex off plane {p}"

@@ -5,9 +5,9 @@
 //! these numbers go into the notes.
 
 use glam::DVec3;
-use topogs::assemble::verify::Line3;
 use topogs::assemble::{assemble, AssembleParams, Decisions};
-use topogs::init::{self, InitParams, PlaneParams};
+use topogs::init::{self, InitParams};
+use topogs::model::geometry::Plane;
 use topogs::scene::synthetic::{generate, SceneSpec};
 
 #[test]
@@ -16,7 +16,7 @@ fn initial_planes_of_demo_room_assemble_into_a_well_formed_model() {
     let ds = generate(&spec).unwrap();
     let gt = ds.gt.as_ref().unwrap().model.clone();
     let r = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
-    let planes: Vec<PlaneParams> = r.plane_params();
+    let planes: Vec<Plane> = r.plane_params();
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
     let asm = assemble(
         &planes,
@@ -29,7 +29,7 @@ fn initial_planes_of_demo_room_assemble_into_a_well_formed_model() {
     let m = &asm.model;
     m.validate().unwrap();
     for e in &m.edges {
-        let line = Line3::of_planes(&planes[e.planes[0]], &planes[e.planes[1]]).unwrap();
+        let line = planes[e.planes[0]].meet(&planes[e.planes[1]]).unwrap();
         for v in e.vertices {
             let x = DVec3::from(m.vertices[v].position);
             assert!(

@@ -76,8 +76,11 @@ fn the_observed_truth_is_a_part_of_the_whole_truth() {
         let (a, w) = (seen.plane_area(k), model.plane_area(whole));
         assert!(a > 0.0 && a <= w + 1e-6, "plane {}: {a} of {w} m2", p.id);
         assert_eq!(
-            (p.normal, p.d),
-            (model.planes[whole].normal, model.planes[whole].d)
+            (p.plane.normal, p.plane.d),
+            (
+                model.planes[whole].plane.normal,
+                model.planes[whole].plane.d
+            )
         );
         cut += usize::from(a < w - 1e-4);
     }
@@ -150,9 +153,9 @@ fn a_point_is_in_a_planes_observed_region_exactly_when_a_view_sees_it() {
     let cams: Vec<Camera> = ds.views.iter().map(|v| v.camera).collect();
     let (mut agree, mut total, mut seen_points) = (0usize, 0usize, 0usize);
     for (p, o) in model.planes.iter().zip(&obs.planes) {
-        let frame = PlaneFrame::new(p.normal.into(), p.d);
+        let frame = PlaneFrame::new(p.plane.normal, p.plane.d);
         let region: Vec<_> = o.polygons.iter().map(|q| frame.to_geo(q)).collect();
-        let n = DVec3::from(p.normal);
+        let n = p.plane.normal;
         for x in topogs::eval::sampling::sample_plane(p, 300, p.id as u64) {
             let q = frame.to_2d(x);
             let inside = region
@@ -162,7 +165,7 @@ fn a_point_is_in_a_planes_observed_region_exactly_when_a_view_sees_it() {
             let seen = o
                 .views
                 .iter()
-                .any(|v| sees(&world, &cams[v.view], x, n, p.d));
+                .any(|v| sees(&world, &cams[v.view], x, n, p.plane.d));
             total += 1;
             agree += usize::from(inside == seen);
             seen_points += usize::from(seen);
@@ -288,8 +291,8 @@ fn with_the_true_plane_ids_a_plane_facing_away_is_not_observed() {
             .planes
             .iter()
             .position(|p| {
-                DVec3::from(p.normal).distance(n) < 1e-9
-                    && (p.d + n.dot(DVec3::new(2.5, 2.0, z))).abs() < 0.51
+                p.plane.normal.distance(n) < 1e-9
+                    && (p.plane.d + n.dot(DVec3::new(2.5, 2.0, z))).abs() < 0.51
             })
             .unwrap()
     };

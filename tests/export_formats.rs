@@ -36,7 +36,7 @@ fn glb_reads_back_with_the_same_planes_edges_and_vertices() {
         match x["kind"].as_str().unwrap() {
             "plane" => {
                 let id = x["plane_id"].as_u64().unwrap() as usize;
-                assert_eq!(x["d"].as_f64().unwrap(), m.planes[id].d);
+                assert_eq!(x["d"].as_f64().unwrap(), m.planes[id].plane.d);
                 planes += 1;
                 if let Some(mesh) = node.mesh() {
                     for p in mesh.primitives() {

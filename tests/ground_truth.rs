@@ -12,7 +12,7 @@ const SCENES: [&str; 4] = ["demo_room", "l_room", "cluttered", "sensor_room"];
 
 fn plane_eq(model: &topogs::model::StructuredModel, id: usize) -> (DVec3, f64) {
     let p = &model.planes[model.plane_index(id).unwrap()];
-    (DVec3::from(p.normal), p.d)
+    (p.plane.normal, p.plane.d)
 }
 
 #[test]
@@ -57,7 +57,7 @@ fn every_vertex_edge_and_polygon_lies_on_its_planes() {
             }
         }
         for p in &m.planes {
-            let f = PlaneFrame::new(p.normal.into(), p.d);
+            let f = PlaneFrame::new(p.plane.normal, p.plane.d);
             for poly in &p.polygons {
                 for x in poly.outer.iter().chain(poly.holes.iter().flatten()) {
                     assert!(
@@ -78,12 +78,12 @@ fn hidden_faces_are_not_planes() {
     // every box bottom (on the floor) is hidden.
     let spec = SceneSpec::builtin("demo_room").unwrap();
     let m = synthetic::truth::build(&synthetic::world::World::build(&spec)).model;
-    let downward = m.planes.iter().filter(|p| p.normal[2] < -0.5).count();
+    let downward = m.planes.iter().filter(|p| p.plane.normal[2] < -0.5).count();
     assert_eq!(downward, 1, "only the ceiling faces down");
     let facing_wall = m
         .planes
         .iter()
-        .filter(|p| (p.normal[1] - 1.0).abs() < 1e-9 && (p.d + 3.5).abs() < 1e-9)
+        .filter(|p| (p.plane.normal[1] - 1.0).abs() < 1e-9 && (p.plane.d + 3.5).abs() < 1e-9)
         .count();
     assert_eq!(
         facing_wall, 0,

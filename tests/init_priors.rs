@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 
-use glam::DVec3;
 use topogs::init::{self, InitError, InitParams};
 use topogs::scene::synthetic::{generate, SceneSpec};
 use topogs::scene::Dataset;
@@ -28,7 +27,7 @@ fn walls_that_share_one_mask_come_out_as_separate_planes() {
         .model
         .planes
         .iter()
-        .find(|p| p.normal[2] < -0.99)
+        .find(|p| p.plane.normal[2] < -0.99)
         .expect("a ceiling")
         .id;
     let walls: Vec<usize> = gt
@@ -73,15 +72,15 @@ fn walls_that_share_one_mask_come_out_as_separate_planes() {
     }
     for &wall in &walls {
         let p = &gt.model.planes[wall];
-        let n = DVec3::from(p.normal);
+        let n = p.plane.normal;
         let found = result.planes.iter().any(|g| {
-            let m = DVec3::from(g.normal);
-            m.dot(n) > 5f64.to_radians().cos() && (g.d - p.d).abs() < 0.05
+            let m = g.plane.normal;
+            m.dot(n) > 5f64.to_radians().cos() && (g.plane.d - p.plane.d).abs() < 0.05
         });
         assert!(
             found,
             "wall {wall} (n {:?}, d {}) has no global plane",
-            p.normal, p.d
+            p.plane.normal, p.plane.d
         );
     }
 }

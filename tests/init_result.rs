@@ -24,7 +24,7 @@ fn init_result_round_trips_through_json_and_its_references_resolve() {
         .all(|(a, b)| a.labels == b.labels && a.observations.len() == b.observations.len()));
     assert_eq!(back.adjacencies, result.adjacencies);
     for (a, b) in back.planes.iter().zip(&result.planes) {
-        assert!((a.d - b.d).abs() < 1e-12 && a.regions == b.regions);
+        assert!((a.plane.d - b.plane.d).abs() < 1e-12 && a.regions == b.regions);
     }
 
     for a in &result.adjacencies {
@@ -51,7 +51,7 @@ fn init_result_round_trips_through_json_and_its_references_resolve() {
     }
     for (id, p) in result.planes.iter().enumerate() {
         assert_eq!(p.id, id);
-        assert!((glam::DVec3::from(p.normal).length() - 1.0).abs() < 1e-9);
+        assert!((p.plane.normal.length() - 1.0).abs() < 1e-9);
         for r in &p.regions {
             assert_eq!(result.views[r.view].regions[r.region].plane, Some(id));
         }

@@ -9,11 +9,12 @@ use common::storage_buffer;
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use topogs::gpu::{read_buffer, GpuContext, GpuOptions};
+use topogs::model::geometry::Plane;
 use topogs::scene::{Camera, Intrinsics};
 use topogs::splat::IMAGE_CHANNELS;
 use topogs::train::geo::{geo_loss, GeoParams};
 use topogs::train::geo_gpu::GpuGeoLoss;
-use topogs::train::topo::{Plane, PlaneGrad};
+use topogs::train::topo::PlaneGrad;
 
 const PARAMS: GeoParams = GeoParams {
     depth_weight: 1.0,
@@ -44,15 +45,15 @@ fn view(w: u32, h: u32, seed: u64) -> View {
     let planes = vec![
         // Back wall y = 1, floor z = 0, and a plane behind the camera (y = -5).
         Plane {
-            n: DVec3::Y,
+            normal: DVec3::Y,
             d: -1.0,
         },
         Plane {
-            n: DVec3::Z,
+            normal: DVec3::Z,
             d: 0.0,
         },
         Plane {
-            n: DVec3::Y,
+            normal: DVec3::Y,
             d: 5.0,
         },
     ];
@@ -74,7 +75,9 @@ fn view(w: u32, h: u32, seed: u64) -> View {
             continue;
         }
         let pl = planes[label as usize];
-        let t = -(pl.n.dot(c) + pl.d) / pl.n.dot(r);
+        let t = pl
+            .ray_param(c, r)
+            .expect("no test ray is parallel to a plane");
         // Residuals: most within a few Huber joints, some far (outliers of their plane).
         let dd = if rng.random_range(0.0..1.0) < 0.06 {
             rng.random_range(0.2..0.6)
@@ -86,10 +89,10 @@ fn view(w: u32, h: u32, seed: u64) -> View {
         } else {
             rng.random_range(0.3..1.0)
         };
-        let flip = if pl.n.dot(r) < 0.0 { 1.0 } else { -1.0 };
+        let flip = if pl.normal.dot(r) < 0.0 { 1.0 } else { -1.0 };
         px[3] = (t.abs() + dd) as f32;
         for k in 0..3 {
-            px[4 + k] = (alpha * (pl.n[k] * flip + rng.random_range(-0.03..0.03))) as f32;
+            px[4 + k] = (alpha * (pl.normal[k] * flip + rng.random_range(-0.03..0.03))) as f32;
         }
         px[7] = alpha as f32;
     }

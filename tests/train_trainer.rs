@@ -6,10 +6,11 @@ mod common;
 
 use topogs::gpu::{GpuContext, GpuOptions};
 use topogs::init::{self, InitParams, InitResult};
+use topogs::model::geometry::Plane;
 use topogs::scene::synthetic;
 use topogs::scene::Dataset;
 use topogs::train::image_loss::rgb_loss;
-use topogs::train::topo::{topo_term, Plane};
+use topogs::train::topo::topo_term;
 use topogs::train::{LossDevice, TrainConfig, Trainer};
 
 fn scene(views: usize) -> (Dataset, InitResult) {
@@ -88,7 +89,7 @@ fn snapshot_reports_planes_adjacencies_and_a_copy_of_the_gaussians() {
     );
     // Each adjacency's statistics are the mean over its views' observations of Eq. 4-5's
     // terms, recomputed here from the initialization's B_ij and the trainer's planes.
-    let planes: Vec<Plane> = t.planes().iter().map(|p| p.plane()).collect();
+    let planes: Vec<Plane> = t.planes().iter().map(|p| p.plane).collect();
     for a in &s.adjacencies {
         assert!(a.mu >= 0.0 && a.w > 0.0 && a.w <= 1.0);
         let terms: Vec<_> = init
@@ -213,11 +214,11 @@ fn the_same_seed_gives_the_same_run() {
     assert!(close(&ga.logit_opacities, &gb.logit_opacities));
     for (a, b) in pa.iter().zip(&pb) {
         assert!(
-            (a.d - b.d).abs() < 1e-6,
+            (a.plane.d - b.plane.d).abs() < 1e-6,
             "plane {} offset {} vs {}",
             a.id,
-            a.d,
-            b.d
+            a.plane.d,
+            b.plane.d
         );
     }
 }
@@ -244,7 +245,7 @@ fn with_ground_truth_planes_the_mu_floor_is_the_mu_itself() {
     // Planes moved off their truth raise mu; the floor stays where it was.
     let mut moved = init.clone();
     for p in &mut moved.planes {
-        p.d += 0.05;
+        p.plane.d += 0.05;
     }
     let mut t = Trainer::new(ctx(), &ds, &moved, config(5)).unwrap();
     let m = topogs::train::metrics::evaluate(&mut t, &ds).unwrap();
@@ -311,7 +312,7 @@ fn l_geo_on_the_gpu_trains_as_l_geo_on_the_cpu() {
     let moved = |p: &[topogs::train::PlaneState]| {
         p.iter()
             .zip(init.planes.iter())
-            .map(|(a, b)| (a.d - b.d).abs())
+            .map(|(a, b)| (a.plane.d - b.plane.d).abs())
             .sum::<f64>()
     };
     let (mg, mc) = (moved(&planes_gpu), moved(&planes_cpu));

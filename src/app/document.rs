@@ -9,7 +9,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use super::topology::EdgeStats;
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
+use crate::model::geometry::Plane;
 use crate::model::StructuredModel;
 use crate::scene::Dataset;
 
@@ -38,7 +39,7 @@ pub struct Trained {
     pub iteration: u32,
     /// Current parameters of global plane i at index i; a merged plane takes those of the
     /// plane it was merged into, a pruned one keeps its last values.
-    pub planes: Vec<PlaneParams>,
+    pub planes: Vec<Plane>,
     /// mu, sigma2 and w per global adjacency id, averaged over the training views that see it.
     pub adjacencies: BTreeMap<usize, EdgeStats>,
 }
@@ -77,18 +78,18 @@ impl Document {
 
     /// The current parameters of global plane `i`: the optimizer's when it has run, else the
     /// initialization's. Panics on an id the initialization does not have, like indexing.
-    pub fn plane(&self, i: usize) -> PlaneParams {
+    pub fn plane(&self, i: usize) -> Plane {
         match self.trained.as_ref().and_then(|t| t.planes.get(i)) {
             Some(p) => *p,
-            None => PlaneParams {
-                normal: self.init.planes[i].normal,
-                d: self.init.planes[i].d,
+            None => Plane {
+                normal: self.init.planes[i].plane.normal,
+                d: self.init.planes[i].plane.d,
             },
         }
     }
 
     /// Every global plane's current parameters, in assembly's terms.
-    pub fn planes(&self) -> Vec<PlaneParams> {
+    pub fn planes(&self) -> Vec<Plane> {
         (0..self.init.planes.len()).map(|i| self.plane(i)).collect()
     }
 

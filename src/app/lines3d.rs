@@ -5,11 +5,10 @@
 use glam::{DVec2, DVec3};
 
 use super::document::Document;
-use crate::assemble::verify::Line3;
 use crate::init::Adjacency;
 
 pub fn adjacency_segment(doc: &Document, adj: &Adjacency) -> Option<(DVec3, DVec3)> {
-    let line = Line3::of_planes(&doc.plane(adj.planes[0]), &doc.plane(adj.planes[1]))?;
+    let line = doc.plane(adj.planes[0]).meet(&doc.plane(adj.planes[1]))?;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for r in &adj.observations {
         let obs = doc.init.observation(*r);

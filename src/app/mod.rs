@@ -133,7 +133,7 @@ pub struct TopoApp {
 }
 
 /// The current planes of a document in assembly's terms: the optimizer's once it ran.
-pub fn current_planes(doc: &Document) -> Vec<crate::init::PlaneParams> {
+pub fn current_planes(doc: &Document) -> Vec<crate::model::geometry::Plane> {
     doc.planes()
 }
 

@@ -48,7 +48,7 @@ pub fn world_up(dataset: &Dataset, init: &InitResult) -> DVec3 {
     init.planes
         .iter()
         .filter_map(|p| {
-            let n = DVec3::from(p.normal).try_normalize()?;
+            let n = p.plane.normal.try_normalize()?;
             let n = if n.dot(mean) < 0.0 { -n } else { n };
             (n.dot(mean) >= level).then_some((p.pixels, n))
         })
@@ -155,6 +155,7 @@ impl OrbitCamera {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::geometry::Plane;
 
     fn k() -> Intrinsics {
         Intrinsics::from_fov(640, 480, 60.0)
@@ -230,12 +231,12 @@ mod tests {
         let init = InitResult {
             planes: vec![
                 GlobalPlane {
-                    normal: [1.0, 0.0, 0.0],
+                    plane: Plane::new(DVec3::X, 0.0),
                     pixels: 9000,
                     ..Default::default()
                 },
                 GlobalPlane {
-                    normal: (-floor).to_array(),
+                    plane: Plane::new(-floor, 0.0),
                     pixels: 5000,
                     ..Default::default()
                 },

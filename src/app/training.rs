@@ -388,13 +388,14 @@ fn prepare(s: Snapshot) -> TrainSnapshot {
 mod tests {
     use super::*;
     use crate::gpu::GpuOptions;
+    use crate::model::geometry::Plane;
     use crate::train::PlaneState;
+    use glam::DVec3;
 
     fn plane(id: usize, d: f64, active: bool, merged_into: Option<usize>) -> PlaneState {
         PlaneState {
             id,
-            normal: [0.0, 0.0, 1.0],
-            d,
+            plane: Plane::new(DVec3::Z, d),
             active,
             merged_into,
         }

@@ -10,6 +10,7 @@ use glam::DVec2;
 use super::document::{pair, Decision, Document};
 use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
+use crate::model::geometry::pixel_centre_of;
 
 /// Image textures of the shown view, made once per view selection.
 pub struct InspectorTextures {
@@ -171,7 +172,7 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     if let Some(sel) = view.selected {
         for obs in vi.observations.iter().filter(|o| o.adjacency == sel) {
             for q in &obs.boundary {
-                let p = to_screen(DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5));
+                let p = to_screen(pixel_centre_of(*q));
                 painter.circle_filled(p, (scale * 0.5).max(1.0), Color32::from_rgb(255, 240, 80));
             }
             let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::decisions::{Decision, Decisions};
 use super::lines::{Edge, Skeleton, Vertex};
 use super::{AssembleParams, Gap};
-use crate::init::PlaneParams;
+use crate::model::geometry::Plane;
 use crate::model::geometry::{three_plane_point, PlaneFrame};
 
 /// Why a candidate closing was or was not made.
@@ -148,7 +148,7 @@ impl Candidate {
 fn corner_candidate(
     end: &OpenEnd,
     sk: &Skeleton,
-    planes: &[PlaneParams],
+    planes: &[Plane],
     regions: &Regions,
     params: &AssembleParams,
 ) -> Option<Candidate> {
@@ -167,10 +167,10 @@ fn corner_candidate(
             continue;
         }
         // The line must cross c at a usable angle, or the point is ill-defined.
-        if DVec3::from(planes[c].normal).dot(dir).abs() < min_sin {
+        if planes[c].normal.dot(dir).abs() < min_sin {
             continue;
         }
-        let Some(p) = three_plane_point([a, b, c].map(|i| planes[i].as_tuple())) else {
+        let Some(p) = three_plane_point([a, b, c].map(|i| planes[i])) else {
             continue;
         };
         let s = (p - u).dot(dir);
@@ -209,7 +209,7 @@ fn corner_candidate(
 /// closed skeleton and every candidate considered.
 pub fn close_gaps(
     mut sk: Skeleton,
-    planes: &[PlaneParams],
+    planes: &[Plane],
     regions: &Regions,
     decisions: &Decisions,
     params: &AssembleParams,
@@ -225,8 +225,7 @@ pub fn close_gaps(
     }
     for (triple, ends) in by_triple {
         let decision = decisions.corner(triple);
-        let point =
-            three_plane_point(triple.map(|i| planes[i].as_tuple())).unwrap_or(ends[0].1.point);
+        let point = three_plane_point(triple.map(|i| planes[i])).unwrap_or(ends[0].1.point);
         let dist = ends[0].1.dist;
         let strong = dist.iter().all(|&d| d <= params.close_max_dist_m);
         let verdict = match decision {

@@ -7,11 +7,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use crate::init::PlaneParams;
 use crate::io::{self, IoError};
+use crate::model::geometry::Plane;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -64,8 +63,8 @@ struct DecisionEntry {
 }
 
 /// The smallest angle between two planes (degrees, 0..=90), whatever their normals' signs.
-pub fn plane_angle_deg(a: &PlaneParams, b: &PlaneParams) -> f64 {
-    let (na, nb) = (DVec3::from(a.normal), DVec3::from(b.normal));
+pub fn plane_angle_deg(a: &Plane, b: &Plane) -> f64 {
+    let (na, nb) = (a.normal, b.normal);
     let c = (na.normalize().dot(nb.normalize())).abs().min(1.0);
     c.acos().to_degrees()
 }
@@ -198,7 +197,7 @@ impl Decisions {
     /// Checks the decisions against the planes they will be applied to: every plane named
     /// must exist, and an accepted pair must not be (near-)parallel, since two parallel
     /// planes have no intersection line to make an edge of. The message names the pair.
-    pub fn check(&self, planes: &[PlaneParams], min_angle_deg: f64) -> Result<(), String> {
+    pub fn check(&self, planes: &[Plane], min_angle_deg: f64) -> Result<(), String> {
         for ((a, b), d) in self.iter() {
             if b >= planes.len() {
                 return Err(format!(

@@ -11,9 +11,9 @@
 
 use glam::DVec2;
 
-use super::verify::{pixel_centre, project_line, Line3};
 use super::AssembleParams;
 use crate::init::InitResult;
+use crate::model::geometry::{pixel_centre_of, Line3, LineImage, Plane};
 use crate::scene::Camera;
 
 /// One view's run of boundary pixels along the line. An end is `free` when the line goes on
@@ -26,9 +26,10 @@ pub struct Span {
     pub hi_free: bool,
 }
 
-/// Spans of `line` in every view that observed the adjacency.
+/// Spans of `line`, the intersection of `planes`, in every view that observed the adjacency.
 pub fn view_spans(
     line: &Line3,
+    planes: [&Plane; 2],
     init: &InitResult,
     cameras: &[Camera],
     adjacency: usize,
@@ -37,10 +38,10 @@ pub fn view_spans(
     let mut spans = Vec::new();
     for &r in &init.adjacencies[adjacency].observations {
         let camera = &cameras[r.view];
-        let Some(l) = project_line(camera, line) else {
+        let Some(l) = LineImage::of_planes(camera, planes[0], planes[1]) else {
             continue;
         };
-        let along = DVec2::new(-l.y, l.x);
+        let along = l.direction();
         let back = |c: DVec2| {
             let (o, d) = camera.ray_world(c);
             line.param_nearest_ray(o, d)
@@ -50,8 +51,8 @@ pub fn view_spans(
             .boundary
             .iter()
             .filter_map(|&p| {
-                let c = pixel_centre(p);
-                if (l.x * c.x + l.y * c.y + l.z).abs() > params.extent_max_dist_px {
+                let c = pixel_centre_of(p);
+                if l.distance_to(c).abs() > params.extent_max_dist_px {
                     return None;
                 }
                 let t = back(c)?;

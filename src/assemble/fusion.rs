@@ -16,20 +16,15 @@ use glam::{DVec2, DVec3};
 
 use super::lines::Skeleton;
 use super::{AssembleParams, Gap};
-use crate::init::{InitResult, PlaneParams, ViewInit};
+use crate::init::{InitResult, ViewInit};
+use crate::model::geometry::Plane;
 use crate::model::geometry::PlaneFrame;
 use crate::model::Polygon3;
 use crate::scene::Camera;
 
 /// Where a pixel position's ray meets the plane, in front of the camera.
 fn back_project(camera: &Camera, frame: &PlaneFrame, q: DVec2) -> Option<DVec3> {
-    let (o, d) = camera.ray_world(q);
-    let denom = frame.normal.dot(d);
-    if denom.abs() < 1e-12 {
-        return None;
-    }
-    let s = -(frame.normal.dot(o) + frame.d) / denom;
-    (s > 1e-9).then(|| o + s * d)
+    frame.plane().pixel_point(camera, q).map(|(x, _)| x)
 }
 
 /// Each region of a view as polygons in pixel coordinates (pixel (x, y) covers
@@ -341,8 +336,8 @@ pub fn view_polygons(init: &InitResult) -> Vec<BTreeMap<usize, MultiPolygon<f64>
 }
 
 /// Frames of the planes, in the orientation the model stores.
-pub fn frame(p: &PlaneParams) -> PlaneFrame {
-    PlaneFrame::new(DVec3::from(p.normal), p.d)
+pub fn frame(p: &Plane) -> PlaneFrame {
+    PlaneFrame::new(p.normal, p.d)
 }
 
 #[cfg(test)]

@@ -10,10 +10,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use glam::{DMat3, DVec2, DVec3};
 
 use super::extent::{self, covered};
-use super::verify::Line3;
 use super::{AssembleParams, Gap};
-use crate::init::{InitResult, PlaneParams};
-use crate::model::geometry::three_plane_point;
+use crate::init::InitResult;
+use crate::model::geometry::{three_plane_point, Line3, Plane};
 use crate::scene::Camera;
 
 #[derive(Clone, Debug, PartialEq)]
@@ -53,7 +52,7 @@ fn pair(a: usize, b: usize) -> Pair {
 /// within `vertex_merge_m` of each other are one vertex (four planes meeting at a point give
 /// four triples).
 pub fn corner_vertices(
-    planes: &[PlaneParams],
+    planes: &[Plane],
     init: &InitResult,
     cameras: &[Camera],
     kept: &BTreeSet<Pair>,
@@ -88,9 +87,7 @@ pub fn corner_vertices(
                         {
                             continue;
                         }
-                        let Some(point) = three_plane_point(
-                            t.map(|i| (DVec3::from(planes[i].normal), planes[i].d)),
-                        ) else {
+                        let Some(point) = three_plane_point(t.map(|i| planes[i])) else {
                             continue;
                         };
                         let Some((px, _)) = camera.project(point) else {
@@ -109,11 +106,7 @@ pub fn corner_vertices(
 
 /// Single-linkage clusters of triple points; each cluster's position is the least-squares
 /// point of all its planes (exact when they do meet at one point).
-fn merge_points(
-    planes: &[PlaneParams],
-    points: Vec<([usize; 3], DVec3)>,
-    radius: f64,
-) -> Vec<Vertex> {
+fn merge_points(planes: &[Plane], points: Vec<([usize; 3], DVec3)>, radius: f64) -> Vec<Vertex> {
     let n = points.len();
     let mut cluster_of: Vec<usize> = (0..n).collect();
     for a in 0..n {
@@ -149,10 +142,10 @@ fn merge_points(
         .collect()
 }
 
-fn least_squares_point(planes: &[PlaneParams], ids: &[usize]) -> Option<DVec3> {
+fn least_squares_point(planes: &[Plane], ids: &[usize]) -> Option<DVec3> {
     let (mut a, mut b) = (DMat3::ZERO, DVec3::ZERO);
     for &i in ids {
-        let n = DVec3::from(planes[i].normal);
+        let n = planes[i].normal;
         a += DMat3::from_cols(n * n.x, n * n.y, n * n.z);
         b += -planes[i].d * n;
     }
@@ -163,12 +156,13 @@ fn least_squares_point(planes: &[PlaneParams], ids: &[usize]) -> Option<DVec3> {
 /// with outer ends that do not creep with the number of views (`extent`).
 pub fn observed_extent(
     line: &Line3,
+    planes: [&Plane; 2],
     init: &InitResult,
     cameras: &[Camera],
     adjacency: usize,
     params: &AssembleParams,
 ) -> Vec<(f64, f64)> {
-    let spans = extent::view_spans(line, init, cameras, adjacency, params);
+    let spans = extent::view_spans(line, planes, init, cameras, adjacency, params);
     extent::robust_extent(&spans, params.end_window_m)
 }
 
@@ -228,7 +222,7 @@ fn line_segments(
 /// Vertices and segments of all kept adjacencies, in the order of `kept` (ascending pairs),
 /// each line's segments in increasing parameter order. Vertices no segment uses are dropped.
 pub fn skeleton(
-    planes: &[PlaneParams],
+    planes: &[Plane],
     init: &InitResult,
     cameras: &[Camera],
     kept: &BTreeMap<Pair, usize>,
@@ -240,7 +234,7 @@ pub fn skeleton(
     let mut edges = Vec::new();
     let mut gaps = Vec::new();
     for (&(a, b), &adjacency) in kept {
-        let Some(line) = Line3::of_planes(&planes[a], &planes[b]) else {
+        let Some(line) = planes[a].meet(&planes[b]) else {
             continue;
         };
         let mut cuts: Vec<(f64, usize)> = vertices[..corner_count]
@@ -251,7 +245,8 @@ pub fn skeleton(
             .collect();
         cuts.sort_by(|x, y| x.0.total_cmp(&y.0));
         cuts.dedup_by(|x, y| (x.0 - y.0).abs() < 1e-9);
-        let extent = observed_extent(&line, init, cameras, adjacency, params);
+        let pair = [&planes[a], &planes[b]];
+        let extent = observed_extent(&line, pair, init, cameras, adjacency, params);
         for ends in line_segments(&cuts, &extent, params) {
             let ids = ends.map(|e| match e {
                 End::Vertex(v) => v,

@@ -25,7 +25,8 @@ pub use close::{Closing, ClosingKind, ClosingVerdict};
 pub use decisions::{Decision, Decisions};
 pub use verify::{AdjacencyReport, Verdict};
 
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
+use crate::model::geometry::Plane;
 use crate::model::{ModelEdge, ModelPlane, ModelVertex, StructuredModel};
 use crate::scene::Camera;
 
@@ -162,7 +163,7 @@ pub enum AssembleError {
 }
 
 fn check_inputs(
-    planes: &[PlaneParams],
+    planes: &[Plane],
     init: &InitResult,
     cameras: &[Camera],
     decisions: &Decisions,
@@ -175,7 +176,7 @@ fn check_inputs(
         });
     }
     for (i, p) in planes.iter().enumerate() {
-        let n = glam::DVec3::from(p.normal);
+        let n = p.normal;
         if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-6 {
             return Err(AssembleError::BadPlane { plane: i });
         }
@@ -198,7 +199,7 @@ fn check_inputs(
 /// Assembles the model. `planes[i]` are the current parameters of global plane i of `init`;
 /// `cameras[v]` is the camera of dataset view v.
 pub fn assemble(
-    planes: &[PlaneParams],
+    planes: &[Plane],
     init: &InitResult,
     cameras: &[Camera],
     decisions: &Decisions,
@@ -247,8 +248,7 @@ pub fn assemble(
         gaps.extend(b.gaps);
         let plane = ModelPlane {
             id: i,
-            normal: planes[i].normal,
-            d: planes[i].d,
+            plane: planes[i],
             polygons: b.polygons,
         };
         let frame = &frames[i];

@@ -8,8 +8,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
 use crate::io::{self, IoError};
+use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
 pub const STATE_FILE: &str = "init_full.json";
@@ -22,11 +23,11 @@ pub struct AssembleState {
     pub cameras: Vec<Camera>,
     /// Current parameters of global plane i; the initial planes when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub planes: Option<Vec<PlaneParams>>,
+    pub planes: Option<Vec<Plane>>,
 }
 
 impl AssembleState {
-    pub fn planes(&self) -> Vec<PlaneParams> {
+    pub fn planes(&self) -> Vec<Plane> {
         self.planes
             .clone()
             .unwrap_or_else(|| self.init.plane_params())

@@ -15,21 +15,20 @@ use std::collections::BTreeMap;
 
 use glam::{DVec2, DVec3};
 
-use super::verify::{pixel_centre, project_line, Line3};
-
 use crate::init::adjacency::{aggregate, boundary_pixels, find_corners, fit_line};
 use crate::init::{AdjacencyObservation, Line2};
-use crate::init::{GlobalPlane, InitParams, InitResult, PlaneParams, Region, RegionRef, ViewInit};
+use crate::init::{GlobalPlane, InitParams, InitResult, Region, RegionRef, ViewInit};
+use crate::model::geometry::{pixel_centre_at, pixel_centre_of, LineImage, Plane};
 use crate::model::StructuredModel;
 use crate::scene::{Camera, Dataset};
 
-pub fn planes_of(model: &StructuredModel) -> Vec<PlaneParams> {
+pub fn planes_of(model: &StructuredModel) -> Vec<Plane> {
     model
         .planes
         .iter()
-        .map(|p| PlaneParams {
-            normal: p.normal,
-            d: p.d,
+        .map(|p| Plane {
+            normal: p.plane.normal,
+            d: p.plane.d,
         })
         .collect()
 }
@@ -99,8 +98,9 @@ pub fn exact_init(
             if r >= 0 {
                 let s = &mut sums[r as usize];
                 s.0 += 1;
-                s.1 += (k % w as usize) as f64 + 0.5;
-                s.2 += (k / w as usize) as f64 + 0.5;
+                let c = pixel_centre_at(k, w as usize);
+                s.1 += c.x;
+                s.2 += c.y;
             }
         }
         v.regions = present
@@ -139,8 +139,7 @@ pub fn exact_init(
                 .collect();
             GlobalPlane {
                 id,
-                normal: p.normal,
-                d: p.d,
+                plane: *p,
                 views: regions.iter().map(|r| r.view).collect(),
                 pixels: regions
                     .iter()
@@ -164,7 +163,7 @@ fn exact_observations(
     view: &ViewInit,
     camera: &Camera,
     plane_from_region: &[usize],
-    planes: &[PlaneParams],
+    planes: &[Plane],
     adjacent: &BTreeMap<(usize, usize), Vec<[DVec3; 2]>>,
     params: &InitParams,
 ) -> Vec<AdjacencyObservation> {
@@ -175,31 +174,25 @@ fn exact_observations(
         let Some(segments) = adjacent.get(&(pi.min(pj), pi.max(pj))) else {
             continue;
         };
-        let Some(line) = Line3::of_planes(&planes[pi], &planes[pj]) else {
-            continue;
-        };
-        let Some(l) = project_line(camera, &line) else {
+        let Some(l) = LineImage::of_planes(camera, &planes[pi], &planes[pj]) else {
             continue;
         };
         let boundary: Vec<[u32; 2]> = pixels
             .iter()
             .map(|&p| [p % w as u32, p / w as u32])
             .filter(|&p| {
-                let c = pixel_centre(p);
-                if (l.x * c.x + l.y * c.y + l.z).abs() > params.adjacency_gap_px as f64 + 0.75 {
+                let c = pixel_centre_of(p);
+                if l.distance_to(c).abs() > params.adjacency_gap_px as f64 + 0.75 {
                     return false;
                 }
                 let own = planes
                     [plane_from_region[view.labels[p[1] as usize * w + p[0] as usize] as usize]];
-                let (o, d) = camera.ray_world(c);
-                let n = DVec3::from(own.normal);
-                let s = -(n.dot(o) + own.d) / n.dot(d);
-                let x = o + s * d;
                 // About two pixel footprints: the contact is there, an occluded surface is not.
-                s > 0.0 && segments_distance(segments, x) < 0.01 * camera.to_camera(x).z
+                own.pixel_point(camera, c)
+                    .is_some_and(|(x, z)| segments_distance(segments, x) < 0.01 * z)
             })
             .collect();
-        let centres: Vec<DVec2> = boundary.iter().map(|&p| pixel_centre(p)).collect();
+        let centres: Vec<DVec2> = boundary.iter().map(|&p| pixel_centre_of(p)).collect();
         let Some(fit) = fit_line(&centres) else {
             continue;
         };

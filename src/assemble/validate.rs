@@ -4,7 +4,8 @@
 //! are assembled with, and the plane parameters against the initialization. Errors name the
 //! field and the index; the caller adds the file.
 
-use crate::init::{InitResult, PlaneParams};
+use crate::init::InitResult;
+use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
 /// Every view of `init` has a camera of its own size, and every camera is finite.
@@ -43,7 +44,7 @@ pub fn check_cameras(init: &InitResult, cameras: &[Camera]) -> Result<(), String
 }
 
 /// One finite plane with a unit normal per global plane of `init`.
-pub fn check_planes(init: &InitResult, planes: &[PlaneParams]) -> Result<(), String> {
+pub fn check_planes(init: &InitResult, planes: &[Plane]) -> Result<(), String> {
     if planes.len() != init.planes.len() {
         return Err(format!(
             "has {} planes but its initialization has {} global planes",
@@ -52,7 +53,7 @@ pub fn check_planes(init: &InitResult, planes: &[PlaneParams]) -> Result<(), Str
         ));
     }
     for (i, p) in planes.iter().enumerate() {
-        let n = glam::DVec3::from(p.normal);
+        let n = p.normal;
         if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
             return Err(format!(
                 "planes[{i}] has a non-unit or non-finite normal or offset"
@@ -66,7 +67,7 @@ pub fn check_planes(init: &InitResult, planes: &[PlaneParams]) -> Result<(), Str
 pub fn check_state(
     init: &InitResult,
     cameras: &[Camera],
-    planes: Option<&[PlaneParams]>,
+    planes: Option<&[Plane]>,
 ) -> Result<(), String> {
     init.validate().map_err(|e| format!("init.{e}"))?;
     check_cameras(init, cameras)?;

@@ -11,7 +11,8 @@ use anyhow::Context;
 
 use crate::assemble::{self, Decisions};
 use crate::eval::{self, report, EvalParams, Metrics, Truth};
-use crate::init::{self, InitParams, PlaneParams};
+use crate::init::{self, InitParams};
+use crate::model::geometry::Plane;
 use crate::scene::synthetic::{self, SceneSpec};
 use crate::train::TrainConfig;
 
@@ -131,7 +132,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let t_init = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: assembling", spec.name));
         let t = Instant::now();
-        let planes: Vec<PlaneParams> = init.plane_params();
+        let planes: Vec<Plane> = init.plane_params();
         let cameras: Vec<_> = dataset.views.iter().map(|v| v.camera).collect();
         let assembly = assemble::assemble(
             &planes,
@@ -185,7 +186,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             &assembly.model,
             format!("train        -          assemble {t_asm:>6.2} s"),
         )?;
-        let open = |planes: &[PlaneParams]| {
+        let open = |planes: &[Plane]| {
             let params = assemble::AssembleParams {
                 gap_closing: false,
                 ..Default::default()

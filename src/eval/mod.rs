@@ -20,7 +20,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::io::{self, IoError};
@@ -211,7 +210,7 @@ pub fn evaluate_timed(
     let table = |m: &StructuredModel| -> nearest::PlaneTable {
         m.planes
             .iter()
-            .map(|p| (p.id as u32, (DVec3::from(p.normal), p.d)))
+            .map(|p| (p.id as u32, (p.plane.normal, p.plane.d)))
             .collect()
     };
     let (pred_planes, gt_planes) = (table(pred), table(gt_model));

@@ -44,7 +44,7 @@ pub fn sample_mesh(mesh: &PlaneMesh, count: usize, seed: u64) -> SampledCloud {
 
 /// Draws `count` points uniformly by area on all polygons of one plane (holes excluded).
 pub fn sample_plane(plane: &ModelPlane, count: usize, seed: u64) -> Vec<DVec3> {
-    let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+    let frame = PlaneFrame::of(&plane.plane);
     let triangles: Vec<[DVec3; 3]> = plane
         .polygons
         .iter()

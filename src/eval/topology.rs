@@ -174,7 +174,7 @@ struct PlaneShape {
 impl PlaneShape {
     fn new(model: &StructuredModel, k: usize, samples: usize, seed: u64) -> Self {
         let plane = &model.planes[k];
-        let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+        let frame = PlaneFrame::of(&plane.plane);
         let polygons = plane.polygons.iter().map(|p| frame.to_geo(p)).collect();
         let corners = plane
             .polygons

@@ -89,13 +89,13 @@ pub fn to_gltf(model: &StructuredModel) -> (Value, Vec<u8>) {
         let mut node = json!({
             "name": format!("plane {}", plane.id),
             "extras": {
-                "kind": "plane", "plane_id": plane.id, "normal": plane.normal, "d": plane.d,
+                "kind": "plane", "plane_id": plane.id, "normal": plane.plane.normal, "d": plane.plane.d,
                 "area_m2": model.plane_area(i), "polygons": plane.polygons.len()
             }
         });
         if !tris.is_empty() {
             let positions: Vec<[f32; 3]> = tris.iter().flatten().map(|p| f32x3(*p)).collect();
-            let n = glam::DVec3::from(plane.normal).normalize();
+            let n = plane.plane.normal.normalize();
             let normals = vec![f32x3(n); positions.len()];
             let indices: Vec<u32> = (0..positions.len() as u32).collect();
             let pos = b.vec3(&positions);

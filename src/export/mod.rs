@@ -70,7 +70,7 @@ pub fn plane_colour(id: usize) -> [f32; 3] {
 /// normal is the plane normal; triangles of zero area are dropped.
 pub fn plane_triangles(model: &StructuredModel, index: usize) -> Vec<[DVec3; 3]> {
     let plane = &model.planes[index];
-    let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+    let frame = PlaneFrame::of(&plane.plane);
     plane
         .polygons
         .iter()

@@ -7,14 +7,14 @@
 
 use std::collections::BTreeMap;
 
-use glam::{DVec2, DVec3};
+use glam::DVec2;
 
 use super::params::{DepthNoise, InitParams};
-use super::plane_fit::plane_depth;
 use super::result::{
     Adjacency, AdjacencyObservation, Corner, CornerEnd, Line2, ObservationRef, ViewInit,
 };
 use super::unionfind::UnionFind;
+use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 
 /// B_ij for every touching pair (i < j): pixels of either region that have a pixel of the
@@ -134,8 +134,7 @@ pub struct RegionPlane {
     pub global: usize,
     /// The region's own plane in world space (the view's raw depth scale: what matters here
     /// is whether the two planes meet where this view's prior sees them).
-    pub normal: DVec3,
-    pub d: f64,
+    pub plane: Plane,
 }
 
 /// The kept adjacency observations of one view (`adjacency` still unset).
@@ -159,7 +158,8 @@ pub fn view_observations(
             continue;
         };
         if pi.global == pj.global
-            || pi.normal.dot(pj.normal).abs() >= params.adjacency_min_angle_deg.to_radians().cos()
+            || pi.plane.normal.dot(pj.plane.normal).abs()
+                >= params.adjacency_min_angle_deg.to_radians().cos()
         {
             continue;
         }
@@ -169,18 +169,21 @@ pub fn view_observations(
         let pixels: Vec<u32> = pixels
             .into_iter()
             .filter(|&p| {
-                let (rel, metres, z) = plane_gap(camera, pixel_centre(p, w), pi, pj);
+                let (rel, metres, z) = plane_gap(camera, pixel_centre_at(p as usize, w), pi, pj);
                 rel <= params.max_plane_gap_rel
                     && metres <= params.max_plane_gap_sigmas * noise.sigma(z)
             })
             .collect();
-        let centres: Vec<DVec2> = pixels.iter().map(|&p| pixel_centre(p, w)).collect();
+        let centres: Vec<DVec2> = pixels
+            .iter()
+            .map(|&p| pixel_centre_at(p as usize, w))
+            .collect();
         let Some(line) = fit_line(&centres) else {
             continue;
         };
         let depths: Vec<f64> = centres
             .iter()
-            .filter_map(|&c| plane_depth(camera, c, pi.normal, pi.d))
+            .filter_map(|&c| pi.plane.pixel_depth(camera, c))
             .collect();
         let z = depths.iter().sum::<f64>() / depths.len().max(1) as f64;
         let focal = camera.intrinsics.fx.max(camera.intrinsics.fy);
@@ -214,16 +217,12 @@ pub fn view_observations(
     out
 }
 
-fn pixel_centre(p: u32, w: usize) -> DVec2 {
-    DVec2::new((p as usize % w) as f64 + 0.5, (p as usize / w) as f64 + 0.5)
-}
-
 /// |D_i - D_j| / min(D_i, D_j), |D_i - D_j| and min(D_i, D_j) at one pixel, D the two planes'
 /// depths (infinite where a ray misses one of them).
 fn plane_gap(camera: &Camera, pixel: DVec2, a: RegionPlane, b: RegionPlane) -> (f64, f64, f64) {
     match (
-        plane_depth(camera, pixel, a.normal, a.d),
-        plane_depth(camera, pixel, b.normal, b.d),
+        a.plane.pixel_depth(camera, pixel),
+        b.plane.pixel_depth(camera, pixel),
     ) {
         (Some(za), Some(zb)) => {
             let z = za.min(zb);
@@ -358,7 +357,7 @@ mod tests {
         boundary_pixels(labels, w, h, 2)
             .into_iter()
             .filter_map(|((i, j), px)| {
-                let c: Vec<DVec2> = px.iter().map(|&p| pixel_centre(p, w)).collect();
+                let c: Vec<DVec2> = px.iter().map(|&p| pixel_centre_at(p as usize, w)).collect();
                 let l = fit_line(&c)?;
                 (l.rms < 1.5).then(|| {
                     let e = l.endpoints();

@@ -13,6 +13,7 @@ use glam::DVec3;
 use super::params::InitParams;
 use super::plane_fit::Moments;
 use super::unionfind::UnionFind;
+use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
 /// The plane of one planar region of one view, in world space, before association.
@@ -20,8 +21,7 @@ use crate::scene::Camera;
 pub struct LocalPlane {
     pub view: usize,
     pub region: usize,
-    pub normal: DVec3,
-    pub d: f64,
+    pub plane: Plane,
     /// Moments of all its inlier points (raw depth prior, no scale correction).
     pub moments: Moments,
     /// A few inlier points for the overlap test.
@@ -118,7 +118,7 @@ pub fn associate(locals: &[LocalPlane], views: &[ViewGeom], params: &InitParams)
 }
 
 fn camera_distance(l: &LocalPlane, views: &[ViewGeom]) -> f64 {
-    (l.normal.dot(views[l.view].camera.center()) + l.d).abs()
+    (l.plane.normal.dot(views[l.view].camera.center()) + l.plane.d).abs()
 }
 
 /// Offset between two planes measured where their points are, both ways, the larger.
@@ -146,7 +146,7 @@ fn candidate_pairs(
             if a.view == b.view {
                 continue;
             }
-            let cos = a.normal.dot(b.normal);
+            let cos = a.plane.normal.dot(b.plane.normal);
             if cos < cos_max {
                 continue;
             }
@@ -154,7 +154,14 @@ fn candidate_pairs(
                 params,
                 camera_distance(a, views).max(camera_distance(b, views)),
             );
-            let offset = offset_between(a.normal, a.d, &a.moments, b.normal, b.d, &b.moments);
+            let offset = offset_between(
+                a.plane.normal,
+                a.plane.d,
+                &a.moments,
+                b.plane.normal,
+                b.plane.d,
+                &b.moments,
+            );
             if offset > tol {
                 continue;
             }
@@ -216,8 +223,8 @@ fn compatible(
     let (Some((ni, di, _)), Some((nj, dj, _))) = (gi.plane(), gj.plane()) else {
         return false;
     };
-    let (ni, di) = orient(ni, di, locals[i].normal);
-    let (nj, dj) = orient(nj, dj, locals[j].normal);
+    let (ni, di) = orient(ni, di, locals[i].plane.normal);
+    let (nj, dj) = orient(nj, dj, locals[j].plane.normal);
     let tol = offset_tolerance(
         params,
         camera_distance(&locals[i], views).max(camera_distance(&locals[j], views)),
@@ -253,7 +260,7 @@ fn estimate_depth_scales(
                 m.merge(&locals[i].moments);
             }
             let (n, _, _) = m.plane()?;
-            Some((c, orient(n, 0.0, locals[c[0]].normal).0))
+            Some((c, orient(n, 0.0, locals[c[0]].plane.normal).0))
         })
         .collect();
     if shared.is_empty() {
@@ -340,7 +347,7 @@ fn split_disagreeing(
             };
             let (keep, off): (Vec<usize>, Vec<usize>) = members.iter().partition(|&&m| {
                 corrected[m].mean_sq_distance(g.normal, g.d).sqrt() <= params.assoc_refine_offset_m
-                    && locals[m].normal.dot(g.normal) >= cos_max
+                    && locals[m].plane.normal.dot(g.normal) >= cos_max
             });
             if off.is_empty() {
                 break;
@@ -387,7 +394,6 @@ fn refit(
 mod tests {
     use super::*;
     use crate::scene::Intrinsics;
-    use glam::DVec2;
 
     struct TestView {
         camera: Camera,
@@ -403,7 +409,7 @@ mod tests {
         let (mut depth, mut moments, mut samples) = (Vec::new(), Moments::default(), Vec::new());
         for y in 0..48 {
             for x in 0..64 {
-                let (origin, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+                let (origin, dir) = camera.ray_world(crate::model::geometry::pixel_centre(x, y));
                 let t = (wall_x - origin.x) / dir.x * scale;
                 depth.push(t as f32);
                 let p = origin + dir * t;
@@ -418,8 +424,7 @@ mod tests {
         let local = LocalPlane {
             view,
             region: 0,
-            normal,
-            d,
+            plane: Plane::new(normal, d),
             moments,
             samples,
             pixels: 64 * 48,
@@ -520,8 +525,7 @@ mod tests {
                 locals.push(LocalPlane {
                     view: v,
                     region: k,
-                    normal,
-                    d,
+                    plane: Plane::new(normal, d),
                     moments,
                     samples: Vec::new(),
                     pixels: 100,

@@ -658,7 +658,6 @@ fn merge_regions(grid: &Grid, labels: Vec<i32>, params: &InitParams) -> Vec<i32>
 mod tests {
     use super::*;
     use crate::scene::Intrinsics;
-    use glam::DVec2;
     use rand::{Rng, SeedableRng};
 
     /// Depth of a camera at the origin looking along +z into a corner: a floor below, a
@@ -675,10 +674,7 @@ mod tests {
         let k = camera.intrinsics;
         (0..k.pixel_count())
             .map(|p| {
-                let px = DVec2::new(
-                    (p % k.width as usize) as f64 + 0.5,
-                    (p / k.width as usize) as f64 + 0.5,
-                );
+                let px = crate::model::geometry::pixel_centre_at(p, k.width as usize);
                 let ray = camera.ray_camera(px);
                 let z = planes
                     .iter()

@@ -165,7 +165,7 @@ mod tests {
             .flat_map(|y| {
                 (0..320)
                     .step_by(3)
-                    .map(move |x| DVec2::new(x as f64 + 0.5, y as f64 + 0.5))
+                    .map(move |x| crate::model::geometry::pixel_centre(x, y))
             })
             .map(|p| (p, truth(p)))
             .collect();

@@ -166,8 +166,8 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
 
     let anchor: Vec<DVec3> = gt.model.planes.iter().map(plane_anchor).collect();
     let errors = |k: usize, g: usize| {
-        let n = DVec3::from(gt.model.planes[k].normal).normalize();
-        let (m, e) = (DVec3::from(result.planes[g].normal), result.planes[g].d);
+        let n = gt.model.planes[k].plane.normal.normalize();
+        let (m, e) = (result.planes[g].plane.normal, result.planes[g].plane.d);
         // Both face the cameras, so a flipped normal is a 180 degree error, not a match.
         (
             m.dot(n).clamp(-1.0, 1.0).acos().to_degrees(),
@@ -197,7 +197,7 @@ pub fn evaluate(result: &InitResult, gt: &GroundTruth, criteria: &GtCriteria) ->
             let (a, o) = errors(k, g);
             normal_errors.push(a);
             offset_errors.push(o);
-            d_errors.push((result.planes[g].d - gt.model.planes[k].d).abs());
+            d_errors.push((result.planes[g].plane.d - gt.model.planes[k].plane.d).abs());
         } else {
             normal_errors.push(180.0);
             offset_errors.push(f64::INFINITY);
@@ -271,7 +271,7 @@ fn plane_anchor(p: &crate::model::ModelPlane) -> DVec3 {
         .flat_map(|poly| poly.outer.iter().map(|&v| DVec3::from(v)))
         .collect();
     if pts.is_empty() {
-        -p.d * DVec3::from(p.normal)
+        -p.plane.d * p.plane.normal
     } else {
         pts.iter().copied().sum::<DVec3>() / pts.len() as f64
     }

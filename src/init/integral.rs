@@ -3,9 +3,10 @@
 //! planar-cell test read windows of many sizes from them, which is what makes a fixed metric
 //! window affordable at 640x480.
 
-use glam::{DMat3, DVec2, DVec3};
+use glam::{DMat3, DVec3};
 
 use super::plane_fit::Moments;
+use crate::model::geometry::pixel_centre_at;
 use crate::scene::Camera;
 
 /// Camera-frame point of every pixel with depth (zero where there is none).
@@ -16,7 +17,7 @@ pub fn camera_points(camera: &Camera, depth: &[f32]) -> Vec<DVec3> {
         .enumerate()
         .map(|(p, &z)| {
             if z > 0.0 {
-                let pixel = DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+                let pixel = pixel_centre_at(p, w);
                 camera.ray_camera(pixel) * z as f64
             } else {
                 DVec3::ZERO

@@ -33,6 +33,7 @@ use rayon::prelude::*;
 pub use params::InitParams;
 pub use result::*;
 
+use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::{Camera, Dataset, View};
 use associate::{LocalPlane, ViewGeom};
 use plane_fit::Moments;
@@ -356,7 +357,7 @@ fn correct_depth(
         .map(|(v, s)| {
             let Ok(s) = s else { return None };
             let (w, h) = (s.input.width as usize, s.input.height as usize);
-            let centre = |p: usize| glam::DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+            let centre = |p: usize| pixel_centre_at(p, w);
             let mut samples = Vec::new();
             for (r, region) in s.seg.regions.iter().enumerate() {
                 let (Some(l), Some(fit)) = (local_of_region[v][r], s.fits[r].as_ref()) else {
@@ -370,7 +371,7 @@ fn correct_depth(
                 for &i in fit.inliers.iter().step_by(2) {
                     let p = region.pixels[i as usize] as usize;
                     if let Some(z) =
-                        plane_fit::plane_depth(&s.input.camera, centre(p), plane.normal, plane.d)
+                        Plane::new(plane.normal, plane.d).pixel_depth(&s.input.camera, centre(p))
                     {
                         samples.push((centre(p), z / s.input.depth[p] as f64));
                     }
@@ -417,7 +418,7 @@ fn correct_depth(
             let w = s.input.width as usize;
             for (p, z) in s.input.depth.iter_mut().enumerate() {
                 if *z > 0.0 {
-                    let centre = glam::DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+                    let centre = pixel_centre_at(p, w);
                     *z = (*z as f64 * field.at(centre)) as f32;
                 }
             }
@@ -463,8 +464,7 @@ fn local_planes(
             locals.push(LocalPlane {
                 view: v,
                 region: r,
-                normal: fit.normal,
-                d: fit.d,
+                plane: fit.plane,
                 moments,
                 samples,
                 pixels: s.seg.regions[r].pixels.len(),
@@ -494,10 +494,8 @@ fn view_result(
         .map(|(r, reg)| {
             let n = reg.pixels.len() as f64;
             let sum = reg.pixels.iter().fold([0.0, 0.0], |a, &p| {
-                [
-                    a[0] + (p as usize % w) as f64 + 0.5,
-                    a[1] + (p as usize / w) as f64 + 0.5,
-                ]
+                let c = pixel_centre_at(p as usize, w);
+                [a[0] + c.x, a[1] + c.y]
             });
             let fit = s.fits[r].as_ref();
             Region {
@@ -505,10 +503,7 @@ fn view_result(
                 centroid: [sum[0] / n, sum[1] / n],
                 segment: reg.segment,
                 plane: plane_of(r),
-                local_plane: fit.map(|f| PlaneParams {
-                    normal: f.normal.to_array(),
-                    d: f.d,
-                }),
+                local_plane: fit.map(|f| f.plane),
                 inlier_ratio: fit.map_or(0.0, |f| f.inlier_ratio),
             }
         })
@@ -518,8 +513,7 @@ fn view_result(
             let l = local_of_region[r]?;
             Some(adjacency::RegionPlane {
                 global: assoc.global_from_local[l],
-                normal: locals[l].normal,
-                d: locals[l].d,
+                plane: locals[l].plane,
             })
         })
         .collect();
@@ -556,8 +550,7 @@ fn global_planes(assoc: &associate::Association, locals: &[LocalPlane]) -> Vec<G
             views.dedup();
             GlobalPlane {
                 id,
-                normal: g.normal.to_array(),
-                d: g.d,
+                plane: Plane::new(g.normal, g.d),
                 views,
                 pixels: g.members.iter().map(|&m| locals[m].pixels).sum(),
                 rms_m: g.rms_m,

@@ -80,10 +80,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let depth: Vec<f32> = (0..160 * 120)
             .map(|p| {
-                let ray = camera.ray_camera(glam::DVec2::new(
-                    (p % 160) as f64 + 0.5,
-                    (p / 160) as f64 + 0.5,
-                ));
+                let ray = camera.ray_camera(crate::model::geometry::pixel_centre_at(p, 160));
                 let z = d / -truth.dot(ray);
                 let noisy = z + 1.425e-3 * z * z * (rng.random::<f64>() * 2.0 - 1.0) * 1.7;
                 ((noisy / 0.01).round() * 0.01) as f32

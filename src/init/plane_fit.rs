@@ -4,31 +4,19 @@
 //! Also the point moments that let association refit planes over many regions (and apply a
 //! per-view depth scale) without keeping every point.
 
-use glam::{DMat3, DVec2, DVec3};
+use glam::{DMat3, DVec3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::params::{DepthNoise, InitParams};
+use crate::model::geometry::{pixel_centre, Plane};
 use crate::scene::Camera;
 
 /// Eq. 1: X = R_k (D(p) K^-1 u_p) + t_k, with R_k, t_k camera-to-world; here the camera stores
-/// world-to-camera, so X = R^T (D K^-1 u - t). Pixel centres are at +0.5.
+/// world-to-camera, so X = R^T (D K^-1 u - t).
 pub fn back_project(camera: &Camera, x: u32, y: u32, depth: f64) -> DVec3 {
-    let ray = camera.ray_camera(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+    let ray = camera.ray_camera(pixel_centre(x as usize, y as usize));
     camera.rotation.transpose() * (ray * depth - camera.translation)
-}
-
-/// Camera z where the ray through `pixel` meets the plane n . X + d = 0 (DESIGN's D_pi(p)),
-/// or None when the ray is parallel or the plane is behind the camera.
-pub fn plane_depth(camera: &Camera, pixel: DVec2, normal: DVec3, d: f64) -> Option<f64> {
-    let (origin, dir) = camera.ray_world(pixel);
-    let denom = normal.dot(dir);
-    if denom.abs() < 1e-12 {
-        return None;
-    }
-    // The direction has camera z = 1, so the ray parameter is the depth.
-    let t = -(normal.dot(origin) + d) / denom;
-    (t > 0.0).then_some(t)
 }
 
 /// First and second moments of a weighted point set: enough for a least-squares plane and
@@ -212,8 +200,7 @@ pub fn symmetric_eigen(m: DMat3) -> ([f64; 3], DMat3) {
 #[derive(Clone, Debug)]
 pub struct RegionFit {
     /// Facing the camera: n . C + d > 0.
-    pub normal: DVec3,
-    pub d: f64,
+    pub plane: Plane,
     /// Indices (into the points given) of the inliers of the refit plane.
     pub inliers: Vec<u32>,
     pub inlier_ratio: f64,
@@ -289,8 +276,7 @@ pub fn fit_region(
     }
     let inlier_ratio = inliers.len() as f64 / points.len() as f64;
     Some(RegionFit {
-        normal: n,
-        d,
+        plane: Plane::new(n, d),
         inliers,
         inlier_ratio,
         rms_m: rms,
@@ -300,6 +286,7 @@ pub fn fit_region(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec2;
     use rand::SeedableRng;
 
     #[test]
@@ -334,9 +321,15 @@ mod tests {
             &mut rng,
         )
         .unwrap();
-        let angle = fit.normal.dot(n_true).clamp(-1.0, 1.0).acos().to_degrees();
+        let angle = fit
+            .plane
+            .normal
+            .dot(n_true)
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
         assert!(angle < 0.5, "normal off by {angle} deg");
-        assert!((fit.d - d_true).abs() < 0.01, "d = {}", fit.d);
+        assert!((fit.plane.d - d_true).abs() < 0.01, "d = {}", fit.plane.d);
         assert!(
             (fit.inlier_ratio - 0.6).abs() < 0.05,
             "inlier ratio {}",
@@ -360,7 +353,7 @@ mod tests {
             &mut rng,
         );
         let fit = below.unwrap();
-        assert!(fit.normal.z < -0.99 && fit.d.abs() < 1e-9);
+        assert!(fit.plane.normal.z < -0.99 && fit.plane.d.abs() < 1e-9);
     }
 
     #[test]

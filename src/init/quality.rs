@@ -6,7 +6,8 @@ use glam::DVec2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{plane_fit, InitResult};
+use super::InitResult;
+use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Dataset;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -80,9 +81,9 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
             } else {
                 1.0
             };
-            let residual = |pixel: DVec2, z: f64, normal: [f64; 3], d: f64| {
-                let n = glam::DVec3::from_array(normal);
-                plane_fit::plane_depth(&view.camera, pixel, n, d)
+            let residual = |pixel: DVec2, z: f64, plane: &Plane| {
+                plane
+                    .pixel_depth(&view.camera, pixel)
                     .map_or(f64::INFINITY, |zp| (z - zp).abs())
             };
             let mut global = Vec::new();
@@ -96,14 +97,14 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
                 let Some(plane) = usize::try_from(l).ok().and_then(|l| result.planes.get(l)) else {
                     continue;
                 };
-                let pixel = DVec2::new((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
-                global.push(residual(pixel, z as f64 / scale, plane.normal, plane.d));
+                let pixel = pixel_centre_at(p, w);
+                global.push(residual(pixel, z as f64 / scale, &plane.plane));
                 let own = usize::try_from(v.labels[p])
                     .ok()
                     .and_then(|r| v.regions.get(r))
                     .and_then(|r| r.local_plane);
                 if let Some(own) = own {
-                    local.push(residual(pixel, z as f64, own.normal, own.d));
+                    local.push(residual(pixel, z as f64, &own));
                 }
             }
             let planar_pixels = global.len();

@@ -14,6 +14,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::geometry::Plane;
+
 /// Everything initialization found. Plain data with serde; views keep the dataset's order.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct InitResult {
@@ -55,29 +57,16 @@ pub struct Region {
     /// Global plane id; None when the region is not planar.
     pub plane: Option<usize>,
     /// Its own RANSAC plane from this view's raw depth prior (None if it had too few points).
-    pub local_plane: Option<PlaneParams>,
+    pub local_plane: Option<Plane>,
     /// Share of its back-projected pixels within the RANSAC threshold of `local_plane`.
     pub inlier_ratio: f64,
-}
-
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlaneParams {
-    pub normal: [f64; 3],
-    pub d: f64,
-}
-
-impl PlaneParams {
-    /// (normal, d) as the geometry helpers (`model::residual`, `three_plane_point`) take it.
-    pub fn as_tuple(&self) -> (glam::DVec3, f64) {
-        (glam::DVec3::from(self.normal), self.d)
-    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GlobalPlane {
     pub id: usize,
-    pub normal: [f64; 3],
-    pub d: f64,
+    #[serde(flatten)]
+    pub plane: Plane,
     /// Views with a region on this plane, ascending.
     pub views: Vec<usize>,
     /// Pixels of its regions over all views.
@@ -198,14 +187,8 @@ impl ViewInit {
 
 impl InitResult {
     /// The initial global planes' parameters, indexed by global plane id.
-    pub fn plane_params(&self) -> Vec<PlaneParams> {
-        self.planes
-            .iter()
-            .map(|p| PlaneParams {
-                normal: p.normal,
-                d: p.d,
-            })
-            .collect()
+    pub fn plane_params(&self) -> Vec<Plane> {
+        self.planes.iter().map(|p| p.plane).collect()
     }
 
     pub fn observation(&self, r: ObservationRef) -> &AdjacencyObservation {
@@ -220,8 +203,7 @@ impl InitResult {
                 .iter()
                 .map(|p| SummaryPlane {
                     id: p.id,
-                    normal: p.normal,
-                    d: p.d,
+                    plane: p.plane,
                     views: p.views.clone(),
                     pixels: p.pixels,
                 })
@@ -283,8 +265,8 @@ pub struct InitSummary {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SummaryPlane {
     pub id: usize,
-    pub normal: [f64; 3],
-    pub d: f64,
+    #[serde(flatten)]
+    pub plane: Plane,
     pub views: Vec<usize>,
     pub pixels: usize,
 }
@@ -370,9 +352,7 @@ impl InitResult {
                         r.plane.unwrap_or_default()
                     ));
                 }
-                let lp_ok = r
-                    .local_plane
-                    .is_none_or(|p| finite(&p.normal) && p.d.is_finite());
+                let lp_ok = r.local_plane.is_none_or(|p| p.is_finite());
                 if !finite(&r.centroid) || !r.inlier_ratio.is_finite() || !lp_ok {
                     return Err(format!("{at}.regions[{ri}] holds a non-finite number"));
                 }
@@ -441,10 +421,8 @@ impl InitResult {
             if p.id != pi {
                 return Err(format!("{at}.id is {}, expected its position {pi}", p.id));
             }
-            let n = p.normal;
-            let len2 = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
-            if !finite(&n) || !p.d.is_finite() || !p.rms_m.is_finite() || (len2 - 1.0).abs() > 1e-3
-            {
+            let len2 = p.plane.normal.length_squared();
+            if !p.plane.is_finite() || !p.rms_m.is_finite() || (len2 - 1.0).abs() > 1e-3 {
                 return Err(format!(
                     "{at} has a non-unit or non-finite normal or offset"
                 ));

@@ -24,7 +24,7 @@ impl PlaneMesh {
     pub fn from_model(model: &StructuredModel) -> Self {
         let mut mesh = PlaneMesh::default();
         for plane in &model.planes {
-            let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+            let frame = PlaneFrame::of(&plane.plane);
             for poly in &plane.polygons {
                 for [a, b, c] in frame.triangulate(poly) {
                     // Faces are wound so that their geometric normal is the plane normal.

@@ -28,8 +28,8 @@ pub struct Polygon3 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelPlane {
     pub id: usize,
-    pub normal: [f64; 3],
-    pub d: f64,
+    #[serde(flatten)]
+    pub plane: geometry::Plane,
     #[serde(default)]
     pub polygons: Vec<Polygon3>,
 }
@@ -98,8 +98,8 @@ impl StructuredModel {
     /// Checks references and numbers; the message names the first problem found.
     pub fn validate(&self) -> Result<(), String> {
         for p in &self.planes {
-            let n = glam::DVec3::from(p.normal);
-            if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
+            let n = p.plane.normal;
+            if !n.is_finite() || !p.plane.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
                 return Err(format!(
                     "plane {} has a non-unit or non-finite normal",
                     p.id
@@ -161,7 +161,7 @@ impl StructuredModel {
     /// Total polygon area of one plane (outer minus holes), in square metres.
     pub fn plane_area(&self, index: usize) -> f64 {
         let p = &self.planes[index];
-        let frame = geometry::PlaneFrame::new(p.normal.into(), p.d);
+        let frame = geometry::PlaneFrame::of(&p.plane);
         p.polygons.iter().map(|poly| frame.polygon_area(poly)).sum()
     }
 }

@@ -116,6 +116,7 @@ use rayon::prelude::*;
 
 use super::{colmap, invalid, nerfstudio, priors, threedmatch, SceneError};
 use crate::io;
+use crate::model::geometry::pixel_centre_at;
 
 const NOT_A_DATASET: &str = "not a dataset: expected transforms.json (nerfstudio), sparse/0/ \
      (COLMAP) or frame-XXXXXX.color.png with .pose.txt (3DMatch / 7-Scenes) in this folder";
@@ -239,10 +240,7 @@ impl Dataset {
                 let k = v.camera.intrinsics;
                 for (i, z) in d.iter().enumerate().step_by(97) {
                     if *z > 0.0 {
-                        let px = glam::DVec2::new(
-                            (i % k.width as usize) as f64 + 0.5,
-                            (i / k.width as usize) as f64 + 0.5,
-                        );
+                        let px = pixel_centre_at(i, k.width as usize);
                         let (o, dir) = v.camera.ray_world(px);
                         add(o + dir * *z as f64);
                     }

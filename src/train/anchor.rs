@@ -4,10 +4,11 @@
 //! coloured from the image; optionally free Gaussians from the depth prior where no plane is.
 //! It does not train anything.
 
-use glam::{DMat3, DQuat, DVec2, DVec3};
+use glam::{DMat3, DQuat, DVec3};
 
 use crate::init::InitResult;
-use crate::scene::{Camera, Dataset, View};
+use crate::model::geometry::{pixel_centre, Plane};
+use crate::scene::{Dataset, View};
 use crate::splat::{sh_coeffs, HostGaussians, SH_C0};
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -93,19 +94,6 @@ impl AnchorParams {
 pub struct Anchored {
     pub gaussians: HostGaussians,
     pub plane_ids: Vec<i32>,
-}
-
-/// Where the ray through the centre of pixel `(x, y)` meets the plane n . X + d = 0: the world
-/// point and its camera z (D_pi), or None if the plane is behind or parallel to the ray.
-pub fn pixel_on_plane(camera: &Camera, x: u32, y: u32, n: DVec3, d: f64) -> Option<(DVec3, f64)> {
-    let (origin, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
-    let denom = n.dot(dir);
-    if denom.abs() < 1e-9 {
-        return None;
-    }
-    // `dir` has camera z = 1, so the ray parameter is the camera depth.
-    let t = -(n.dot(origin) + d) / denom;
-    (t.is_finite() && t > 1e-3).then(|| (origin + dir * t, t))
 }
 
 /// A rotation whose third column is `n`: the Gaussian's shortest axis is the plane normal.
@@ -249,13 +237,14 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
             let Some(plane) = (p >= 0).then(|| init.planes.get(p as usize)).flatten() else {
                 continue;
             };
-            let n = DVec3::from_array(plane.normal).normalize();
-            let Some((mean, depth)) = pixel_on_plane(cam, x, y, n, plane.d) else {
+            let n = plane.plane.normal.normalize();
+            let centre = pixel_centre(x as usize, y as usize);
+            let Some((mean, depth)) = Plane::new(n, plane.plane.d).pixel_point(cam, centre) else {
                 continue;
             };
             // The grid spacing on the plane grows with depth and with the obliqueness of the
             // view (1 / cos along the tilt; its square root as one isotropic compromise).
-            let (_, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            let (_, dir) = cam.ray_world(centre);
             let cos = (n.dot(dir.normalize())).abs().max(0.2);
             cands.push(Candidate {
                 mean,
@@ -282,7 +271,7 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
             if plane_of[i] >= 0 || !(z.is_finite() && z > 1e-3) {
                 continue;
             }
-            let (origin, dir) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            let (origin, dir) = cam.ray_world(pixel_centre(x as usize, y as usize));
             let s = params.footprint * free_stride as f64 * z / f;
             let rgb = view.image.get_pixel(x, y).0;
             free.push((origin + dir * z, s, rgb));
@@ -291,7 +280,7 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
     let normals: Vec<DVec3> = init
         .planes
         .iter()
-        .map(|p| DVec3::from_array(p.normal).normalize())
+        .map(|p| p.plane.normal.normalize())
         .collect();
     for c in thin_per_plane(cands, &normals, params.cell) {
         let s = params.footprint * c.spacing;
@@ -334,7 +323,7 @@ pub fn anchored_gaussians(dataset: &Dataset, init: &InitResult, params: &AnchorP
 mod tests {
     use super::*;
     use crate::init::{GlobalPlane, Region, ViewInit};
-    use crate::scene::{Intrinsics, View};
+    use crate::scene::{Camera, Intrinsics, View};
     use glam::Vec3;
 
     /// One 16x12 view looking down +y at a wall y = 3 (plane n = (0,-1,0), d = 3), every pixel
@@ -378,8 +367,7 @@ mod tests {
             }],
             planes: vec![GlobalPlane {
                 id: 0,
-                normal: [0.0, -1.0, 0.0],
-                d: 3.0,
+                plane: Plane::new(DVec3::NEG_Y, 3.0),
                 ..Default::default()
             }],
             ..Default::default()
@@ -465,7 +453,7 @@ mod tests {
     #[test]
     fn skipped_views_and_planes_behind_the_camera_give_no_gaussians() {
         let (ds, mut init) = wall_scene();
-        init.planes[0].d = -3.0; // y = -3: behind the camera
+        init.planes[0].plane.d = -3.0; // y = -3: behind the camera
         assert!(anchored_gaussians(&ds, &init, &AnchorParams::default())
             .gaussians
             .is_empty());

@@ -128,7 +128,7 @@ fn check_header(h: &Header, path: &Path, planes: usize) -> Result<(), TrainError
         ));
     }
     for (i, p) in h.planes.iter().enumerate() {
-        let finite = p.normal.iter().all(|x| x.is_finite()) && p.d.is_finite();
+        let finite = p.plane.is_finite();
         if p.id != i || !finite || p.merged_into.is_some_and(|m| m >= planes) {
             return Err(bad(
                 path,

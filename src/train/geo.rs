@@ -8,9 +8,10 @@
 //! This is the CPU reference (f64); the trainer runs the same loss on the GPU (`geo_gpu`), and
 //! tests hold the two together.
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 
-use super::topo::{Plane, PlaneGrad};
+use super::topo::PlaneGrad;
+use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 use crate::splat::IMAGE_CHANNELS;
 
@@ -24,15 +25,9 @@ pub fn plane_depth(cam: &Camera, plane_of_pixel: &[i32], planes: &[Plane]) -> Ve
             if p < 0 {
                 return 0.0;
             }
-            let pl = planes[p as usize];
-            let (o, r) = cam.ray_world(DVec2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5));
-            let den = pl.n.dot(r);
-            let t = -(pl.n.dot(o) + pl.d) / den;
-            if den.abs() > 1e-9 && t.is_finite() && t > 1e-3 {
-                t as f32
-            } else {
-                0.0
-            }
+            planes[p as usize]
+                .pixel_depth(cam, pixel_centre_at(i, w))
+                .map_or(0.0, |t| t as f32)
         })
         .collect()
 }
@@ -102,11 +97,13 @@ pub fn geo_loss(
             continue;
         }
         let pl = planes[p as usize];
-        let (_, r) = cam.ray_world(DVec2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5));
-        let den = pl.n.dot(r);
-        let t = -(pl.n.dot(c) + pl.d) / den;
-        if den.abs() > 1e-9 && t.is_finite() && t > 1e-3 && image[i * IMAGE_CHANNELS + 7] > 0.05 {
-            px.push((i, t, r, den));
+        let q = pixel_centre_at(i, w);
+        let (_, r) = cam.ray_world(q);
+        let Some(t) = pl.pixel_depth(cam, q) else {
+            continue;
+        };
+        if image[i * IMAGE_CHANNELS + 7] > 0.05 {
+            px.push((i, t, r, pl.normal.dot(r)));
             residuals[p as usize].push((image[i * IMAGE_CHANNELS + 3] as f64 - t).abs());
         }
     }
@@ -151,7 +148,7 @@ pub fn geo_loss(
             d: g_dpi * (-1.0 / den),
         };
         let flip = if den < 0.0 { 1.0 } else { -1.0 };
-        let npi = pl.n * flip;
+        let npi = pl.normal * flip;
         // The rendered normal is alpha-weighted, like the depth before its division: compare
         // N / alpha, or every pixel short of full alpha would pull the plane's normal toward
         // the sign vector of its components.
@@ -209,7 +206,7 @@ mod tests {
         );
         let labels: Vec<i32> = (0..48).map(|i| if i % 5 == 0 { -1 } else { 0 }).collect();
         let planes = vec![Plane {
-            n: DVec3::new(0.1, -1.0, 0.05).normalize(),
+            normal: DVec3::new(0.1, -1.0, 0.05).normalize(),
             d: 3.0,
         }];
         let image: Vec<f32> = (0..48 * IMAGE_CHANNELS)
@@ -240,8 +237,13 @@ mod tests {
         for k in 0..3 {
             let mut e = DVec3::ZERO;
             e[k] = eps;
-            let fd =
-                (loss(Plane { n: p.n + e, ..p }) - loss(Plane { n: p.n - e, ..p })) / (2.0 * eps);
+            let fd = (loss(Plane {
+                normal: p.normal + e,
+                ..p
+            }) - loss(Plane {
+                normal: p.normal - e,
+                ..p
+            })) / (2.0 * eps);
             assert!(
                 (fd - g[0].n[k]).abs() < 2e-2 * fd.abs().max(0.1),
                 "dn{k}: {} vs {fd}",
@@ -346,7 +348,7 @@ mod tests {
     #[test]
     fn a_normal_rendered_at_partial_alpha_matches_its_plane() {
         let (cam, labels, planes, mut image) = setup();
-        let n = planes[0].n;
+        let n = planes[0].normal;
         for px in image.chunks_exact_mut(IMAGE_CHANNELS) {
             let a = 0.7;
             px[7] = a;

@@ -7,9 +7,10 @@
 use glam::DVec3;
 
 use super::geo::{GeoLoss, GeoParams};
-use super::topo::{Plane, PlaneGrad};
+use super::topo::PlaneGrad;
 use crate::gpu::WORKGROUP_SIZE;
 use crate::gpu::{bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource};
+use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
 const SOURCE: ShaderSource = ShaderSource {
@@ -154,8 +155,13 @@ impl GpuGeoLoss {
         let plane_data: Vec<[f32; 4]> = planes
             .iter()
             .map(|p| {
-                let s = p.n.dot(c) + p.d;
-                [p.n.x as f32, p.n.y as f32, p.n.z as f32, s as f32]
+                let s = p.normal.dot(c) + p.d;
+                [
+                    p.normal.x as f32,
+                    p.normal.y as f32,
+                    p.normal.z as f32,
+                    s as f32,
+                ]
             })
             .collect();
         let q = &ctx.queue;

@@ -2,14 +2,13 @@
 //! the viewer's snapshot, held-out PSNR (on all pixels and on the plane pixels), how far the
 //! planes moved, plane depth and the finiteness check.
 
-use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::image_loss::psnr_where;
 use super::planes::PlaneState;
-use super::topo::Plane;
 use super::trainer::{AdjacencyStats, Snapshot, Trainer};
 use super::TrainError;
+use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
 impl Trainer {
@@ -98,9 +97,9 @@ impl Trainer {
             if !now.active {
                 continue;
             }
-            let (n0, n1) = (DVec3::from_array(old.normal), DVec3::from_array(now.normal));
+            let (n0, n1) = (old.plane.normal, now.plane.normal);
             turns.push(n0.dot(n1).clamp(-1.0, 1.0).acos().to_degrees());
-            shifts.push((n0.dot(*c) + old.d).abs());
+            shifts.push((n0.dot(*c) + old.plane.d).abs());
         }
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
@@ -135,10 +134,7 @@ impl Trainer {
             && h.log_scales.iter().flatten().all(|v| v.is_finite())
             && h.logit_opacities.iter().all(|v| v.is_finite())
             && h.sh.iter().all(|v| v.is_finite())
-            && self
-                .planes
-                .iter()
-                .all(|p| p.normal.iter().all(|v| v.is_finite()) && p.d.is_finite())
+            && self.planes.iter().all(|p| p.plane.is_finite())
     }
 }
 

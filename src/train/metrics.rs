@@ -9,9 +9,8 @@ use std::collections::HashMap;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::topo::Plane;
-use super::trainer::ray_plane_depth;
 use super::{TrainError, Trainer};
+use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Dataset;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -51,20 +50,17 @@ fn true_depth(ds: &Dataset, t: &Trainer, v: usize) -> Option<Vec<f32>> {
     let ids = gt.plane_ids.get(v)?.as_ref()?;
     let cam = t.camera(v);
     let w = cam.intrinsics.width as usize;
-    let planes: HashMap<usize, (DVec3, f64)> = gt
-        .model
-        .planes
-        .iter()
-        .map(|p| (p.id, (DVec3::from_array(p.normal), p.d)))
-        .collect();
+    let planes: HashMap<usize, Plane> = gt.model.planes.iter().map(|p| (p.id, p.plane)).collect();
     Some(
         ids.iter()
             .enumerate()
             .map(|(i, &g)| {
-                let Some(&(n, d)) = (g >= 0).then(|| planes.get(&(g as usize))).flatten() else {
+                let Some(plane) = (g >= 0).then(|| planes.get(&(g as usize))).flatten() else {
                     return 0.0;
                 };
-                ray_plane_depth(cam, i % w, i / w, n, d).unwrap_or(0.0) as f32
+                plane
+                    .pixel_depth(cam, pixel_centre_at(i, w))
+                    .map_or(0.0, |z| z as f32)
             })
             .collect(),
     )
@@ -127,7 +123,7 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
         .model
         .planes
         .iter()
-        .map(|p| (p.id, (DVec3::from_array(p.normal), p.d)))
+        .map(|p| (p.id, (p.plane.normal, p.plane.d)))
         .collect();
     let (mut ang, mut off) = (Vec::new(), Vec::new());
     for (p, s) in t.planes().iter().enumerate() {
@@ -137,7 +133,7 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
         let Some(&(gn, gd)) = gt_planes.get(&(g as usize)) else {
             continue;
         };
-        let (mut n, mut d) = (DVec3::from_array(s.normal), s.d);
+        let (mut n, mut d) = (s.plane.normal, s.plane.d);
         if n.dot(gn) < 0.0 {
             n = -n;
             d = -d;
@@ -179,11 +175,12 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
             continue;
         };
         // The same orientation as the trained plane, so that signed distances keep their side.
-        let s = if plane.n.dot(gn) < 0.0 { -1.0 } else { 1.0 };
-        *plane = Plane {
-            n: gn * s,
-            d: gd * s,
+        let s = if plane.normal.dot(gn) < 0.0 {
+            -1.0
+        } else {
+            1.0
         };
+        *plane = Plane::new(gn * s, gd * s);
     }
     let floor: Vec<f64> = t
         .adjacency_stats_with(&with_gt)

@@ -6,26 +6,18 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::topo::Plane;
+use crate::model::geometry::Plane;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlaneState {
     /// The global plane id from initialization.
     pub id: usize,
-    pub normal: [f64; 3],
-    pub d: f64,
+    /// Its current parameters (the checkpoint stores them as `normal` and `d` beside `id`).
+    #[serde(flatten)]
+    pub plane: Plane,
     pub active: bool,
     /// Set when merged: the plane that took it over.
     pub merged_into: Option<usize>,
-}
-
-impl PlaneState {
-    pub fn plane(&self) -> Plane {
-        Plane {
-            n: DVec3::from_array(self.normal),
-            d: self.d,
-        }
-    }
 }
 
 /// The plane an id stands for now: itself, the plane it was merged into, or None if pruned.
@@ -44,15 +36,9 @@ pub fn resolve(planes: &[PlaneState], mut p: usize) -> Option<usize> {
 /// parameters; a merged plane takes those of the plane that absorbed it, so its regions and
 /// adjacencies follow it (assembly then sees the two as parallel, never as an edge); a pruned
 /// plane keeps its last ones.
-pub fn plane_params(planes: &[PlaneState]) -> Vec<crate::init::PlaneParams> {
+pub fn plane_params(planes: &[PlaneState]) -> Vec<Plane> {
     (0..planes.len())
-        .map(|i| {
-            let p = &planes[resolve(planes, i).unwrap_or(i)];
-            crate::init::PlaneParams {
-                normal: p.normal,
-                d: p.d,
-            }
-        })
+        .map(|i| planes[resolve(planes, i).unwrap_or(i)].plane)
         .collect()
 }
 
@@ -100,8 +86,8 @@ pub fn control(
             if !planes[b].active {
                 continue;
             }
-            let (pa, pb) = (planes[a].plane(), planes[b].plane());
-            if pa.n.dot(pb.n) < cos_max || (pa.d - pb.d).abs() > max_offset {
+            let (pa, pb) = (planes[a].plane, planes[b].plane);
+            if pa.normal.dot(pb.normal) < cos_max || (pa.d - pb.d).abs() > max_offset {
                 continue;
             }
             // Overlap: their Gaussians' boxes, grown by the offset tolerance, intersect (two
@@ -115,9 +101,8 @@ pub fn control(
             }
             let (ca, cb) = (count(plane_ids, a) as f64, count(plane_ids, b) as f64);
             let t = if ca + cb > 0.0 { cb / (ca + cb) } else { 0.5 };
-            let n = (pa.n * (1.0 - t) + pb.n * t).normalize();
-            planes[a].normal = n.to_array();
-            planes[a].d = pa.d * (1.0 - t) + pb.d * t;
+            let n = (pa.normal * (1.0 - t) + pb.normal * t).normalize();
+            planes[a].plane = Plane::new(n, pa.d * (1.0 - t) + pb.d * t);
             planes[b].active = false;
             planes[b].merged_into = Some(a);
             for q in plane_ids.iter_mut() {
@@ -149,8 +134,7 @@ mod tests {
     fn state(id: usize, n: [f64; 3], d: f64) -> PlaneState {
         PlaneState {
             id,
-            normal: n,
-            d,
+            plane: Plane::new(DVec3::from_array(n), d),
             active: true,
             merged_into: None,
         }
@@ -163,7 +147,7 @@ mod tests {
             state(1, [0.0, 0.01, 1.0], 0.005),
             state(2, [1.0, 0.0, 0.0], -1.0),
         ];
-        planes[1].normal = DVec3::from_array(planes[1].normal).normalize().to_array();
+        planes[1].plane.normal = planes[1].plane.normal.normalize();
         let mut means = Vec::new();
         let mut ids = Vec::new();
         for k in 0..20 {

@@ -6,15 +6,9 @@
 
 use glam::DVec3;
 
-use crate::model::residual::{line_image, residual_of};
+use crate::model::geometry::{LineImage, Plane};
+use crate::model::residual::residual_of;
 use crate::scene::Camera;
-
-/// World-space plane n . X + d = 0.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Plane {
-    pub n: DVec3,
-    pub d: f64,
-}
 
 /// dL/dn and dL/dd of one plane.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -50,7 +44,7 @@ pub fn topo_term(
     boundary: &[[u32; 2]],
     tau: f64,
 ) -> Option<TopoTerm> {
-    let li = line_image(cam, (pi.n, pi.d), (pj.n, pj.d))?;
+    let li = LineImage::of_planes(cam, &pi, &pj)?;
     let res = residual_of(&li, boundary)?;
     let (l, norm) = (li.l, li.norm);
     let mut dmu_dl = DVec3::ZERO;
@@ -103,11 +97,11 @@ mod tests {
     fn planes() -> (Plane, Plane) {
         (
             Plane {
-                n: DVec3::new(-1.0, 0.0, 0.0),
+                normal: DVec3::new(-1.0, 0.0, 0.0),
                 d: 5.0,
             },
             Plane {
-                n: DVec3::new(0.0, -1.0, 0.0),
+                normal: DVec3::new(0.0, -1.0, 0.0),
                 d: 4.0,
             },
         )
@@ -150,13 +144,9 @@ mod tests {
             boundary: boundary(&cam, 3.0),
             ..Default::default()
         };
-        let params = |p: Plane| crate::init::PlaneParams {
-            normal: p.n.to_array(),
-            d: p.d,
-        };
         let t = topo_term(&cam, a, b, &obs.boundary, 50.0).unwrap();
-        let asm = crate::assemble::verify::observation_mu(&cam, &params(a), &params(b), &obs);
-        let app = crate::app::topology::edge_stats(&cam, &params(a), &params(b), &obs).unwrap();
+        let asm = crate::assemble::verify::observation_mu(&cam, &a, &b, &obs);
+        let app = crate::app::topology::edge_stats(&cam, &a, &b, &obs).unwrap();
         assert!(t.mu > 2.0, "mu {}", t.mu);
         assert_eq!(asm, Some(t.mu));
         assert_eq!((app.mu, app.sigma2, app.w), (t.mu, t.sigma2, t.w));
@@ -166,11 +156,11 @@ mod tests {
     fn parallel_planes_have_no_line() {
         let cam = camera();
         let a = Plane {
-            n: DVec3::X,
+            normal: DVec3::X,
             d: -1.0,
         };
         let b = Plane {
-            n: DVec3::X,
+            normal: DVec3::X,
             d: -2.0,
         };
         assert!(topo_term(&cam, a, b, &[[10, 10]], 50.0).is_none());
@@ -183,7 +173,7 @@ mod tests {
         // A boundary off the line, so mu is smooth around the planes.
         let b_px = boundary(&cam, 5.0);
         let a = Plane {
-            n: (a.n + DVec3::new(0.0, 0.05, 0.02)).normalize(),
+            normal: (a.normal + DVec3::new(0.0, 0.05, 0.02)).normalize(),
             d: 5.1,
         };
         let t = topo_term(&cam, a, b, &b_px, 50.0).unwrap();
@@ -198,11 +188,33 @@ mod tests {
         for k in 0..3 {
             let mut e = DVec3::ZERO;
             e[k] = eps;
-            let fd =
-                (mu(Plane { n: a.n + e, ..a }, b) - mu(Plane { n: a.n - e, ..a }, b)) / (2.0 * eps);
+            let fd = (mu(
+                Plane {
+                    normal: a.normal + e,
+                    ..a
+                },
+                b,
+            ) - mu(
+                Plane {
+                    normal: a.normal - e,
+                    ..a
+                },
+                b,
+            )) / (2.0 * eps);
             check(t.dmu_di.n[k], fd, "dmu/dn_i");
-            let fd =
-                (mu(a, Plane { n: b.n + e, ..b }) - mu(a, Plane { n: b.n - e, ..b })) / (2.0 * eps);
+            let fd = (mu(
+                a,
+                Plane {
+                    normal: b.normal + e,
+                    ..b
+                },
+            ) - mu(
+                a,
+                Plane {
+                    normal: b.normal - e,
+                    ..b
+                },
+            )) / (2.0 * eps);
             check(t.dmu_dj.n[k], fd, "dmu/dn_j");
         }
         let fd =

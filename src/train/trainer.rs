@@ -9,7 +9,7 @@
 //! only their sums and the planes' gradients are read back. On a CPU adapter L_geo runs on the
 //! CPU instead (`TrainConfig::geo_device`), on the image read back once.
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -19,10 +19,11 @@ use super::config::{LossDevice, TrainConfig};
 use super::geo_gpu::GpuGeoLoss;
 use super::image_loss_gpu::GpuRgbLoss;
 use super::planes::{control, resolve, ControlReport, PlaneState};
-use super::topo::{topo_term, Plane, PlaneGrad, TopoTerm};
+use super::topo::{topo_term, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
 use crate::gpu::GpuContext;
 use crate::init::InitResult;
+use crate::model::geometry::Plane;
 use crate::scene::{Camera, Dataset};
 use crate::splat::{
     GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderImages, RenderOptions,
@@ -254,8 +255,7 @@ impl Trainer {
             .iter()
             .map(|p| PlaneState {
                 id: p.id,
-                normal: DVec3::from_array(p.normal).normalize().to_array(),
-                d: p.d,
+                plane: Plane::new(p.plane.normal.normalize(), p.plane.d),
                 active: true,
                 merged_into: None,
             })
@@ -389,7 +389,7 @@ impl Trainer {
 
     /// Current planes as `Plane`s, indexed by init id (inactive ones included, unused).
     pub(super) fn current_planes(&self) -> Vec<Plane> {
-        self.planes.iter().map(|p| p.plane()).collect()
+        self.planes.iter().map(|p| p.plane).collect()
     }
 
     /// A view's plane per pixel after plane control.
@@ -539,12 +539,4 @@ impl Trainer {
             Some((o, i, j, t))
         })
     }
-}
-
-/// The pixel ray's depth to a plane, for metrics (None behind or parallel).
-pub fn ray_plane_depth(cam: &Camera, x: usize, y: usize, n: DVec3, d: f64) -> Option<f64> {
-    let (o, r) = cam.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
-    let den = n.dot(r);
-    let t = -(n.dot(o) + d) / den;
-    (den.abs() > 1e-9 && t.is_finite() && t > 1e-3).then_some(t)
 }

@@ -7,6 +7,7 @@ use glam::DVec3;
 use super::planes::resolve;
 use super::topo::PlaneGrad;
 use super::trainer::Trainer;
+use crate::model::geometry::Plane;
 use crate::splat::{GaussianBuffers, GaussianGrads, HostGrads};
 
 impl Trainer {
@@ -107,7 +108,7 @@ impl Trainer {
                 if k > 0 {
                     s / k as f64
                 } else {
-                    -p.d * DVec3::from_array(p.normal)
+                    -p.plane.d * p.plane.normal
                 }
             })
             .collect()
@@ -124,11 +125,11 @@ impl Trainer {
         let mut params: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
         let mut g: Vec<f64> = Vec::with_capacity(4 * self.planes.len());
         for ((p, gr), &pc) in self.planes.iter().zip(grads).zip(&pivots) {
-            let n = DVec3::from_array(p.normal);
+            let n = p.plane.normal;
             let gn = gr.n - gr.d * pc;
             // Only the tangential part moves a unit normal.
             let gn = gn - n * gn.dot(n);
-            params.extend_from_slice(&[n.x, n.y, n.z, p.d + n.dot(pc)]);
+            params.extend_from_slice(&[n.x, n.y, n.z, p.plane.d + n.dot(pc)]);
             g.extend_from_slice(&[gn.x, gn.y, gn.z, gr.d]);
         }
         let (ln, ld) = (
@@ -145,8 +146,7 @@ impl Trainer {
                 continue;
             }
             let n = n.normalize();
-            p.normal = n.to_array();
-            p.d = a[3] - n.dot(pivots[k]);
+            p.plane = Plane::new(n, a[3] - n.dot(pivots[k]));
         }
     }
 

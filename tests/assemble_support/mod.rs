@@ -7,7 +7,8 @@
 use glam::DVec3;
 use topogs::assemble::testing::{exact_init, planes_of};
 use topogs::assemble::{assemble, AssembleParams, Assembly, Decisions};
-use topogs::init::{InitParams, InitResult, PlaneParams};
+use topogs::init::{InitParams, InitResult};
+use topogs::model::geometry::Plane;
 use topogs::model::StructuredModel;
 use topogs::scene::synthetic::{generate, SceneSpec};
 use topogs::scene::{Camera, Dataset};
@@ -15,7 +16,7 @@ use topogs::scene::{Camera, Dataset};
 pub struct Exact {
     pub dataset: Dataset,
     pub gt: StructuredModel,
-    pub planes: Vec<PlaneParams>,
+    pub planes: Vec<Plane>,
     pub init: InitResult,
     pub cameras: Vec<Camera>,
 }
@@ -227,8 +228,8 @@ pub fn inferable_vertices(ds: &Dataset, init: &InitResult, obs: &Observed, near:
         .collect()
 }
 
-fn plane_seen_near(ds: &Dataset, plane: &PlaneParams, p: usize, x: DVec3, near: f64) -> bool {
-    let n = DVec3::from(plane.normal);
+fn plane_seen_near(ds: &Dataset, plane: &Plane, p: usize, x: DVec3, near: f64) -> bool {
+    let n = plane.normal;
     ds.views.iter().enumerate().any(|(view, v)| {
         let cam = &v.camera;
         let Some(ids) = ds.gt.as_ref().unwrap().plane_ids[view].as_ref() else {

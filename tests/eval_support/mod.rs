@@ -10,6 +10,8 @@
 
 use std::collections::HashSet;
 
+use glam::DVec3;
+use topogs::model::geometry::Plane;
 use topogs::model::{ModelEdge, ModelPlane, ModelVertex, Polygon3, StructuredModel};
 
 pub const ROOM: [f64; 3] = [5.0, 4.0, 2.6];
@@ -66,8 +68,7 @@ pub fn box_room() -> StructuredModel {
             }
             model.planes.push(ModelPlane {
                 id,
-                normal,
-                d,
+                plane: Plane::new(DVec3::from(normal), d),
                 polygons: vec![polygon],
             });
             room_face[axis][side] = id;
@@ -95,8 +96,7 @@ pub fn box_room() -> StructuredModel {
             let outer = face_rect(axis, value, BOX_LO, BOX_HI);
             model.planes.push(ModelPlane {
                 id,
-                normal,
-                d,
+                plane: Plane::new(DVec3::from(normal), d),
                 polygons: vec![Polygon3 {
                     outer,
                     holes: vec![],
@@ -159,13 +159,13 @@ fn add_cuboid_topology(
 pub fn shift_planes(model: &StructuredModel, delta: f64) -> StructuredModel {
     let mut out = model.clone();
     for p in &mut out.planes {
-        let n = p.normal;
+        let n = p.plane.normal;
         let shift = |q: &mut [f64; 3]| (0..3).for_each(|a| q[a] += delta * n[a]);
         for poly in &mut p.polygons {
             poly.outer.iter_mut().for_each(shift);
             poly.holes.iter_mut().flatten().for_each(shift);
         }
-        p.d -= delta;
+        p.plane.d -= delta;
     }
     out
 }

@@ -88,7 +88,7 @@ fn frustum_on_plane(camera: &Camera, frame: &PlaneFrame) -> Vec<(DVec2, f64)> {
 
 /// The plane's polygons (its frame's 2D coordinates) that `camera` sees.
 pub fn visible_in_view(world: &World, plane: &ModelPlane, camera: &Camera) -> MultiPolygon<f64> {
-    let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+    let frame = PlaneFrame::of(&plane.plane);
     let c = camera.center();
     let hc = frame.distance(c);
     let empty = MultiPolygon::new(vec![]);
@@ -176,7 +176,7 @@ fn union_all(mut parts: Vec<MultiPolygon<f64>>) -> MultiPolygon<f64> {
 /// The union of what `cameras` see of the plane, as world polygons (pieces under a square
 /// millimetre dropped).
 pub fn observed_region(world: &World, plane: &ModelPlane, cameras: &[&Camera]) -> Vec<Polygon3> {
-    let frame = PlaneFrame::new(plane.normal.into(), plane.d);
+    let frame = PlaneFrame::of(&plane.plane);
     let seen: Vec<MultiPolygon<f64>> = cameras
         .iter()
         .map(|cam| visible_in_view(world, plane, cam))

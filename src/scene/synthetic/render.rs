@@ -1,12 +1,13 @@
 //! The CPU ray caster (rayon, one ray per pixel centre): RGB under simple Lambertian lighting,
 //! camera-z depth, world normals and the ground-truth plane id of every pixel.
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
 use super::texture::Material;
 use super::truth::Truth;
 use super::world::{point_in_ring, World};
+use crate::model::geometry::pixel_centre;
 use crate::scene::Camera;
 
 /// Exact per-pixel buffers of one view, row-major.
@@ -34,7 +35,7 @@ fn plane_of_hit(truth: &Truth, face: usize, point: DVec3) -> i32 {
             .iter()
             .find(|&&p| {
                 let plane = &truth.model.planes[p];
-                let f = crate::model::geometry::PlaneFrame::new(plane.normal.into(), plane.d);
+                let f = crate::model::geometry::PlaneFrame::of(&plane.plane);
                 let q = f.to_2d(point);
                 plane
                     .polygons
@@ -56,7 +57,7 @@ pub fn render(world: &World, truth: &Truth, camera: &Camera, light: DVec3) -> Re
         .map(|y| {
             (0..w)
                 .map(|x| {
-                    let (o, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+                    let (o, dir) = camera.ray_world(pixel_centre(x, y));
                     let Some(hit) = world.intersect(o, dir) else {
                         return (None, -1);
                     };

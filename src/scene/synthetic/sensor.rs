@@ -14,13 +14,13 @@
 //! only beyond about 60 degrees, where this model drops pixels with a growing probability
 //! anyway.
 
-use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::noise::normal;
 use super::render::Render;
 use super::spec::SensorSpec;
+use crate::model::geometry::pixel_centre;
 use crate::scene::Camera;
 
 /// A relative depth jump between neighbours above this is a discontinuity (not a steep plane:
@@ -76,7 +76,7 @@ pub fn depth(r: &Render, camera: &Camera, s: &SensorSpec, seed: u64) -> Vec<f32>
             if zm < s.min_range_m || zm > s.max_range_m {
                 continue;
             }
-            let (_, dir) = camera.ray_world(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            let (_, dir) = camera.ray_world(pixel_centre(x, y));
             let cos = (r.normal[i].dot(dir).abs() / dir.length()).min(1.0);
             let p_grazing = if g1 > g0 {
                 ((cos.acos() - g0) / (g1 - g0)).clamp(0.0, 1.0)
@@ -153,7 +153,7 @@ fn shadowed(depth: &[f32], w: usize, h: usize, bf: f64) -> Vec<bool> {
         for x in (0..w).rev() {
             let z = depth[y * w + x] as f64;
             let inv = if z > 0.0 { 1.0 / z } else { 0.0 };
-            let g = inv - (x as f64 + 0.5) / bf;
+            let g = inv - pixel_centre(x, y).x / bf;
             out[y * w + x] = best > g + SHADOW_EPS;
             best = best.max(g);
         }

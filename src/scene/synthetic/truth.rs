@@ -8,7 +8,7 @@ use geo::{BooleanOps, Coord, LineString, MultiPolygon, Polygon};
 use glam::{DMat3, DVec2, DVec3};
 
 use super::world::{point_in_ring, ring_distance, Surface, World};
-use crate::model::geometry::{two_plane_line, PlaneFrame};
+use crate::model::geometry::{Line3, PlaneFrame};
 use crate::model::{ModelEdge, ModelPlane, ModelVertex, StructuredModel};
 
 /// Coordinates agree to this (metres) when deciding coincidence; the geometry is exact up to
@@ -99,8 +99,7 @@ pub fn build(world: &World) -> Truth {
             let id = planes.len();
             planes.push(ModelPlane {
                 id,
-                normal: frame.normal.to_array(),
-                d: frame.d,
+                plane: frame.plane(),
                 polygons: vec![frame.from_geo(poly)],
             });
             plane_is_wall.push(matches!(world.faces[i].surface, Surface::Wall(_)));
@@ -122,7 +121,7 @@ pub fn build(world: &World) -> Truth {
 }
 
 fn frame_of(p: &ModelPlane) -> PlaneFrame {
-    PlaneFrame::new(p.normal.into(), p.d)
+    PlaneFrame::of(&p.plane)
 }
 
 fn rings(p: &ModelPlane) -> impl Iterator<Item = &Vec<[f64; 3]>> {
@@ -205,9 +204,9 @@ fn intersect_intervals(a: &[(f64, f64)], b: &[(f64, f64)]) -> Vec<(f64, f64)> {
 fn planes_point(planes: &[ModelPlane], ids: &[usize], guess: DVec3) -> DVec3 {
     let (mut a, mut b) = (DMat3::ZERO, DVec3::ZERO);
     for &i in ids {
-        let n = DVec3::from(planes[i].normal);
+        let n = planes[i].plane.normal;
         a += DMat3::from_cols(n * n.x, n * n.y, n * n.z);
-        b += -planes[i].d * n;
+        b += -planes[i].plane.d * n;
     }
     if a.determinant().abs() < 1e-9 {
         return guess;
@@ -223,7 +222,11 @@ fn edges_and_vertices(planes: &[ModelPlane]) -> (Vec<ModelEdge>, Vec<ModelVertex
     for i in 0..planes.len() {
         for j in i + 1..planes.len() {
             let (fi, fj) = (frame_of(&planes[i]), frame_of(&planes[j]));
-            let Some((origin, dir)) = two_plane_line((fi.normal, fi.d), (fj.normal, fj.d)) else {
+            let Some(Line3 {
+                point: origin,
+                direction: dir,
+            }) = fi.plane().meet(&fj.plane())
+            else {
                 continue;
             };
             let shared = intersect_intervals(

@@ -160,12 +160,13 @@ impl World {
     pub fn intersect(&self, origin: DVec3, dir: DVec3) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         for (i, f) in self.faces.iter().enumerate() {
-            let denom = f.frame.normal.dot(dir);
             // Back faces are skipped: a camera outside every box never sees one from behind.
-            if denom >= -1e-12 {
+            if f.frame.normal.dot(dir) >= 0.0 {
                 continue;
             }
-            let t = -f.frame.distance(origin) / denom;
+            let Some(t) = f.frame.plane().ray_param(origin, dir) else {
+                continue;
+            };
             if t <= 1e-9 || best.is_some_and(|b| t >= b.t) {
                 continue;
             }

@@ -1,11 +1,12 @@
 //! Plane frames (world <-> 2D plane coordinates), polygon area and triangulation of polygons
-//! with holes. Shared by ground truth, assembly, export and evaluation so that all of them
-//! measure and tessellate a plane the same way.
+//! with holes, so that ground truth, assembly, export and evaluation measure and tessellate a
+//! plane the same way.
 
 use geo::{Coord, LineString, Polygon, TriangulateEarcut};
 use glam::{DVec2, DVec3};
 
-use super::Polygon3;
+use super::Plane;
+use crate::model::Polygon3;
 
 /// An orthonormal frame on the plane n . x + d = 0: origin = the point nearest the world
 /// origin, axes u and v with u x v = n, so that 2D polygons keep their orientation.
@@ -19,6 +20,10 @@ pub struct PlaneFrame {
 }
 
 impl PlaneFrame {
+    pub fn of(plane: &Plane) -> Self {
+        Self::new(plane.normal, plane.d)
+    }
+
     pub fn new(normal: DVec3, d: f64) -> Self {
         let n = normal.normalize();
         // The helper axis is the world axis least aligned with n, so u never degenerates.
@@ -51,7 +56,11 @@ impl PlaneFrame {
     }
 
     pub fn distance(&self, p: DVec3) -> f64 {
-        self.normal.dot(p) + self.d
+        self.plane().signed_distance(p)
+    }
+
+    pub fn plane(&self) -> Plane {
+        Plane::new(self.normal, self.d)
     }
 
     pub fn ring_to_2d(&self, ring: &[[f64; 3]]) -> Vec<DVec2> {
@@ -124,28 +133,6 @@ pub fn shoelace(ring: &[DVec2]) -> f64 {
         * 0.5
 }
 
-/// The point where three planes meet, or None when they are (nearly) dependent.
-pub fn three_plane_point(planes: [(DVec3, f64); 3]) -> Option<DVec3> {
-    let [(n1, d1), (n2, d2), (n3, d3)] = planes;
-    let det = n1.dot(n2.cross(n3));
-    if det.abs() < 1e-9 {
-        return None;
-    }
-    Some((-d1 * n2.cross(n3) - d2 * n3.cross(n1) - d3 * n1.cross(n2)) / det)
-}
-
-/// The intersection line of two planes as (a point on it, unit direction), or None if parallel.
-pub fn two_plane_line(a: (DVec3, f64), b: (DVec3, f64)) -> Option<(DVec3, DVec3)> {
-    let dir = a.0.cross(b.0);
-    let len2 = dir.length_squared();
-    if len2 < 1e-12 {
-        return None;
-    }
-    // The point on the line nearest the origin solves n_a.x = -d_a, n_b.x = -d_b, dir.x = 0.
-    let p = three_plane_point([a, b, (dir / len2.sqrt(), 0.0)])?;
-    Some((p, dir / len2.sqrt()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,12 +168,5 @@ mod tests {
             .map(|[a, b, c]| 0.5 * (*b - *a).cross(*c - *a).length())
             .sum();
         assert!((area - 3.75).abs() < 1e-9);
-    }
-
-    #[test]
-    fn three_planes_meet_at_the_box_corner() {
-        let p = three_plane_point([(DVec3::X, -1.0), (DVec3::Y, -2.0), (DVec3::Z, -3.0)]).unwrap();
-        assert!((p - DVec3::new(1.0, 2.0, 3.0)).length() < 1e-12);
-        assert!(three_plane_point([(DVec3::X, 0.0), (DVec3::X, 1.0), (DVec3::Z, 0.0)]).is_none());
     }
 }
