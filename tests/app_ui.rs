@@ -8,7 +8,7 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use topogs::app::document::Decision;
 use topogs::app::screenshot::{harness, wait_training};
-use topogs::app::{TopoApp, TrainAction, UiAction};
+use topogs::app::{OptimizeAction, RunState, TopoApp, UiAction};
 
 const SIZE: (f32, f32) = (960.0, 600.0);
 
@@ -365,13 +365,13 @@ fn step_until(
 fn after_iterations_the_counter_advanced_the_losses_are_finite_and_splats_show() {
     let mut h = harness("demo", SIZE);
     h.state_mut()
-        .apply(UiAction::Train(TrainAction::SetIterations(SHORT_RUN)));
+        .apply(UiAction::Optimize(OptimizeAction::SetIterations(SHORT_RUN)));
     h.get_by_label("Start").click();
     assert!(wait_training(&mut h, Duration::from_secs(600)));
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     let t = h.state().training();
     assert_eq!(t.iteration, SHORT_RUN);
-    assert!(t.done, "the schedule ran to its end");
+    assert_eq!(t.state, RunState::Finished, "the schedule ran to its end");
     assert_eq!(t.stage, 2, "the last third is stage 2");
     assert_eq!(
         t.history.len(),
@@ -387,6 +387,20 @@ fn after_iterations_the_counter_advanced_the_losses_are_finite_and_splats_show()
         t.history.last().unwrap().1.topo > 0.0,
         "L_topo is on in stage 2"
     );
+    // The plot's curves are the weighted terms: they add up to the trainer's total, so none
+    // lies above it (the unweighted L_topo, about 10 px, lay far above a total of about 0.3).
+    let terms = topogs::app::loss_plot::terms(t.built.as_ref().expect("a built trainer"));
+    for (it, l) in &t.history {
+        let sum: f32 = terms.iter().map(|term| term.value(l)).sum();
+        assert!(
+            (sum - l.total).abs() <= 1e-5 * l.total.max(1.0),
+            "iteration {it}: the terms add up to {sum}, the total is {}",
+            l.total
+        );
+        for term in &terms {
+            assert!(term.value(l) <= l.total * 1.000_01, "{} above the total", term.name);
+        }
+    }
     assert_eq!(t.gaussians, Some(h.state().gaussian_count()));
     assert!(
         h.query_by_label_contains(&format!("iteration {SHORT_RUN} / {SHORT_RUN}"))
@@ -492,7 +506,7 @@ fn while_training_frames_keep_coming_and_pause_stops_the_iterations() {
     );
     h.get_by_label("Pause").click();
     step_until(&mut h, Duration::from_secs(600), "the pause", |a| {
-        !a.training().running
+        a.training().state == RunState::Paused
     });
     let paused = h.state().training().iteration;
     assert!(paused >= it0 + 2);

@@ -1,11 +1,13 @@
 //! The adjacency table: one row per global adjacency (a pair of planes seen touching), with its
 //! views, mu_ij and w_ij under the current planes (see `rows`) and the user's decision; sortable,
 //! filterable, with Accept / Reject / Auto per row and for the checked rows. Selection is
-//! shared with the inspector and the viewport through `ViewState::selected`.
+//! shared with the inspector and the viewport through `ViewState::selected`: the selected row
+//! is highlighted, and scrolled into view when it was selected elsewhere. The scrolled part is
+//! a whole number of rows high, so that no row is cut at the panel's bottom.
 
 use std::collections::BTreeSet;
 
-use egui::{Color32, RichText};
+use egui::{Color32, Rect, RichText};
 
 use super::document::{pair, Command, Decision, Document};
 use super::topology::{edge_stats, EdgeStats};
@@ -26,7 +28,17 @@ pub struct TableState {
     pub descending: bool,
     pub filter: String,
     pub checked: BTreeSet<usize>,
+    /// The selection the table last scrolled to, so that it scrolls once per selection and
+    /// leaves the user's scrolling alone after that.
+    scrolled_to: Option<usize>,
+    /// Where the rows showed in the last frame (the scroll area's visible rect), for the UI
+    /// tests that check no row is cut.
+    pub visible: Option<Rect>,
 }
+
+/// What the Filter field takes; its placeholder is the short form, the hover the long one.
+const FILTER_HINT: &str = "plane id or decision";
+const FILTER_HELP: &str = "a plane id (rows of that plane), or accept / reject / auto";
 
 pub struct Row {
     pub id: usize,
@@ -121,12 +133,21 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     let mut all = rows(doc);
     let t = &mut view.table;
     ui.horizontal(|ui| {
-        ui.label("Filter");
+        let label = ui.label("Filter");
+        // As wide as its placeholder, so that the placeholder is never cut.
+        let hint = egui::WidgetText::from(FILTER_HINT).into_galley(
+            ui,
+            Some(egui::TextWrapMode::Extend),
+            f32::INFINITY,
+            egui::TextStyle::Body,
+        );
         ui.add(
             egui::TextEdit::singleline(&mut t.filter)
-                .hint_text("plane id, or accept / reject / auto")
-                .desired_width(150.0),
-        );
+                .hint_text(FILTER_HINT)
+                .desired_width(hint.size().x + 4.0),
+        )
+        .labelled_by(label.id)
+        .on_hover_text(FILTER_HELP);
         ui.label("Sort");
         for (s, label) in [
             (SortBy::Id, "id"),
@@ -193,12 +214,35 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             }
         }
     });
-    egui::ScrollArea::vertical()
-        .auto_shrink([false, false])
+    if view.selected.is_none() {
+        t.scrolled_to = None;
+    }
+    // Every row is at least as high as its tallest widget (a button), so that rows have one
+    // pitch and the scrolled part can be a whole number of them.
+    let spacing = ui.spacing().item_spacing.y;
+    let button = ui.text_style_height(&egui::TextStyle::Button) + 2.0 * ui.spacing().button_padding.y;
+    let row = ui.spacing().interact_size.y.max(button).ceil();
+    let pitch = row + spacing;
+    let rows_fit = ((ui.available_height() + spacing) / pitch).floor().max(1.0);
+    let selected_row = all
+        .iter()
+        .position(|r| view.selected == Some(r.id))
+        .map(|i| i + 1);
+    let highlight = ui.visuals().selection.bg_fill.gamma_multiply(0.45);
+    let out = egui::ScrollArea::vertical()
+        .auto_shrink([false, true])
+        .max_height(rows_fit * pitch - spacing)
         .show(ui, |ui| {
             egui::Grid::new("adjacency-table")
-                .striped(true)
                 .num_columns(6)
+                .min_row_height(row)
+                .with_row_color(move |i, style| {
+                    if Some(i) == selected_row {
+                        Some(highlight)
+                    } else {
+                        (i % 2 == 1).then_some(style.visuals.faint_bg_color)
+                    }
+                })
                 .show(ui, |ui| {
                     for h in ["id", "planes", "views", "mu (px)", "w", "decision"] {
                         ui.label(RichText::new(h).strong());
@@ -206,7 +250,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
                     ui.end_row();
                     for r in &all {
                         let mut on = t.checked.contains(&r.id);
-                        if ui.checkbox(&mut on, format!("#{}", r.id)).changed() {
+                        let check = ui.checkbox(&mut on, format!("#{}", r.id));
+                        if check.changed() {
                             if on {
                                 t.checked.insert(r.id);
                             } else {
@@ -214,12 +259,20 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
                             }
                         }
                         let selected = view.selected == Some(r.id);
+                        if selected && t.scrolled_to != Some(r.id) {
+                            t.scrolled_to = Some(r.id);
+                            if !ui.clip_rect().contains_rect(check.rect) {
+                                check.scroll_to_me(Some(egui::Align::Center));
+                            }
+                        }
                         let planes = format!("{} - {}", r.planes[0], r.planes[1]);
                         if ui
                             .selectable_label(selected, planes)
                             .on_hover_text("select: shown in the inspector and the viewport")
                             .clicked()
                         {
+                            // Selected here, the row is in view already.
+                            t.scrolled_to = (!selected).then_some(r.id);
                             actions.push(UiAction::Select(if selected {
                                 None
                             } else {
@@ -241,4 +294,5 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
                     }
                 });
         });
+    t.visible = Some(out.inner_rect);
 }

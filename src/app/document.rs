@@ -2,8 +2,8 @@
 //! adjacency and the assembled model. Panels never change it directly: they return `Command`s,
 //! and `Document::apply` is the one place that changes it, recording the inverse of each command
 //! so that undo and redo are a matter of replaying inverses. The optimizer's current planes and
-//! per-adjacency statistics (`Trained`) are set from the trainer's snapshots, not by commands:
-//! they are progress, not edits, so undo leaves them alone.
+//! per-adjacency statistics (`OptimizerOutput`) are set from the trainer's snapshots, not by
+//! commands: they are progress, not edits, so undo leaves them alone.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -33,9 +33,9 @@ pub enum Command {
     SetModel(Option<Box<StructuredModel>>),
 }
 
-/// Where the joint optimization has got to, as the panels and assembly need it.
+/// What the joint optimization has produced so far, as the panels and assembly need it.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct Trained {
+pub struct OptimizerOutput {
     pub iteration: u32,
     /// Current parameters of global plane i at index i; a merged plane takes those of the
     /// plane it was merged into, a pruned one keeps its last values.
@@ -54,7 +54,7 @@ pub struct Document {
     pub decisions: Decisions,
     pub model: Option<StructuredModel>,
     /// The optimizer's state once it ran (None: the initialization's planes are current).
-    pub trained: Option<Trained>,
+    pub trained: Option<OptimizerOutput>,
     /// A saved project's trainer checkpoint: the trainer thread resumes from it.
     pub resume: Option<Arc<Vec<u8>>>,
     undo: Vec<Command>,
@@ -94,7 +94,7 @@ impl Document {
     }
 
     /// Replaces the optimizer's state (a new snapshot, or None after Reset).
-    pub fn set_trained(&mut self, trained: Option<Trained>) {
+    pub fn set_trained(&mut self, trained: Option<OptimizerOutput>) {
         self.trained = trained;
     }
 

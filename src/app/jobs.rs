@@ -39,6 +39,8 @@ pub(super) struct Job {
 /// and its result when done.
 pub(super) struct Writing {
     pub what: String,
+    /// The status bar's line once it succeeded: what was written where.
+    pub succeeded: String,
     done: Arc<AtomicUsize>,
     total: Arc<AtomicUsize>,
     rx: Receiver<Result<(), String>>,
@@ -95,7 +97,7 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
         doc.model = p.model;
         // The table and Assemble use these planes; the per-adjacency statistics are
         // recomputed from them until a new run reports its own.
-        doc.set_trained(p.trained.map(|t| super::document::Trained {
+        doc.set_trained(p.trained.map(|t| super::document::OptimizerOutput {
             iteration: t.iteration,
             planes: t.planes,
             adjacencies: Default::default(),
@@ -178,17 +180,19 @@ impl TopoApp {
     /// step in flight.
     pub(super) fn save_project(&mut self, dir: &std::path::Path) {
         if self.doc.is_none() {
+            self.error = Some("nothing to save: open a dataset first".into());
             return;
         }
         self.pending_save = Some(dir.to_path_buf());
         // A trainer being built may be resuming the document's checkpoint: ask it too.
-        if self.training.has_worker() && (self.training.iteration > 0 || self.training.building) {
+        let t = &self.training;
+        if t.has_thread() && (t.iteration > 0 || t.state.is_building()) {
             self.training
-                .send(super::training::TrainCommand::Checkpoint);
+                .send(super::training::TrainerCommand::Checkpoint);
         } else {
             // No trainer ran (no GPU to run one): the checkpoint it opened with, if any. A
             // trainer at iteration 0 (after Reset) leaves none.
-            let keep = if self.training.has_worker() {
+            let keep = if self.training.has_thread() {
                 None
             } else {
                 self.doc.as_ref().and_then(|d| d.resume.clone())
@@ -215,9 +219,10 @@ impl TopoApp {
             checkpoint,
         };
         let what = format!("Saving the project into {}", dir.display());
-        self.write_in_background(what, move |progress| {
+        let succeeded = format!("Saved the project into {}", dir.display());
+        self.write_in_background(what, succeeded, move |progress| {
             p.save_with_progress(&dir, progress)
-                .map_err(|e| format!("could not save the project: {e}"))
+                .map_err(|e| format!("could not save the project into {}: {e}", dir.display()))
         });
     }
 
@@ -226,6 +231,7 @@ impl TopoApp {
     fn write_in_background(
         &mut self,
         what: String,
+        succeeded: String,
         work: impl FnOnce(crate::project::SaveProgress) -> Result<(), String> + Send + 'static,
     ) {
         if let Some(w) = &self.writing {
@@ -250,8 +256,10 @@ impl TopoApp {
                 ctx.request_repaint();
             }
         });
+        self.notice = None;
         self.writing = Some(Writing {
             what,
+            succeeded,
             done,
             total,
             rx,
@@ -261,24 +269,37 @@ impl TopoApp {
 
     pub(super) fn export_model(&mut self, dir: std::path::PathBuf) {
         let Some(m) = self.doc.as_ref().and_then(|d| d.model.clone()) else {
+            self.error = Some("no model to export yet: Assemble first".into());
             return;
         };
         let what = format!("Exporting the model into {}", dir.display());
-        self.write_in_background(what, move |_| {
+        let succeeded = format!(
+            "Exported model.json, model.glb, model.obj into {}",
+            dir.display()
+        );
+        self.write_in_background(what, succeeded, move |_| {
             crate::io::create_dir_all(&dir)
                 .map_err(|e| e.to_string())
                 .and_then(|_| crate::export::export_all(&m, &dir).map_err(|e| e.to_string()))
                 .map(|_| ())
-                .map_err(|e| format!("could not export: {e}"))
+                .map_err(|e| format!("could not export the model into {}: {e}", dir.display()))
         });
     }
 
     pub(super) fn export_ply(&mut self, path: std::path::PathBuf) {
-        let Some(s) = self.scene.clone() else { return };
+        let Some(s) = self.scene.clone() else {
+            self.error = Some("no Gaussians to export yet".into());
+            return;
+        };
         let what = format!("Exporting the Gaussians to {}", path.display());
-        self.write_in_background(what, move |_| {
+        let succeeded = format!(
+            "Exported {} Gaussians to {}",
+            s.gaussians.len(),
+            path.display()
+        );
+        self.write_in_background(what, succeeded, move |_| {
             crate::splat::ply::write_ply(&path, &s.gaussians, &[("plane_id", &s.plane_ids)])
-                .map_err(|e| format!("could not export: {e}"))
+                .map_err(|e| format!("could not export the Gaussians to {}: {e}", path.display()))
         });
     }
 
@@ -287,6 +308,7 @@ impl TopoApp {
         match w.rx.try_recv() {
             Ok(Ok(())) => {
                 self.error = None;
+                self.notice = Some(w.succeeded.clone());
                 self.writing = None;
             }
             Ok(Err(e)) => {
@@ -341,12 +363,15 @@ impl TopoApp {
                         self.view.orbit.snap_to(&v.camera);
                     }
                 }
+                // From outside the room, its near walls and ceiling would hide the interior.
+                let eye = self.view.orbit.camera(16, 16).center();
+                self.view.dollhouse = super::dollhouse::outside_room(&loaded.doc, eye);
                 // The new document's run starts from scratch (or from the project's
                 // checkpoint); the old one ends on its own.
                 self.training.discard();
                 self.pending_save = None;
                 if let (Some(gpu), Some(resume)) = (&self.gpu, &loaded.doc.resume) {
-                    self.training.ensure_worker(
+                    self.training.ensure_thread(
                         gpu,
                         &loaded.doc.dataset,
                         &loaded.doc.init,

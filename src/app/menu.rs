@@ -1,5 +1,7 @@
-//! The menu bar (File, Edit, render mode, overlays, Assemble) and the status bar (what is
-//! open, the model, frame time, errors, the loader's notes).
+//! The menu bar (File, Edit, render mode, overlays, the dollhouse toggle, Assemble) and the
+//! status bar (what is open, the model, frame time, the last save's or export's path or its
+//! error, the loader's notes). Every File menu item that takes a path goes through `choose`:
+//! the system's dialog, or the in-app path window where none opens.
 
 use egui::Color32;
 
@@ -9,8 +11,13 @@ use super::{TopoApp, UiAction};
 
 impl TopoApp {
     /// Asks the system dialog for a path; where none can open, says so and opens the in-app
-    /// path entry instead, so that the command is never silently lost.
+    /// path entry instead, so that the command is never silently lost. Every File menu item
+    /// that takes a path comes through here.
     fn choose(&mut self, purpose: PathPurpose, actions: &mut Vec<UiAction>) {
+        if !self.native_dialogs {
+            self.path_entry = Some(PathEntry::new(purpose));
+            return;
+        }
         match path_entry::native(purpose) {
             Native::Picked(p) => actions.push(purpose.action(&p.display().to_string())),
             Native::Cancelled => {}
@@ -29,7 +36,7 @@ impl TopoApp {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
                 if ui
-                    .button("Open dataset or project folder...")
+                    .button("Open dataset or project...")
                     .on_hover_text(format!("Open {OPEN_WHAT}"))
                     .clicked()
                 {
@@ -105,6 +112,11 @@ impl TopoApp {
             ui.toggle_value(&mut self.view.overlays.frusta, "Cameras");
             ui.toggle_value(&mut self.view.overlays.lines, "Lines");
             ui.toggle_value(&mut self.view.overlays.model, "Model");
+            ui.toggle_value(&mut self.view.dollhouse, "Dollhouse")
+                .on_hover_text(
+                    "Hide the planes whose back faces the camera, to see into the room from \
+                     outside",
+                );
             ui.separator();
             let busy = self.loading.is_some() || self.doc.is_none();
             if ui
@@ -187,6 +199,9 @@ impl TopoApp {
             if let Some(e) = &self.error {
                 ui.separator();
                 ui.colored_label(Color32::from_rgb(255, 110, 110), e);
+            } else if let Some(n) = &self.notice {
+                ui.separator();
+                ui.colored_label(Color32::from_rgb(130, 220, 140), n);
             }
             // Last, as it may be cut to the width that is left; the whole list on hover.
             if let Some(d) = self.doc.as_ref().filter(|_| self.loading.is_none()) {

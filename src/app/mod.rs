@@ -1,17 +1,20 @@
-//! The desktop app (eframe with the wgpu renderer): a live splatting viewport, the per-view
-//! topology inspector, the adjacency table with accept / reject / auto and undo / redo, and the
-//! live optimization (Start / Pause / Step / Reset, loss curves). The document (`document`) is
-//! kept apart from the view state (`ViewState`); panels, one file each, read both and return
-//! `UiAction`s, which `TopoApp::apply` carries out in one place. Loading, initializing and
-//! assembling run on worker threads (`jobs`) and the optimizer on its own (`training`), so
-//! frames never wait on them.
+//! The desktop app (eframe with the wgpu renderer): a live splatting viewport (with a dollhouse
+//! view that hides the planes facing away, `dollhouse`), the per-view topology inspector, the
+//! adjacency table with accept / reject / auto and undo / redo, and the live optimization
+//! (Start / Pause / Step / Reset in `optimize`, loss curves in `loss_plot`). The document
+//! (`document`) is kept apart from the view state (`ViewState`); panels, one file each, read
+//! both and return `UiAction`s, which `TopoApp::apply` carries out in one place. Loading,
+//! initializing, assembling, saving and exporting run on worker threads (`jobs`) and the
+//! optimizer on its own (`training`), so frames never wait on them.
 
 pub mod adjacency_table;
 pub mod document;
+pub mod dollhouse;
 pub mod frame_times;
 pub mod gaps_panel;
 mod jobs;
 mod lines3d;
+pub mod loss_plot;
 mod menu;
 pub mod optimize;
 pub mod orbit;
@@ -33,8 +36,7 @@ use egui::Color32;
 use crate::gpu::GpuContext;
 use document::{Command, Document};
 use frame_times::FrameTimes;
-pub use optimize::TrainAction;
-use optimize::Training;
+pub use optimize::{OptimizeAction, RunState, TrainingRun};
 use splat_view::{RenderMode, SplatScene, ViewportGpu};
 use viewport::{OrbitCamera, Overlays};
 pub use window::{build_app, render_viewport_on_thread, run_window, wgpu_setup, WindowOptions};
@@ -56,7 +58,7 @@ pub enum UiAction {
     ExportModel(std::path::PathBuf),
     /// Write the Gaussians as a standard 3DGS PLY with a `plane_id` property.
     ExportPly(std::path::PathBuf),
-    Train(TrainAction),
+    Optimize(OptimizeAction),
 }
 
 /// The state of the view, not of the document: selection, camera, panels.
@@ -67,10 +69,18 @@ pub struct ViewState {
     pub mode: RenderMode,
     pub overlays: Overlays,
     pub show_regions: bool,
+    /// Every adjacency's projected line in the inspector, not only the selected one's.
+    pub all_lines: bool,
     pub table: adjacency_table::TableState,
     pub inspector: Option<view_inspector::InspectorTextures>,
     /// Frame time and iterations/s in the bars (off for snapshots that must not change).
     pub show_timings: bool,
+    /// Leave out the splats of planes whose back faces the orbit camera (`dollhouse`).
+    pub dollhouse: bool,
+    pub dollhouse_cache: Option<dollhouse::DollhouseCache>,
+    /// Where the last frame drew the splats (the viewport less its help strip), for the UI
+    /// tests.
+    pub viewport_rect: Option<egui::Rect>,
 }
 
 impl Default for ViewState {
@@ -82,9 +92,13 @@ impl Default for ViewState {
             mode: RenderMode::Colour,
             overlays: Overlays::default(),
             show_regions: true,
+            all_lines: false,
             table: Default::default(),
             inspector: None,
             show_timings: true,
+            dollhouse: false,
+            dollhouse_cache: None,
+            viewport_rect: None,
         }
     }
 }
@@ -114,7 +128,7 @@ pub struct TopoApp {
     gpu: Option<GpuContext>,
     /// Wakes the UI when the trainer sends something.
     repaint: Option<egui::Context>,
-    training: Training,
+    training: TrainingRun,
     /// A project save waiting for the trainer's checkpoint.
     pending_save: Option<std::path::PathBuf>,
     /// A save or export running on its own thread (`jobs::Writing`).
@@ -130,6 +144,11 @@ pub struct TopoApp {
     frame_log: Option<frame_times::FrameLog>,
     /// The in-app path window (File > Open path..., or where the system dialog cannot open).
     path_entry: Option<path_entry::PathEntry>,
+    /// Whether File menu items try the system's dialog before the path window (off: the
+    /// path window at once, as the UI tests need on a machine that has a dialog).
+    native_dialogs: bool,
+    /// What the last save or export wrote, for the status bar (an error replaces it).
+    notice: Option<String>,
 }
 
 /// The current planes of a document in assembly's terms: the optimizer's once it ran.
@@ -160,7 +179,7 @@ impl TopoApp {
             generation: 0,
             repaint: Some(cc.egui_ctx.clone()),
             gpu,
-            training: Training::default(),
+            training: TrainingRun::default(),
             pending_save: None,
             writing: None,
             start_when_loaded: false,
@@ -169,6 +188,8 @@ impl TopoApp {
             full_frames: FrameTimes::default(),
             frame_log: None,
             path_entry: None,
+            native_dialogs: true,
+            notice: None,
         };
         if app.gpu.is_none() {
             app.error = Some("no wgpu device: the viewport needs the wgpu renderer".into());
@@ -196,6 +217,17 @@ impl TopoApp {
         self.error.as_deref()
     }
 
+    /// File menu items go to the in-app path window at once (`false`) or try the system's
+    /// dialog first (`true`, the default).
+    pub fn set_native_dialogs(&mut self, on: bool) {
+        self.native_dialogs = on;
+    }
+
+    /// What the last save or export reported having written (None after an error).
+    pub fn notice(&self) -> Option<&str> {
+        self.notice.as_deref()
+    }
+
     /// Whether the in-app path window is open.
     pub fn path_entry_open(&self) -> bool {
         self.path_entry.is_some()
@@ -211,7 +243,7 @@ impl TopoApp {
     }
 
     /// The optimization run as the Optimize panel shows it.
-    pub fn training(&self) -> &Training {
+    pub fn training(&self) -> &TrainingRun {
         &self.training
     }
 
@@ -256,7 +288,7 @@ impl TopoApp {
             UiAction::Assemble => self.start_assembly(),
             UiAction::SaveProject(dir) => self.save_project(&dir),
             UiAction::ExportModel(dir) => self.export_model(dir),
-            UiAction::Train(a) => self.apply_train(a),
+            UiAction::Optimize(a) => self.apply_optimize(a),
             UiAction::ExportPly(path) => self.export_ply(path),
         }
     }
@@ -282,7 +314,7 @@ impl TopoApp {
         let mut actions = Vec::new();
         if self.start_when_loaded && self.doc.is_some() {
             self.start_when_loaded = false;
-            actions.push(UiAction::Train(TrainAction::Start));
+            actions.push(UiAction::Optimize(OptimizeAction::Start));
         }
         ctx.input(|i| {
             if i.modifiers.command && i.key_pressed(egui::Key::Z) {
@@ -307,11 +339,11 @@ impl TopoApp {
             )
         });
         egui::Panel::bottom("status").show(ui, |ui| self.status(ui));
-        if self.training.has_worker() {
+        if self.training.has_thread() {
             egui::Panel::bottom("losses")
                 .default_size(150.0)
                 .resizable(true)
-                .show(ui, |ui| optimize::loss_plot(ui, &self.training));
+                .show(ui, |ui| loss_plot::show(ui, &self.training));
         }
         if let Some(doc) = &self.doc {
             egui::Panel::right("inspector")
@@ -356,7 +388,7 @@ impl TopoApp {
             ctx.request_repaint();
         }
         if self.loading.is_some()
-            || self.training.building
+            || self.training.state.is_building()
             || self.pending_save.is_some()
             || self.writing.is_some()
         {

@@ -1,27 +1,26 @@
-//! The Optimize panel: Start / Pause / Step / Reset, the iterations setting, the run's
-//! iteration, stage, speed and Gaussian count, and the loss curves (egui_plot, log10 y axis).
-//! `Training` is the UI side of a run: the trainer thread's handle and what the panel shows;
-//! it does not change the document. `TopoApp` carries out the training actions here and takes
-//! over what `Training::poll` hands it (the viewport's Gaussians, the document's current
-//! planes and statistics).
+//! The Optimize toolbar (Start / Pause / Step / Reset, the iterations setting, the run's
+//! iteration, stage, speed and Gaussian count) and `TrainingRun`, the UI's record of a run:
+//! its `RunState`, the trainer thread's handle, and what the toolbar and the loss plot
+//! (`loss_plot`) show. It does not change the document: `TopoApp` carries out the
+//! `OptimizeAction`s here and takes over the `RunUpdate`s that `TrainingRun::poll` hands it
+//! (the viewport's Gaussians, the document's current planes and statistics, checkpoints).
 
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Instant;
 
-use egui::Color32;
-use egui_plot::{Corner, HoverPosition, Legend, Line, Plot, PlotPoints};
-
-use super::training::{TrainCommand, TrainEvent, TrainSnapshot, TrainerWorker, WorkerPolicy};
+use super::training::{
+    PreparedSnapshot, SharingPolicy, ThreadEnded, TrainerCommand, TrainerEvent, TrainerThread,
+};
 use super::{TopoApp, UiAction};
 use crate::gpu::GpuContext;
 use crate::init::InitResult;
 use crate::scene::Dataset;
 use crate::train::{Losses, TrainConfig};
 
-/// What the Optimize panel asks for.
+/// What the Optimize toolbar asks for.
 #[derive(Clone, Debug, PartialEq)]
-pub enum TrainAction {
+pub enum OptimizeAction {
     Start,
     Pause,
     /// One iteration.
@@ -31,80 +30,111 @@ pub enum TrainAction {
     SetIterations(u32),
 }
 
-/// The UI side of a run: the worker handle and what the Optimize panel shows.
-pub struct Training {
-    worker: Option<TrainerWorker>,
+/// Where a run is, as the toolbar shows it. One value instead of flags, so that states that
+/// cannot coexist (finished and running, failed and building) cannot be represented.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunState {
+    /// Nothing has run since the document opened or the last Reset.
+    Idle,
+    /// A trainer is being built (first Start or Step, after Reset, or from a project's
+    /// checkpoint); `then_run`: a Start or Step waits for it.
+    Building { then_run: bool },
+    /// Asked to run (Start, or one Step) and not yet reported stopped.
+    Running,
+    /// Stopped before the end of the schedule.
+    Paused,
+    /// The schedule ran to its end.
+    Finished,
+    /// Building the trainer or a step failed, or the thread died; the message is also the
+    /// status bar's error.
+    Failed(String),
+}
+
+impl RunState {
+    pub fn is_running(&self) -> bool {
+        matches!(self, RunState::Running | RunState::Building { then_run: true })
+    }
+
+    pub fn is_building(&self) -> bool {
+        matches!(self, RunState::Building { .. })
+    }
+}
+
+/// The UI's record of a run: its state, the trainer thread's handle, and what the toolbar
+/// and the loss plot show.
+pub struct TrainingRun {
+    thread: Option<TrainerThread>,
     /// Run number the UI expects (events of earlier runs, i.e. before a Reset, are dropped).
     run: u64,
+    pub state: RunState,
     /// Iterations of the next run; editable until the run starts.
     pub iters: u32,
-    /// The schedule length of the built trainer (0 before one is built).
-    pub total: u32,
+    /// The configuration of the built trainer (None before one is built): its schedule
+    /// length, and the loss weights the plot applies.
+    pub built: Option<TrainConfig>,
     pub iteration: u32,
     pub stage: u8,
     pub gaussians: Option<usize>,
-    /// Asked to run and not yet reported paused.
-    pub running: bool,
-    /// A trainer is being built (first Start, or after Reset).
-    pub building: bool,
-    pub done: bool,
     /// (iteration, losses) of every step of this run, for the curves.
     pub history: Vec<(u32, Losses)>,
     step_times: VecDeque<Instant>,
     /// Iteration of the last snapshot shown (None: the document's own state).
     pub shown: Option<u32>,
     /// How the next trainer thread shares the device with the UI.
-    pub policy: WorkerPolicy,
+    pub policy: SharingPolicy,
 }
 
-impl Default for Training {
+impl Default for TrainingRun {
     fn default() -> Self {
-        Training {
-            worker: None,
+        TrainingRun {
+            thread: None,
             run: 0,
+            state: RunState::Idle,
             iters: TrainConfig::default().iters,
-            total: 0,
+            built: None,
             iteration: 0,
             stage: 1,
             gaussians: None,
-            running: false,
-            building: false,
-            done: false,
             history: Vec::new(),
             step_times: VecDeque::new(),
             shown: None,
-            policy: WorkerPolicy::default(),
+            policy: SharingPolicy::default(),
         }
     }
 }
 
-/// What the app must do with the document after a poll.
-pub enum Polled {
-    Snapshot(Box<TrainSnapshot>),
+/// What the app must take over after a poll.
+pub enum RunUpdate {
+    Snapshot(Box<PreparedSnapshot>),
     /// The trainer's state for a project save that waits for it.
     Checkpoint(Result<Arc<Vec<u8>>, String>),
     Error(String),
 }
 
-impl Training {
-    pub fn has_worker(&self) -> bool {
-        self.worker.is_some()
+impl TrainingRun {
+    pub fn has_thread(&self) -> bool {
+        self.thread.is_some()
     }
 
     /// Whether the trainer thread has sent something the UI has not taken yet.
     pub fn pending(&self) -> bool {
-        self.worker.as_ref().is_some_and(|w| w.pending())
+        self.thread.as_ref().is_some_and(|w| w.pending())
     }
 
     /// Whether the iterations setting may still change (nothing has run since the last Reset,
     /// and no trainer is being built for the current setting).
     pub fn can_set_iters(&self) -> bool {
-        self.iteration == 0 && !self.running && !self.building
+        self.iteration == 0 && !self.state.is_running() && !self.state.is_building()
     }
 
     /// Nothing in flight: not building, not running.
     pub fn is_idle(&self) -> bool {
-        !self.building && !self.running
+        !self.state.is_building() && !self.state.is_running()
+    }
+
+    /// The schedule length of the built trainer (0 before one is built).
+    pub fn total(&self) -> u32 {
+        self.built.as_ref().map_or(0, |c| c.iters)
     }
 
     pub fn config(&self) -> TrainConfig {
@@ -116,7 +146,7 @@ impl Training {
 
     /// Starts the thread (building a trainer, or resuming one from a project's checkpoint)
     /// unless one exists; a trainer built for another length that has not run yet is rebuilt.
-    pub fn ensure_worker(
+    pub fn ensure_thread(
         &mut self,
         ctx: &GpuContext,
         dataset: &Arc<Dataset>,
@@ -125,9 +155,10 @@ impl Training {
         resume: Option<Arc<Vec<u8>>>,
     ) {
         let config = self.config();
-        match &self.worker {
+        let building = self.state.is_building();
+        match &self.thread {
             None => {
-                self.worker = Some(TrainerWorker::spawn(
+                self.thread = Some(TrainerThread::spawn(
                     ctx.clone(),
                     dataset.clone(),
                     init.clone(),
@@ -136,27 +167,29 @@ impl Training {
                     repaint,
                     resume,
                 ));
-                self.building = true;
+                self.state = RunState::Building { then_run: false };
             }
-            Some(w) if self.iteration == 0 && !self.building && self.total != config.iters => {
+            Some(w) if self.iteration == 0 && !building && self.total() != config.iters => {
                 self.run += 1;
-                w.send(TrainCommand::Reset(Box::new(config)));
-                self.building = true;
+                w.send(TrainerCommand::Reset(Box::new(config)));
+                self.state = RunState::Building { then_run: false };
             }
             Some(_) => {}
         }
     }
 
-    pub fn send(&mut self, c: TrainCommand) {
-        let Some(w) = &self.worker else { return };
+    pub fn send(&mut self, c: TrainerCommand) {
+        let Some(w) = &self.thread else { return };
         match &c {
-            TrainCommand::Start => self.running = !self.done,
-            TrainCommand::Step => self.running = !self.done,
-            TrainCommand::Reset(_) => {
+            TrainerCommand::Start | TrainerCommand::Step => match self.state {
+                RunState::Building { .. } => self.state = RunState::Building { then_run: true },
+                // The thread answers a finished schedule with Paused at once.
+                RunState::Finished => {}
+                _ => self.state = RunState::Running,
+            },
+            TrainerCommand::Reset(_) => {
                 self.run += 1;
-                self.building = true;
-                self.running = false;
-                self.done = false;
+                self.state = RunState::Building { then_run: false };
                 self.iteration = 0;
                 self.stage = 1;
                 self.gaussians = None;
@@ -164,17 +197,17 @@ impl Training {
                 self.step_times.clear();
                 self.shown = None;
             }
-            TrainCommand::Pause | TrainCommand::Stop | TrainCommand::Checkpoint => {}
+            TrainerCommand::Pause | TrainerCommand::Stop | TrainerCommand::Checkpoint => {}
         }
         w.send(c);
     }
 
     /// Ends the run of the previous document without waiting for it.
     pub fn discard(&mut self) {
-        if let Some(w) = self.worker.take() {
+        if let Some(w) = self.thread.take() {
             w.detach();
         }
-        *self = Training {
+        *self = TrainingRun {
             iters: self.iters,
             policy: self.policy,
             ..Default::default()
@@ -188,31 +221,51 @@ impl Training {
         (self.step_times.len() > 1 && dt > 0.0).then(|| (self.step_times.len() - 1) as f64 / dt)
     }
 
-    /// Takes every event that has arrived; returns what the document must take over.
-    pub fn poll(&mut self) -> Vec<Polled> {
+    /// Takes every event that has arrived; returns what the app must take over.
+    pub fn poll(&mut self) -> Vec<RunUpdate> {
         let mut out = Vec::new();
-        while let Some((run, e)) = self.worker.as_ref().and_then(|w| w.try_recv()) {
+        loop {
+            let received = match &self.thread {
+                None => break,
+                Some(w) => w.try_recv(),
+            };
+            let (run, e) = match received {
+                Ok(Some(e)) => e,
+                Ok(None) => break,
+                Err(ThreadEnded) => {
+                    let e = "the trainer thread ended unexpectedly".to_string();
+                    self.thread = None;
+                    self.state = RunState::Failed(e.clone());
+                    out.push(RunUpdate::Error(e));
+                    break;
+                }
+            };
             if run < self.run {
                 continue;
             }
             match e {
-                TrainEvent::Ready {
-                    iters,
+                TrainerEvent::Ready {
+                    config,
                     gaussians,
                     iteration,
                 } => {
-                    self.total = iters;
+                    let iters = config.iters;
+                    self.built = Some(*config);
                     self.gaussians = Some(gaussians);
-                    self.building = false;
                     if iteration > 0 {
                         // Resumed: the run goes on with the checkpoint's schedule.
                         self.iters = iters;
                         self.iteration = iteration;
-                        self.done = iteration >= iters;
                     }
+                    self.state = match self.state {
+                        RunState::Building { then_run: true } => RunState::Running,
+                        _ if iteration >= iters => RunState::Finished,
+                        _ if iteration > 0 => RunState::Paused,
+                        _ => RunState::Idle,
+                    };
                 }
-                TrainEvent::Checkpoint(bytes) => out.push(Polled::Checkpoint(bytes)),
-                TrainEvent::Step { stats, finished_at } => {
+                TrainerEvent::Checkpoint(bytes) => out.push(RunUpdate::Checkpoint(bytes)),
+                TrainerEvent::Step { stats, finished_at } => {
                     self.iteration = stats.iteration + 1;
                     self.stage = stats.stage;
                     self.gaussians = Some(stats.gaussians);
@@ -222,22 +275,24 @@ impl Training {
                         self.step_times.pop_front();
                     }
                 }
-                TrainEvent::Snapshot(s) => {
+                TrainerEvent::Snapshot(s) => {
                     self.shown = Some(s.iteration);
-                    out.push(Polled::Snapshot(s));
+                    out.push(RunUpdate::Snapshot(s));
                 }
-                TrainEvent::Paused { iteration, done } => {
+                TrainerEvent::Paused { iteration, done } => {
                     self.iteration = iteration;
-                    self.done = done;
-                    self.running = false;
-                }
-                TrainEvent::Error(e) => {
-                    self.running = false;
-                    self.building = false;
-                    if run == u64::MAX {
-                        self.worker = None;
+                    // A failure stays on screen until the user does something else.
+                    if !matches!(self.state, RunState::Failed(_)) {
+                        self.state = if done {
+                            RunState::Finished
+                        } else {
+                            RunState::Paused
+                        };
                     }
-                    out.push(Polled::Error(e));
+                }
+                TrainerEvent::Error(e) => {
+                    self.state = RunState::Failed(e.clone());
+                    out.push(RunUpdate::Error(e));
                 }
             }
         }
@@ -245,55 +300,120 @@ impl Training {
     }
 }
 
-type Curve = (&'static str, Color32, fn(&Losses) -> f32);
+impl TopoApp {
+    pub(super) fn apply_optimize(&mut self, a: OptimizeAction) {
+        let Some(doc) = &self.doc else { return };
+        match a {
+            OptimizeAction::SetIterations(n) => {
+                if self.training.can_set_iters() {
+                    self.training.iters = n.max(1);
+                }
+            }
+            OptimizeAction::Start | OptimizeAction::Step => {
+                let Some(gpu) = &self.gpu else {
+                    self.error = Some("training needs the wgpu renderer's device".into());
+                    return;
+                };
+                self.training.ensure_thread(
+                    gpu,
+                    &doc.dataset,
+                    &doc.init,
+                    self.repaint.clone(),
+                    doc.resume.clone(),
+                );
+                self.training.send(if a == OptimizeAction::Start {
+                    TrainerCommand::Start
+                } else {
+                    TrainerCommand::Step
+                });
+            }
+            OptimizeAction::Pause => self.training.send(TrainerCommand::Pause),
+            OptimizeAction::Reset => {
+                let config = self.training.config();
+                self.training.send(TrainerCommand::Reset(Box::new(config)));
+                if let Some(d) = &mut self.doc {
+                    d.set_trained(None);
+                }
+                self.scene = self.base_scene.clone();
+            }
+        }
+    }
 
-/// The curves, each with a fixed colour so that they keep it when one is empty.
-const CURVES: [Curve; 4] = [
-    ("total", Color32::from_rgb(240, 240, 240), |l| l.total),
-    ("rgb", Color32::from_rgb(240, 90, 90), |l| l.rgb),
-    ("geo", Color32::from_rgb(90, 200, 110), |l| l.geo),
-    ("topo", Color32::from_rgb(90, 160, 255), |l| l.topo),
-];
+    /// Takes over what the trainer thread sent since the last frame.
+    pub(super) fn poll_training(&mut self) {
+        for p in self.training.poll() {
+            match p {
+                RunUpdate::Snapshot(s) => {
+                    let s = *s;
+                    self.generation += 1;
+                    let mut scene = s.scene;
+                    scene.generation = self.generation;
+                    self.scene = Some(Arc::new(scene));
+                    if let Some(d) = &mut self.doc {
+                        d.set_trained(Some(s.trained));
+                    }
+                }
+                RunUpdate::Checkpoint(bytes) => match bytes {
+                    Ok(b) => self.finish_save(Some(b)),
+                    Err(e) => {
+                        let dir = self.pending_save.take().unwrap_or_default();
+                        self.error = Some(format!(
+                            "could not save the project into {}: {e}",
+                            dir.display()
+                        ));
+                    }
+                },
+                RunUpdate::Error(e) => {
+                    self.error = Some(e);
+                    // A thread that ended cannot answer a save; save what the UI has.
+                    if !self.training.has_thread() && self.pending_save.is_some() {
+                        self.finish_save(None);
+                    }
+                }
+            }
+        }
+    }
+}
 
 pub fn toolbar(
     ui: &mut egui::Ui,
-    t: &Training,
+    t: &TrainingRun,
     has_doc: bool,
     show_timings: bool,
     actions: &mut Vec<UiAction>,
 ) {
     ui.horizontal(|ui| {
         ui.strong("Optimize");
-        let can_run = has_doc && !t.running && !t.done;
+        let can_run = has_doc && !t.state.is_running() && t.state != RunState::Finished;
         if ui
             .add_enabled(can_run, egui::Button::new("Start"))
             .on_hover_text("Run the joint optimization on its own thread")
             .clicked()
         {
-            actions.push(UiAction::Train(TrainAction::Start));
+            actions.push(UiAction::Optimize(OptimizeAction::Start));
         }
         if ui
-            .add_enabled(t.running, egui::Button::new("Pause"))
+            .add_enabled(t.state.is_running(), egui::Button::new("Pause"))
             .clicked()
         {
-            actions.push(UiAction::Train(TrainAction::Pause));
+            actions.push(UiAction::Optimize(OptimizeAction::Pause));
         }
         if ui
             .add_enabled(can_run, egui::Button::new("Step"))
             .on_hover_text("One iteration")
             .clicked()
         {
-            actions.push(UiAction::Train(TrainAction::Step));
+            actions.push(UiAction::Optimize(OptimizeAction::Step));
         }
         if ui
             .add_enabled(
-                t.has_worker() && (t.iteration > 0 || t.running),
+                t.has_thread() && (t.iteration > 0 || t.state.is_running()),
                 egui::Button::new("Reset"),
             )
             .on_hover_text("Back to the initialization's planes and Gaussians")
             .clicked()
         {
-            actions.push(UiAction::Train(TrainAction::Reset));
+            actions.push(UiAction::Optimize(OptimizeAction::Reset));
         }
         ui.separator();
         let label = ui.label("iterations");
@@ -306,10 +426,10 @@ pub fn toolbar(
             .labelled_by(label.id)
             .on_hover_text("Length of the run; every schedule count follows it");
         if r.changed() && n != t.iters {
-            actions.push(UiAction::Train(TrainAction::SetIterations(n)));
+            actions.push(UiAction::Optimize(OptimizeAction::SetIterations(n)));
         }
         ui.separator();
-        let total = if t.total > 0 { t.total } else { t.iters };
+        let total = if t.total() > 0 { t.total() } else { t.iters };
         ui.label(format!("iteration {} / {total}", t.iteration));
         ui.separator();
         let stage2 = t.config().stage2_start();
@@ -328,134 +448,28 @@ pub fn toolbar(
             ui.separator();
             ui.label(format!("{g} Gaussians"));
         }
-        if t.building {
-            ui.separator();
-            ui.spinner();
-            ui.label("building the trainer");
-        } else if t.running {
+        match &t.state {
+            RunState::Building { .. } => {
+                ui.separator();
+                ui.spinner();
+                ui.label("building the trainer");
+            }
             // Not a spinner: that repaints every frame, and on a shared device each frame
             // queues behind the trainer's GPU work, which would keep the UI thread waiting
             // instead of free for input. The trainer wakes the UI after every step.
-            ui.separator();
-            ui.label("running");
-        } else if t.done {
-            ui.separator();
-            ui.label("done");
+            RunState::Running => {
+                ui.separator();
+                ui.label("running");
+            }
+            RunState::Finished => {
+                ui.separator();
+                ui.label("done");
+            }
+            RunState::Failed(_) => {
+                ui.separator();
+                ui.colored_label(egui::Color32::from_rgb(255, 110, 110), "failed");
+            }
+            RunState::Idle | RunState::Paused => {}
         }
     });
-}
-
-/// log10 of the positive finite values (a log axis: the losses span decades, and L_topo is
-/// zero in stage 1, which a log axis leaves out).
-fn log_points(history: &[(u32, Losses)], f: fn(&Losses) -> f32) -> PlotPoints<'static> {
-    history
-        .iter()
-        .filter_map(|(it, l)| {
-            let v = f(l) as f64;
-            (v.is_finite() && v > 0.0).then(|| [*it as f64, v.log10()])
-        })
-        .collect()
-}
-
-pub fn loss_plot(ui: &mut egui::Ui, t: &Training) {
-    Plot::new("losses")
-        .legend(
-            Legend::default()
-                .position(Corner::RightTop)
-                .follow_insertion_order(true),
-        )
-        .x_axis_label("iteration")
-        .y_axis_formatter(|mark, _| format!("{:.0e}", 10f64.powf(mark.value)))
-        .label_formatter(|pos| match pos {
-            HoverPosition::NearDataPoint {
-                plot_name,
-                position,
-                ..
-            } => Some(format!(
-                "{plot_name}\niteration {:.0}: {:.4}",
-                position.x,
-                10f64.powf(position.y)
-            )),
-            HoverPosition::Elsewhere { .. } => None,
-        })
-        .allow_scroll(false)
-        .include_x(0.0)
-        .include_x(t.history.last().map_or(1.0, |(it, _)| *it as f64 + 1.0))
-        .show(ui, |plot| {
-            for (name, colour, f) in CURVES {
-                plot.line(Line::new(name, log_points(&t.history, f)).color(colour));
-            }
-        });
-}
-
-impl TopoApp {
-    pub(super) fn apply_train(&mut self, a: TrainAction) {
-        let Some(doc) = &self.doc else { return };
-        match a {
-            TrainAction::SetIterations(n) => {
-                if self.training.can_set_iters() {
-                    self.training.iters = n.max(1);
-                }
-            }
-            TrainAction::Start | TrainAction::Step => {
-                let Some(gpu) = &self.gpu else {
-                    self.error = Some("training needs the wgpu renderer's device".into());
-                    return;
-                };
-                self.training.ensure_worker(
-                    gpu,
-                    &doc.dataset,
-                    &doc.init,
-                    self.repaint.clone(),
-                    doc.resume.clone(),
-                );
-                self.training.send(if a == TrainAction::Start {
-                    TrainCommand::Start
-                } else {
-                    TrainCommand::Step
-                });
-            }
-            TrainAction::Pause => self.training.send(TrainCommand::Pause),
-            TrainAction::Reset => {
-                let config = self.training.config();
-                self.training.send(TrainCommand::Reset(Box::new(config)));
-                if let Some(d) = &mut self.doc {
-                    d.set_trained(None);
-                }
-                self.scene = self.base_scene.clone();
-            }
-        }
-    }
-
-    /// Takes over what the trainer thread sent since the last frame.
-    pub(super) fn poll_training(&mut self) {
-        for p in self.training.poll() {
-            match p {
-                Polled::Snapshot(s) => {
-                    let s = *s;
-                    self.generation += 1;
-                    let mut scene = s.scene;
-                    scene.generation = self.generation;
-                    self.scene = Some(Arc::new(scene));
-                    if let Some(d) = &mut self.doc {
-                        d.set_trained(Some(s.trained));
-                    }
-                }
-                Polled::Checkpoint(bytes) => match bytes {
-                    Ok(b) => self.finish_save(Some(b)),
-                    Err(e) => {
-                        self.pending_save = None;
-                        self.error = Some(format!("could not save the project: {e}"));
-                    }
-                },
-                Polled::Error(e) => {
-                    self.error = Some(e);
-                    // A thread that ended cannot answer a save; save what the UI has.
-                    if !self.training.has_worker() && self.pending_save.is_some() {
-                        self.finish_save(None);
-                    }
-                }
-            }
-        }
-    }
 }

@@ -22,7 +22,8 @@ pub enum PathPurpose {
 
 /// The supported dataset layouts, as the File menu and the path entry name them.
 pub const OPEN_WHAT: &str = "a dataset folder (nerfstudio transforms.json, COLMAP sparse/0, \
-     3DMatch / 7-Scenes frame-*.color/.depth/.pose) or a saved project";
+     3DMatch / 7-Scenes frame-*.color/.depth/.pose), a saved project, or a built-in scene's \
+     name (demo_room, l_room, cluttered, sensor_room, ...)";
 
 impl PathPurpose {
     fn title(self) -> &'static str {
@@ -40,6 +41,15 @@ impl PathPurpose {
             PathPurpose::SaveProject => "a folder (created if missing) for project.json",
             PathPurpose::ExportModel => "a folder for model.json, model.glb, model.obj",
             PathPurpose::ExportPly => "a .ply file",
+        }
+    }
+
+    /// The path field's placeholder.
+    fn placeholder(self) -> &'static str {
+        match self {
+            PathPurpose::Open => "/path/to/folder, or demo_room",
+            PathPurpose::ExportPly => "/path/to/gaussians.ply",
+            PathPurpose::SaveProject | PathPurpose::ExportModel => "/path/to/folder",
         }
     }
 
@@ -144,7 +154,7 @@ pub fn show(ctx: &egui::Context, entry: &mut Option<PathEntry>, actions: &mut Ve
                     let label = ui.label("Path");
                     ui.add(
                         TextEdit::singleline(&mut e.text)
-                            .hint_text("/path/to/folder")
+                            .hint_text(e.purpose.placeholder())
                             .desired_width(340.0),
                     )
                     .labelled_by(label.id)

@@ -1,9 +1,11 @@
-//! The trainer thread: one `train::Trainer` on the app's own wgpu device, driven by commands
-//! (Start, Pause, Step, Reset, Checkpoint, Stop) over a channel and answering with events: every step's
-//! statistics (for the loss curves and iterations/s) and, now and then, a snapshot (Gaussians,
-//! planes, per-adjacency statistics) already turned into what the UI shows, so that the UI
-//! thread only swaps pointers. The UI never blocks on this thread: it sends and `try_recv`s.
-//! The UI side of a run (`optimize::Training`) holds the handle.
+//! The trainer thread: one `train::Trainer` on the app's own wgpu device. `TrainerThread` is
+//! the UI's handle to it; `TrainerLoop` is what runs on it. The UI sends `TrainerCommand`s
+//! (Start, Pause, Step, Reset, Checkpoint, Stop) over a channel and the thread answers with
+//! `TrainerEvent`s: every step's statistics (for the loss curves and iterations/s) and, now and
+//! then, a `PreparedSnapshot` (Gaussians, planes, per-adjacency statistics) already turned into
+//! what the UI shows, so that the UI thread only swaps pointers. The UI never blocks on this
+//! thread: it sends and `try_recv`s. The UI's record of the run (`optimize::TrainingRun`) holds
+//! the handle.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -12,7 +14,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::document::Trained;
+use super::document::OptimizerOutput;
 use super::splat_view::SplatScene;
 use super::topology::EdgeStats;
 use crate::gpu::GpuContext;
@@ -20,8 +22,9 @@ use crate::init::InitResult;
 use crate::scene::Dataset;
 use crate::train::{Losses, Snapshot, StepStats, TrainConfig, Trainer};
 
+/// What the UI asks of the trainer thread.
 #[derive(Clone, Debug, PartialEq)]
-pub enum TrainCommand {
+pub enum TrainerCommand {
     /// Run until the schedule is done or a Pause.
     Start,
     /// Stop running after the step in flight; answered with `Paused`.
@@ -36,21 +39,22 @@ pub enum TrainCommand {
     Stop,
 }
 
-/// What the UI shows of the run: the trainer's snapshot, prepared on the trainer thread.
-pub struct TrainSnapshot {
+/// The trainer's `train::Snapshot` turned into what the UI shows, on the trainer thread.
+pub struct PreparedSnapshot {
     pub iteration: u32,
     pub stage: u8,
     pub losses: Losses,
-    pub trained: Trained,
+    pub trained: OptimizerOutput,
     /// The Gaussians with plane colours; the UI sets the generation.
     pub scene: SplatScene,
 }
 
-pub enum TrainEvent {
-    /// The trainer was built (again): its schedule length, Gaussian count and iteration
-    /// (not 0 when it resumed from a checkpoint).
+/// What the trainer thread tells the UI.
+pub enum TrainerEvent {
+    /// The trainer was built (again): its configuration (schedule length and loss weights),
+    /// Gaussian count and iteration (not 0 when it resumed from a checkpoint).
     Ready {
-        iters: u32,
+        config: Box<TrainConfig>,
         gaussians: usize,
         iteration: u32,
     },
@@ -60,7 +64,7 @@ pub enum TrainEvent {
         stats: StepStats,
         finished_at: Instant,
     },
-    Snapshot(Box<TrainSnapshot>),
+    Snapshot(Box<PreparedSnapshot>),
     /// Not running any more, at this iteration: after a Pause or a Step, or the schedule ended.
     Paused {
         iteration: u32,
@@ -76,7 +80,7 @@ pub enum TrainEvent {
 /// (`Trainer::set_time_slice`), so that a frame waits behind one chunk on the shared queue,
 /// not behind a whole pass.
 #[derive(Clone, Copy, Debug)]
-pub struct WorkerPolicy {
+pub struct SharingPolicy {
     pub every_iters: u32,
     pub min_interval: Duration,
     pub time_slice: Option<Duration>,
@@ -86,9 +90,9 @@ pub struct WorkerPolicy {
 /// 100 ms on lavapipe, and on a real GPU a whole pass is shorter than this anyway.
 pub const DEFAULT_TIME_SLICE: Duration = Duration::from_millis(25);
 
-impl Default for WorkerPolicy {
+impl Default for SharingPolicy {
     fn default() -> Self {
-        WorkerPolicy {
+        SharingPolicy {
             every_iters: 5,
             min_interval: Duration::from_millis(200),
             time_slice: Some(DEFAULT_TIME_SLICE),
@@ -96,11 +100,15 @@ impl Default for WorkerPolicy {
     }
 }
 
-/// The handle of a running trainer thread. Dropping it stops the thread and waits for the
-/// step in flight; `detach` stops it without waiting.
-pub struct TrainerWorker {
-    commands: Sender<TrainCommand>,
-    events: Receiver<(u64, TrainEvent)>,
+/// The thread ended without being asked to (it only ends on Stop): a panic in the trainer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ThreadEnded;
+
+/// The UI's handle of a trainer thread. Dropping it stops the thread and waits for the step
+/// in flight; `detach` stops it without waiting.
+pub struct TrainerThread {
+    commands: Sender<TrainerCommand>,
+    events: Receiver<(u64, TrainerEvent)>,
     thread: Option<JoinHandle<()>>,
     /// Events sent by the thread and taken by `try_recv`, so that a caller can tell whether
     /// a frame would find something new without taking it.
@@ -108,7 +116,7 @@ pub struct TrainerWorker {
     taken: AtomicU64,
 }
 
-impl TrainerWorker {
+impl TrainerThread {
     /// Starts the thread, which builds a trainer (run 0: from `resume`, a checkpoint, when
     /// given, else from `config`) and waits for commands. `repaint` wakes the UI when an event
     /// arrives.
@@ -117,7 +125,7 @@ impl TrainerWorker {
         dataset: Arc<Dataset>,
         init: Arc<InitResult>,
         config: TrainConfig,
-        policy: WorkerPolicy,
+        policy: SharingPolicy,
         repaint: Option<egui::Context>,
         resume: Option<Arc<Vec<u8>>>,
     ) -> Self {
@@ -128,7 +136,7 @@ impl TrainerWorker {
         let thread = std::thread::Builder::new()
             .name("trainer".into())
             .spawn(move || {
-                let mut w = Worker {
+                let mut w = TrainerLoop {
                     ctx,
                     dataset,
                     init,
@@ -146,7 +154,7 @@ impl TrainerWorker {
                 w.serve(rx);
             })
             .expect("spawning the trainer thread");
-        TrainerWorker {
+        TrainerThread {
             commands,
             events,
             thread: Some(thread),
@@ -160,57 +168,56 @@ impl TrainerWorker {
         self.sent.load(Ordering::Acquire) > self.taken.load(Ordering::Relaxed)
     }
 
-    pub fn send(&self, c: TrainCommand) {
+    pub fn send(&self, c: TrainerCommand) {
         // A thread that ended (it only ends on Stop) has nothing left to do with commands.
         let _ = self.commands.send(c);
     }
 
-    /// The next event, tagged with the run (the number of Resets before it); None when there
-    /// is none yet.
-    pub fn try_recv(&self) -> Option<(u64, TrainEvent)> {
+    /// The next event, tagged with the run (the number of Resets before it); Ok(None) when
+    /// there is none yet.
+    pub fn try_recv(&self) -> Result<Option<(u64, TrainerEvent)>, ThreadEnded> {
         match self.events.try_recv() {
             Ok(e) => {
                 self.taken.fetch_add(1, Ordering::Relaxed);
-                Some(e)
+                Ok(Some(e))
             }
-            Err(TryRecvError::Empty) => None,
-            Err(TryRecvError::Disconnected) => Some((
-                u64::MAX,
-                TrainEvent::Error("the trainer thread ended unexpectedly".into()),
-            )),
+            Err(TryRecvError::Empty) => Ok(None),
+            Err(TryRecvError::Disconnected) => Err(ThreadEnded),
         }
     }
 
     /// Stops the thread without waiting for it (it ends after its step in flight).
     pub fn detach(mut self) {
-        self.send(TrainCommand::Stop);
+        self.send(TrainerCommand::Stop);
         self.thread.take();
     }
 }
 
-impl Drop for TrainerWorker {
+impl Drop for TrainerThread {
     fn drop(&mut self) {
         if let Some(t) = self.thread.take() {
-            self.send(TrainCommand::Stop);
+            self.send(TrainerCommand::Stop);
             let _ = t.join();
         }
     }
 }
 
-struct Worker {
+/// The trainer thread's own state: the trainer (None until built, or after a failed build)
+/// and the run number its events carry.
+struct TrainerLoop {
     ctx: GpuContext,
     dataset: Arc<Dataset>,
     init: Arc<InitResult>,
-    policy: WorkerPolicy,
-    events: Sender<(u64, TrainEvent)>,
+    policy: SharingPolicy,
+    events: Sender<(u64, TrainerEvent)>,
     repaint: Option<egui::Context>,
     sent: Arc<AtomicU64>,
     run: u64,
     trainer: Option<Trainer>,
 }
 
-impl Worker {
-    fn emit(&self, e: TrainEvent) {
+impl TrainerLoop {
+    fn emit(&self, e: TrainerEvent) {
         // Counted first, so that `pending` never misses an event that is already there.
         self.sent.fetch_add(1, Ordering::Release);
         let _ = self.events.send((self.run, e));
@@ -237,24 +244,24 @@ impl Worker {
         match t {
             Ok(mut t) => {
                 t.set_time_slice(self.policy.time_slice);
-                self.emit(TrainEvent::Ready {
-                    iters: t.config().iters,
+                self.emit(TrainerEvent::Ready {
+                    config: Box::new(t.config().clone()),
                     gaussians: t.gaussians().len(),
                     iteration: t.iteration(),
                 });
                 self.trainer = Some(t);
             }
-            Err(e) => self.emit(TrainEvent::Error(format!("{failed}: {e}"))),
+            Err(e) => self.emit(TrainerEvent::Error(format!("{failed}: {e}"))),
         }
     }
 
     fn snapshot(&self) {
         if let Some(t) = &self.trainer {
-            self.emit(TrainEvent::Snapshot(Box::new(prepare(t.snapshot()))));
+            self.emit(TrainerEvent::Snapshot(Box::new(prepare(t.snapshot()))));
         }
     }
 
-    fn serve(&mut self, commands: Receiver<TrainCommand>) {
+    fn serve(&mut self, commands: Receiver<TrainerCommand>) {
         let mut running = false;
         let mut last_snapshot = (0u32, Instant::now());
         loop {
@@ -274,26 +281,26 @@ impl Worker {
             let mut once = false;
             match cmd {
                 None => {}
-                Some(TrainCommand::Stop) => return,
-                Some(TrainCommand::Start) => running = true,
-                Some(TrainCommand::Step) => {
+                Some(TrainerCommand::Stop) => return,
+                Some(TrainerCommand::Start) => running = true,
+                Some(TrainerCommand::Step) => {
                     running = false;
                     once = true;
                 }
-                Some(TrainCommand::Pause) => {
+                Some(TrainerCommand::Pause) => {
                     running = false;
                     self.pause_report(&mut last_snapshot);
                 }
-                Some(TrainCommand::Checkpoint) => {
+                Some(TrainerCommand::Checkpoint) => {
                     // The planes saved beside the checkpoint come from this snapshot.
                     self.snapshot();
                     let bytes = match &self.trainer {
                         Some(t) => t.checkpoint_bytes().map(Arc::new),
                         None => Err("no trainer (see the error before)".to_string()),
                     };
-                    self.emit(TrainEvent::Checkpoint(bytes));
+                    self.emit(TrainerEvent::Checkpoint(bytes));
                 }
-                Some(TrainCommand::Reset(config)) => {
+                Some(TrainerCommand::Reset(config)) => {
                     running = false;
                     self.run += 1;
                     self.build(*config);
@@ -305,7 +312,7 @@ impl Worker {
             }
             let Some(t) = &mut self.trainer else {
                 running = false;
-                self.emit(TrainEvent::Error(
+                self.emit(TrainerEvent::Error(
                     "no trainer to run (see the error before)".into(),
                 ));
                 continue;
@@ -316,13 +323,13 @@ impl Worker {
                 continue;
             }
             match t.step() {
-                Ok(stats) => self.emit(TrainEvent::Step {
+                Ok(stats) => self.emit(TrainerEvent::Step {
                     stats,
                     finished_at: Instant::now(),
                 }),
                 Err(e) => {
                     running = false;
-                    self.emit(TrainEvent::Error(format!("training step failed: {e}")));
+                    self.emit(TrainerEvent::Error(format!("training step failed: {e}")));
                     self.pause_report(&mut last_snapshot);
                     continue;
                 }
@@ -349,14 +356,14 @@ impl Worker {
             self.snapshot();
             *last_snapshot = (it, Instant::now());
         }
-        self.emit(TrainEvent::Paused {
+        self.emit(TrainerEvent::Paused {
             iteration: it,
             done: t.done(),
         });
     }
 }
 
-fn prepare(s: Snapshot) -> TrainSnapshot {
+fn prepare(s: Snapshot) -> PreparedSnapshot {
     let adjacencies: BTreeMap<usize, EdgeStats> = s
         .adjacencies
         .iter()
@@ -371,11 +378,11 @@ fn prepare(s: Snapshot) -> TrainSnapshot {
             )
         })
         .collect();
-    TrainSnapshot {
+    PreparedSnapshot {
         iteration: s.iteration,
         stage: s.stage,
         losses: s.losses,
-        trained: Trained {
+        trained: OptimizerOutput {
             iteration: s.iteration,
             planes: crate::train::plane_params(&s.planes),
             adjacencies,
@@ -415,10 +422,10 @@ mod tests {
         assert_eq!(d, [1.0, 1.0, 3.0]);
     }
 
-    fn next_event(w: &TrainerWorker) -> TrainEvent {
+    fn next_event(w: &TrainerThread) -> TrainerEvent {
         let start = Instant::now();
         loop {
-            if let Some((_, e)) = w.try_recv() {
+            if let Some((_, e)) = w.try_recv().expect("the thread is alive") {
                 return e;
             }
             assert!(start.elapsed().as_secs() < 60, "no event from the trainer");
@@ -436,21 +443,21 @@ mod tests {
             gt: None,
             notes: Vec::new(),
         };
-        let w = TrainerWorker::spawn(
+        let w = TrainerThread::spawn(
             ctx,
             Arc::new(empty),
             Arc::new(InitResult::default()),
             TrainConfig::default(),
-            WorkerPolicy::default(),
+            SharingPolicy::default(),
             None,
             None,
         );
         match next_event(&w) {
-            TrainEvent::Error(e) => assert!(e.contains("empty"), "{e}"),
+            TrainerEvent::Error(e) => assert!(e.contains("empty"), "{e}"),
             _ => panic!("expected the build error first"),
         }
-        w.send(TrainCommand::Start);
-        assert!(matches!(next_event(&w), TrainEvent::Error(_)));
+        w.send(TrainerCommand::Start);
+        assert!(matches!(next_event(&w), TrainerEvent::Error(_)));
         // Dropping joins the thread: this returns.
         drop(w);
     }

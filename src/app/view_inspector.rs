@@ -1,13 +1,19 @@
 //! The view inspector: one input image with its topology overlays: regions coloured by global
 //! plane, the 2D adjacency graph (nodes at region centroids, edges coloured by w_ij; accepted
 //! solid green, rejected dashed red, auto by weight), and for the selected adjacency its
-//! boundary pixels B_ij and the projected intersection line l_ij of the current planes.
-//! Hovering an edge shows mu, sigma2, w and the views that see it; clicking selects it.
+//! boundary pixels B_ij and the projected intersection line l_ij of the current planes. With
+//! "all lines" on, every adjacency's l_ij in the view is drawn too, as the stretch of it that
+//! its boundary pixels span (`boundary_segment`), coloured by w_ij with a legend; it reads the
+//! current planes each frame, so it moves while training runs. Hovering an edge shows mu,
+//! sigma2, w and the views that see it; clicking selects it.
 
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle, TextureOptions};
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 
 use super::document::{pair, Decision, Document};
+use crate::init::PlaneParams;
+use crate::model::residual::line_image;
+use crate::scene::Camera;
 use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
 use crate::model::geometry::pixel_centre_of;
@@ -54,6 +60,51 @@ fn weight_colour(w: f64) -> Color32 {
     )
 }
 
+/// The part of the image line of planes `a` and `b` that the boundary pixels span: each
+/// pixel centre's foot on the line, from the first to the last along it (pixel coordinates).
+/// None for parallel planes, a line through the camera centre, or no pixels.
+pub fn boundary_segment(
+    cam: &Camera,
+    a: &PlaneParams,
+    b: &PlaneParams,
+    boundary: &[[u32; 2]],
+) -> Option<(DVec2, DVec2)> {
+    let li = line_image(
+        cam,
+        (DVec3::from(a.normal), a.d),
+        (DVec3::from(b.normal), b.d),
+    )?;
+    // The line is n . x + c = 0 with |n| = 1; along it x = -c n + t dir.
+    let n = DVec2::new(li.l.x, li.l.y) / li.norm;
+    let c = li.l.z / li.norm;
+    let dir = n.perp();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for q in boundary {
+        let t = dir.dot(DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5));
+        lo = lo.min(t);
+        hi = hi.max(t);
+    }
+    let at = |t: f64| -c * n + dir * t;
+    (lo <= hi).then(|| (at(lo), at(hi)))
+}
+
+/// The w legend under the image when all lines are drawn: the colour ramp from 0 to 1.
+fn weight_legend(ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        ui.label("l_ij by w: 0");
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(120.0, 10.0), Sense::hover());
+        let steps = 24;
+        for k in 0..steps {
+            let x0 = rect.min.x + rect.width() * k as f32 / steps as f32;
+            let x1 = rect.min.x + rect.width() * (k + 1) as f32 / steps as f32;
+            let cell = Rect::from_min_max(egui::pos2(x0, rect.min.y), egui::pos2(x1, rect.max.y));
+            let w = (k as f64 + 0.5) / steps as f64;
+            ui.painter().rect_filled(cell, 0.0, weight_colour(w));
+        }
+        ui.label("1");
+    });
+}
+
 fn dashed(a: Pos2, b: Pos2, stroke: Stroke) -> Vec<Shape> {
     Shape::dashed_line(&[a, b], stroke, 6.0, 4.0)
 }
@@ -90,6 +141,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             actions.push(UiAction::SnapToView(view.view));
         }
         ui.checkbox(&mut view.show_regions, "regions");
+        ui.checkbox(&mut view.all_lines, "all lines")
+            .on_hover_text("Every adjacency's projected line l_ij, where its B_ij lies, by w");
     });
     if view.inspector.as_ref().is_none_or(|t| t.view != view.view) {
         view.inspector = Some(textures(ui.ctx(), doc, view.view));
@@ -99,7 +152,12 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     let cam = doc.dataset.views[view.view].camera;
     let (w, h) = (cam.intrinsics.width as f32, cam.intrinsics.height as f32);
     let avail = ui.available_size();
-    let scale = (avail.x / w).min((avail.y - 4.0).max(50.0) / h).max(0.2);
+    let legend = if view.all_lines {
+        ui.spacing().interact_size.y + ui.spacing().item_spacing.y
+    } else {
+        0.0
+    };
+    let scale = (avail.x / w).min((avail.y - 4.0 - legend).max(50.0) / h).max(0.2);
     let (response, painter) = ui.allocate_painter(egui::vec2(w * scale, h * scale), Sense::click());
     let rect = response.rect;
     let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
@@ -169,6 +227,20 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             Stroke::new(1.5, Color32::YELLOW),
         );
     }
+    if view.all_lines {
+        let clipped = painter.with_clip_rect(rect);
+        for obs in &vi.observations {
+            let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+            let Some((a, b)) = boundary_segment(&cam, &planes.0, &planes.1, &obs.boundary) else {
+                continue;
+            };
+            let stats = edge_stats(&cam, &planes.0, &planes.1, obs).unwrap_or_default();
+            clipped.line_segment(
+                [to_screen(a), to_screen(b)],
+                Stroke::new(2.5, weight_colour(stats.w)),
+            );
+        }
+    }
     if let Some(sel) = view.selected {
         for obs in vi.observations.iter().filter(|o| o.adjacency == sel) {
             for q in &obs.boundary {
@@ -187,6 +259,9 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     }
     if let Some(t) = &mut view.inspector {
         t.edges = drawn;
+    }
+    if view.all_lines {
+        weight_legend(ui);
     }
     if let Some((adj, _)) = hovered {
         let a = &doc.init.adjacencies[adj];
@@ -214,5 +289,46 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
         }
     } else if response.clicked() {
         actions.push(UiAction::Select(None));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Intrinsics;
+
+    #[test]
+    fn the_segment_spans_the_boundary_pixels_feet_on_the_line() {
+        // Camera at the origin looking down +z (identity rotation); the planes x = 1 and
+        // z = 4 meet in the line x = 1, z = 4, whose image is the column u = cx + fx / 4.
+        let cam = Camera {
+            intrinsics: Intrinsics {
+                width: 200,
+                height: 100,
+                fx: 100.0,
+                fy: 100.0,
+                cx: 100.0,
+                cy: 50.0,
+            },
+            rotation: glam::DMat3::IDENTITY,
+            translation: DVec3::ZERO,
+        };
+        let a = PlaneParams {
+            normal: [-1.0, 0.0, 0.0],
+            d: 1.0,
+        };
+        let b = PlaneParams {
+            normal: [0.0, 0.0, -1.0],
+            d: 4.0,
+        };
+        // Pixels near the column u = 125, from row 10 to row 60.
+        let boundary = [[124, 10], [125, 30], [126, 60]];
+        let (p, q) = boundary_segment(&cam, &a, &b, &boundary).expect("a line");
+        let (top, bottom) = if p.y < q.y { (p, q) } else { (q, p) };
+        assert!((top.x - 125.0).abs() < 1e-9 && (bottom.x - 125.0).abs() < 1e-9);
+        assert!((top.y - 10.5).abs() < 1e-9, "{top}");
+        assert!((bottom.y - 60.5).abs() < 1e-9, "{bottom}");
+        assert!(boundary_segment(&cam, &a, &b, &[]).is_none());
+        assert!(boundary_segment(&cam, &a, &a, &boundary).is_none());
     }
 }

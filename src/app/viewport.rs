@@ -1,7 +1,9 @@
-//! The 3D viewport panel: the orbit camera (`orbit`), the splat image from `splat_view`, and
-//! overlays drawn with egui's painter on top: camera frusta, the intersection lines of
-//! adjacencies (the selected one highlighted) and the assembled model's edges and vertices
-//! (those that gap closing inferred dashed and hollow, in blue).
+//! The 3D viewport panel: the orbit camera (`orbit`), the splat image from `splat_view` (less
+//! the planes facing away in the dollhouse view, `dollhouse`), and overlays drawn with egui's
+//! painter on top: camera frusta, the intersection lines of adjacencies (the selected one
+//! highlighted) and the assembled model's edges and vertices (those that gap closing inferred
+//! dashed and hollow, in blue). The mouse help sits on a strip of its own under the image, so
+//! that no overlay line crosses it.
 
 use std::sync::Arc;
 
@@ -10,7 +12,7 @@ use glam::{DVec2, DVec3};
 
 use super::document::Document;
 pub use super::orbit::{world_up, OrbitCamera};
-use super::splat_view::{RenderMode, SplatCallback, SplatScene};
+use super::splat_view::{SplatCallback, SplatScene};
 use super::ViewState;
 
 /// Renders are capped at this many pixels so lavapipe keeps up; the blit scales to the rect.
@@ -52,7 +54,11 @@ pub fn show(
     scene: Option<&Arc<SplatScene>>,
     view: &mut ViewState,
 ) {
-    let rect = ui.available_rect_before_wrap();
+    let full = ui.available_rect_before_wrap();
+    let strip_height = ui.text_style_height(&egui::TextStyle::Body) + 6.0;
+    let rect = Rect::from_min_max(full.min, egui::pos2(full.max.x, full.max.y - strip_height));
+    let strip = Rect::from_min_max(egui::pos2(full.min.x, rect.max.y), full.max);
+    view.viewport_rect = Some(rect);
     let response = ui.allocate_rect(rect, Sense::click_and_drag());
     view.orbit.handle_input(&response, ui);
     let ppp = ui.ctx().pixels_per_point();
@@ -61,10 +67,16 @@ pub fn show(
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, Color32::from_rgb(18, 19, 23));
     if let Some(scene) = scene {
+        let scene = if view.dollhouse {
+            let hidden = super::dollhouse::hidden_planes(doc, camera.center());
+            super::dollhouse::filtered(&mut view.dollhouse_cache, scene, hidden)
+        } else {
+            scene.clone()
+        };
         let (lo, hi) = doc.dataset.bounds();
         let far = (hi - lo).length() as f32 + view.orbit.distance as f32;
         let cb = SplatCallback {
-            scene: scene.clone(),
+            scene,
             camera,
             mode: view.mode,
             depth_range: (0.2, far.max(1.0)),
@@ -157,12 +169,14 @@ pub fn show(
             }
         }
     }
-    painter.text(
-        rect.left_bottom() + egui::vec2(8.0, -8.0),
-        egui::Align2::LEFT_BOTTOM,
-        "drag: orbit   right-drag: pan   scroll: zoom",
-        egui::FontId::proportional(12.0),
-        Color32::from_gray(170),
-    );
-    let _ = RenderMode::ALL;
+    ui.painter().rect_filled(strip, 0.0, ui.visuals().panel_fill);
+    ui.scope_builder(egui::UiBuilder::new().max_rect(strip.shrink2(egui::vec2(8.0, 0.0))), |ui| {
+        ui.horizontal_centered(|ui| {
+            ui.label(
+                egui::RichText::new("drag: orbit   right-drag: pan   scroll: zoom")
+                    .small()
+                    .color(Color32::from_gray(170)),
+            );
+        });
+    });
 }
