@@ -133,7 +133,7 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
         for p in &doc.init.planes {
             for &v in &p.views {
                 let c = doc.dataset.views[v].camera.center();
-                let s = DVec3::from(p.normal).dot(c) + p.d;
+                let s = p.plane.signed_distance(c);
                 assert!(s > 0.0, "plane {} is behind view {v} ({s})", p.id);
             }
         }
@@ -142,7 +142,7 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
             .init
             .planes
             .iter()
-            .min_by(|a, b| a.normal[2].total_cmp(&b.normal[2]))
+            .min_by(|a, b| a.plane.normal.z.total_cmp(&b.plane.normal.z))
             .unwrap();
         let (lo, hi) = doc.dataset.bounds();
         let mid = (lo + hi) * 0.5;

@@ -22,7 +22,7 @@ static NEXT_GENERATION: AtomicU64 = AtomicU64::new(1 << 62);
 pub fn hidden_planes(doc: &Document, eye: DVec3) -> Vec<bool> {
     doc.planes()
         .iter()
-        .map(|p| DVec3::from(p.normal).dot(eye) + p.d < 0.0)
+        .map(|p| p.signed_distance(eye) < 0.0)
         .collect()
 }
 

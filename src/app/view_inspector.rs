@@ -11,8 +11,7 @@ use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle,
 use glam::{DVec2, DVec3};
 
 use super::document::{pair, Decision, Document};
-use crate::init::PlaneParams;
-use crate::model::residual::line_image;
+use crate::model::geometry::{pixel_centre_of, LineImage, Plane};
 use crate::scene::Camera;
 use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
@@ -65,26 +64,21 @@ fn weight_colour(w: f64) -> Color32 {
 /// None for parallel planes, a line through the camera centre, or no pixels.
 pub fn boundary_segment(
     cam: &Camera,
-    a: &PlaneParams,
-    b: &PlaneParams,
+    a: &Plane,
+    b: &Plane,
     boundary: &[[u32; 2]],
 ) -> Option<(DVec2, DVec2)> {
-    let li = line_image(
-        cam,
-        (DVec3::from(a.normal), a.d),
-        (DVec3::from(b.normal), b.d),
-    )?;
-    // The line is n . x + c = 0 with |n| = 1; along it x = -c n + t dir.
-    let n = DVec2::new(li.l.x, li.l.y) / li.norm;
-    let c = li.l.z / li.norm;
-    let dir = n.perp();
+    let li = LineImage::of_planes(cam, a, b)?;
+    let dir = li.direction();
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for q in boundary {
-        let t = dir.dot(DVec2::new(q[0] as f64 + 0.5, q[1] as f64 + 0.5));
+    for &q in boundary {
+        let t = dir.dot(pixel_centre_of(q));
         lo = lo.min(t);
         hi = hi.max(t);
     }
-    let at = |t: f64| -c * n + dir * t;
+    // The foot of the origin on the line, then along it.
+    let origin = li.foot(DVec2::ZERO);
+    let at = |t: f64| origin + dir * t;
     (lo <= hi).then(|| (at(lo), at(hi)))
 }
 
@@ -313,14 +307,8 @@ mod tests {
             rotation: glam::DMat3::IDENTITY,
             translation: DVec3::ZERO,
         };
-        let a = PlaneParams {
-            normal: [-1.0, 0.0, 0.0],
-            d: 1.0,
-        };
-        let b = PlaneParams {
-            normal: [0.0, 0.0, -1.0],
-            d: 4.0,
-        };
+        let a = Plane::new(DVec3::NEG_X, 1.0);
+        let b = Plane::new(DVec3::NEG_Z, 4.0);
         // Pixels near the column u = 125, from row 10 to row 60.
         let boundary = [[124, 10], [125, 30], [126, 60]];
         let (p, q) = boundary_segment(&cam, &a, &b, &boundary).expect("a line");
