@@ -34,7 +34,10 @@ fn enter_path(h: &mut Harness<'static, TopoApp>, path: &str, verb: &str) {
     h.run_steps(1);
     h.get_by_label(verb).click();
     h.run_steps(2);
-    assert!(!h.state().path_entry_open(), "{verb} closes the path window");
+    assert!(
+        !h.state().path_entry_open(),
+        "{verb} closes the path window"
+    );
 }
 
 fn open_file_item(h: &mut Harness<'static, TopoApp>, item: &str) {
@@ -64,7 +67,14 @@ fn the_table_buttons_undo_redo_and_toggles_change_what_they_say() {
     h.get_by_label("#2").click();
     h.get_by_label("#3").click();
     h.run_steps(2);
-    let checked: Vec<usize> = h.state_mut().view_state().table.checked.iter().copied().collect();
+    let checked: Vec<usize> = h
+        .state_mut()
+        .view_state()
+        .table
+        .checked
+        .iter()
+        .copied()
+        .collect();
     assert_eq!(checked, [2, 3]);
     for (label, want) in [
         ("Reject checked", Decision::Reject),
@@ -82,17 +92,26 @@ fn the_table_buttons_undo_redo_and_toggles_change_what_they_say() {
     h.run_steps(2);
     h.get_by_label("Undo").click();
     h.run_steps(2);
-    assert_eq!((decision(&h, 2), decision(&h, 3)), (Decision::Accept, Decision::Accept));
+    assert_eq!(
+        (decision(&h, 2), decision(&h, 3)),
+        (Decision::Accept, Decision::Accept)
+    );
     h.get_by_label("Edit").click();
     h.run_steps(2);
     h.get_by_label("Redo").click();
     h.run_steps(2);
-    assert_eq!((decision(&h, 2), decision(&h, 3)), (Decision::Auto, Decision::Auto));
+    assert_eq!(
+        (decision(&h, 2), decision(&h, 3)),
+        (Decision::Auto, Decision::Auto)
+    );
     // And from the keyboard.
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(2);
     assert_eq!(decision(&h, 2), Decision::Accept, "Ctrl+Z undoes");
-    h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
     h.run_steps(2);
     assert_eq!(decision(&h, 2), Decision::Auto, "Ctrl+Shift+Z redoes");
 
@@ -145,7 +164,10 @@ fn every_file_item_goes_through_the_path_window_and_reports_its_path() {
     assert!(project.join("project.json").is_file());
     let saved = format!("Saved the project into {}", project.display());
     assert_eq!(h.state().notice(), Some(saved.as_str()));
-    assert!(h.query_by_label(&saved).is_some(), "the status bar says where");
+    assert!(
+        h.query_by_label(&saved).is_some(),
+        "the status bar says where"
+    );
 
     h.get_by_label("Assemble").click();
     h.run_steps(2);

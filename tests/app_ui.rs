@@ -398,7 +398,11 @@ fn after_iterations_the_counter_advanced_the_losses_are_finite_and_splats_show()
             l.total
         );
         for term in &terms {
-            assert!(term.value(l) <= l.total * 1.000_01, "{} above the total", term.name);
+            assert!(
+                term.value(l) <= l.total * 1.000_01,
+                "{} above the total",
+                term.name
+            );
         }
     }
     assert_eq!(t.gaussians, Some(h.state().gaussian_count()));

@@ -78,9 +78,7 @@ fn the_table_shows_whole_rows_and_scrolls_to_a_selection_made_in_the_inspector()
     h.drop_at(p);
     h.run_steps(4);
     assert_eq!(h.state_mut().view_state().selected, Some(adj));
-    let r = h
-        .get_by_label(&format!("#{adj}"))
-        .rect();
+    let r = h.get_by_label(&format!("#{adj}")).rect();
     let visible = h.state_mut().view_state().table.visible.unwrap();
     assert!(
         visible.contains_rect(r),
@@ -93,7 +91,9 @@ fn the_table_shows_whole_rows_and_scrolls_to_a_selection_made_in_the_inspector()
     let y = (r.center().y * ppp) as u32;
     let row_px = *img.get_pixel(x, y);
     let panel = h.ctx.global_style().visuals.panel_fill;
-    let diff: i32 = (0..3).map(|c| (row_px[c] as i32 - panel[c] as i32).abs()).sum();
+    let diff: i32 = (0..3)
+        .map(|c| (row_px[c] as i32 - panel[c] as i32).abs())
+        .sum();
     assert!(diff > 20, "row colour {row_px:?} is the panel's {panel:?}");
     h.snapshot("table_selected_row");
 }
@@ -102,9 +102,7 @@ fn the_table_shows_whole_rows_and_scrolls_to_a_selection_made_in_the_inspector()
 fn the_viewport_help_sits_on_its_own_strip_under_the_splats() {
     let mut h = harness("demo", SIZE);
     let splats = h.state_mut().view_state().viewport_rect.expect("drawn");
-    let help = h
-        .get_by_label_contains("drag: orbit")
-        .rect();
+    let help = h.get_by_label_contains("drag: orbit").rect();
     assert!(
         !help.intersects(splats) && help.top() >= splats.bottom() - 0.5,
         "the help ({help:?}) overlaps the splats and lines ({splats:?})"
@@ -147,7 +145,11 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
         let (lo, hi) = doc.dataset.bounds();
         let mid = (lo + hi) * 0.5;
         // Under the ceiling's middle, halfway down: seen through the ceiling from above.
-        (ceiling.id, DVec3::new(mid.x, mid.y, mid.z), doc.init.planes.len())
+        (
+            ceiling.id,
+            DVec3::new(mid.x, mid.y, mid.z),
+            doc.init.planes.len(),
+        )
     };
     assert!(
         h.state_mut().view_state().dollhouse,
@@ -167,7 +169,11 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
         let v = h.state_mut().view_state();
         let rect = v.viewport_rect.unwrap();
         let (w, hh) = viewport::render_size(rect, ppp);
-        let (q, _) = v.orbit.camera(w, hh).project(floor_centre).expect("in view");
+        let (q, _) = v
+            .orbit
+            .camera(w, hh)
+            .project(floor_centre)
+            .expect("in view");
         let x = (rect.min.x + (q.x / w as f64) as f32 * rect.width()) * ppp;
         let y = (rect.min.y + (q.y / hh as f64) as f32 * rect.height()) * ppp;
         let px = *img.get_pixel(x as u32, y as u32);
@@ -175,7 +181,10 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
     };
     h.state_mut().view_state().dollhouse = false;
     let (off, _) = probe(&mut h);
-    assert_eq!(off, ceiling, "without the dollhouse the ceiling hides the middle");
+    assert_eq!(
+        off, ceiling,
+        "without the dollhouse the ceiling hides the middle"
+    );
     h.state_mut().view_state().dollhouse = true;
     let (on, _) = probe(&mut h);
     assert_ne!(on, ceiling, "the dollhouse still shows the ceiling there");

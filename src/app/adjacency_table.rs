@@ -220,7 +220,8 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     // Every row is at least as high as its tallest widget (a button), so that rows have one
     // pitch and the scrolled part can be a whole number of them.
     let spacing = ui.spacing().item_spacing.y;
-    let button = ui.text_style_height(&egui::TextStyle::Button) + 2.0 * ui.spacing().button_padding.y;
+    let button =
+        ui.text_style_height(&egui::TextStyle::Button) + 2.0 * ui.spacing().button_padding.y;
     let row = ui.spacing().interact_size.y.max(button).ceil();
     let pitch = row + spacing;
     let rows_fit = ((ui.available_height() + spacing) / pitch).floor().max(1.0);

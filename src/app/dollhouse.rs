@@ -101,15 +101,24 @@ mod tests {
         let mut cache = None;
         let f = filtered(&mut cache, &s, vec![false, true]);
         assert_eq!(f.plane_ids, [0.0, -1.0, 0.0]);
-        assert_eq!(f.gaussians.means, [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [4.0, 0.0, 0.0]]);
+        assert_eq!(
+            f.gaussians.means,
+            [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [4.0, 0.0, 0.0]]
+        );
         assert_eq!(f.by_plane.len(), 3);
         assert_ne!(f.generation, s.generation);
         // The same request is the cached scene; another hidden set is a new one.
-        assert!(Arc::ptr_eq(&f, &filtered(&mut cache, &s, vec![false, true])));
+        assert!(Arc::ptr_eq(
+            &f,
+            &filtered(&mut cache, &s, vec![false, true])
+        ));
         let g = filtered(&mut cache, &s, vec![true, false]);
         assert_eq!(g.plane_ids, [1.0, -1.0, 1.0]);
         assert_ne!(g.generation, f.generation);
         // Nothing hidden: the scene itself, no copy.
-        assert!(Arc::ptr_eq(&s, &filtered(&mut cache, &s, vec![false, false])));
+        assert!(Arc::ptr_eq(
+            &s,
+            &filtered(&mut cache, &s, vec![false, false])
+        ));
     }
 }

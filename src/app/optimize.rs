@@ -52,7 +52,10 @@ pub enum RunState {
 
 impl RunState {
     pub fn is_running(&self) -> bool {
-        matches!(self, RunState::Running | RunState::Building { then_run: true })
+        matches!(
+            self,
+            RunState::Running | RunState::Building { then_run: true }
+        )
     }
 
     pub fn is_building(&self) -> bool {

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use egui_kittest::Harness;
 
 use super::frame_times::summary_ms;
-use super::{TopoApp, OptimizeAction, UiAction};
+use super::{OptimizeAction, TopoApp, UiAction};
 
 #[derive(Clone, Debug, Default)]
 pub struct ShotOptions {
@@ -85,7 +85,8 @@ pub fn wait_training(h: &mut Harness<'static, TopoApp>, timeout: Duration) -> bo
 pub fn train(h: &mut Harness<'static, TopoApp>, iters: u32) -> Result<(), String> {
     h.state_mut()
         .apply(UiAction::Optimize(OptimizeAction::SetIterations(iters)));
-    h.state_mut().apply(UiAction::Optimize(OptimizeAction::Start));
+    h.state_mut()
+        .apply(UiAction::Optimize(OptimizeAction::Start));
     if !wait_training(h, Duration::from_secs(3600)) {
         return Err(format!("{iters} iterations did not finish within an hour"));
     }
@@ -211,7 +212,8 @@ pub fn measure_frames(
         h.state_mut()
             .apply(UiAction::Optimize(OptimizeAction::SetIterations(n)));
     }
-    h.state_mut().apply(UiAction::Optimize(OptimizeAction::Start));
+    h.state_mut()
+        .apply(UiAction::Optimize(OptimizeAction::Start));
     // The trainer's build is not part of the measurement: wait for its first step.
     let start = Instant::now();
     while h.state().training().iteration == 0 && start.elapsed().as_secs() < 600 {
@@ -278,7 +280,8 @@ pub fn measure_frames(
         iterations_per_second_events: iterations_events as f64 / elapsed_events,
         gaussians: t.gaussians.unwrap_or(0),
     };
-    h.state_mut().apply(UiAction::Optimize(OptimizeAction::Pause));
+    h.state_mut()
+        .apply(UiAction::Optimize(OptimizeAction::Pause));
     wait_training(&mut h, Duration::from_secs(600));
     let image = h.render()?;
     Ok((report, image))

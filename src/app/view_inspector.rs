@@ -8,14 +8,13 @@
 //! sigma2, w and the views that see it; clicking selects it.
 
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle, TextureOptions};
-use glam::{DVec2, DVec3};
+use glam::DVec2;
 
 use super::document::{pair, Decision, Document};
-use crate::model::geometry::{pixel_centre_of, LineImage, Plane};
-use crate::scene::Camera;
 use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
-use crate::model::geometry::pixel_centre_of;
+use crate::model::geometry::{pixel_centre_of, LineImage, Plane};
+use crate::scene::Camera;
 
 /// Image textures of the shown view, made once per view selection.
 pub struct InspectorTextures {
@@ -151,7 +150,9 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     } else {
         0.0
     };
-    let scale = (avail.x / w).min((avail.y - 4.0 - legend).max(50.0) / h).max(0.2);
+    let scale = (avail.x / w)
+        .min((avail.y - 4.0 - legend).max(50.0) / h)
+        .max(0.2);
     let (response, painter) = ui.allocate_painter(egui::vec2(w * scale, h * scale), Sense::click());
     let rect = response.rect;
     let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
@@ -290,6 +291,7 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
 mod tests {
     use super::*;
     use crate::scene::Intrinsics;
+    use glam::DVec3;
 
     #[test]
     fn the_segment_spans_the_boundary_pixels_feet_on_the_line() {

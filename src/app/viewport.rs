@@ -169,14 +169,18 @@ pub fn show(
             }
         }
     }
-    ui.painter().rect_filled(strip, 0.0, ui.visuals().panel_fill);
-    ui.scope_builder(egui::UiBuilder::new().max_rect(strip.shrink2(egui::vec2(8.0, 0.0))), |ui| {
-        ui.horizontal_centered(|ui| {
-            ui.label(
-                egui::RichText::new("drag: orbit   right-drag: pan   scroll: zoom")
-                    .small()
-                    .color(Color32::from_gray(170)),
-            );
-        });
-    });
+    ui.painter()
+        .rect_filled(strip, 0.0, ui.visuals().panel_fill);
+    ui.scope_builder(
+        egui::UiBuilder::new().max_rect(strip.shrink2(egui::vec2(8.0, 0.0))),
+        |ui| {
+            ui.horizontal_centered(|ui| {
+                ui.label(
+                    egui::RichText::new("drag: orbit   right-drag: pan   scroll: zoom")
+                        .small()
+                        .color(Color32::from_gray(170)),
+                );
+            });
+        },
+    );
 }

@@ -87,7 +87,9 @@ pub fn build_app(cc: &eframe::CreationContext<'_>, source: &str, opts: &WindowOp
     // In the window, frames must not wait for the splats: they render on a thread.
     render_viewport_on_thread(cc);
     if let Some(n) = opts.iters {
-        app.apply(super::UiAction::Optimize(super::OptimizeAction::SetIterations(n)));
+        app.apply(super::UiAction::Optimize(
+            super::OptimizeAction::SetIterations(n),
+        ));
     }
     app.start_when_loaded = opts.train;
     app.orbit_each_frame = opts.orbit;
