@@ -4,8 +4,10 @@
 //! RGB-D layouts that store colour so), and float32 `.npy`.
 //! Nothing here knows about scenes or models.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::fs::{self, File};
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
@@ -243,24 +245,23 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<(), I
         "npy shape does not match data"
     );
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_txt = if dims.len() == 1 {
-        format!("({},)", dims[0])
-    } else {
-        format!("({})", dims.join(", "))
+    let shape_txt = match dims.as_slice() {
+        [one] => format!("({one},)"),
+        _ => format!("({})", dims.join(", ")),
     };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_txt}, }}");
     // The header is padded so that the data starts on a 64-byte boundary (npy format 1.0).
     let unpadded = 10 + header.len() + 1;
     header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
     header.push('\n');
-    let mut out = BufWriter::new(Vec::with_capacity(10 + header.len() + 4 * data.len()));
-    out.write_all(b"\x93NUMPY\x01\x00").unwrap();
-    out.write_all(&(header.len() as u16).to_le_bytes()).unwrap();
-    out.write_all(header.as_bytes()).unwrap();
+    let mut out = Vec::with_capacity(10 + header.len() + 4 * data.len());
+    out.extend_from_slice(b"\x93NUMPY\x01\x00");
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
     for v in data {
-        out.write_all(&v.to_le_bytes()).unwrap();
+        out.extend_from_slice(&v.to_le_bytes());
     }
-    write_atomic(path, &out.into_inner().unwrap())
+    write_atomic(path, &out)
 }
 
 pub fn read_npy_f32(path: &Path) -> Result<NpyF32, IoError> {
@@ -269,16 +270,14 @@ pub fn read_npy_f32(path: &Path) -> Result<NpyF32, IoError> {
 }
 
 fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+    let [b'\x93', b'N', b'U', b'M', b'P', b'Y', version, _, rest @ ..] = bytes else {
         return Err("not a .npy file".into());
-    }
-    let (hlen, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
-        v => return Err(format!("unsupported .npy version {v}")),
+    };
+    let (hlen, start) = match (version, rest) {
+        (1, [a, b, ..]) => (u16::from_le_bytes([*a, *b]) as usize, 10),
+        (2 | 3, [a, b, c, d, ..]) => (u32::from_le_bytes([*a, *b, *c, *d]) as usize, 12),
+        (1..=3, _) => return Err("truncated .npy header".into()),
+        (v, _) => return Err(format!("unsupported .npy version {v}")),
     };
     let header = bytes
         .get(start..start + hlen)
@@ -294,12 +293,14 @@ fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
         return Err("Fortran-ordered arrays are not supported".into());
     }
     let open = header.find("'shape':").ok_or("no shape in .npy header")?;
-    let rest = &header[open..];
+    let rest = header.get(open..).unwrap_or_default();
     let (l, r) = (
         rest.find('(').ok_or("bad shape")?,
         rest.find(')').ok_or("bad shape")?,
     );
-    let shape: Vec<usize> = rest[l + 1..r]
+    let shape: Vec<usize> = rest
+        .get(l + 1..r)
+        .ok_or("bad shape")?
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
@@ -312,7 +313,7 @@ fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
         .iter()
         .try_fold(1usize, |a, &b| a.checked_mul(b))
         .ok_or("shape overflows")?;
-    let body = &bytes[start + hlen..];
+    let body = bytes.get(start + hlen..).unwrap_or_default();
     if body.len() != count.checked_mul(4).ok_or("shape overflows")? {
         return Err(format!(
             "shape {shape:?} needs {} bytes of data, file has {}",
@@ -322,7 +323,7 @@ fn parse_npy_f32(bytes: &[u8]) -> Result<NpyF32, String> {
     }
     let data = body
         .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .filter_map(|c| c.try_into().ok().map(f32::from_le_bytes))
         .collect();
     Ok(NpyF32 { shape, data })
 }

@@ -4,6 +4,8 @@
 //! camera models are refused by name. Writers exist so that datasets can be converted and round
 //! trips tested; points are not used and written empty.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -101,20 +103,17 @@ fn read_text(dir: &Path) -> Result<(BTreeMap<i32, Intrinsics>, Vec<ImageEntry>),
                 ),
             )
         };
-        if f.len() < 4 {
+        let [id, model, w, h, params @ ..] = f.as_slice() else {
             return Err(bad());
-        }
-        let id: i32 = f[0].parse().map_err(|_| bad())?;
-        let (w, h): (u64, u64) = (
-            f[2].parse().map_err(|_| bad())?,
-            f[3].parse().map_err(|_| bad())?,
-        );
-        let params: Vec<f64> = f[4..]
+        };
+        let id: i32 = id.parse().map_err(|_| bad())?;
+        let (w, h): (u64, u64) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+        let params: Vec<f64> = params
             .iter()
             .map(|s| s.parse())
             .collect::<Result<_, _>>()
             .map_err(|_| bad())?;
-        cams.insert(id, intrinsics_of(&cpath, f[1], w, h, &params)?);
+        cams.insert(id, intrinsics_of(&cpath, model, w, h, &params)?);
     }
     let ipath = dir.join("images.txt");
     let itext = std::fs::read_to_string(&ipath).map_err(|e| IoError::Os {
@@ -126,8 +125,7 @@ fn read_text(dir: &Path) -> Result<(BTreeMap<i32, Intrinsics>, Vec<ImageEntry>),
     // and the rest read in pairs.
     let lines: Vec<&str> = itext.lines().filter(|l| !l.starts_with('#')).collect();
     let mut i = 0;
-    while i < lines.len() {
-        let line = lines[i];
+    while let Some(&line) = lines.get(i) {
         i += 2;
         if line.trim().is_empty() {
             i -= 1;
@@ -135,19 +133,22 @@ fn read_text(dir: &Path) -> Result<(BTreeMap<i32, Intrinsics>, Vec<ImageEntry>),
         }
         let f: Vec<&str> = line.split_whitespace().collect();
         let bad = || invalid(&ipath, format!("bad image line '{line}'"));
-        if f.len() < 10 {
+        let [_, pose @ .., camera_id, first_name] = f.get(..10).unwrap_or_default() else {
             return Err(bad());
+        };
+        let mut n = [0.0; 7];
+        for (v, s) in n.iter_mut().zip(pose) {
+            *v = s.parse().map_err(|_| bad())?;
         }
-        let n: Vec<f64> = f[1..8]
-            .iter()
-            .map(|s| s.parse())
-            .collect::<Result<_, _>>()
-            .map_err(|_| bad())?;
+        let [qw, qx, qy, qz, tx, ty, tz] = n;
         images.push(ImageEntry {
-            camera_id: f[8].parse().map_err(|_| bad())?,
-            q: [n[0], n[1], n[2], n[3]],
-            t: [n[4], n[5], n[6]],
-            name: f[9..].join(" "),
+            camera_id: camera_id.parse().map_err(|_| bad())?,
+            q: [qw, qx, qy, qz],
+            t: [tx, ty, tz],
+            name: std::iter::once(*first_name)
+                .chain(f.iter().skip(10).copied())
+                .collect::<Vec<_>>()
+                .join(" "),
         });
     }
     Ok((cams, images))
@@ -170,13 +171,19 @@ impl Bin<'_> {
         Ok(s)
     }
     fn u64(&mut self) -> Result<u64, SceneError> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+        let mut b = [0; 8];
+        b.copy_from_slice(self.take(8)?);
+        Ok(u64::from_le_bytes(b))
     }
     fn i32(&mut self) -> Result<i32, SceneError> {
-        Ok(i32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+        let mut b = [0; 4];
+        b.copy_from_slice(self.take(4)?);
+        Ok(i32::from_le_bytes(b))
     }
     fn f64(&mut self) -> Result<f64, SceneError> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+        let mut b = [0; 8];
+        b.copy_from_slice(self.take(8)?);
+        Ok(f64::from_le_bytes(b))
     }
     fn count(&mut self, each: usize) -> Result<usize, SceneError> {
         let n = self.u64()?;
@@ -232,9 +239,9 @@ fn read_binary(dir: &Path) -> Result<(BTreeMap<i32, Intrinsics>, Vec<ImageEntry>
         let camera_id = b.i32()?;
         let mut name = Vec::new();
         loop {
-            match b.take(1)?[0] {
-                0 => break,
-                c => name.push(c),
+            match b.take(1)? {
+                [0] => break,
+                c => name.extend_from_slice(c),
             }
         }
         let npts = b.count(24)?;

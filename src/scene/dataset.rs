@@ -1,6 +1,8 @@
 //! Views and datasets: what every later stage reads. Loading from disk dispatches to the
 //! format loaders, then reads priors and ground truth and validates sizes.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::PathBuf;
 
 use image::RgbImage;

@@ -5,6 +5,8 @@
 //! Frames stream through one at a time per worker, so a sequence of thousands of frames never
 //! sits in memory.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;

@@ -4,6 +4,8 @@
 //! rounded in the file are made exact (`pose`); `depth_unit_scale_factor` (metres per depth PNG
 //! unit, default 0.001) is carried to the depth reader.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::Path;
 
 use glam::{DMat4, DVec4};
@@ -162,13 +164,7 @@ pub fn read(path: &Path) -> Result<Frames, SceneError> {
                     format!("frame {i}: transform_matrix must be 4x4 (or 3x4)"),
                 ));
             }
-            let row = |r: usize| {
-                if r < m.len() {
-                    DVec4::from_slice(&m[r])
-                } else {
-                    DVec4::W
-                }
-            };
+            let row = |r: usize| m.get(r).map_or(DVec4::W, |row| DVec4::from_slice(row));
             let c2w_gl = DMat4::from_cols(row(0), row(1), row(2), row(3)).transpose();
             let (camera, deviation) = pose::camera_from_c2w(k, c2w_gl * GL_FROM_CV)
                 .map_err(|p| invalid(path, format!("frame {i} ({}): {p}", f.file_path)))?;

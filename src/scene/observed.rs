@@ -6,6 +6,8 @@
 //! (`scene::synthetic::observed`); this module owns the file and the restriction, not the
 //! ray casting.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -198,6 +200,10 @@ impl Observed {
     /// (an open end, as assembly makes where the views stop seeing an edge); new vertex ids
     /// follow the largest GT id. Elements naming something the model lacks are left out, so
     /// the result always validates.
+    #[expect(
+        clippy::indexing_slicing,
+        reason = "vertex indices come from the model's own id map, built just above their use"
+    )]
     pub fn restrict(&self, model: &StructuredModel) -> StructuredModel {
         let flag = |list: &mut dyn Iterator<Item = (usize, bool)>| -> BTreeMap<usize, bool> {
             list.collect()

@@ -4,6 +4,8 @@
 //! frames were corrected, and the parser for the small text matrices of the RGB-D layouts
 //! (3DMatch / 7-Scenes, ScanNet). It does not know about file layouts or images.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::Path;
 
 use glam::{DMat3, DMat4, DQuat};
@@ -186,11 +188,21 @@ pub fn read_matrix_text(path: &Path, rows: usize, cols: usize) -> Result<Vec<f64
     Ok(out)
 }
 
+/// `read_matrix_text` as a fixed-size array (N = rows x cols), so that callers index it
+/// without a length to trust.
+pub fn read_matrix<const N: usize>(
+    path: &Path,
+    rows: usize,
+    cols: usize,
+) -> Result<[f64; N], SceneError> {
+    read_matrix_text(path, rows, cols)?
+        .try_into()
+        .map_err(|_| invalid(path, format!("a {rows}x{cols} matrix is not {N} numbers")))
+}
+
 /// A 4x4 row-major text matrix as a glam matrix (glam is column-major).
-pub fn mat4_from_rows(v: &[f64]) -> DMat4 {
-    let mut a = [0.0; 16];
-    a.copy_from_slice(&v[..16]);
-    DMat4::from_cols_array(&a).transpose()
+pub fn mat4_from_rows(v: &[f64; 16]) -> DMat4 {
+    DMat4::from_cols_array(v).transpose()
 }
 
 /// A pose from a tracker that lost track: any non-finite entry (3DMatch and ScanNet write

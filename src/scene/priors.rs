@@ -4,6 +4,8 @@
 //! (float32 HxWx3 `.npy` or 8-bit PNG (n+1)/2, camera frame), `masks/` (16-bit PNG labels).
 //! Each prior must match its image's size; a mismatch names the prior's file.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::{Path, PathBuf};
 
 use super::{invalid, SceneError};
@@ -140,7 +142,10 @@ pub fn read_normals(path: &Path, size: (u32, u32)) -> Result<Vec<[f32; 3]>, Scen
             ));
         };
         check_size(path, "normal map", (w, h), size)?;
-        a.data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+        a.data
+            .chunks_exact(3)
+            .filter_map(|c| c.try_into().ok())
+            .collect()
     } else {
         let img = io::read_rgb8(path)?;
         check_size(

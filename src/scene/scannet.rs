@@ -9,6 +9,8 @@
 //! from the depth's is reported in a note. Frames whose pose is `-inf` (lost tracking) are
 //! skipped and named.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::{Path, PathBuf};
 
 use super::import::{Selection, Source, SourceFrame};
@@ -19,7 +21,7 @@ use crate::io::{self, IoError};
 
 /// fx, fy, cx, cy of a 4x4 (or 3x3 in the top-left) K file.
 fn read_k(path: &Path) -> Result<[f64; 4], SceneError> {
-    let m = pose::read_matrix_text(path, 4, 4)?;
+    let m: [f64; 16] = pose::read_matrix(path, 4, 4)?;
     let k = [m[0], m[5], m[2], m[6]];
     if !k.iter().all(|v| v.is_finite()) || k[0] <= 0.0 || k[1] <= 0.0 {
         return Err(invalid(
@@ -65,7 +67,7 @@ pub fn read(src: &Path, selection: &Selection) -> Result<Source, SceneError> {
     let mut valid = Vec::new();
     for (n, colour) in all {
         let pose_path = src.join("pose").join(format!("{n}.txt"));
-        let c2w = pose::mat4_from_rows(&pose::read_matrix_text(&pose_path, 4, 4)?);
+        let c2w = pose::mat4_from_rows(&pose::read_matrix(&pose_path, 4, 4)?);
         if pose::is_lost_tracking(&c2w) {
             skipped.push(n.to_string());
             continue;

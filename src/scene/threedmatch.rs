@@ -4,6 +4,8 @@
 //! are concatenated in name order. This module owns finding those files and turning them into
 //! frames; images and depth are read by `Dataset::load` like any other layout's.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::{Path, PathBuf};
 
 use super::dataset::{FrameRef, Frames};
@@ -112,7 +114,7 @@ fn safe_name(s: &str) -> String {
 /// A 3x3 K as pinhole intrinsics for images of `size`; skew and a projective last row are
 /// refused, since the camera model has neither.
 fn read_intrinsics(path: &Path, size: (u32, u32)) -> Result<Intrinsics, SceneError> {
-    let k = pose::read_matrix_text(path, 3, 3)?;
+    let k: [f64; 9] = pose::read_matrix(path, 3, 3)?;
     let fx = k[0];
     if k[1].abs() > 1e-9 * fx.abs() {
         return Err(invalid(
@@ -154,7 +156,9 @@ fn sequence_intrinsics(
     seq: &Sequence,
     notes: &mut Vec<String>,
 ) -> Result<Intrinsics, SceneError> {
-    let first = &seq.colour[0].1;
+    let Some((_, first)) = seq.colour.first() else {
+        return Err(invalid(&seq.dir, "the sequence has no colour frames"));
+    };
     let size = io::image_size(first)?;
     for dir in [seq.dir.as_path(), root] {
         let p = dir.join(INTRINSICS_FILE);
@@ -216,7 +220,7 @@ pub fn read(root: &Path) -> Result<Frames, SceneError> {
                     ),
                 ));
             }
-            let c2w = pose::mat4_from_rows(&pose::read_matrix_text(&pose_path, 4, 4)?);
+            let c2w = pose::mat4_from_rows(&pose::read_matrix(&pose_path, 4, 4)?);
             if pose::is_lost_tracking(&c2w) {
                 skipped.push(name);
                 continue;

@@ -5,6 +5,8 @@
 //! Depth PNGs hold 5000 units per metre. The intrinsics are not in the data: the caller gives
 //! them, or the ROS default is used and said so.
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::{Path, PathBuf};
 
 use glam::{DMat4, DQuat, DVec3};
@@ -52,7 +54,7 @@ fn read_list(path: &Path, fields: usize) -> Result<Vec<(f64, Vec<String>)>, Scen
         let t = f.first().and_then(|s| s.parse::<f64>().ok());
         match t {
             Some(t) if t.is_finite() && f.len() == fields + 1 => {
-                out.push((t, f[1..].iter().map(|s| s.to_string()).collect()))
+                out.push((t, f.iter().skip(1).map(|s| s.to_string()).collect()))
             }
             _ => {
                 return Err(invalid(
@@ -70,14 +72,14 @@ fn read_list(path: &Path, fields: usize) -> Result<Vec<(f64, Vec<String>)>, Scen
     Ok(out)
 }
 
-/// Index of the entry nearest to `t` in a list sorted by time, if within `MAX_DIFFERENCE_S`.
-fn nearest<T>(list: &[(f64, T)], t: f64) -> Option<usize> {
+/// The entry nearest to `t` in a list sorted by time, if within `MAX_DIFFERENCE_S`.
+fn nearest<T>(list: &[(f64, T)], t: f64) -> Option<&(f64, T)> {
     let i = list.partition_point(|e| e.0 < t);
-    [i.checked_sub(1), (i < list.len()).then_some(i)]
+    [i.checked_sub(1).and_then(|j| list.get(j)), list.get(i)]
         .into_iter()
         .flatten()
-        .min_by(|&a, &b| (list[a].0 - t).abs().total_cmp(&(list[b].0 - t).abs()))
-        .filter(|&j| (list[j].0 - t).abs() <= MAX_DIFFERENCE_S)
+        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+        .filter(|e| (e.0 - t).abs() <= MAX_DIFFERENCE_S)
 }
 
 /// A ground-truth sample: centre, unit rotation (camera-to-world) and how far the file's
@@ -99,10 +101,13 @@ fn read_groundtruth(path: &Path) -> Result<Vec<Sample>, SceneError> {
                 .map(|s| s.parse::<f64>())
                 .collect::<Result<_, _>>()
                 .map_err(|_| bad())?;
-            let q = DQuat::from_xyzw(v[3], v[4], v[5], v[6]);
+            let [x, y, z, qx, qy, qz, qw] = v[..] else {
+                return Err(bad());
+            };
+            let q = DQuat::from_xyzw(qx, qy, qz, qw);
             let (_, deviation) = pose::rotation_from_quat(q)
                 .map_err(|p| invalid(path, format!("timestamp {t}: {p}")))?;
-            let centre = DVec3::new(v[0], v[1], v[2]);
+            let centre = DVec3::new(x, y, z);
             if !centre.is_finite() {
                 return Err(invalid(
                     path,
@@ -117,16 +122,19 @@ fn read_groundtruth(path: &Path) -> Result<Vec<Sample>, SceneError> {
 /// The camera-to-world pose at `t`: interpolated between the samples around it (slerp), or the
 /// nearest sample within `MAX_DIFFERENCE_S` across a gap; with the nearest sample's rounding.
 fn pose_at(gt: &[Sample], t: f64) -> Option<(DMat4, f64)> {
-    let j = nearest(gt, t)?;
+    let &(_, (cj, qj, deviation)) = nearest(gt, t)?;
     let i = gt.partition_point(|e| e.0 <= t);
-    let (c, q) = if i > 0 && i < gt.len() && gt[i].0 - gt[i - 1].0 <= MAX_INTERPOLATION_GAP_S {
-        let ((t0, (c0, q0, _)), (t1, (c1, q1, _))) = (gt[i - 1], gt[i]);
-        let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
-        (c0.lerp(c1, s), q0.slerp(q1, s).normalize())
-    } else {
-        (gt[j].1 .0, gt[j].1 .1)
+    let around = i
+        .checked_sub(1)
+        .and_then(|h| Some((gt.get(h)?, gt.get(i)?)));
+    let (c, q) = match around {
+        Some((&(t0, (c0, q0, _)), &(t1, (c1, q1, _)))) if t1 - t0 <= MAX_INTERPOLATION_GAP_S => {
+            let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+            (c0.lerp(c1, s), q0.slerp(q1, s).normalize())
+        }
+        _ => (cj, qj),
     };
-    Some((DMat4::from_rotation_translation(q, c), gt[j].1 .2))
+    Some((DMat4::from_rotation_translation(q, c), deviation))
 }
 
 /// The frames of a TUM RGB-D sequence folder: each colour frame with the nearest depth within
@@ -138,7 +146,7 @@ pub fn read(src: &Path, opts: &TumOptions) -> Result<Source, SceneError> {
     let (mut no_depth, mut no_pose) = (0, 0);
     let mut matched: Vec<(PathBuf, PathBuf, (DMat4, f64))> = Vec::new();
     for (t, f) in &rgb {
-        let Some(d) = nearest(&depth, *t) else {
+        let (Some(colour), Some((_, d))) = (f.first(), nearest(&depth, *t)) else {
             no_depth += 1;
             continue;
         };
@@ -146,7 +154,11 @@ pub fn read(src: &Path, opts: &TumOptions) -> Result<Source, SceneError> {
             no_pose += 1;
             continue;
         };
-        matched.push((src.join(&f[0]), src.join(&depth[d].1[0]), c2w));
+        let Some(d) = d.first() else {
+            no_depth += 1;
+            continue;
+        };
+        matched.push((src.join(colour), src.join(d), c2w));
     }
     let mut notes = Vec::new();
     if no_depth + no_pose > 0 {

@@ -68,7 +68,9 @@ fn heap_in_use() -> Option<u64> {
     extern "C" {
         fn mallinfo2() -> MallInfo2;
     }
+    // The crate denies unsafe code; this one FFI call is the heap figure the leak test reads.
     // SAFETY: mallinfo2 takes no arguments and returns a plain struct by value (glibc >= 2.33).
+    #[allow(unsafe_code)]
     let m = unsafe { mallinfo2() };
     Some((m.uordblks + m.hblkhd) as u64)
 }

@@ -3,6 +3,8 @@
 //! geometry the generator cannot make sense of (a footprint that is not a simple polygon, boxes
 //! outside the room or inside each other).
 
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::indexing_slicing))]
+
 use std::path::Path;
 
 use geo::{Area, BooleanOps, Coord, LineString, Polygon};
@@ -309,6 +311,10 @@ impl SceneSpec {
     }
 
     /// Checks everything the generator relies on; the message names the offending part.
+    #[expect(
+        clippy::indexing_slicing,
+        reason = "i and j run over the boxes and their footprints, one of each per box"
+    )]
     pub fn validate(&self) -> Result<(), String> {
         let fp = self.footprint();
         if fp.len() < 3 {
@@ -469,6 +475,10 @@ pub fn ring_polygon(ring: &[DVec2]) -> Polygon<f64> {
 }
 
 /// The first pair of non-adjacent footprint edges that touch or cross, if any.
+#[expect(
+    clippy::indexing_slicing,
+    reason = "every index is taken modulo the ring's length"
+)]
 fn first_self_intersection(ring: &[DVec2]) -> Option<(usize, usize)> {
     let n = ring.len();
     let seg = |i: usize| (ring[i], ring[(i + 1) % n]);
