@@ -90,7 +90,7 @@ fn the_table_buttons_undo_redo_and_toggles_change_what_they_say() {
     // Undo and Redo from the Edit menu: one step is the whole checked-row action.
     h.get_by_label("Edit").click();
     h.run_steps(2);
-    h.get_by_label("Undo").click();
+    h.get_by_label_contains("Undo").click();
     h.run_steps(2);
     assert_eq!(
         (decision(&h, 2), decision(&h, 3)),
@@ -98,7 +98,7 @@ fn the_table_buttons_undo_redo_and_toggles_change_what_they_say() {
     );
     h.get_by_label("Edit").click();
     h.run_steps(2);
-    h.get_by_label("Redo").click();
+    h.get_by_label_contains("Redo").click();
     h.run_steps(2);
     assert_eq!(
         (decision(&h, 2), decision(&h, 3)),

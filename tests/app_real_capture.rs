@@ -96,8 +96,7 @@ fn file_open_path_opens_the_sun3d_capture_and_the_inspector_shows_a_real_view() 
     h.get_by_label("File").click();
     h.run_steps(2);
     assert!(
-        h.query_by_label("Open dataset or project folder...")
-            .is_some(),
+        h.query_by_label("Open dataset or project...").is_some(),
         "the native dialog's item is there"
     );
     h.get_by_label("Open path...").click();
@@ -222,7 +221,7 @@ fn without_a_display_file_open_says_so_and_offers_the_path_window() {
     let mut h = harness("demo", SIZE);
     h.get_by_label("File").click();
     h.run_steps(2);
-    h.get_by_label("Open dataset or project folder...").click();
+    h.get_by_label("Open dataset or project...").click();
     h.run_steps(2);
     assert!(h.state().path_entry_open(), "the path window is offered");
     assert!(

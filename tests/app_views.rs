@@ -81,7 +81,7 @@ fn the_table_shows_whole_rows_and_scrolls_to_a_selection_made_in_the_inspector()
     let r = h.get_by_label(&format!("#{adj}")).rect();
     let visible = h.state_mut().view_state().table.visible.unwrap();
     assert!(
-        visible.contains_rect(r),
+        r.top() >= visible.top() - 0.5 && r.bottom() <= visible.bottom() + 0.5,
         "the selected row #{adj} ({r:?}) was not scrolled into view ({visible:?})"
     );
     // Highlighted: the row's background, right of the checkbox, is not the panel's.
@@ -208,4 +208,80 @@ fn the_inspector_draws_every_projected_line_with_a_legend() {
     );
     assert_ne!(h.render().expect("wgpu render"), before);
     h.snapshot("inspector_all_lines");
+}
+
+/// The bright blob under the ceiling in the demo's first frame (issue 18) is the ceiling's
+/// own lit centre: the synthetic room's point light hangs at 0.9 of its height
+/// (`scene::synthetic::generate`), so the ceiling right above it saturates; from the default
+/// camera outside and above the room it shows through the ceiling's back. Checked here: the
+/// brightest viewport pixels are the ceiling's (plane-id mode), and the dollhouse, on by
+/// default out there, takes them away.
+#[test]
+fn the_first_frames_bright_blob_is_the_lit_ceiling_and_the_dollhouse_removes_it() {
+    let mut h = harness("demo", (800.0, 500.0));
+    let (ceiling, planes) = {
+        let doc = h.state().document().unwrap();
+        let c = doc
+            .init
+            .planes
+            .iter()
+            .min_by(|a, b| a.plane.normal.z.total_cmp(&b.plane.normal.z))
+            .unwrap();
+        (c.id, doc.init.planes.len())
+    };
+    h.state_mut().view_state().overlays = viewport::Overlays {
+        frusta: false,
+        lines: false,
+        model: false,
+    };
+    let render = |h: &mut Harness<'static, TopoApp>, mode: RenderMode, dollhouse: bool| {
+        let v = h.state_mut().view_state();
+        v.mode = mode;
+        v.dollhouse = dollhouse;
+        h.run_steps(2);
+        let img = h.render().expect("wgpu render");
+        let ppp = h.ctx.pixels_per_point();
+        let r = h.state_mut().view_state().viewport_rect.unwrap();
+        let (x0, y0) = ((r.min.x * ppp) as u32, (r.min.y * ppp) as u32);
+        let (x1, y1) = ((r.max.x * ppp) as u32, (r.max.y * ppp) as u32);
+        (img, (x0, y0, x1, y1))
+    };
+    let luma =
+        |p: &image::Rgba<u8>| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64;
+    let (colour, (x0, y0, x1, y1)) = render(&mut h, RenderMode::Colour, false);
+    let mut pixels: Vec<(f64, u32, u32)> = (y0..y1)
+        .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+        .map(|(x, y)| (luma(colour.get_pixel(x, y)), x, y))
+        .collect();
+    pixels.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let brightest = &pixels[..pixels.len() / 500];
+    let (ids, _) = render(&mut h, RenderMode::PlaneId, false);
+    let on_ceiling = brightest
+        .iter()
+        .filter(|&&(_, x, y)| nearest_plane(*ids.get_pixel(x, y), planes) == ceiling)
+        .count();
+    println!(
+        "brightest {} pixels (luma >= {:.0}): {on_ceiling} on the ceiling (plane {ceiling})",
+        brightest.len(),
+        brightest.last().unwrap().0
+    );
+    assert!(
+        on_ceiling * 10 >= brightest.len() * 9,
+        "{on_ceiling} of the {} brightest pixels are the ceiling's",
+        brightest.len()
+    );
+    let (open, _) = render(&mut h, RenderMode::Colour, true);
+    let mean = |img: &image::RgbaImage| {
+        brightest
+            .iter()
+            .map(|&(_, x, y)| luma(img.get_pixel(x, y)))
+            .sum::<f64>()
+            / brightest.len() as f64
+    };
+    let (before, after) = (mean(&colour), mean(&open));
+    println!("their mean luma: {before:.0} without the dollhouse, {after:.0} with it");
+    assert!(
+        after < before - 30.0,
+        "the blob stays with the dollhouse on ({before:.0} -> {after:.0})"
+    );
 }

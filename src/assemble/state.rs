@@ -1,7 +1,9 @@
-//! `init_full.json`: what `topogs assemble STATE` reads until initialization's CLI and the
-//! trainer's checkpoints land: the full `InitResult` (labels, regions, B_ij, corners; the
-//! `init.json` summary lacks these), the cameras of its views, and optionally the current
-//! plane parameters (defaulting to the initial ones). One file, so that the three cannot come
+//! `init_full.json`: what `topogs assemble STATE` reads to assemble (or re-assemble with other
+//! parameters) without the dataset or a project: the full `InitResult` (labels, regions,
+//! B_ij, corners; the `init.json` summary lacks these), the cameras of its views, and
+//! optionally the current plane parameters (defaulting to the initial ones). `topogs
+//! assemble` and `topogs reconstruct` write it next to their model, reconstruct's with the
+//! trained planes. One file, so that the three cannot come
 //! from different runs.
 
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! The differentiable Gaussian rasterizer (gsplat's "classic" rules, see DESIGN section 3):
 //! forward rendering of RGB (SH degree 0 to 3), expected depth, world normal and alpha, and
 //! the backward pass to every Gaussian parameter, on wgpu compute shaders; and the 3DGS PLY
-//! format. The f64 CPU reference it is tested against lives in `tests/common/reference.rs`.
+//! format. The f64 CPU reference it is tested against lives in `tests/raster_common/reference.rs`.
 //! It does not own losses, optimizers or the viewport's presentation.
 //!
 //! # Using it from a trainer or a viewport

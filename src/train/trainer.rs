@@ -61,11 +61,13 @@ pub struct StepStats {
 /// Wall-clock seconds of the parts of one step, for benchmarks and the progress line.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepTimings {
-    /// Forward pass and reading the image back.
+    /// Forward pass (queued; waited for only when profiling, else its GPU time shows up in
+    /// the next stage that waits).
     pub render: f64,
-    /// L_rgb and L_geo with their gradients (CPU).
+    /// L_rgb and L_geo with their image gradients, on the GPU where they run there (their
+    /// sums read back), else on the CPU after reading the image back (`pixel_losses`).
     pub losses: f64,
-    /// Backward pass and reading the gradients back.
+    /// Backward pass and reading the Gaussians' gradients back for Adam and densification.
     pub backward: f64,
     /// L_topo and Adam on Gaussians and planes.
     pub update: f64,
