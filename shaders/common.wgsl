@@ -2,7 +2,7 @@
 // per-frame uniform, the projected-Gaussian record, and the math that both the forward and the
 // backward projection need. Stage files declare their own bindings.
 
-// Mirrors `splat::kernels::FrameUniform` field by field.
+// Mirrors `splat::kernels::FrameUniform` field by field (checked by its tests).
 struct Frame {
     // World-to-camera, column-major (glam layout).
     viewmat: mat4x4<f32>,

@@ -9,7 +9,7 @@ struct SortParams {
     n: u32,
     shift: u32,
     num_blocks: u32,
-    _pad: u32,
+    _pad0: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SortParams;

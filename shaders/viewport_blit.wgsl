@@ -9,8 +9,8 @@ struct Blit {
     srgb_target: u32,
     depth_near: f32,
     depth_far: f32,
-    pad0: f32,
-    pad1: f32,
+    _pad0: f32,
+    _pad1: f32,
 }
 
 @group(0) @binding(0) var<uniform> u: Blit;

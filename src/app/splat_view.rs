@@ -11,6 +11,7 @@ use std::sync::Arc;
 use egui_wgpu::wgpu;
 use wgpu::util::DeviceExt;
 
+use crate::gpu::layout::{gpu_struct, Wgsl};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
 use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, SH_C0};
@@ -80,16 +81,24 @@ impl SplatScene {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-struct BlitUniform {
-    width: u32,
-    height: u32,
-    mode: u32,
-    srgb_target: u32,
-    depth_near: f32,
-    depth_far: f32,
-    pad: [f32; 2],
+const BLIT_WGSL: &str = include_str!("../../shaders/viewport_blit.wgsl");
+
+gpu_struct! {
+    #[derive(Debug)]
+    struct BlitUniform {
+        width: u32,
+        height: u32,
+        mode: u32,
+        srgb_target: u32,
+        depth_near: f32,
+        depth_far: f32,
+        _pad0: f32,
+        _pad1: f32,
+    }
+    mirrors Blit in Wgsl::Verbatim {
+        name: "viewport_blit",
+        source: BLIT_WGSL,
+    }
 }
 
 /// Lives in egui-wgpu's callback resources: one per app.
@@ -125,9 +134,7 @@ impl ViewportGpu {
         let device = &ctx.device;
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("viewport blit"),
-            source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../shaders/viewport_blit.wgsl").into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(BLIT_WGSL.into()),
         });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
@@ -338,7 +345,8 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
             srgb_target: gpu.srgb_target as u32,
             depth_near: self.depth_range.0,
             depth_far: self.depth_range.1,
-            pad: [0.0; 2],
+            _pad0: 0.0,
+            _pad1: 0.0,
         };
         queue.write_buffer(&gpu.uniform, 0, bytemuck::bytes_of(&u));
         Vec::new()
@@ -359,5 +367,16 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
         render_pass.set_pipeline(&gpu.pipeline);
         render_pass.set_bind_group(0, bind, &[]);
         render_pass.draw(0..3, 0..1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::layout::check::assert_struct;
+
+    #[test]
+    fn blit_uniform_matches_wgsl() {
+        assert_struct::<BlitUniform>();
     }
 }

@@ -4,9 +4,11 @@
 //! Gaussians; `splat` builds its pipelines on top of it.
 
 mod buffer;
+pub mod layout;
 mod shader;
 
 pub use buffer::{read_buffer, GrowBuffer, ReadBack};
+pub use layout::Binding;
 pub use shader::{ShaderSource, CONSTANTS};
 
 use std::sync::{Arc, Mutex};

@@ -1,7 +1,8 @@
-//! The rasterizer's compute pipelines (built once per device), the uniform structs that mirror
-//! the WGSL ones, a per-call arena of uniform slots, and the binding and dispatch helpers. The
+//! The rasterizer's stages and compute pipelines (built once per device), the uniform structs
+//! that mirror the WGSL ones (checked against them by the tests below), a per-call arena of uniform slots, and the binding and dispatch helpers. The
 //! order in which stages run lives in `rasterizer.rs`, the sort in `sort.rs`.
 
+use crate::gpu::layout::{gpu_struct, Wgsl};
 use crate::gpu::{GpuContext, ShaderSource, WORKGROUP_SIZE};
 
 macro_rules! stage {
@@ -14,42 +15,72 @@ macro_rules! stage {
     };
 }
 
-/// Mirrors `struct Frame` in `shaders/common.wgsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct FrameUniform {
-    pub viewmat: [[f32; 4]; 4],
-    pub cam_pos: [f32; 4],
-    pub fx: f32,
-    pub fy: f32,
-    pub cx: f32,
-    pub cy: f32,
-    pub width: u32,
-    pub height: u32,
-    pub tiles_x: u32,
-    pub tiles_y: u32,
-    pub num_gaussians: u32,
-    pub sh_degree: u32,
-    pub sh_coeffs: u32,
-    pub normal_feature: u32,
-    pub near: f32,
-    pub far: f32,
-    pub num_isect: u32,
-    /// First row of tiles of a tile pass's dispatch (`splat::slicing`).
-    pub tile_row0: u32,
-    /// 1: `DepthMode::Plane`.
-    pub plane_depth: u32,
-    pub _pad: [u32; 3],
+// One per stage file in `shaders/`; named here so that the tests can check the structs and
+// bindings that the host shares with each.
+pub(crate) const PROJECT: ShaderSource = stage!("project", false);
+pub(crate) const PREPARE: ShaderSource = stage!("prepare", false);
+pub(crate) const EMIT: ShaderSource = stage!("emit", false);
+pub(crate) const TILE_RANGES: ShaderSource = stage!("tile_ranges", false);
+pub(crate) const RASTERIZE: ShaderSource = stage!("rasterize", false);
+pub(crate) const RASTERIZE_BACKWARD: ShaderSource = stage!("rasterize_backward", true);
+pub(crate) const PROJECT_BACKWARD: ShaderSource = stage!("project_backward", false);
+pub(crate) const SCAN: ShaderSource = stage!("scan", false);
+pub(crate) const SORT: ShaderSource = stage!("sort", false);
+
+gpu_struct! {
+    /// What every splat stage knows of the view and the frame.
+    #[derive(Debug, Default)]
+    pub(crate) struct FrameUniform {
+        pub viewmat: [[f32; 4]; 4],
+        pub cam_pos: [f32; 4],
+        pub fx: f32,
+        pub fy: f32,
+        pub cx: f32,
+        pub cy: f32,
+        pub width: u32,
+        pub height: u32,
+        pub tiles_x: u32,
+        pub tiles_y: u32,
+        pub num_gaussians: u32,
+        pub sh_degree: u32,
+        pub sh_coeffs: u32,
+        pub normal_feature: u32,
+        pub near: f32,
+        pub far: f32,
+        pub num_isect: u32,
+        /// First row of tiles of a tile pass's dispatch (`splat::slicing`).
+        pub tile_row0: u32,
+        /// 1: `DepthMode::Plane`.
+        pub plane_depth: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
+    }
+    mirrors Frame in Wgsl::Common
 }
 
-/// Mirrors `ScanParams` (scan.wgsl) and, with `shift`/`num_blocks`, `SortParams` (sort.wgsl).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct PassParams {
-    pub n: u32,
-    pub shift: u32,
-    pub num_blocks: u32,
-    pub _pad: u32,
+gpu_struct! {
+    /// One level of the exclusive scan.
+    #[derive(Debug, Default)]
+    pub(crate) struct ScanParams {
+        pub n: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
+    }
+    mirrors ScanParams in Wgsl::Stage(&SCAN)
+}
+
+gpu_struct! {
+    /// One pass of the radix sort.
+    #[derive(Debug, Default)]
+    pub(crate) struct SortParams {
+        pub n: u32,
+        pub shift: u32,
+        pub num_blocks: u32,
+        pub _pad0: u32,
+    }
+    mirrors SortParams in Wgsl::Stage(&SORT)
 }
 
 pub(crate) struct Pipelines {
@@ -69,24 +100,19 @@ pub(crate) struct Pipelines {
 
 impl Pipelines {
     pub fn new(ctx: &GpuContext) -> Self {
-        let project = stage!("project", false);
-        let prepare = stage!("prepare", false);
-        let emit = stage!("emit", false);
-        let scan = stage!("scan", false);
-        let sort = stage!("sort", false);
         Pipelines {
-            project: project.pipeline(ctx, "main"),
-            depth_keys: prepare.pipeline(ctx, "depth_keys"),
-            gather_counts: emit.pipeline(ctx, "gather_counts"),
-            emit: emit.pipeline(ctx, "emit"),
-            tile_ranges: stage!("tile_ranges", false).pipeline(ctx, "main"),
-            rasterize: stage!("rasterize", false).pipeline(ctx, "main"),
-            rasterize_backward: stage!("rasterize_backward", true).pipeline(ctx, "main"),
-            project_backward: stage!("project_backward", false).pipeline(ctx, "main"),
-            scan_blocks: scan.pipeline(ctx, "scan_blocks"),
-            add_block_sums: scan.pipeline(ctx, "add_block_sums"),
-            sort_count: sort.pipeline(ctx, "count"),
-            sort_scatter: sort.pipeline(ctx, "scatter"),
+            project: PROJECT.pipeline(ctx, "main"),
+            depth_keys: PREPARE.pipeline(ctx, "depth_keys"),
+            gather_counts: EMIT.pipeline(ctx, "gather_counts"),
+            emit: EMIT.pipeline(ctx, "emit"),
+            tile_ranges: TILE_RANGES.pipeline(ctx, "main"),
+            rasterize: RASTERIZE.pipeline(ctx, "main"),
+            rasterize_backward: RASTERIZE_BACKWARD.pipeline(ctx, "main"),
+            project_backward: PROJECT_BACKWARD.pipeline(ctx, "main"),
+            scan_blocks: SCAN.pipeline(ctx, "scan_blocks"),
+            add_block_sums: SCAN.pipeline(ctx, "add_block_sums"),
+            sort_count: SORT.pipeline(ctx, "count"),
+            sort_scatter: SORT.pipeline(ctx, "scatter"),
         }
     }
 }
@@ -191,4 +217,25 @@ pub(crate) fn dispatch_groups(
     pass.set_pipeline(pipeline);
     pass.set_bind_group(0, bg, &[]);
     pass.dispatch_workgroups(x, y, 1);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::layout::check::assert_struct;
+
+    #[test]
+    fn frame_uniform_matches_wgsl() {
+        assert_struct::<FrameUniform>();
+    }
+
+    #[test]
+    fn scan_params_match_wgsl() {
+        assert_struct::<ScanParams>();
+    }
+
+    #[test]
+    fn sort_params_match_wgsl() {
+        assert_struct::<SortParams>();
+    }
 }

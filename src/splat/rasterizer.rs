@@ -221,7 +221,9 @@ impl Rasterizer {
             num_isect: 0,
             tile_row0: 0,
             plane_depth: (opts.depth == DepthMode::Plane) as u32,
-            _pad: [0; 3],
+            _pad0: 0,
+            _pad1: 0,
+            _pad2: 0,
         };
         let d = &self.ctx.device;
         let n64 = n as u64;

@@ -1,7 +1,7 @@
 //! GPU exclusive scan and stable LSD radix sort (host side: buffer sizing and the sequence of
 //! dispatches; the kernels are `shaders/scan.wgsl` and `shaders/sort.wgsl`).
 
-use super::kernels::{bind, dispatch_groups, ParamArena, PassParams, Pipelines};
+use super::kernels::{bind, dispatch_groups, ParamArena, Pipelines, ScanParams, SortParams};
 use crate::gpu::{GpuContext, GrowBuffer, RADIX_BITS, SCAN_PER_THREAD, SORT_BLOCK, WORKGROUP_SIZE};
 
 const SCAN_BLOCK: u32 = WORKGROUP_SIZE * SCAN_PER_THREAD;
@@ -66,7 +66,7 @@ fn scan_level(
 ) {
     let blocks = n.div_ceil(SCAN_BLOCK);
     assert!(!levels.is_empty(), "scan of {n} elements needs more levels");
-    let slot = arena.push(&PassParams {
+    let slot = arena.push(&ScanParams {
         n,
         ..Default::default()
     });
@@ -101,11 +101,11 @@ pub(crate) fn radix_sort(
     }
     for k in 0..passes {
         let (src, dst) = if k % 2 == 0 { (a, b) } else { (b, a) };
-        let slot = arena.push(&PassParams {
+        let slot = arena.push(&SortParams {
             n,
             shift: k * RADIX_BITS,
             num_blocks,
-            _pad: 0,
+            _pad0: 0,
         });
         let hist = &scratch.hist.buffer;
         let bg = bind(ctx, &p.sort_count, arena, slot, &[(1, src.0), (5, hist)]);

@@ -8,6 +8,7 @@ use glam::DVec3;
 
 use super::geo::{GeoLoss, GeoParams};
 use super::topo::PlaneGrad;
+use crate::gpu::layout::{gpu_struct, Wgsl};
 use crate::gpu::WORKGROUP_SIZE;
 use crate::gpu::{bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource};
 use crate::model::geometry::Plane;
@@ -27,26 +28,30 @@ const SLOT: u64 = 256;
 /// The sums after the planes' gradients: loss, |dD|, |dN|_1, outliers, pixels.
 const SUMS: usize = 5;
 
-/// Mirrors `Params` in the shader.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    rot: [[f32; 4]; 3],
-    fx: f32,
-    fy: f32,
-    cx: f32,
-    cy: f32,
-    width: u32,
-    height: u32,
-    num_planes: u32,
-    shift: u32,
-    depth_weight: f32,
-    normal_weight: f32,
-    outlier_factor: f32,
-    outlier_floor: f32,
-    huber_depth: f32,
-    huber_normal: f32,
-    _pad: [u32; 2],
+gpu_struct! {
+    struct Params {
+        /// Camera-to-world rotation (columns, xyz) and the camera centre (the three w).
+        rot0: [f32; 4],
+        rot1: [f32; 4],
+        rot2: [f32; 4],
+        fx: f32,
+        fy: f32,
+        cx: f32,
+        cy: f32,
+        width: u32,
+        height: u32,
+        num_planes: u32,
+        shift: u32,
+        depth_weight: f32,
+        normal_weight: f32,
+        outlier_factor: f32,
+        outlier_floor: f32,
+        huber_depth: f32,
+        huber_normal: f32,
+        _pad0: u32,
+        _pad1: u32,
+    }
+    mirrors Params in Wgsl::Stage(&SOURCE)
 }
 
 /// Pipelines and scratch buffers, kept between steps (buffers grow, never shrink).
@@ -130,7 +135,9 @@ impl GpuGeoLoss {
         let mut slots = vec![0u8; (SLOT as usize) * SHIFTS.len()];
         for (i, &shift) in SHIFTS.iter().enumerate() {
             let p = Params {
-                rot: [col(0), col(1), col(2)],
+                rot0: col(0),
+                rot1: col(1),
+                rot2: col(2),
                 fx: k.fx as f32,
                 fy: k.fy as f32,
                 cx: k.cx as f32,
@@ -145,7 +152,8 @@ impl GpuGeoLoss {
                 outlier_floor: params.outlier_floor as f32,
                 huber_depth: params.huber_depth as f32,
                 huber_normal: params.huber_normal as f32,
-                _pad: [0; 2],
+                _pad0: 0,
+                _pad1: 0,
             };
             let at = i * SLOT as usize;
             slots[at..at + std::mem::size_of::<Params>()].copy_from_slice(bytemuck::bytes_of(&p));
@@ -291,5 +299,16 @@ impl GpuGeoLoss {
             }
         };
         Ok((loss, grads))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::layout::check::assert_struct;
+
+    #[test]
+    fn params_match_wgsl() {
+        assert_struct::<Params>();
     }
 }

@@ -6,6 +6,7 @@
 //! restrict it to some pixels, such as the planes' (`TrainConfig::rgb_plane_pixels_only`).
 
 use super::image_loss::{window, RgbLoss};
+use crate::gpu::layout::{gpu_struct, Wgsl};
 use crate::gpu::{
     bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource, WORKGROUP_SIZE,
 };
@@ -16,15 +17,15 @@ const SOURCE: ShaderSource = ShaderSource {
     uses_float_add: false,
 };
 
-/// Mirrors `Params` in the shader.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    width: u32,
-    height: u32,
-    ssim_weight: f32,
-    inv_count: f32,
-    window: [f32; 12],
+gpu_struct! {
+    struct Params {
+        width: u32,
+        height: u32,
+        ssim_weight: f32,
+        inv_count: f32,
+        window: [f32; 12],
+    }
+    mirrors Params in Wgsl::Stage(&SOURCE)
 }
 
 /// Pipelines and scratch buffers, kept between steps (buffers grow, never shrink).
@@ -218,5 +219,16 @@ impl GpuRgbLoss {
             l1,
             ssim,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::layout::check::assert_struct;
+
+    #[test]
+    fn params_match_wgsl() {
+        assert_struct::<Params>();
     }
 }
