@@ -11,7 +11,7 @@ use std::sync::Arc;
 use egui_wgpu::wgpu;
 use wgpu::util::DeviceExt;
 
-use crate::gpu::layout::{gpu_struct, Wgsl};
+use crate::gpu::layout::{bindings, gpu_struct, Wgsl};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
 use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, SH_C0};
@@ -82,6 +82,10 @@ impl SplatScene {
 }
 
 const BLIT_WGSL: &str = include_str!("../../shaders/viewport_blit.wgsl");
+const BLIT: Wgsl = Wgsl::Verbatim {
+    name: "viewport_blit",
+    source: BLIT_WGSL,
+};
 
 gpu_struct! {
     #[derive(Debug)]
@@ -95,9 +99,14 @@ gpu_struct! {
         _pad0: f32,
         _pad1: f32,
     }
-    mirrors Blit in Wgsl::Verbatim {
-        name: "viewport_blit",
-        source: BLIT_WGSL,
+    mirrors Blit in BLIT
+}
+
+bindings! {
+    /// `shaders/viewport_blit.wgsl`.
+    mod blit {
+        PARAMS: u = 0,
+        IMAGE: img = 1,
     }
 }
 
@@ -146,7 +155,7 @@ impl ViewportGpu {
             label: Some("viewport blit"),
             entries: &[
                 entry(
-                    0,
+                    blit::PARAMS.index,
                     wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
@@ -154,7 +163,7 @@ impl ViewportGpu {
                     },
                 ),
                 entry(
-                    1,
+                    blit::IMAGE.index,
                     wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Storage { read_only: true },
                         has_dynamic_offset: false,
@@ -246,11 +255,11 @@ impl ViewportGpu {
                 layout: &self.layout,
                 entries: &[
                     wgpu::BindGroupEntry {
-                        binding: 0,
+                        binding: blit::PARAMS.index,
                         resource: self.uniform.as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
-                        binding: 1,
+                        binding: blit::IMAGE.index,
                         resource: image.as_entire_binding(),
                     },
                 ],
@@ -373,10 +382,15 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::layout::check::assert_struct;
+    use crate::gpu::layout::check::{assert_bindings, assert_struct};
 
     #[test]
     fn blit_uniform_matches_wgsl() {
         assert_struct::<BlitUniform>();
+    }
+
+    #[test]
+    fn blit_bindings_match_wgsl() {
+        assert_bindings(BLIT, &[blit::ALL]);
     }
 }

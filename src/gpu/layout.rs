@@ -1,7 +1,7 @@
 //! The host side of the interface between Rust and WGSL, declared so that tests can hold it
 //! against the shaders: structs that mirror a WGSL struct field by field ([`gpu_struct!`],
 //! which records each field's name, offset and size and where its WGSL struct lives), and
-//! named bind-group bindings ([`Binding`]). The checks (`check`, tests only) parse the text a
+//! named bind-group bindings ([`bindings!`]). The checks (`check`, tests only) parse the text a
 //! shader is compiled from with naga and compare. A mirror that drifted used to show up only as
 //! wrong numbers on the GPU.
 //!
@@ -126,6 +126,41 @@ pub struct Binding {
     pub name: &'static str,
     pub index: u32,
 }
+
+/// Declares a module of one [`Binding`] const per `CONST: wgsl_variable = index` and, in
+/// tests, `ALL`, the list that `check::assert_bindings` holds against the shader:
+///
+/// ```ignore
+/// bindings! {
+///     /// `shaders/scan.wgsl`.
+///     pub(crate) mod scan {
+///         PARAMS: params = 0,
+///         DATA: data = 1,
+///     }
+/// }
+/// ```
+macro_rules! bindings {
+    (
+        $(#[$meta:meta])*
+        $vis:vis mod $module:ident {
+            $( $(#[$cmeta:meta])* $konst:ident : $var:ident = $index:literal ),* $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        $vis mod $module {
+            $(
+                $(#[$cmeta])*
+                pub const $konst: $crate::gpu::layout::Binding = $crate::gpu::layout::Binding {
+                    name: stringify!($var),
+                    index: $index,
+                };
+            )*
+            #[cfg(test)]
+            pub const ALL: &[$crate::gpu::layout::Binding] = &[$($konst),*];
+        }
+    };
+}
+pub(crate) use bindings;
 
 /// The checks of the Rust mirrors against the WGSL, parsed with naga as the device would
 /// compile it on either path of every optional feature.

@@ -45,12 +45,12 @@ pub fn bind_group(
     ctx: &GpuContext,
     label: &str,
     pipeline: &wgpu::ComputePipeline,
-    entries: &[(u32, wgpu::BindingResource)],
+    entries: &[(Binding, wgpu::BindingResource)],
 ) -> wgpu::BindGroup {
     let entries: Vec<wgpu::BindGroupEntry> = entries
         .iter()
         .map(|(binding, resource)| wgpu::BindGroupEntry {
-            binding: *binding,
+            binding: binding.index,
             resource: resource.clone(),
         })
         .collect();

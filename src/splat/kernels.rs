@@ -1,9 +1,11 @@
 //! The rasterizer's stages and compute pipelines (built once per device), the uniform structs
-//! that mirror the WGSL ones (checked against them by the tests below), a per-call arena of uniform slots, and the binding and dispatch helpers. The
-//! order in which stages run lives in `rasterizer.rs`, the sort in `sort.rs`.
+//! that mirror the WGSL ones (checked against them by the tests below), a per-call arena of
+//! uniform slots, and the binding and dispatch helpers (the bindings themselves are named in
+//! `bindings.rs`). The order in which stages run lives in `rasterizer.rs`, the sort in
+//! `sort.rs`.
 
 use crate::gpu::layout::{gpu_struct, Wgsl};
-use crate::gpu::{GpuContext, ShaderSource, WORKGROUP_SIZE};
+use crate::gpu::{Binding, GpuContext, ShaderSource, WORKGROUP_SIZE};
 
 macro_rules! stage {
     ($name:literal, $float_add:expr) => {
@@ -173,21 +175,21 @@ impl ParamArena {
     }
 }
 
-/// A bind group for group 0 of `pipeline` from (binding, buffer) pairs; the uniform slot, if
-/// any, is binding 0.
+/// A bind group for group 0 of `pipeline`: the uniform slot `slot` of `arena` at `uniform`, and
+/// (binding, buffer) pairs.
 pub(crate) fn bind(
     ctx: &GpuContext,
     pipeline: &wgpu::ComputePipeline,
     arena: &ParamArena,
-    slot: (u64, u64),
-    buffers: &[(u32, &wgpu::Buffer)],
+    (uniform, slot): (Binding, (u64, u64)),
+    buffers: &[(Binding, &wgpu::Buffer)],
 ) -> wgpu::BindGroup {
     let mut entries = vec![wgpu::BindGroupEntry {
-        binding: 0,
+        binding: uniform.index,
         resource: arena.binding(slot),
     }];
     entries.extend(buffers.iter().map(|(b, buf)| wgpu::BindGroupEntry {
-        binding: *b,
+        binding: b.index,
         resource: buf.as_entire_binding(),
     }));
     ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {

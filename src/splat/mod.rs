@@ -27,6 +27,7 @@
 //! rasterizer owns its scratch buffers and grows them as scenes grow; one `Rasterizer` per
 //! thread that renders.
 
+mod bindings;
 mod gaussians;
 mod kernels;
 pub mod ply;

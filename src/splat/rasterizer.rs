@@ -2,6 +2,7 @@
 //! emission, tile sort, tile ranges, compositing; backward compositing and backward
 //! projection), buffer sizing, and the optional per-stage GPU timestamps.
 
+use super::bindings as b;
 use super::kernels::{
     bind, dispatch_groups, dispatch_threads, FrameUniform, ParamArena, Pipelines,
 };
@@ -256,16 +257,16 @@ impl Rasterizer {
                 ctx,
                 &self.p.project,
                 &self.arena,
-                fslot,
+                (b::project::FRAME, fslot),
                 &[
-                    (1, &gaussians.means),
-                    (2, &gaussians.quats),
-                    (3, &gaussians.log_scales),
-                    (4, &gaussians.logit_opacities),
-                    (5, &gaussians.sh),
-                    (6, &gaussians.feature_normals),
-                    (7, &self.projected.buffer),
-                    (8, &self.tiles_hit.buffer),
+                    (b::project::MEANS, &gaussians.means),
+                    (b::project::QUATS, &gaussians.quats),
+                    (b::project::LOG_SCALES, &gaussians.log_scales),
+                    (b::project::LOGIT_OPACITIES, &gaussians.logit_opacities),
+                    (b::project::SH, &gaussians.sh),
+                    (b::project::FEATURE_NORMALS, &gaussians.feature_normals),
+                    (b::project::PROJECTED, &self.projected.buffer),
+                    (b::project::TILES_HIT, &self.tiles_hit.buffer),
                 ],
             );
             dispatch_threads(&mut pass, &self.p.project, &bg, n + 1);
@@ -277,12 +278,12 @@ impl Rasterizer {
                 ctx,
                 &self.p.depth_keys,
                 &self.arena,
-                fslot,
+                (b::prepare::FRAME, fslot),
                 &[
-                    (1, &self.projected.buffer),
-                    (2, &self.tiles_hit.buffer),
-                    (3, &self.depth_a.0.buffer),
-                    (4, &self.depth_a.1.buffer),
+                    (b::prepare::PROJECTED, &self.projected.buffer),
+                    (b::prepare::TILES_HIT, &self.tiles_hit.buffer),
+                    (b::prepare::KEYS, &self.depth_a.0.buffer),
+                    (b::prepare::VALS, &self.depth_a.1.buffer),
                 ],
             );
             dispatch_threads(&mut pass, &self.p.depth_keys, &bg, n);
@@ -306,11 +307,14 @@ impl Rasterizer {
                 ctx,
                 &self.p.gather_counts,
                 &self.arena,
-                fslot,
+                (b::emit::FRAME, fslot),
                 &[
-                    (2, &self.tiles_hit.buffer),
-                    (3, sorted_ids),
-                    (4, &self.hits_in_depth_order.buffer),
+                    (b::emit::TILES_HIT, &self.tiles_hit.buffer),
+                    (b::emit::GLOBAL_FROM_DEPTH_RANK, sorted_ids),
+                    (
+                        b::emit::HITS_IN_DEPTH_ORDER,
+                        &self.hits_in_depth_order.buffer,
+                    ),
                 ],
             );
             dispatch_threads(&mut pass, &self.p.gather_counts, &bg, n + 1);
@@ -360,14 +364,17 @@ impl Rasterizer {
                 ctx,
                 &self.p.emit,
                 &self.arena,
-                fslot,
+                (b::emit::FRAME, fslot),
                 &[
-                    (1, &self.projected.buffer),
-                    (2, &self.tiles_hit.buffer),
-                    (3, sorted_ids),
-                    (4, &self.hits_in_depth_order.buffer),
-                    (5, &self.isect_a.0.buffer),
-                    (6, &self.isect_a.1.buffer),
+                    (b::emit::PROJECTED, &self.projected.buffer),
+                    (b::emit::TILES_HIT, &self.tiles_hit.buffer),
+                    (b::emit::GLOBAL_FROM_DEPTH_RANK, sorted_ids),
+                    (
+                        b::emit::HITS_IN_DEPTH_ORDER,
+                        &self.hits_in_depth_order.buffer,
+                    ),
+                    (b::emit::ISECT_TILES, &self.isect_a.0.buffer),
+                    (b::emit::ISECT_GAUSSIANS, &self.isect_a.1.buffer),
                 ],
             );
             dispatch_threads(&mut pass, &self.p.emit, &bg, n);
@@ -392,8 +399,11 @@ impl Rasterizer {
                     ctx,
                     &self.p.tile_ranges,
                     &self.arena,
-                    fslot,
-                    &[(1, &isect.0.buffer), (2, &self.tile_ranges.buffer)],
+                    (b::tile_ranges::FRAME, fslot),
+                    &[
+                        (b::tile_ranges::ISECT_TILES, &isect.0.buffer),
+                        (b::tile_ranges::TILE_RANGES, &self.tile_ranges.buffer),
+                    ],
                 );
                 dispatch_threads(&mut pass, &self.p.tile_ranges, &bg, m);
             }
@@ -466,7 +476,10 @@ impl Rasterizer {
             TilePass::Backward,
             ("backward", 4),
             &pipeline,
-            &[(6, upstream), (7, &grad2d)],
+            &[
+                (b::rasterize_backward::UPSTREAM, upstream),
+                (b::rasterize_backward::GRAD_ATOMIC, &grad2d),
+            ],
         )?;
         let ctx = &self.ctx;
         {
@@ -475,16 +488,16 @@ impl Rasterizer {
                 ctx,
                 &self.p.project_backward,
                 &self.arena,
-                fslot,
+                (b::project_backward::FRAME, fslot),
                 &[
-                    (1, &gaussians.means),
-                    (2, &gaussians.quats),
-                    (3, &gaussians.log_scales),
-                    (4, &gaussians.sh),
-                    (5, &self.projected.buffer),
-                    (6, &self.grad2d.buffer),
-                    (7, &grads.buffer),
-                    (8, &grads.densify),
+                    (b::project_backward::MEANS, &gaussians.means),
+                    (b::project_backward::QUATS, &gaussians.quats),
+                    (b::project_backward::LOG_SCALES, &gaussians.log_scales),
+                    (b::project_backward::SH, &gaussians.sh),
+                    (b::project_backward::PROJECTED, &self.projected.buffer),
+                    (b::project_backward::GRAD2D, &self.grad2d.buffer),
+                    (b::project_backward::GRADS, &grads.buffer),
+                    (b::project_backward::DENSIFY, &grads.densify),
                 ],
             );
             dispatch_groups(

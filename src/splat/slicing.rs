@@ -6,8 +6,10 @@
 
 use std::time::Duration;
 
+use super::bindings::tile;
 use super::kernels::{bind, FrameUniform};
 use super::{RasterError, Rasterizer};
+use crate::gpu::Binding;
 
 /// Which tile pass a measurement belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -63,7 +65,7 @@ impl Rasterizer {
         self.slicing = budget.map(Slicing::new);
     }
 
-    /// What both tile passes read (bindings 1 to 5): tile ranges, the tile-sorted Gaussian
+    /// What both tile passes read (the `tile` bindings but the frame): tile ranges, the tile-sorted Gaussian
     /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
     /// so that `tile_pass` can take `&mut self`.
     fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
@@ -95,15 +97,15 @@ impl Rasterizer {
         which: TilePass,
         (label, query): (&'static str, u32),
         pipeline: &wgpu::ComputePipeline,
-        extra: &[(u32, &wgpu::Buffer)],
+        extra: &[(Binding, &wgpu::Buffer)],
     ) -> Result<wgpu::CommandEncoder, RasterError> {
         let [ranges, isect_ids, projected, image, state] = self.tile_buffers(isect_in_b);
         let mut buffers = vec![
-            (1, &ranges),
-            (2, &isect_ids),
-            (3, &projected),
-            (4, &image),
-            (5, &state),
+            (tile::TILE_RANGES, &ranges),
+            (tile::ISECT_GAUSSIANS, &isect_ids),
+            (tile::PROJECTED, &projected),
+            (tile::IMAGE, &image),
+            (tile::RASTER_STATE, &state),
         ];
         buffers.extend_from_slice(extra);
         let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
@@ -128,7 +130,8 @@ impl Rasterizer {
             });
             {
                 let mut pass = self.pass(&mut enc, label, query);
-                let bg = bind(&self.ctx, pipeline, &self.arena, slot, &buffers);
+                let params = (tile::FRAME, slot);
+                let bg = bind(&self.ctx, pipeline, &self.arena, params, &buffers);
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bg, &[]);
                 pass.dispatch_workgroups(tiles_x, rows, 1);

@@ -1,6 +1,7 @@
 //! GPU exclusive scan and stable LSD radix sort (host side: buffer sizing and the sequence of
 //! dispatches; the kernels are `shaders/scan.wgsl` and `shaders/sort.wgsl`).
 
+use super::bindings as b;
 use super::kernels::{bind, dispatch_groups, ParamArena, Pipelines, ScanParams, SortParams};
 use crate::gpu::{GpuContext, GrowBuffer, RADIX_BITS, SCAN_PER_THREAD, SORT_BLOCK, WORKGROUP_SIZE};
 
@@ -71,11 +72,13 @@ fn scan_level(
         ..Default::default()
     });
     let sums = &levels[0].buffer;
-    let bg = bind(ctx, &p.scan_blocks, arena, slot, &[(1, data), (2, sums)]);
+    let params = (b::scan::PARAMS, slot);
+    let buffers = [(b::scan::DATA, data), (b::scan::BLOCK_SUMS, sums)];
+    let bg = bind(ctx, &p.scan_blocks, arena, params, &buffers);
     dispatch_groups(pass, &p.scan_blocks, &bg, blocks);
     if blocks > 1 {
         scan_level(ctx, pass, p, arena, &levels[1..], sums, blocks);
-        let bg = bind(ctx, &p.add_block_sums, arena, slot, &[(1, data), (2, sums)]);
+        let bg = bind(ctx, &p.add_block_sums, arena, params, &buffers);
         dispatch_groups(pass, &p.add_block_sums, &bg, blocks);
     }
 }
@@ -108,16 +111,19 @@ pub(crate) fn radix_sort(
             _pad0: 0,
         });
         let hist = &scratch.hist.buffer;
-        let bg = bind(ctx, &p.sort_count, arena, slot, &[(1, src.0), (5, hist)]);
+        let params = (b::sort::PARAMS, slot);
+        let buffers = [(b::sort::KEYS_IN, src.0), (b::sort::HIST, hist)];
+        let bg = bind(ctx, &p.sort_count, arena, params, &buffers);
         dispatch_groups(pass, &p.sort_count, &bg, num_blocks);
         scan(ctx, pass, p, arena, scratch, hist, BUCKETS * num_blocks);
-        let bg = bind(
-            ctx,
-            &p.sort_scatter,
-            arena,
-            slot,
-            &[(1, src.0), (2, src.1), (3, dst.0), (4, dst.1), (5, hist)],
-        );
+        let buffers = [
+            (b::sort::KEYS_IN, src.0),
+            (b::sort::VALS_IN, src.1),
+            (b::sort::KEYS_OUT, dst.0),
+            (b::sort::VALS_OUT, dst.1),
+            (b::sort::HIST, hist),
+        ];
+        let bg = bind(ctx, &p.sort_scatter, arena, params, &buffers);
         dispatch_groups(pass, &p.sort_scatter, &bg, num_blocks);
     }
     passes % 2 == 1

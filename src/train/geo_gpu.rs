@@ -8,9 +8,11 @@ use glam::DVec3;
 
 use super::geo::{GeoLoss, GeoParams};
 use super::topo::PlaneGrad;
-use crate::gpu::layout::{gpu_struct, Wgsl};
+use crate::gpu::layout::{bindings, gpu_struct, Wgsl};
 use crate::gpu::WORKGROUP_SIZE;
-use crate::gpu::{bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource};
+use crate::gpu::{
+    bind_group, grid, Binding, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource,
+};
 use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
@@ -52,6 +54,22 @@ gpu_struct! {
         _pad1: u32,
     }
     mirrors Params in Wgsl::Stage(&SOURCE)
+}
+
+bindings! {
+    /// `shaders/geo_loss.wgsl`.
+    mod geo_loss {
+        PARAMS: params = 0,
+        IMAGE: image = 1,
+        LABELS: labels = 2,
+        PLANES: planes = 3,
+        RESIDUAL: residual = 4,
+        HIST: hist = 5,
+        SEL: sel = 6,
+        UPSTREAM: upstream = 7,
+        /// The planes' gradients and the sums.
+        OUT: grad_atomic = 8,
+    }
 }
 
 /// Pipelines and scratch buffers, kept between steps (buffers grow, never shrink).
@@ -203,7 +221,7 @@ impl GpuGeoLoss {
             let pixels = grid((n as u32).div_ceil(WORKGROUP_SIZE));
             let per_plane = grid((planes.len() as u32).div_ceil(WORKGROUP_SIZE));
             let mut run = |pipeline: &wgpu::ComputePipeline,
-                           entries: &[(u32, wgpu::BindingResource)],
+                           entries: &[(Binding, wgpu::BindingResource)],
                            groups: (u32, u32)| {
                 let bg = bind_group(ctx, "geo loss", pipeline, entries);
                 pass.set_pipeline(pipeline);
@@ -214,15 +232,16 @@ impl GpuGeoLoss {
             let hist = || self.hist.buffer.as_entire_binding();
             let sel = || self.sel.buffer.as_entire_binding();
             let residual = || self.residual.buffer.as_entire_binding();
+            use geo_loss as b;
             run(
                 &self.residuals,
                 &[
-                    (0, uniform(0)),
-                    (1, image.as_entire_binding()),
-                    (2, labels()),
-                    (3, self.planes.buffer.as_entire_binding()),
-                    (4, residual()),
-                    (5, hist()),
+                    (b::PARAMS, uniform(0)),
+                    (b::IMAGE, image.as_entire_binding()),
+                    (b::LABELS, labels()),
+                    (b::PLANES, self.planes.buffer.as_entire_binding()),
+                    (b::RESIDUAL, residual()),
+                    (b::HIST, hist()),
                 ],
                 pixels,
             );
@@ -231,32 +250,36 @@ impl GpuGeoLoss {
                     run(
                         &self.refine,
                         &[
-                            (0, uniform(level)),
-                            (2, labels()),
-                            (4, residual()),
-                            (5, hist()),
-                            (6, sel()),
+                            (b::PARAMS, uniform(level)),
+                            (b::LABELS, labels()),
+                            (b::RESIDUAL, residual()),
+                            (b::HIST, hist()),
+                            (b::SEL, sel()),
                         ],
                         pixels,
                     );
                 }
                 run(
                     &self.select,
-                    &[(0, uniform(level)), (5, hist()), (6, sel())],
+                    &[
+                        (b::PARAMS, uniform(level)),
+                        (b::HIST, hist()),
+                        (b::SEL, sel()),
+                    ],
                     per_plane,
                 );
             }
             run(
                 &self.loss,
                 &[
-                    (0, uniform(0)),
-                    (1, image.as_entire_binding()),
-                    (2, labels()),
-                    (3, self.planes.buffer.as_entire_binding()),
-                    (4, residual()),
-                    (6, sel()),
-                    (7, upstream.as_entire_binding()),
-                    (8, self.out.buffer.as_entire_binding()),
+                    (b::PARAMS, uniform(0)),
+                    (b::IMAGE, image.as_entire_binding()),
+                    (b::LABELS, labels()),
+                    (b::PLANES, self.planes.buffer.as_entire_binding()),
+                    (b::RESIDUAL, residual()),
+                    (b::SEL, sel()),
+                    (b::UPSTREAM, upstream.as_entire_binding()),
+                    (b::OUT, self.out.buffer.as_entire_binding()),
                 ],
                 pixels,
             );
@@ -305,10 +328,15 @@ impl GpuGeoLoss {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::layout::check::assert_struct;
+    use crate::gpu::layout::check::{assert_bindings, assert_struct};
 
     #[test]
     fn params_match_wgsl() {
         assert_struct::<Params>();
+    }
+
+    #[test]
+    fn bindings_match_wgsl() {
+        assert_bindings(Wgsl::Stage(&SOURCE), &[geo_loss::ALL]);
     }
 }

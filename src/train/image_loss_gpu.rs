@@ -6,9 +6,10 @@
 //! restrict it to some pixels, such as the planes' (`TrainConfig::rgb_plane_pixels_only`).
 
 use super::image_loss::{window, RgbLoss};
-use crate::gpu::layout::{gpu_struct, Wgsl};
+use crate::gpu::layout::{bindings, gpu_struct, Wgsl};
 use crate::gpu::{
-    bind_group, grid, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource, WORKGROUP_SIZE,
+    bind_group, grid, Binding, GpuContext, GpuError, GrowBuffer, ReadBack, ShaderSource,
+    WORKGROUP_SIZE,
 };
 
 const SOURCE: ShaderSource = ShaderSource {
@@ -26,6 +27,20 @@ gpu_struct! {
         window: [f32; 12],
     }
     mirrors Params in Wgsl::Stage(&SOURCE)
+}
+
+bindings! {
+    /// `shaders/rgb_loss.wgsl`.
+    mod rgb_loss {
+        PARAMS: params = 0,
+        IMAGE: image = 1,
+        TARGET: target_rgb = 2,
+        SCRATCH: scratch = 3,
+        MAPS: maps = 4,
+        UPSTREAM: upstream = 5,
+        PARTIALS: partials = 6,
+        WEIGHTS: weights = 7,
+    }
 }
 
 /// Pipelines and scratch buffers, kept between steps (buffers grow, never shrink).
@@ -159,28 +174,59 @@ impl GpuRgbLoss {
                 label: Some("rgb loss"),
                 timestamp_writes: None,
             });
-            let buffers: [(u32, &wgpu::Buffer); 8] = [
-                (0, &self.params),
-                (1, image),
-                (2, &self.target.buffer),
-                (3, &self.scratch.buffer),
-                (4, &self.maps.buffer),
-                (5, upstream),
-                (6, &self.partials.buffer),
-                (7, &self.weights.buffer),
+            use rgb_loss as b;
+            let buffers: [(Binding, &wgpu::Buffer); 8] = [
+                (b::PARAMS, &self.params),
+                (b::IMAGE, image),
+                (b::TARGET, &self.target.buffer),
+                (b::SCRATCH, &self.scratch.buffer),
+                (b::MAPS, &self.maps.buffer),
+                (b::UPSTREAM, upstream),
+                (b::PARTIALS, &self.partials.buffer),
+                (b::WEIGHTS, &self.weights.buffer),
             ];
             // Each entry point's derived layout holds only the bindings it uses.
-            let stages: [(&wgpu::ComputePipeline, &[u32]); 4] = [
-                (&self.moments_h, &[0, 1, 2, 3]),
-                (&self.ssim_v, &[0, 1, 2, 3, 4, 6, 7]),
-                (&self.maps_h, &[0, 4, 3]),
-                (&self.grad_v, &[0, 1, 2, 3, 5, 7]),
+            let stages: [(&wgpu::ComputePipeline, &[Binding]); 4] = [
+                (
+                    &self.moments_h,
+                    &[b::PARAMS, b::IMAGE, b::TARGET, b::SCRATCH],
+                ),
+                (
+                    &self.ssim_v,
+                    &[
+                        b::PARAMS,
+                        b::IMAGE,
+                        b::TARGET,
+                        b::SCRATCH,
+                        b::MAPS,
+                        b::PARTIALS,
+                        b::WEIGHTS,
+                    ],
+                ),
+                (&self.maps_h, &[b::PARAMS, b::MAPS, b::SCRATCH]),
+                (
+                    &self.grad_v,
+                    &[
+                        b::PARAMS,
+                        b::IMAGE,
+                        b::TARGET,
+                        b::SCRATCH,
+                        b::UPSTREAM,
+                        b::WEIGHTS,
+                    ],
+                ),
             ];
             let (gx, gy) = grid(groups);
             for (pipeline, used) in stages {
-                let entries: Vec<(u32, wgpu::BindingResource)> = used
+                let entries: Vec<(Binding, wgpu::BindingResource)> = used
                     .iter()
-                    .map(|&b| (b, buffers[b as usize].1.as_entire_binding()))
+                    .map(|&binding| {
+                        let (_, buffer) = buffers
+                            .iter()
+                            .find(|(have, _)| *have == binding)
+                            .expect("every rgb loss binding has a buffer");
+                        (binding, buffer.as_entire_binding())
+                    })
                     .collect();
                 let bg = bind_group(ctx, "rgb loss", pipeline, &entries);
                 pass.set_pipeline(pipeline);
@@ -225,10 +271,15 @@ impl GpuRgbLoss {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::layout::check::assert_struct;
+    use crate::gpu::layout::check::{assert_bindings, assert_struct};
 
     #[test]
     fn params_match_wgsl() {
         assert_struct::<Params>();
+    }
+
+    #[test]
+    fn bindings_match_wgsl() {
+        assert_bindings(Wgsl::Stage(&SOURCE), &[rgb_loss::ALL]);
     }
 }
