@@ -34,11 +34,13 @@ pub mod ply;
 mod rasterizer;
 mod slicing;
 mod sort;
+mod timing;
 
 pub use gaussians::{
     sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
 };
-pub use rasterizer::{Rasterizer, RenderImages, RenderOutput, StageTimes};
+pub use rasterizer::{Rasterizer, RenderImages, RenderOutput};
+pub use timing::StageTimes;
 
 use crate::gpu::GpuError;
 

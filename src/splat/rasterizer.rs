@@ -1,6 +1,6 @@
 //! The rasterizer's host side: the order of the stages (projection, depth sort, tile counts,
 //! emission, tile sort, tile ranges, compositing; backward compositing and backward
-//! projection), buffer sizing, and the optional per-stage GPU timestamps.
+//! projection) and buffer sizing. The per-stage timestamps are `timing.rs`'s.
 
 use super::bindings as b;
 use super::kernels::{
@@ -8,6 +8,7 @@ use super::kernels::{
 };
 use super::slicing::{Slicing, TilePass};
 use super::sort::{bits_for, radix_sort, scan, SortScratch};
+use super::timing::{Timed, Timer};
 use super::{
     DepthMode, GaussianBuffers, GaussianGrads, NormalMode, RasterError, RenderOptions,
     IMAGE_CHANNELS,
@@ -61,27 +62,10 @@ impl RenderOutput {
     }
 }
 
-/// GPU time per stage of the last forward and backward, in milliseconds.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct StageTimes {
-    pub projection: f64,
-    pub sort: f64,
-    pub forward: f64,
-    pub backward: f64,
-}
-
 struct Frame {
     uniform: FrameUniform,
     isect_in_b: bool,
 }
-
-pub(super) struct Timer {
-    queries: wgpu::QuerySet,
-    resolve: wgpu::Buffer,
-    period_ns: f64,
-}
-
-const QUERIES: u32 = 12;
 
 /// See the module documentation of [`crate::splat`] for how to drive it.
 pub struct Rasterizer {
@@ -137,44 +121,6 @@ impl Rasterizer {
             timer: None,
             slicing: None,
         }
-    }
-
-    /// Turns per-stage GPU timestamps on (where the device has them); see [`Self::stage_times`].
-    pub fn set_profiling(&mut self, on: bool) {
-        self.timer = (on && self.ctx.caps.timestamps).then(|| Timer {
-            queries: self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
-                label: Some("stage timestamps"),
-                ty: wgpu::QueryType::Timestamp,
-                count: QUERIES,
-            }),
-            resolve: self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("timestamps"),
-                size: 8 * QUERIES as u64,
-                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            }),
-            period_ns: self.ctx.queue.get_timestamp_period() as f64,
-        });
-    }
-
-    pub(super) fn pass<'e>(
-        &self,
-        enc: &'e mut wgpu::CommandEncoder,
-        label: &'static str,
-        query: u32,
-    ) -> wgpu::ComputePass<'e> {
-        let timestamp_writes = self
-            .timer
-            .as_ref()
-            .map(|t| wgpu::ComputePassTimestampWrites {
-                query_set: &t.queries,
-                beginning_of_pass_write_index: Some(2 * query),
-                end_of_pass_write_index: Some(2 * query + 1),
-            });
-        enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(label),
-            timestamp_writes,
-        })
     }
 
     /// Renders `gaussians` from `camera`. Blocks once, for the intersection count.
@@ -252,7 +198,7 @@ impl Rasterizer {
             label: Some("forward 1"),
         });
         {
-            let mut pass = self.pass(&mut enc, "project", 0);
+            let mut pass = self.pass(&mut enc, Timed::Project);
             let bg = bind(
                 ctx,
                 &self.p.project,
@@ -273,7 +219,7 @@ impl Rasterizer {
         }
         let depth_in_b;
         {
-            let mut pass = self.pass(&mut enc, "depth sort", 1);
+            let mut pass = self.pass(&mut enc, Timed::DepthSort);
             let bg = bind(
                 ctx,
                 &self.p.depth_keys,
@@ -354,7 +300,7 @@ impl Rasterizer {
         enc.clear_buffer(&self.tile_ranges.buffer, 0, None);
         let isect_in_b;
         {
-            let mut pass = self.pass(&mut enc, "tile sort", 2);
+            let mut pass = self.pass(&mut enc, Timed::TileSort);
             let sorted_ids = if depth_in_b {
                 &self.depth_b.1.buffer
             } else {
@@ -409,15 +355,7 @@ impl Rasterizer {
             }
         }
         let pipeline = self.p.rasterize.clone();
-        let enc = self.tile_pass(
-            enc,
-            &uniform,
-            isect_in_b,
-            TilePass::Forward,
-            ("rasterize", 3),
-            &pipeline,
-            &[],
-        )?;
+        let enc = self.tile_pass(enc, &uniform, isect_in_b, TilePass::Forward, &pipeline, &[])?;
         let ctx = &self.ctx;
         self.arena.flush(&ctx.queue);
         ctx.queue.submit([enc.finish()]);
@@ -474,7 +412,6 @@ impl Rasterizer {
             &uniform,
             frame.isect_in_b,
             TilePass::Backward,
-            ("backward", 4),
             &pipeline,
             &[
                 (b::rasterize_backward::UPSTREAM, upstream),
@@ -483,7 +420,7 @@ impl Rasterizer {
         )?;
         let ctx = &self.ctx;
         {
-            let mut pass = self.pass(&mut enc, "project backward", 5);
+            let mut pass = self.pass(&mut enc, Timed::ProjectBackward);
             let bg = bind(
                 ctx,
                 &self.p.project_backward,
@@ -510,30 +447,6 @@ impl Rasterizer {
         self.arena.flush(&ctx.queue);
         ctx.queue.submit([enc.finish()]);
         Ok(())
-    }
-
-    /// GPU times of the stages of the last forward and backward (None without timestamps or
-    /// profiling). Blocks.
-    pub fn stage_times(&self) -> Result<Option<StageTimes>, RasterError> {
-        let Some(t) = &self.timer else {
-            return Ok(None);
-        };
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        enc.resolve_query_set(&t.queries, 0..QUERIES, &t.resolve, 0);
-        self.ctx.queue.submit([enc.finish()]);
-        let raw: Vec<u64> = bytemuck::pod_collect_to_vec(&read_buffer(
-            &self.ctx,
-            &t.resolve,
-            0,
-            8 * QUERIES as u64,
-        )?);
-        let ms = |q: usize| raw[2 * q + 1].saturating_sub(raw[2 * q]) as f64 * t.period_ns * 1e-6;
-        Ok(Some(StageTimes {
-            projection: ms(0),
-            sort: ms(1) + ms(2),
-            forward: ms(3),
-            backward: ms(4) + ms(5),
-        }))
     }
 
     pub fn context(&self) -> &GpuContext {

@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use super::bindings::tile;
 use super::kernels::{bind, FrameUniform};
+use super::timing::Timed;
 use super::{RasterError, Rasterizer};
 use crate::gpu::Binding;
 
@@ -16,6 +17,15 @@ use crate::gpu::Binding;
 pub(crate) enum TilePass {
     Forward = 0,
     Backward = 1,
+}
+
+impl TilePass {
+    fn timed(self) -> Timed {
+        match self {
+            TilePass::Forward => Timed::Rasterize,
+            TilePass::Backward => Timed::RasterizeBackward,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -88,14 +98,12 @@ impl Rasterizer {
     /// to finish and submit.
     /// When slicing, the work already in `enc` and every chunk but the last are submitted and
     /// waited for here, and each chunk is timed.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn tile_pass(
         &mut self,
         mut enc: wgpu::CommandEncoder,
         uniform: &FrameUniform,
         isect_in_b: bool,
         which: TilePass,
-        (label, query): (&'static str, u32),
         pipeline: &wgpu::ComputePipeline,
         extra: &[(Binding, &wgpu::Buffer)],
     ) -> Result<wgpu::CommandEncoder, RasterError> {
@@ -129,7 +137,7 @@ impl Rasterizer {
                 ..*uniform
             });
             {
-                let mut pass = self.pass(&mut enc, label, query);
+                let mut pass = self.pass(&mut enc, which.timed());
                 let params = (tile::FRAME, slot);
                 let bg = bind(&self.ctx, pipeline, &self.arena, params, &buffers);
                 pass.set_pipeline(pipeline);
