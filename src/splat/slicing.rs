@@ -79,14 +79,10 @@ impl Rasterizer {
     /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
     /// so that `tile_pass` can take `&mut self`.
     fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
-        let isect = if isect_in_b {
-            &self.isect_b
-        } else {
-            &self.isect_a
-        };
+        let (_, ids) = self.isect.sorted(isect_in_b);
         [
             self.tile_ranges.buffer.clone(),
-            isect.1.buffer.clone(),
+            ids.clone(),
             self.projected.buffer.clone(),
             self.image.buffer.clone(),
             self.raster_state.buffer.clone(),

@@ -43,6 +43,47 @@ impl SortScratch {
     }
 }
 
+/// The two (keys, values) buffer pairs a radix sort ping-pongs between. The sort reads `a`;
+/// which pair holds its result depends on its number of passes, which `radix_sort` returns.
+pub(crate) struct PingPong {
+    a: (GrowBuffer, GrowBuffer),
+    b: (GrowBuffer, GrowBuffer),
+}
+
+impl PingPong {
+    pub fn new(device: &wgpu::Device, label_a: &'static str, label_b: &'static str) -> Self {
+        let pair = |label| {
+            (
+                GrowBuffer::storage(device, label),
+                GrowBuffer::storage(device, label),
+            )
+        };
+        PingPong {
+            a: pair(label_a),
+            b: pair(label_b),
+        }
+    }
+
+    /// Sizes all four buffers for `bytes`. Must run before bind groups are made, as growth
+    /// replaces buffers.
+    pub fn ensure(&mut self, device: &wgpu::Device, bytes: u64) {
+        for b in [&mut self.a.0, &mut self.a.1, &mut self.b.0, &mut self.b.1] {
+            b.ensure(device, bytes);
+        }
+    }
+
+    /// The keys and values to sort, for the kernel that writes them.
+    pub fn unsorted(&self) -> (&wgpu::Buffer, &wgpu::Buffer) {
+        (&self.a.0.buffer, &self.a.1.buffer)
+    }
+
+    /// The sorted keys and values, after a `radix_sort` that returned `in_b`.
+    pub fn sorted(&self, in_b: bool) -> (&wgpu::Buffer, &wgpu::Buffer) {
+        let pair = if in_b { &self.b } else { &self.a };
+        (&pair.0.buffer, &pair.1.buffer)
+    }
+}
+
 /// Records an in-place exclusive scan of the first `n` u32 of `data`.
 pub(crate) fn scan(
     ctx: &GpuContext,
@@ -83,8 +124,8 @@ fn scan_level(
     }
 }
 
-/// Records a stable sort of `n` (key, value) pairs by the low `bits` bits of the key,
-/// ping-ponging between the `a` and `b` buffers. Returns true when the result is in `b`.
+/// Records a stable sort of the first `n` (key, value) pairs of `buffers` by the low `bits`
+/// bits of the key. Returns true when the result is in `b` (see [`PingPong::sorted`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn radix_sort(
     ctx: &GpuContext,
@@ -92,18 +133,23 @@ pub(crate) fn radix_sort(
     p: &Pipelines,
     arena: &mut ParamArena,
     scratch: &SortScratch,
-    a: (&wgpu::Buffer, &wgpu::Buffer),
-    b: (&wgpu::Buffer, &wgpu::Buffer),
+    buffers: &PingPong,
     n: u32,
     bits: u32,
 ) -> bool {
+    let pair_a = buffers.unsorted();
+    let pair_b = (&buffers.b.0.buffer, &buffers.b.1.buffer);
     let passes = bits.div_ceil(RADIX_BITS);
     let num_blocks = n.div_ceil(SORT_BLOCK);
     if n == 0 {
         return false;
     }
     for k in 0..passes {
-        let (src, dst) = if k % 2 == 0 { (a, b) } else { (b, a) };
+        let (src, dst) = if k % 2 == 0 {
+            (pair_a, pair_b)
+        } else {
+            (pair_b, pair_a)
+        };
         let slot = arena.push(&SortParams {
             n,
             shift: k * RADIX_BITS,
