@@ -75,9 +75,9 @@ impl Rasterizer {
         self.slicing = budget.map(Slicing::new);
     }
 
-    /// What both tile passes read (the `tile` bindings but the frame): tile ranges, the tile-sorted Gaussian
-    /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
-    /// so that `tile_pass` can take `&mut self`.
+    /// What both tile passes read (the `tile` bindings but the frame): tile ranges, the
+    /// tile-sorted Gaussian ids, the projected Gaussians, the image and the per-pixel state.
+    /// Handles (cheap clones), so that `tile_pass` can take `&mut self`.
     fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
         let (_, ids) = self.isect.sorted(isect_in_b);
         [
