@@ -11,6 +11,7 @@ use std::sync::Arc;
 use egui_wgpu::wgpu;
 use wgpu::util::DeviceExt;
 
+use crate::gpu::layout::{bindings, gpu_struct, Wgsl};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
 use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, SH_C0};
@@ -80,16 +81,33 @@ impl SplatScene {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-struct BlitUniform {
-    width: u32,
-    height: u32,
-    mode: u32,
-    srgb_target: u32,
-    depth_near: f32,
-    depth_far: f32,
-    pad: [f32; 2],
+const BLIT_WGSL: &str = include_str!("../../shaders/viewport_blit.wgsl");
+const BLIT: Wgsl = Wgsl::Verbatim {
+    name: "viewport_blit",
+    source: BLIT_WGSL,
+};
+
+gpu_struct! {
+    #[derive(Debug)]
+    struct BlitUniform {
+        width: u32,
+        height: u32,
+        mode: u32,
+        srgb_target: u32,
+        depth_near: f32,
+        depth_far: f32,
+        _pad0: f32,
+        _pad1: f32,
+    }
+    mirrors Blit in BLIT
+}
+
+bindings! {
+    /// `shaders/viewport_blit.wgsl`.
+    mod blit {
+        PARAMS: u = 0,
+        IMAGE: img = 1,
+    }
 }
 
 /// Lives in egui-wgpu's callback resources: one per app.
@@ -125,9 +143,7 @@ impl ViewportGpu {
         let device = &ctx.device;
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("viewport blit"),
-            source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../shaders/viewport_blit.wgsl").into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(BLIT_WGSL.into()),
         });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
@@ -139,7 +155,7 @@ impl ViewportGpu {
             label: Some("viewport blit"),
             entries: &[
                 entry(
-                    0,
+                    blit::PARAMS.index,
                     wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
@@ -147,7 +163,7 @@ impl ViewportGpu {
                     },
                 ),
                 entry(
-                    1,
+                    blit::IMAGE.index,
                     wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Storage { read_only: true },
                         has_dynamic_offset: false,
@@ -239,11 +255,11 @@ impl ViewportGpu {
                 layout: &self.layout,
                 entries: &[
                     wgpu::BindGroupEntry {
-                        binding: 0,
+                        binding: blit::PARAMS.index,
                         resource: self.uniform.as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
-                        binding: 1,
+                        binding: blit::IMAGE.index,
                         resource: image.as_entire_binding(),
                     },
                 ],
@@ -338,7 +354,8 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
             srgb_target: gpu.srgb_target as u32,
             depth_near: self.depth_range.0,
             depth_far: self.depth_range.1,
-            pad: [0.0; 2],
+            _pad0: 0.0,
+            _pad1: 0.0,
         };
         queue.write_buffer(&gpu.uniform, 0, bytemuck::bytes_of(&u));
         Vec::new()
@@ -359,5 +376,21 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
         render_pass.set_pipeline(&gpu.pipeline);
         render_pass.set_bind_group(0, bind, &[]);
         render_pass.draw(0..3, 0..1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::layout::check::{assert_bindings, assert_struct};
+
+    #[test]
+    fn blit_uniform_matches_wgsl() {
+        assert_struct::<BlitUniform>();
+    }
+
+    #[test]
+    fn blit_bindings_match_wgsl() {
+        assert_bindings(BLIT, &[blit::ALL]);
     }
 }

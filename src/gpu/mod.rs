@@ -4,9 +4,11 @@
 //! Gaussians; `splat` builds its pipelines on top of it.
 
 mod buffer;
+pub mod layout;
 mod shader;
 
 pub use buffer::{read_buffer, GrowBuffer, ReadBack};
+pub use layout::Binding;
 pub use shader::{ShaderSource, CONSTANTS};
 
 use std::sync::{Arc, Mutex};
@@ -43,12 +45,12 @@ pub fn bind_group(
     ctx: &GpuContext,
     label: &str,
     pipeline: &wgpu::ComputePipeline,
-    entries: &[(u32, wgpu::BindingResource)],
+    entries: &[(Binding, wgpu::BindingResource)],
 ) -> wgpu::BindGroup {
     let entries: Vec<wgpu::BindGroupEntry> = entries
         .iter()
         .map(|(binding, resource)| wgpu::BindGroupEntry {
-            binding: *binding,
+            binding: binding.index,
             resource: resource.clone(),
         })
         .collect();

@@ -27,17 +27,20 @@
 //! rasterizer owns its scratch buffers and grows them as scenes grow; one `Rasterizer` per
 //! thread that renders.
 
+mod bindings;
 mod gaussians;
 mod kernels;
 pub mod ply;
 mod rasterizer;
 mod slicing;
 mod sort;
+mod timing;
 
 pub use gaussians::{
     sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
 };
-pub use rasterizer::{Rasterizer, RenderImages, RenderOutput, StageTimes};
+pub use rasterizer::{Rasterizer, RenderImages, RenderOutput};
+pub use timing::StageTimes;
 
 use crate::gpu::GpuError;
 

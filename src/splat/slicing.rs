@@ -6,14 +6,26 @@
 
 use std::time::Duration;
 
+use super::bindings::tile;
 use super::kernels::{bind, FrameUniform};
+use super::timing::Timed;
 use super::{RasterError, Rasterizer};
+use crate::gpu::Binding;
 
 /// Which tile pass a measurement belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum TilePass {
     Forward = 0,
     Backward = 1,
+}
+
+impl TilePass {
+    fn timed(self) -> Timed {
+        match self {
+            TilePass::Forward => Timed::Rasterize,
+            TilePass::Backward => Timed::RasterizeBackward,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -63,18 +75,14 @@ impl Rasterizer {
         self.slicing = budget.map(Slicing::new);
     }
 
-    /// What both tile passes read (bindings 1 to 5): tile ranges, the tile-sorted Gaussian
-    /// ids, the projected Gaussians, the image and the per-pixel state. Handles (cheap clones),
-    /// so that `tile_pass` can take `&mut self`.
+    /// What both tile passes read (the `tile` bindings but the frame): tile ranges, the
+    /// tile-sorted Gaussian ids, the projected Gaussians, the image and the per-pixel state.
+    /// Handles (cheap clones), so that `tile_pass` can take `&mut self`.
     fn tile_buffers(&self, isect_in_b: bool) -> [wgpu::Buffer; 5] {
-        let isect = if isect_in_b {
-            &self.isect_b
-        } else {
-            &self.isect_a
-        };
+        let (_, ids) = self.isect.sorted(isect_in_b);
         [
             self.tile_ranges.buffer.clone(),
-            isect.1.buffer.clone(),
+            ids.clone(),
             self.projected.buffer.clone(),
             self.image.buffer.clone(),
             self.raster_state.buffer.clone(),
@@ -86,24 +94,22 @@ impl Rasterizer {
     /// to finish and submit.
     /// When slicing, the work already in `enc` and every chunk but the last are submitted and
     /// waited for here, and each chunk is timed.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn tile_pass(
         &mut self,
         mut enc: wgpu::CommandEncoder,
         uniform: &FrameUniform,
         isect_in_b: bool,
         which: TilePass,
-        (label, query): (&'static str, u32),
         pipeline: &wgpu::ComputePipeline,
-        extra: &[(u32, &wgpu::Buffer)],
+        extra: &[(Binding, &wgpu::Buffer)],
     ) -> Result<wgpu::CommandEncoder, RasterError> {
         let [ranges, isect_ids, projected, image, state] = self.tile_buffers(isect_in_b);
         let mut buffers = vec![
-            (1, &ranges),
-            (2, &isect_ids),
-            (3, &projected),
-            (4, &image),
-            (5, &state),
+            (tile::TILE_RANGES, &ranges),
+            (tile::ISECT_GAUSSIANS, &isect_ids),
+            (tile::PROJECTED, &projected),
+            (tile::IMAGE, &image),
+            (tile::RASTER_STATE, &state),
         ];
         buffers.extend_from_slice(extra);
         let (tiles_x, tiles_y) = (uniform.tiles_x, uniform.tiles_y);
@@ -127,8 +133,9 @@ impl Rasterizer {
                 ..*uniform
             });
             {
-                let mut pass = self.pass(&mut enc, label, query);
-                let bg = bind(&self.ctx, pipeline, &self.arena, slot, &buffers);
+                let mut pass = self.pass(&mut enc, which.timed());
+                let params = (tile::FRAME, slot);
+                let bg = bind(&self.ctx, pipeline, &self.arena, params, &buffers);
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bg, &[]);
                 pass.dispatch_workgroups(tiles_x, rows, 1);
