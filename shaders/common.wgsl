@@ -34,6 +34,12 @@ struct Frame {
     _pad2: u32,
 }
 
+// The pixel convention (as `model::geometry::pixel_centre` on the CPU): pixel (x, y) covers
+// [x, x+1) x [y, y+1) and is sampled at its centre.
+fn pixel_centre(x: u32, y: u32) -> vec2<f32> {
+    return vec2<f32>(f32(x) + 0.5, f32(y) + 0.5);
+}
+
 // The factor that turns a Gaussian's centre depth into its depth at `pixel` (1 unless
 // plane_depth): the ray through the pixel meets the plane through the centre across the world
 // normal `n` at (n.m / n.r) times the centre's z, with m and r the centre's and the pixel's

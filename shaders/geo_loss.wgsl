@@ -60,9 +60,8 @@ var<workgroup> s_total: f32;
 
 // World ray through the pixel centre, with camera z = 1.
 fn ray(p: u32) -> vec3<f32> {
-    let px = f32(p % params.width) + 0.5;
-    let py = f32(p / params.width) + 0.5;
-    let rc = vec3<f32>((px - params.cx) / params.fx, (py - params.cy) / params.fy, 1.0);
+    let q = pixel_centre(p % params.width, p / params.width);
+    let rc = vec3<f32>((q.x - params.cx) / params.fx, (q.y - params.cy) / params.fy, 1.0);
     return rc.x * params.rot0.xyz + rc.y * params.rot1.xyz + rc.z * params.rot2.xyz;
 }
 

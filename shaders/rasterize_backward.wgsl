@@ -34,7 +34,7 @@ fn main(
     let px = wid.x * TILE_SIZE + lid.x;
     let py = ty * TILE_SIZE + lid.y;
     let inside = px < frame.width && py < frame.height;
-    let pixel = vec2<f32>(f32(px) + 0.5, f32(py) + 0.5);
+    let pixel = pixel_centre(px, py);
     let range = tile_ranges[tile];
     let pix = select(0u, py * frame.width + px, inside);
 

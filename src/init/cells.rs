@@ -657,6 +657,7 @@ fn merge_regions(grid: &Grid, labels: Vec<i32>, params: &InitParams) -> Vec<i32>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::geometry::Plane;
     use crate::scene::Intrinsics;
     use rand::{Rng, SeedableRng};
 
@@ -678,8 +679,8 @@ mod tests {
                 let ray = camera.ray_camera(px);
                 let z = planes
                     .iter()
-                    .filter_map(|(n, d)| {
-                        let t = -d / n.dot(ray);
+                    .filter_map(|&(n, d)| {
+                        let t = Plane::new(n, d).ray_param(DVec3::ZERO, ray)?;
                         (t > 0.0).then_some(t)
                     })
                     .fold(f64::INFINITY, f64::min);

@@ -188,33 +188,10 @@ mod tests {
         for k in 0..3 {
             let mut e = DVec3::ZERO;
             e[k] = eps;
-            let fd = (mu(
-                Plane {
-                    normal: a.normal + e,
-                    ..a
-                },
-                b,
-            ) - mu(
-                Plane {
-                    normal: a.normal - e,
-                    ..a
-                },
-                b,
-            )) / (2.0 * eps);
+            let tilt = |p: Plane, e: DVec3| Plane::new(p.normal + e, p.d);
+            let fd = (mu(tilt(a, e), b) - mu(tilt(a, -e), b)) / (2.0 * eps);
             check(t.dmu_di.n[k], fd, "dmu/dn_i");
-            let fd = (mu(
-                a,
-                Plane {
-                    normal: b.normal + e,
-                    ..b
-                },
-            ) - mu(
-                a,
-                Plane {
-                    normal: b.normal - e,
-                    ..b
-                },
-            )) / (2.0 * eps);
+            let fd = (mu(a, tilt(b, e)) - mu(a, tilt(b, -e))) / (2.0 * eps);
             check(t.dmu_dj.n[k], fd, "dmu/dn_j");
         }
         let fd =
