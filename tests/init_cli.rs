@@ -73,3 +73,34 @@ fn init_refuses_unknown_parameters_naming_the_file_and_field() {
         "{stderr}"
     );
 }
+
+/// Built-in scene names are datasets wherever a dataset is taken, not only in `synth`
+/// (issue 18: `topogs init demo_room` was refused).
+#[test]
+fn built_in_scene_names_open_in_init_and_info() {
+    for name in ["demo_room", "l_room"] {
+        let out = tempfile::tempdir().expect("temp dir");
+        let run = Command::new(env!("CARGO_BIN_EXE_topogs"))
+            .args(["init", name, "--out"])
+            .arg(out.path())
+            .output()
+            .expect("topogs runs");
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            run.status.success(),
+            "init {name}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(stdout.contains(&format!("init {name}: ")), "{stdout}");
+        assert!(out.path().join("init.json").is_file());
+        let info = Command::new(env!("CARGO_BIN_EXE_topogs"))
+            .args(["info", name])
+            .output()
+            .expect("topogs runs");
+        assert!(
+            info.status.success(),
+            "info {name}: {}",
+            String::from_utf8_lossy(&info.stderr)
+        );
+    }
+}
