@@ -81,10 +81,7 @@ impl Document {
     pub fn plane(&self, i: usize) -> Plane {
         match self.trained.as_ref().and_then(|t| t.planes.get(i)) {
             Some(p) => *p,
-            None => Plane {
-                normal: self.init.planes[i].plane.normal,
-                d: self.init.planes[i].plane.d,
-            },
+            None => self.init.planes[i].plane,
         }
     }
 

@@ -17,7 +17,6 @@ use glam::{DVec2, DVec3};
 use super::lines::Skeleton;
 use super::{AssembleParams, Gap};
 use crate::init::{InitResult, ViewInit};
-use crate::model::geometry::Plane;
 use crate::model::geometry::PlaneFrame;
 use crate::model::Polygon3;
 use crate::scene::Camera;
@@ -333,11 +332,6 @@ pub fn view_polygons(init: &InitResult) -> Vec<BTreeMap<usize, MultiPolygon<f64>
             }
         })
         .collect()
-}
-
-/// Frames of the planes, in the orientation the model stores.
-pub fn frame(p: &Plane) -> PlaneFrame {
-    PlaneFrame::new(p.normal, p.d)
 }
 
 #[cfg(test)]

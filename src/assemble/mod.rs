@@ -26,7 +26,7 @@ pub use decisions::{Decision, Decisions};
 pub use verify::{AdjacencyReport, Verdict};
 
 use crate::init::InitResult;
-use crate::model::geometry::Plane;
+use crate::model::geometry::{Plane, PlaneFrame};
 use crate::model::{ModelEdge, ModelPlane, ModelVertex, StructuredModel};
 use crate::scene::Camera;
 
@@ -176,8 +176,7 @@ fn check_inputs(
         });
     }
     for (i, p) in planes.iter().enumerate() {
-        let n = p.normal;
-        if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-6 {
+        if !p.is_unit(1e-6) {
             return Err(AssembleError::BadPlane { plane: i });
         }
     }
@@ -222,7 +221,7 @@ pub fn assemble(
         .collect();
     let skeleton = lines::skeleton(planes, init, cameras, &kept, params);
     let per_view = fusion::view_polygons(init);
-    let frames: Vec<_> = planes.iter().map(fusion::frame).collect();
+    let frames: Vec<_> = planes.iter().map(PlaneFrame::of).collect();
     let fused: Vec<_> = (0..planes.len())
         .into_par_iter()
         .map(|i| fusion::fused_region(i, &frames[i], init, cameras, params, &per_view))

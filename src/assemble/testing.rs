@@ -23,14 +23,7 @@ use crate::model::StructuredModel;
 use crate::scene::{Camera, Dataset};
 
 pub fn planes_of(model: &StructuredModel) -> Vec<Plane> {
-    model
-        .planes
-        .iter()
-        .map(|p| Plane {
-            normal: p.plane.normal,
-            d: p.plane.d,
-        })
-        .collect()
+    model.planes.iter().map(|p| p.plane).collect()
 }
 
 /// The exact `InitResult` of a dataset with ground truth (None without it), over the views

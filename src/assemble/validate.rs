@@ -53,8 +53,7 @@ pub fn check_planes(init: &InitResult, planes: &[Plane]) -> Result<(), String> {
         ));
     }
     for (i, p) in planes.iter().enumerate() {
-        let n = p.normal;
-        if !n.is_finite() || !p.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
+        if !p.is_unit(1e-3) {
             return Err(format!(
                 "planes[{i}] has a non-unit or non-finite normal or offset"
             ));

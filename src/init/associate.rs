@@ -118,14 +118,14 @@ pub fn associate(locals: &[LocalPlane], views: &[ViewGeom], params: &InitParams)
 }
 
 fn camera_distance(l: &LocalPlane, views: &[ViewGeom]) -> f64 {
-    (l.plane.normal.dot(views[l.view].camera.center()) + l.plane.d).abs()
+    l.plane.signed_distance(views[l.view].camera.center()).abs()
 }
 
 /// Offset between two planes measured where their points are, both ways, the larger.
-fn offset_between(na: DVec3, da: f64, ma: &Moments, nb: DVec3, db: f64, mb: &Moments) -> f64 {
-    (na.dot(mb.mean()) + da)
+fn offset_between(a: &Plane, ma: &Moments, b: &Plane, mb: &Moments) -> f64 {
+    a.signed_distance(mb.mean())
         .abs()
-        .max((nb.dot(ma.mean()) + db).abs())
+        .max(b.signed_distance(ma.mean()).abs())
 }
 
 fn offset_tolerance(params: &InitParams, distance: f64) -> f64 {
@@ -154,14 +154,7 @@ fn candidate_pairs(
                 params,
                 camera_distance(a, views).max(camera_distance(b, views)),
             );
-            let offset = offset_between(
-                a.plane.normal,
-                a.plane.d,
-                &a.moments,
-                b.plane.normal,
-                b.plane.d,
-                &b.moments,
-            );
+            let offset = offset_between(&a.plane, &a.moments, &b.plane, &b.moments);
             if offset > tol {
                 continue;
             }
@@ -230,7 +223,7 @@ fn compatible(
         camera_distance(&locals[i], views).max(camera_distance(&locals[j], views)),
     );
     ni.dot(nj) >= params.assoc_angle_deg.to_radians().cos()
-        && offset_between(ni, di, gi, nj, dj, gj) <= tol
+        && offset_between(&Plane::new(ni, di), gi, &Plane::new(nj, dj), gj) <= tol
 }
 
 fn orient(n: DVec3, d: f64, like: DVec3) -> (DVec3, f64) {

@@ -98,8 +98,7 @@ impl StructuredModel {
     /// Checks references and numbers; the message names the first problem found.
     pub fn validate(&self) -> Result<(), String> {
         for p in &self.planes {
-            let n = p.plane.normal;
-            if !n.is_finite() || !p.plane.d.is_finite() || (n.length() - 1.0).abs() > 1e-3 {
+            if !p.plane.is_unit(1e-3) {
                 return Err(format!(
                     "plane {} has a non-unit or non-finite normal",
                     p.id

@@ -237,13 +237,8 @@ mod tests {
         for k in 0..3 {
             let mut e = DVec3::ZERO;
             e[k] = eps;
-            let fd = (loss(Plane {
-                normal: p.normal + e,
-                ..p
-            }) - loss(Plane {
-                normal: p.normal - e,
-                ..p
-            })) / (2.0 * eps);
+            let tilted = |e: DVec3| Plane::new(p.normal + e, p.d);
+            let fd = (loss(tilted(e)) - loss(tilted(-e))) / (2.0 * eps);
             assert!(
                 (fd - g[0].n[k]).abs() < 2e-2 * fd.abs().max(0.1),
                 "dn{k}: {} vs {fd}",

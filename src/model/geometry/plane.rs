@@ -30,6 +30,11 @@ impl Plane {
         self.normal.is_finite() && self.d.is_finite()
     }
 
+    /// Finite, with |n| within `tol` of 1: what a file's plane must be before a stage uses it.
+    pub fn is_unit(&self, tol: f64) -> bool {
+        self.is_finite() && (self.normal.length() - 1.0).abs() <= tol
+    }
+
     /// The parameter t at which origin + t dir lies on the plane, on either side of the origin;
     /// None when the ray is parallel (|n . dir| <= `PARALLEL_EPS`) or the plane is not finite.
     pub fn ray_param(&self, origin: DVec3, dir: DVec3) -> Option<f64> {
