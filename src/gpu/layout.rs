@@ -223,24 +223,14 @@ pub mod check {
         layouter
             .update(module.to_ctx())
             .map_err(|e| format!("{what}: {e}"))?;
-        let mut wgsl = Vec::new();
-        let mut end = 0;
-        for m in members {
-            let t = layouter[m.ty];
-            let offset = t.alignment.round_up(end);
-            let name = m.name.as_deref().unwrap_or("?");
-            // naga's IR places members by their @align and @size attributes too, which the
-            // rule above leaves out; none of our structs uses them.
-            if offset != m.offset {
-                return Err(format!(
-                    "{what}: `{name}` is at {} in naga's IR but {offset} by alignment alone (an \
-                     @align or @size attribute, which this check does not model)",
-                    m.offset
-                ));
-            }
-            end = offset + t.size;
-            wgsl.push((name, offset as usize, t.size as usize));
-        }
+        // naga's offsets already follow WGSL's layout rules, @align and @size included.
+        let wgsl: Vec<_> = members
+            .iter()
+            .map(|m| {
+                let name = m.name.as_deref().unwrap_or("?");
+                (name, m.offset as usize, layouter[m.ty].size as usize)
+            })
+            .collect();
         compare_fields(
             &what,
             l.fields,

@@ -133,12 +133,11 @@ pub(crate) fn radix_sort(
     p: &Pipelines,
     arena: &mut ParamArena,
     scratch: &SortScratch,
-    buffers: &PingPong,
+    pairs: &PingPong,
     n: u32,
     bits: u32,
 ) -> bool {
-    let pair_a = buffers.unsorted();
-    let pair_b = (&buffers.b.0.buffer, &buffers.b.1.buffer);
+    let (pair_a, pair_b) = (pairs.sorted(false), pairs.sorted(true));
     let passes = bits.div_ceil(RADIX_BITS);
     let num_blocks = n.div_ceil(SORT_BLOCK);
     if n == 0 {

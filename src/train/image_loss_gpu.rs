@@ -221,10 +221,9 @@ impl GpuRgbLoss {
                 let entries: Vec<(Binding, wgpu::BindingResource)> = used
                     .iter()
                     .map(|&binding| {
-                        let (_, buffer) = buffers
-                            .iter()
-                            .find(|(have, _)| *have == binding)
-                            .expect("every rgb loss binding has a buffer");
+                        // `buffers` lists the table in binding order.
+                        let (have, buffer) = buffers[binding.index as usize];
+                        debug_assert_eq!(have, binding);
                         (binding, buffer.as_entire_binding())
                     })
                     .collect();
