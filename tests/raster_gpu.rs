@@ -1,4 +1,5 @@
-//! The GPU rasterizer against the f64 CPU reference on random scenes: thousands of Gaussians,
+//! Both rasterizers, the wgpu one and the native CPU one (`CpuRasterizer`), against the f64
+//! CPU reference on random scenes: thousands of Gaussians,
 //! image sizes that are not multiples of the 16-pixel tile, splats straddling tile borders, the
 //! image border and the near plane, SH degrees 1 and 3, the shortest-axis normals whose
 //! gradient reaches the rotation, and both atomic paths. Tolerances as for gsplat's oracle:
@@ -15,7 +16,51 @@ mod raster_common;
 use raster_common::reference::{ambiguous_pixels, backward, render, Params};
 use raster_common::*;
 use topogs::gpu::{GpuContext, GpuOptions};
-use topogs::splat::{GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderOptions};
+use topogs::splat::{
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Rasterizer,
+    RenderImages, RenderOptions,
+};
+
+/// Which rasterizer a comparison runs.
+enum Raster<'a> {
+    /// The wgpu one, with its tile passes optionally time-sliced (`set_time_slice`).
+    Gpu(&'a GpuContext, Option<std::time::Duration>),
+    Cpu,
+}
+
+impl Raster<'_> {
+    /// Forward (images, intersections) and backward of `upstream` on this rasterizer.
+    fn run(
+        &self,
+        g: &HostGaussians,
+        cam: &topogs::scene::Camera,
+        opts: &RenderOptions,
+        upstream: &[f64],
+    ) -> (RenderImages, u32, HostGrads) {
+        match self {
+            Raster::Gpu(ctx, slice) => {
+                let mut r = Rasterizer::new(ctx);
+                r.set_time_slice(*slice);
+                let buf = GaussianBuffers::upload(ctx, g);
+                let out = r.forward(&buf, cam, opts).unwrap();
+                let img = out.read(ctx).unwrap();
+                let grads = GaussianGrads::new(ctx, &buf);
+                r.backward(&buf, &upload_upstream(ctx, upstream), &grads)
+                    .unwrap();
+                (img, out.num_intersections, grads.read(ctx).unwrap())
+            }
+            Raster::Cpu => {
+                let mut r = CpuRasterizer::new();
+                let out = r.forward(g, cam, opts).unwrap();
+                let (img, n) = (out.images(), out.num_intersections);
+                let u: Vec<f32> = upstream.iter().map(|&v| v as f32).collect();
+                let mut grads = HostGrads::default();
+                r.backward(g, &u, &mut grads).unwrap();
+                (img, n, grads)
+            }
+        }
+    }
+}
 
 fn compare(
     ctx: &GpuContext,
@@ -24,31 +69,32 @@ fn compare(
     opts: &RenderOptions,
     seed: u64,
 ) {
-    compare_sliced(ctx, g, cam, opts, seed, None)
+    compare_on(&Raster::Gpu(ctx, None), g, cam, opts, seed)
 }
 
-/// `compare` with the tile passes time-sliced (`Rasterizer::set_time_slice`).
-fn compare_sliced(
-    ctx: &GpuContext,
+fn compare_on(
+    raster: &Raster,
     g: &HostGaussians,
     cam: &topogs::scene::Camera,
     opts: &RenderOptions,
     seed: u64,
-    slice: Option<std::time::Duration>,
 ) {
     let p = Params::from_host(g);
     let want = render(&p, cam, opts);
-    let mut r = Rasterizer::new(ctx);
-    r.set_time_slice(slice);
-    let buf = GaussianBuffers::upload(ctx, g);
-    let out = r.forward(&buf, cam, opts).unwrap();
-    assert!(out.num_intersections > 0);
-    let img = out.read(ctx).unwrap();
     let skip = ambiguous_pixels(&p, cam, opts, 2e-4);
     assert!(
         skip.iter().filter(|s| **s).count() * 50 < skip.len(),
         "too many ambiguous pixels"
     );
+    let k = &cam.intrinsics;
+    let mut u = random_upstream(k.pixel_count(), seed);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let (img, intersections, got) = raster.run(g, cam, opts, &u);
+    assert!(intersections > 0);
     // Keeps channel values of the unambiguous pixels (and, for depth, the opaque ones).
     let keep = |v: &[f64], c: usize, opaque_only: bool| -> Vec<f64> {
         v.chunks_exact(c)
@@ -88,17 +134,7 @@ fn compare_sliced(
         0.0,
     );
 
-    let k = &cam.intrinsics;
-    let mut u = random_upstream(k.pixel_count(), seed);
-    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
-        if *s {
-            px.fill(0.0);
-        }
-    }
     let want = backward(&p, cam, opts, &u);
-    let grads = GaussianGrads::new(ctx, &buf);
-    r.backward(&buf, &upload_upstream(ctx, &u), &grads).unwrap();
-    let got = grads.read(ctx).unwrap();
     let (rel, abs) = (1e-3, 1e-6);
     let w3 = |v: &[glam::DVec3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
     let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
@@ -196,14 +232,70 @@ fn time_sliced_tile_passes_match_reference() {
     // A zero budget runs every row of tiles as its own chunk, the most cuts there can be;
     // 97 rows of pixels end in a part-filled row of tiles.
     let (g, cam) = random_scene(2000, 131, 97, 1, 5);
-    compare_sliced(
-        &ctx,
+    compare_on(
+        &Raster::Gpu(&ctx, Some(std::time::Duration::ZERO)),
         &g,
         &cam,
         &RenderOptions::default(),
         5,
-        Some(std::time::Duration::ZERO),
     );
+}
+
+#[test]
+fn cpu_matches_reference_on_random_scenes_with_sh_degree_3() {
+    for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
+        let (g, cam) = random_scene(3000, w, h, 3, seed);
+        compare_on(&Raster::Cpu, &g, &cam, &RenderOptions::default(), seed);
+    }
+}
+
+#[test]
+fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
+    let (g, cam) = random_scene(2000, 77, 119, 3, 3);
+    let opts = RenderOptions {
+        sh_degree: 1,
+        ..Default::default()
+    };
+    compare_on(&Raster::Cpu, &g, &cam, &opts, 3);
+    let (g, cam) = random_scene(2500, 121, 89, 1, 6);
+    let opts = RenderOptions {
+        depth: topogs::splat::DepthMode::Plane,
+        ..Default::default()
+    };
+    compare_on(&Raster::Cpu, &g, &cam, &opts, 6);
+}
+
+/// Both rasterizers on the same scene give the same images and gradients, to f32 noise, away
+/// from the cutoffs where two f32 computations may branch apart (as against the reference).
+#[test]
+fn cpu_and_gpu_rasterizers_agree() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(3000, 150, 100, 2, 9);
+    let opts = RenderOptions::default();
+    let skip = ambiguous_pixels(&Params::from_host(&g), &cam, &opts, 2e-4);
+    let mut u = random_upstream(cam.intrinsics.pixel_count(), 9);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let (gi, gn, gg) = Raster::Gpu(&ctx, None).run(&g, &cam, &opts, &u);
+    let (ci, cn, cg) = Raster::Cpu.run(&g, &cam, &opts, &u);
+    assert_eq!(gn, cn, "(tile, Gaussian) pairs");
+    let keep = |v: &[f32], c: usize| -> Vec<f64> {
+        v.chunks_exact(c)
+            .zip(&skip)
+            .filter(|(_, s)| !**s)
+            .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
+            .collect()
+    };
+    assert_close("rgb", &keep(&ci.rgb, 3), &keep(&gi.rgb, 3), 0.0, 1e-4);
+    assert_close("alpha", &keep(&ci.alpha, 1), &keep(&gi.alpha, 1), 0.0, 1e-4);
+    assert_close("normal", &keep(&ci.normal, 3), &keep(&gi.normal, 3), 0.0, 1e-4);
+    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+    assert_close_vec("grad means", &g3(&cg.means), &g3(&gg.means), 3, 1e-3, 1e-6);
+    assert_close_vec("grad sh", &f64s(&cg.sh), &f64s(&gg.sh), 27, 1e-3, 1e-6);
+    assert_eq!(cg.densify_count, gg.densify_count, "views that saw each Gaussian");
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! The GPU rasterizer against gsplat's float64 reference renders and autograd gradients
+//! Both rasterizers (wgpu and the native CPU one) against gsplat's float64 reference renders and autograd gradients
 //! (tests/data/gsplat, see the README in the shared oracle folder). Tolerances: forward RGB,
 //! normal and alpha 1e-4 absolute, expected depth 1e-4 relative where alpha > 0.5; gradients
 //! 1e-3 relative + 1e-6 absolute. Normals are free inputs in gsplat's reference, so these tests
@@ -7,7 +7,10 @@
 mod raster_common;
 
 use raster_common::*;
-use topogs::splat::{GaussianBuffers, GaussianGrads, NormalMode, Rasterizer, RenderOptions, SH_C0};
+use topogs::splat::{
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGrads, NormalMode, Rasterizer,
+    RenderImages, RenderOptions, SH_C0,
+};
 
 fn opts() -> RenderOptions {
     RenderOptions {
@@ -17,17 +20,36 @@ fn opts() -> RenderOptions {
     }
 }
 
-fn check_forward(name: &str) {
-    let o = oracle(name);
+/// The oracle scene's images and gradients on the GPU (`cpu` false) or CPU rasterizer.
+fn run(o: &Oracle, cpu: bool) -> (RenderImages, HostGrads) {
+    if cpu {
+        let mut r = CpuRasterizer::new();
+        r.set_feature_normals(&o.feature_normals());
+        let g = o.gaussians();
+        let img = r.forward(&g, &o.camera(), &opts()).unwrap().images();
+        let u: Vec<f32> = o.upstream().iter().map(|&v| v as f32).collect();
+        let mut grads = HostGrads::default();
+        r.backward(&g, &u, &mut grads).unwrap();
+        return (img, grads);
+    }
     let ctx = gpu();
     let mut r = Rasterizer::new(&ctx);
     let mut g = GaussianBuffers::upload(&ctx, &o.gaussians());
     g.set_feature_normals(&ctx, &o.feature_normals());
+    let grads = GaussianGrads::new(&ctx, &g);
     let img = r
         .forward(&g, &o.camera(), &opts())
         .unwrap()
         .read(&ctx)
         .unwrap();
+    r.backward(&g, &upload_upstream(&ctx, &o.upstream()), &grads)
+        .unwrap();
+    (img, grads.read(&ctx).unwrap())
+}
+
+fn check_forward(name: &str, cpu: bool) {
+    let o = oracle(name);
+    let (img, _) = run(&o, cpu);
     assert_close(&format!("{name} rgb"), &f64s(&img.rgb), &o.rgb(), 0.0, 1e-4);
     assert_close(
         &format!("{name} normal"),
@@ -65,17 +87,9 @@ fn check_forward(name: &str) {
     );
 }
 
-fn check_backward(name: &str) {
+fn check_backward(name: &str, cpu: bool) {
     let o = oracle(name);
-    let ctx = gpu();
-    let mut r = Rasterizer::new(&ctx);
-    let mut g = GaussianBuffers::upload(&ctx, &o.gaussians());
-    g.set_feature_normals(&ctx, &o.feature_normals());
-    let grads = GaussianGrads::new(&ctx, &g);
-    r.forward(&g, &o.camera(), &opts()).unwrap();
-    r.backward(&g, &upload_upstream(&ctx, &o.upstream()), &grads)
-        .unwrap();
-    let got = grads.read(&ctx).unwrap();
+    let (_, got) = run(&o, cpu);
     let (rel, abs) = (1e-3, 1e-6);
     let flat3 = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
     let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
@@ -131,20 +145,32 @@ fn check_backward(name: &str) {
 
 #[test]
 fn forward_matches_gsplat_on_random_splats() {
-    check_forward("random_100.json");
+    check_forward("random_100.json", false);
 }
 
 #[test]
 fn forward_matches_gsplat_on_opaque_splats() {
-    check_forward("opaque_100.json");
+    check_forward("opaque_100.json", false);
 }
 
 #[test]
 fn gradients_match_gsplat_on_random_splats() {
-    check_backward("random_100.json");
+    check_backward("random_100.json", false);
 }
 
 #[test]
 fn gradients_match_gsplat_on_opaque_splats() {
-    check_backward("opaque_100.json");
+    check_backward("opaque_100.json", false);
+}
+
+#[test]
+fn cpu_forward_matches_gsplat_on_random_and_opaque_splats() {
+    check_forward("random_100.json", true);
+    check_forward("opaque_100.json", true);
+}
+
+#[test]
+fn cpu_gradients_match_gsplat_on_random_and_opaque_splats() {
+    check_backward("random_100.json", true);
+    check_backward("opaque_100.json", true);
 }

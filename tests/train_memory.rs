@@ -11,7 +11,7 @@ use topogs::gpu::{read_buffer, GpuContext, GpuOptions, ReadBack};
 use topogs::init::{self, InitParams};
 use topogs::scene::synthetic;
 use topogs::train::memory;
-use topogs::train::{TrainConfig, Trainer};
+use topogs::train::{Device, TrainConfig, Trainer};
 
 fn ctx() -> GpuContext {
     GpuContext::headless(GpuOptions::default()).expect("a GPU adapter (lavapipe in CI)")
@@ -48,10 +48,11 @@ fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
 /// allocations are not counted in another's growth.
 static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Heap bytes in use (glibc) after `steps` training steps past a warm-up, on a device opened
-/// with `opts`, and the memory samples around them.
+/// Heap bytes in use (glibc) per step over `steps` training steps past a warm-up, on the GPU
+/// backend on a device opened with `opts` (`Some`) or on the CPU backend (`None`), and the
+/// memory samples around them.
 fn train_steps(
-    opts: GpuOptions,
+    opts: Option<GpuOptions>,
     steps: usize,
 ) -> (Option<f64>, memory::MemorySample, memory::MemorySample) {
     let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
@@ -62,24 +63,30 @@ fn train_steps(
     let mut config = TrainConfig {
         iters: 6000,
         holdout: 0,
+        device: if opts.is_some() {
+            Device::Gpu
+        } else {
+            Device::Cpu
+        },
         ..Default::default()
     };
     config.anchor.sh_degree = 1;
-    let ctx = GpuContext::headless(opts).expect("a GPU adapter (lavapipe in CI)");
+    let ctx = opts.map(|o| GpuContext::headless(o).expect("a GPU adapter (lavapipe in CI)"));
     let mut t = Trainer::new(ctx, &ds, &init, config).unwrap();
-    // The first steps grow the rasterizer's buffers to this view's sizes.
-    for _ in 0..4 {
+    // The first steps grow the rasterizer's buffers to this view's sizes (every view: the
+    // views differ in how many tiles their splats touch).
+    for _ in 0..6 {
         t.step().unwrap();
     }
-    t.context().wait().unwrap();
-    let start = memory::sample(&t.context().device);
+    t.wait().unwrap();
+    let start = t.memory();
     let heap0 = memory::breakdown().2;
     for _ in 0..steps {
         let s = t.step().unwrap();
         assert!(s.densified.is_none() && s.plane_control.is_none());
     }
-    t.context().wait().unwrap();
-    let end = memory::sample(&t.context().device);
+    t.wait().unwrap();
+    let end = t.memory();
     let growth = heap0
         .zip(memory::breakdown().2)
         .map(|(a, b)| (b as f64 - a as f64) / steps as f64);
@@ -92,12 +99,12 @@ fn train_steps(
 /// driver's.
 #[test]
 fn the_heap_does_not_grow_per_training_step() {
-    let (growth, ..) = train_steps(GpuOptions::default(), 12);
+    let (growth, ..) = train_steps(Some(GpuOptions::default()), 12);
     let (uniform, ..) = train_steps(
-        GpuOptions {
+        Some(GpuOptions {
             allow_params_in_storage: false,
             ..Default::default()
-        },
+        }),
         12,
     );
     let kib = |g: Option<f64>| g.map_or("unknown".to_string(), |g| format!("{:.1}", g / 1024.0));
@@ -118,7 +125,7 @@ fn the_heap_does_not_grow_per_training_step() {
 
 #[test]
 fn training_steps_between_densifications_leave_no_buffer_behind() {
-    let (_, start, end) = train_steps(GpuOptions::default(), 8);
+    let (_, start, end) = train_steps(Some(GpuOptions::default()), 8);
     assert!(
         end.gpu_buffers <= start.gpu_buffers,
         "live GPU buffers grew from {} to {} over 8 steps",
@@ -131,4 +138,24 @@ fn training_steps_between_densifications_leave_no_buffer_behind() {
         start.gpu_bind_groups,
         end.gpu_bind_groups
     );
+}
+
+/// The CPU backend keeps every buffer between steps: its heap stays flat too.
+#[test]
+fn the_cpu_backend_heap_does_not_grow_per_training_step() {
+    let (growth, start, end) = train_steps(None, 24);
+    println!(
+        "CPU backend: heap growth per step {:?} B; resident {} -> {} MiB",
+        growth,
+        memory::mib(start.resident),
+        memory::mib(end.resident)
+    );
+    assert_eq!(end.gpu_buffers, 0, "the CPU backend counts no device buffers");
+    if let Some(g) = growth {
+        assert!(
+            g < 16.0 * 1024.0,
+            "the heap grew {:.1} KiB a step",
+            g / 1024.0
+        );
+    }
 }

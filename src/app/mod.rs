@@ -252,6 +252,11 @@ impl TopoApp {
         self.training.policy.time_slice = slice;
     }
 
+    /// The backend of trainer threads started from now on (`TrainConfig::device`).
+    pub fn set_training_device(&mut self, device: crate::train::Device) {
+        self.training.device = device;
+    }
+
     /// UI-thread time of the recent frames.
     pub fn frame_times(&self) -> &FrameTimes {
         &self.frames

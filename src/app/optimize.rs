@@ -78,6 +78,8 @@ pub struct TrainingRun {
     pub iteration: u32,
     pub stage: u8,
     pub gaussians: Option<usize>,
+    /// The built trainer's backend, "cpu" or "gpu" (`TrainConfig::device`).
+    pub backend: Option<&'static str>,
     /// (iteration, losses) of every step of this run, for the curves.
     pub history: Vec<(u32, Losses)>,
     step_times: VecDeque<Instant>,
@@ -85,6 +87,8 @@ pub struct TrainingRun {
     pub shown: Option<u32>,
     /// How the next trainer thread shares the device with the UI.
     pub policy: SharingPolicy,
+    /// Where the next trainer runs (auto: the CPU backend on a CPU adapter).
+    pub device: crate::train::Device,
 }
 
 impl Default for TrainingRun {
@@ -98,10 +102,12 @@ impl Default for TrainingRun {
             iteration: 0,
             stage: 1,
             gaussians: None,
+            backend: None,
             history: Vec::new(),
             step_times: VecDeque::new(),
             shown: None,
             policy: SharingPolicy::default(),
+            device: crate::train::Device::Auto,
         }
     }
 }
@@ -143,6 +149,7 @@ impl TrainingRun {
     pub fn config(&self) -> TrainConfig {
         TrainConfig {
             iters: self.iters.max(1),
+            device: self.device,
             ..Default::default()
         }
     }
@@ -251,8 +258,10 @@ impl TrainingRun {
                     config,
                     gaussians,
                     iteration,
+                    backend,
                 } => {
                     let iters = config.iters;
+                    self.backend = Some(backend);
                     self.built = Some(*config);
                     self.gaussians = Some(gaussians);
                     if iteration > 0 {
@@ -446,6 +455,13 @@ pub fn toolbar(
                 ui.separator();
                 ui.label(format!("{r:.2} it/s"));
             }
+        }
+        if let Some(b) = t.backend {
+            ui.separator();
+            ui.label(format!("on {b}")).on_hover_text(
+                "Where training runs: cpu is the native CPU rasterizer (chosen where the only \
+                 adapter is a CPU one), gpu the wgpu kernels",
+            );
         }
         if let Some(g) = t.gaussians {
             ui.separator();

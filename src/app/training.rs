@@ -57,6 +57,8 @@ pub enum TrainerEvent {
         config: Box<TrainConfig>,
         gaussians: usize,
         iteration: u32,
+        /// The backend it trains on ("cpu" or "gpu"), for the status bar.
+        backend: &'static str,
     },
     /// The answer to `Checkpoint`: the bytes `Trainer::save` would write.
     Checkpoint(Result<Arc<Vec<u8>>, String>),
@@ -248,6 +250,7 @@ impl TrainerLoop {
                     config: Box::new(t.config().clone()),
                     gaussians: t.gaussians().len(),
                     iteration: t.iteration(),
+                    backend: t.backend_kind(),
                 });
                 self.trainer = Some(t);
             }

@@ -56,6 +56,8 @@ pub struct WindowOptions {
     pub orbit: bool,
     /// The trainer's GPU time slice (None: `training::DEFAULT_TIME_SLICE`; zero: off).
     pub time_slice: Option<std::time::Duration>,
+    /// Where the trainer runs (`topogs gui --device`).
+    pub device: crate::train::Device,
 }
 
 /// Opens the window on `source` (a dataset folder, a scene spec, a project or `demo`).
@@ -96,6 +98,7 @@ pub fn build_app(cc: &eframe::CreationContext<'_>, source: &str, opts: &WindowOp
     if let Some(t) = opts.time_slice {
         app.set_time_slice((!t.is_zero()).then_some(t));
     }
+    app.set_training_device(opts.device);
     if opts.frame_stats {
         app.frame_log = Some(super::frame_times::FrameLog::new(
             std::time::Duration::from_secs(5),

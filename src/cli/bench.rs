@@ -48,6 +48,10 @@ pub struct BenchArgs {
     /// see what closing the unobserved corners changes.
     #[arg(long)]
     pub gap_closing_rows: bool,
+    /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
+    /// whatever this says.
+    #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
+    pub device: super::reconstruct::DeviceArg,
     #[command(flatten)]
     pub speed: super::bench_speed::SpeedArgs,
 }
@@ -202,6 +206,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 seed: args.seed,
                 topo,
                 geo,
+                device: args.device.into(),
                 ..Default::default()
             };
             let label = format!("{} / {row}", spec.name);

@@ -21,7 +21,7 @@ use crate::scene::synthetic::{self, SceneSpec};
 use crate::scene::{Camera, Intrinsics};
 use crate::splat::{GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderOptions};
 use crate::train::memory::{self, mib, MemorySample};
-use crate::train::{StepTimings, TrainConfig, Trainer};
+use crate::train::{Device, StepTimings, TrainConfig, Trainer};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct SpeedArgs {
@@ -49,6 +49,8 @@ struct Measured {
     parts: StepTimings,
     gaussians: usize,
     intersections: u64,
+    /// (pixel, Gaussian) pairs the last forward composited (CPU backend only).
+    pairs: Option<u64>,
     start: MemorySample,
     end: MemorySample,
     /// GPU timestamps of the last step's stages, where the adapter has them.
@@ -58,7 +60,7 @@ struct Measured {
 }
 
 fn train_for(t: &mut Trainer, steps: u32) -> anyhow::Result<Measured> {
-    let start = memory::sample(&t.context().device);
+    let start = t.memory();
     let mut parts = StepTimings::default();
     let clock = Instant::now();
     let mut done = 0;
@@ -82,7 +84,7 @@ fn train_for(t: &mut Trainer, steps: u32) -> anyhow::Result<Measured> {
             ));
         }
     }
-    t.context().wait()?;
+    t.wait()?;
     let seconds = clock.elapsed().as_secs_f64();
     anyhow::ensure!(t.all_finite(), "training produced a non-finite parameter");
     Ok(Measured {
@@ -92,7 +94,8 @@ fn train_for(t: &mut Trainer, steps: u32) -> anyhow::Result<Measured> {
         gaussians: t.gaussians().len(),
         intersections: t.last_intersections() as u64,
         start,
-        end: memory::sample(&t.context().device),
+        pairs: t.last_pairs(),
+        end: t.memory(),
         trend,
         gpu_stages: t.stage_times()?.map(|g| {
             format!(
@@ -132,8 +135,11 @@ fn row(label: &str, t: &Trainer, m: &Measured, timers: Option<&Measured>, pixels
             ms(p.parts.structure)
         )
     });
+    let pairs = m
+        .pairs
+        .map_or("-".into(), |p| format!("{:.0}", p as f64 * it_s / 1e6));
     format!(
-        "| {label:<22} | {:>6} | {:>6.2} | {:>8.0} | {stages} | {:>5.2} | {:>6}->{:<6} | {:>5}->{:<5} |",
+        "| {label:<26} | {:>6} | {:>6.2} | {:>8.0} | {pairs:>7} | {stages} | {:>5.2} | {:>6}->{:<6} | {:>5}->{:<5} |",
         m.gaussians,
         it_s,
         m.gaussians as f64 * it_s / 1e3,
@@ -145,7 +151,7 @@ fn row(label: &str, t: &Trainer, m: &Measured, timers: Option<&Measured>, pixels
     )
 }
 
-const HEADER: &str = "| scene                  | Gauss. | it/s   | kGauss/s | render losses backw. update struct. | GB/s  | RSS MiB        | GPU buf MiB  |";
+const HEADER: &str = "| scene, backend             | Gauss. | it/s   | kGauss/s | Mpair/s | render losses backw. update struct. | GB/s  | RSS MiB        | GPU buf MiB  |";
 
 fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyhow::Result<()> {
     let spec = SceneSpec::resolve(name)?;
@@ -155,31 +161,74 @@ fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyho
         .views
         .first()
         .map_or(0, |v| (v.image.width() * v.image.height()) as u64);
-    let config = TrainConfig {
-        iters: args.steps,
-        ..Default::default()
-    };
-    let ctx = GpuContext::headless(GpuOptions::default())?;
-    let label = format!(
+    let ctx = GpuContext::headless(GpuOptions::default()).ok();
+    let scene = format!(
         "{} {}x{}",
         spec.name,
         dataset.views[0].image.width(),
         dataset.views[0].image.height()
     );
-    let mut t = Trainer::new(ctx.clone(), &dataset, &init, config.clone())?;
+    let mut cpu_it_s = None;
+    for device in [Device::Cpu, Device::Gpu] {
+        if device == Device::Gpu && ctx.is_none() {
+            lines.push(format!(
+                "  {scene}: no GPU adapter opened, GPU backend not measured"
+            ));
+            continue;
+        }
+        measure_backend(&scene, &dataset, &init, ctx.clone(), device, args, px, lines, &mut cpu_it_s)?;
+    }
+    Ok(())
+}
+
+/// One backend's rows for a scene: it/s as `reconstruct` trains, ms per stage from a
+/// profiled run, memory; on the GPU backend also the subgroup-less path and the ratio of the
+/// CPU backend's it/s to it.
+#[allow(clippy::too_many_arguments)]
+fn measure_backend(
+    scene: &str,
+    dataset: &crate::scene::Dataset,
+    init: &crate::init::InitResult,
+    ctx: Option<GpuContext>,
+    device: Device,
+    args: &SpeedArgs,
+    px: u64,
+    lines: &mut Vec<String>,
+    cpu_it_s: &mut Option<f64>,
+) -> anyhow::Result<()> {
+    let config = TrainConfig {
+        iters: args.steps,
+        device,
+        ..Default::default()
+    };
+    let mut t = Trainer::new(ctx.clone(), dataset, init, config.clone())?;
     t.set_profiling(true);
     let profiled = train_for(&mut t, args.steps)?;
-    let mut t = Trainer::new(ctx, &dataset, &init, config.clone())?;
+    let mut t = Trainer::new(ctx.clone(), dataset, init, config.clone())?;
     let plain = train_for(&mut t, args.steps)?;
+    let label = format!("{scene} {}", t.backend_kind());
     lines.push(row(&label, &t, &plain, Some(&profiled), px));
-    if t.context().caps.subgroups {
+    let it_s = plain.steps as f64 / plain.seconds.max(1e-9);
+    match device {
+        Device::Cpu => *cpu_it_s = Some(it_s),
+        _ => {
+            if let Some(c) = cpu_it_s {
+                lines.push(format!(
+                    "  {scene}: the CPU backend runs {:.1} times the GPU backend's it/s on {}",
+                    *c / it_s.max(1e-9),
+                    t.backend_description()
+                ));
+            }
+        }
+    }
+    if t.context().is_some_and(|c| c.caps.subgroups) && device == Device::Gpu {
         // The backward's other path, one atomic per pixel instead of subgroup sums first:
         // which is faster depends on the adapter.
         let ctx = GpuContext::headless(GpuOptions {
             allow_subgroups: false,
             ..Default::default()
         })?;
-        let mut t = Trainer::new(ctx, &dataset, &init, config.clone())?;
+        let mut t = Trainer::new(ctx, dataset, init, config.clone())?;
         let m = train_for(&mut t, args.steps)?;
         lines.push(row(&format!("{label} no subgr."), &t, &m, None, px));
     }
@@ -342,10 +391,18 @@ pub fn run(args: &SpeedArgs, scenes: &[String]) -> anyhow::Result<()> {
     } else {
         scenes.to_vec()
     };
-    let ctx = GpuContext::headless(GpuOptions::default())?;
+    let ctx = GpuContext::headless(GpuOptions::default());
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let mut lines = vec![
-        format!("adapter: {}", ctx.describe()),
+        match &ctx {
+            Ok(ctx) => format!("adapter: {}", ctx.describe()),
+            Err(e) => format!("adapter: none opened ({e}); the CPU backend only"),
+        },
+        format!(
+            "CPU: {} ({} rayon threads)",
+            cpu_name(),
+            rayon::current_num_threads()
+        ),
         format!(
             "{} steps per measurement; load average {}",
             args.steps,
@@ -356,8 +413,9 @@ pub fn run(args: &SpeedArgs, scenes: &[String]) -> anyhow::Result<()> {
         ),
         "stage columns: ms per step with a wait between stages; it/s without".into(),
         HEADER.into(),
-        "|---|---|---|---|---|---|---|---|".into(),
+        "|---|---|---|---|---|---|---|---|---|".into(),
     ];
+    let have_gpu = ctx.is_ok();
     drop(ctx);
     for s in &scenes {
         let from = lines.len();
@@ -366,7 +424,9 @@ pub fn run(args: &SpeedArgs, scenes: &[String]) -> anyhow::Result<()> {
             eprintln!("{l}");
         }
     }
-    million(1_000_000, &mut lines)?;
+    if have_gpu {
+        million(1_000_000, &mut lines)?;
+    }
     if let Some(bin) = &args.baseline {
         baseline(bin, &scenes, args, &mut lines)?;
     }
@@ -374,4 +434,17 @@ pub fn run(args: &SpeedArgs, scenes: &[String]) -> anyhow::Result<()> {
         println!("{l}");
     }
     Ok(())
+}
+
+/// The processor's model name (Linux's /proc/cpuinfo), for naming the machine beside figures.
+fn cpu_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|v| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
 }

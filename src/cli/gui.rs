@@ -37,6 +37,11 @@ pub struct GuiArgs {
     /// behind a whole pass on the shared device (0: whole passes, fastest training).
     #[arg(long, value_name = "MS", default_value_t = 25)]
     pub gpu_slice_ms: u64,
+    /// Where the optimization runs: `auto` (the native CPU rasterizer where the only adapter
+    /// is a CPU one such as lavapipe, else the GPU), `cpu` or `gpu`. The viewport always
+    /// draws with wgpu.
+    #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
+    pub device: super::reconstruct::DeviceArg,
 }
 
 impl Default for GuiArgs {
@@ -62,6 +67,7 @@ impl GuiArgs {
             frame_stats: self.frame_stats,
             orbit: self.orbit,
             time_slice: Some(std::time::Duration::from_millis(self.gpu_slice_ms)),
+            device: self.device.into(),
         };
         (self.path.clone().unwrap_or_else(|| "demo".into()), opts)
     }

@@ -16,7 +16,9 @@ use crate::init::{self, InitParams, InitResult};
 use crate::io;
 use crate::scene::Dataset;
 use crate::train::memory::{self, mib};
-use crate::train::{metrics, plane_params, ply_out, StepStats, StepTimings, TrainConfig, Trainer};
+use crate::train::{
+    metrics, plane_params, ply_out, Device, StepStats, StepTimings, TrainConfig, Trainer,
+};
 
 /// Reconstruct a dataset: planar initialization, then plane-anchored Gaussians optimized with
 /// L_rgb, L_scale, L_geo and (stage 2) L_topo.
@@ -65,6 +67,42 @@ pub struct ReconstructArgs {
     /// Slower: off, a step waits only where it needs data back.
     #[arg(long)]
     pub profile: bool,
+    /// Where training runs: `cpu` (the native CPU rasterizer and losses), `gpu` (wgpu compute
+    /// kernels on whatever adapter opens) or `auto` (the GPU on a real GPU, the CPU where the
+    /// only adapter is a CPU one such as lavapipe, or where none opens).
+    #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
+    pub device: DeviceArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DeviceArg {
+    Auto,
+    Cpu,
+    Gpu,
+}
+
+impl From<DeviceArg> for Device {
+    fn from(d: DeviceArg) -> Device {
+        match d {
+            DeviceArg::Auto => Device::Auto,
+            DeviceArg::Cpu => Device::Cpu,
+            DeviceArg::Gpu => Device::Gpu,
+        }
+    }
+}
+
+/// The GPU a trainer on `device` may use: none for `cpu` (no adapter is even opened), the
+/// headless adapter for `gpu` (its error if none opens), and for `auto` the adapter if one
+/// opens, else none (the CPU backend).
+pub(super) fn gpu_for(device: Device) -> anyhow::Result<Option<GpuContext>> {
+    Ok(match device {
+        Device::Cpu => None,
+        Device::Gpu => Some(
+            GpuContext::headless(GpuOptions::default())
+                .context("--device gpu: no GPU adapter opened")?,
+        ),
+        Device::Auto => GpuContext::headless(GpuOptions::default()).ok(),
+    })
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -82,14 +120,14 @@ pub(super) struct TrainRun {
     pub seconds: f64,
 }
 
-/// A trainer on a headless GPU.
+/// A trainer on the backend `config.device` picks (see `gpu_for`).
 pub(super) fn trainer(
     ds: &Dataset,
     init: &InitResult,
     config: TrainConfig,
 ) -> anyhow::Result<Trainer> {
-    let ctx = GpuContext::headless(GpuOptions::default())?;
-    Ok(Trainer::new(ctx, ds, init, config)?)
+    let gpu = gpu_for(config.device)?;
+    Ok(Trainer::new(gpu, ds, init, config)?)
 }
 
 /// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s).
@@ -209,6 +247,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         holdout: a.holdout,
         plane_depth: a.depth == DepthArg::Plane,
         rgb_plane_pixels_only: a.rgb_planes_only,
+        device: a.device.into(),
         ..Default::default()
     };
     if let Some(stride) = a.free_stride {
@@ -217,6 +256,11 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         config.anchor.free_below_coverage = 2.0;
     }
     let mut t = trainer(&ds, &init, config.clone())?;
+    println!(
+        "training on {} (--device {})",
+        t.backend_description(),
+        config.device.name()
+    );
     t.set_profiling(a.profile);
     let free_start = t.plane_ids().iter().filter(|&&p| p < 0).count();
     let planes_start = t.planes().to_vec();
@@ -248,6 +292,8 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         "seconds": { "init": t_init, "train": t_train, "stage1": stage_seconds[0],
                      "stage2": stage_seconds[1], "assemble": t_asm, "step_parts": parts },
         "iterations_per_second": a.iters as f64 / t_train.max(1e-9),
+        "backend": t.backend_kind(),
+        "backend_detail": t.backend_description(),
         "final_losses": { "rgb": losses.rgb, "scale": losses.scale, "geo": losses.geo,
                           "topo": losses.topo },
         "gaussians": t.gaussians().len(),
@@ -298,17 +344,17 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
             per(parts.update),
             per(parts.structure)
         );
-        let adapter = &t.context().adapter_info.name;
+        let adapter = t.backend_description();
         match t.stage_times()? {
             Some(g) => println!(
                 "GPU timestamps of the last step ({adapter}): projection {:.1} ms, sorts {:.1} \
                  ms, compositing {:.1} ms, backward {:.1} ms",
                 g.projection, g.sort, g.forward, g.backward
             ),
-            None => println!("GPU timestamps: not offered by {adapter}"),
+            None => println!("GPU timestamps: none on {adapter}"),
         }
     }
-    let mem = memory::sample(&t.context().device);
+    let mem = t.memory();
     println!(
         "memory: peak resident {} MiB, resident now {} MiB, GPU buffers {} MiB in {} buffers \
          (0 where the backend does not count)",

@@ -1,7 +1,8 @@
 //! The differentiable Gaussian rasterizer (gsplat's "classic" rules, see DESIGN section 3):
 //! forward rendering of RGB (SH degree 0 to 3), expected depth, world normal and alpha, and
 //! the backward pass to every Gaussian parameter, on wgpu compute shaders; and the 3DGS PLY
-//! format. The f64 CPU reference it is tested against lives in `tests/raster_common/reference.rs`.
+//! format. `CpuRasterizer` (`cpu`) implements the same rules natively on the CPU, for
+//! machines whose only adapter is a CPU one. The f64 CPU reference it is tested against lives in `tests/raster_common/reference.rs`.
 //! It does not own losses, optimizers or the viewport's presentation.
 //!
 //! # Using it from a trainer or a viewport
@@ -28,6 +29,7 @@
 //! thread that renders.
 
 mod bindings;
+mod cpu;
 mod gaussians;
 mod kernels;
 pub mod ply;
@@ -39,6 +41,7 @@ mod timing;
 pub use gaussians::{
     sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
 };
+pub use cpu::{CpuOutput, CpuRasterizer};
 pub use rasterizer::{Rasterizer, RenderImages, RenderOutput};
 pub use timing::StageTimes;
 

@@ -47,18 +47,29 @@ impl RenderOutput {
             0,
             (4 * IMAGE_CHANNELS * p) as u64,
         )?);
+        Ok(RenderImages::from_interleaved(self.width, self.height, &raw))
+    }
+}
+
+impl RenderImages {
+    /// Splits a [H*W][8] image (the layout both rasterizers write) into its channels.
+    pub fn from_interleaved(width: u32, height: u32, raw: &[f32]) -> RenderImages {
+        let p = (width * height) as usize;
         let mut out = RenderImages {
-            width: self.width,
-            height: self.height,
-            ..Default::default()
+            width,
+            height,
+            rgb: Vec::with_capacity(3 * p),
+            depth: Vec::with_capacity(p),
+            normal: Vec::with_capacity(3 * p),
+            alpha: Vec::with_capacity(p),
         };
-        for px in raw.chunks_exact(IMAGE_CHANNELS) {
+        for px in raw.chunks_exact(IMAGE_CHANNELS).take(p) {
             out.rgb.extend_from_slice(&px[0..3]);
             out.depth.push(px[3]);
             out.normal.extend_from_slice(&px[4..7]);
             out.alpha.push(px[7]);
         }
-        Ok(out)
+        out
     }
 }
 
@@ -450,18 +461,8 @@ fn frame_uniform(
     camera: &Camera,
     opts: &RenderOptions,
 ) -> Result<FrameUniform, RasterError> {
+    check_camera(camera)?;
     let k = &camera.intrinsics;
-    if k.width == 0
-        || k.height == 0
-        || !(k.fx > 0.0 && k.fy > 0.0)
-        || !camera.rotation.is_finite()
-        || !camera.translation.is_finite()
-    {
-        return Err(RasterError::Camera(format!(
-            "{}x{} image, fx {}, fy {}, or a non-finite pose",
-            k.width, k.height, k.fx, k.fy
-        )));
-    }
     let view = camera.world_to_camera().as_mat4();
     let center = camera.center().as_vec3();
     Ok(FrameUniform {
@@ -488,4 +489,21 @@ fn frame_uniform(
         _pad1: 0,
         _pad2: 0,
     })
+}
+
+/// Why `camera` cannot be rendered, if it cannot (both rasterizers ask).
+pub(super) fn check_camera(camera: &Camera) -> Result<(), RasterError> {
+    let k = &camera.intrinsics;
+    if k.width == 0
+        || k.height == 0
+        || !(k.fx > 0.0 && k.fy > 0.0)
+        || !camera.rotation.is_finite()
+        || !camera.translation.is_finite()
+    {
+        return Err(RasterError::Camera(format!(
+            "{}x{} image, fx {}, fy {}, or a non-finite pose",
+            k.width, k.height, k.fx, k.fy
+        )));
+    }
+    Ok(())
 }

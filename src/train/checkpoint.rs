@@ -272,7 +272,7 @@ impl Trainer {
 
     /// Resumes from a checkpoint written by [`Trainer::save`] for the same dataset and init.
     pub fn load(
-        ctx: GpuContext,
+        ctx: impl Into<Option<GpuContext>>,
         dataset: &Dataset,
         init: &InitResult,
         path: &Path,
@@ -283,7 +283,7 @@ impl Trainer {
 
     /// Resumes from checkpoint bytes; `path` only names them in errors.
     pub fn from_checkpoint(
-        ctx: GpuContext,
+        ctx: impl Into<Option<GpuContext>>,
         dataset: &Dataset,
         init: &InitResult,
         bytes: &[u8],

@@ -16,9 +16,37 @@ pub enum LossDevice {
     Cpu,
 }
 
+/// Which backend a training step runs on (see `TrainConfig::device`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Device {
+    /// The GPU backend on a real GPU; the CPU backend on a CPU adapter or without one.
+    #[default]
+    Auto,
+    /// wgpu compute kernels (on whatever adapter opened, a CPU one included).
+    Gpu,
+    /// The native CPU rasterizer and losses.
+    Cpu,
+}
+
+impl Device {
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Auto => "auto",
+            Device::Gpu => "gpu",
+            Device::Cpu => "cpu",
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrainConfig {
+    /// Where the step's pixel work runs (`--device`). `Auto` by default: a CPU adapter
+    /// (lavapipe) runs compute shaders written for thousands of GPU threads, whose sorts,
+    /// float atomics and barriers make it many times slower than the native CPU rasterizer
+    /// (`topogs bench --speed` prints both).
+    pub device: Device,
     /// Total iterations (the paper: 6000).
     pub iters: u32,
     pub seed: u64,
@@ -125,6 +153,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
+            device: Device::Auto,
             iters: 6000,
             seed: 0,
             holdout: 8,

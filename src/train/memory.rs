@@ -93,6 +93,16 @@ pub fn sample(device: &wgpu::Device) -> MemorySample {
     }
 }
 
+/// The process's memory now, with no device to count.
+pub fn sample_process() -> MemorySample {
+    let (resident, peak_resident) = process_memory();
+    MemorySample {
+        resident,
+        peak_resident,
+        ..Default::default()
+    }
+}
+
 /// Bytes as MiB with one decimal, "-" when unknown.
 pub fn mib(bytes: Option<u64>) -> String {
     bytes.map_or("-".into(), |b| {

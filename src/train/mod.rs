@@ -7,6 +7,7 @@
 
 pub mod adam;
 pub mod anchor;
+mod backend;
 pub mod checkpoint;
 pub mod config;
 mod densify;
@@ -26,7 +27,8 @@ mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
 pub use checkpoint::{checkpoint_info, validate_checkpoint, CheckpointInfo};
-pub use config::{LossDevice, TrainConfig};
+pub use backend::is_cpu_adapter;
+pub use config::{Device, LossDevice, TrainConfig};
 pub use inspect::{HeldoutPsnr, PlaneMotion};
 pub use planes::{plane_params, PlaneState};
 pub use trainer::{AdjacencyStats, Losses, Snapshot, StepStats, StepTimings, Trainer};
@@ -45,6 +47,8 @@ pub enum TrainError {
     Gpu(#[from] GpuError),
     #[error(transparent)]
     Io(#[from] IoError),
+    #[error("--device gpu needs a GPU adapter, and none opened (try --device cpu or auto)")]
+    NoGpu,
     #[error("{path}: not a usable checkpoint: {problem}")]
     Checkpoint { path: String, problem: String },
 }

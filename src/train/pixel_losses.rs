@@ -1,9 +1,10 @@
-//! The losses of a step that touch pixels, L_rgb and L_geo, on the rendered image of one view:
-//! both write their gradients into the trainer's upstream buffer for the rasterizer's backward
-//! (L_geo every channel but RGB, L_rgb the RGB) and L_geo adds its planes' gradients. Where
-//! each runs is `TrainConfig::geo_device`; the kernels are `image_loss_gpu` and `geo_gpu`,
-//! the CPU path `geo`.
+//! The losses of a step that touch pixels, L_rgb and L_geo, on the GPU backend: both write
+//! their gradients into the backend's upstream buffer for the rasterizer's backward (L_geo
+//! every channel but RGB, L_rgb the RGB) and L_geo adds its planes' gradients. Where L_geo
+//! runs is `TrainConfig::geo_device`; the kernels are `image_loss_gpu` and `geo_gpu`, the CPU
+//! path `geo`. The CPU backend's side is in `backend`.
 
+use super::backend::{GpuBackend, LossInput};
 use super::geo::{geo_loss, GeoLoss, GeoParams};
 use super::topo::PlaneGrad;
 use super::trainer::{Losses, Trainer};
@@ -11,9 +12,10 @@ use super::TrainError;
 use crate::splat::IMAGE_CHANNELS;
 
 impl Trainer {
-    /// Whether L_geo runs on the GPU (see `TrainConfig::geo_device`).
+    /// Whether L_geo runs on the GPU (see `TrainConfig::geo_device`); never on the CPU
+    /// backend.
     pub fn geo_on_gpu(&self) -> bool {
-        self.geo_on_gpu
+        matches!(&self.backend, super::backend::Backend::Gpu(g) if g.geo_on_gpu)
     }
 
     /// L_geo's weights and outlier rule from the configuration.
@@ -28,51 +30,53 @@ impl Trainer {
             huber_normal: c.geo_huber_normal,
         }
     }
+}
 
-    /// L_rgb and (when on) L_geo of view `v` rendered into `image`: values into `losses`,
+impl GpuBackend {
+    /// L_rgb and (when on) L_geo of the image the last forward left: values into `losses`,
     /// the image gradient into the upstream buffer, the planes' gradients into `plane_grads`.
     pub(super) fn pixel_losses(
         &mut self,
-        v: usize,
-        image: &wgpu::Buffer,
+        input: &LossInput,
         losses: &mut Losses,
         plane_grads: &mut [PlaneGrad],
     ) -> Result<(), TrainError> {
-        let cam = self.views[v].camera;
+        let Some(image) = self.image.clone() else {
+            return Err(crate::splat::RasterError::NoForward("view").into());
+        };
+        let cam = input.camera;
         let (w, h) = (
             cam.intrinsics.width as usize,
             cam.intrinsics.height as usize,
         );
         // The losses read the image where the rasterizer left it and write their gradients
         // into the upstream buffer: L_geo every channel but RGB, L_rgb the RGB.
-        let geo_on_gpu = self.config.geo && self.geo_on_gpu;
+        let geo_on_gpu = input.geo.is_some() && self.geo_on_gpu;
         let mut geo: Option<GeoLoss> = None;
-        if geo_on_gpu {
-            let labels = self.resolved_labels(v);
-            let planes = self.current_planes();
+        if let (true, Some(params)) = (geo_on_gpu, &input.geo) {
             self.geo_loss.run(
                 &self.ctx,
-                &cam,
-                &labels,
-                &planes,
-                &self.geo_params(),
-                image,
+                cam,
+                input.labels,
+                input.planes,
+                params,
+                &image,
                 &self.upstream,
             );
-        } else if self.config.geo {
+        } else if let Some(params) = &input.geo {
             let image: Vec<f32> = bytemuck::pod_collect_to_vec(&self.image_readback.read(
                 &self.ctx,
-                image,
+                &image,
                 0,
                 (4 * IMAGE_CHANNELS * w * h) as u64,
             )?);
             let mut upstream = vec![0.0f32; image.len()];
             geo = Some(geo_loss(
-                &cam,
-                &self.resolved_labels(v),
-                &self.current_planes(),
+                cam,
+                input.labels,
+                input.planes,
                 &image,
-                &self.geo_params(),
+                params,
                 1.0,
                 &mut upstream,
                 plane_grads,
@@ -81,23 +85,18 @@ impl Trainer {
                 .queue
                 .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
         }
-        if self.config.rgb_plane_pixels_only {
-            let weights: Vec<f32> = self.views[v]
-                .plane_of_pixel
-                .iter()
-                .map(|&p| if p >= 0 { 1.0 } else { 0.0 })
-                .collect();
-            self.rgb_loss.set_weights(&self.ctx, Some(&weights));
+        if let Some(weights) = input.weights {
+            self.rgb_loss.set_weights(&self.ctx, Some(weights));
         }
         self.rgb_loss.run(
             &self.ctx,
-            image,
-            &self.views[v].target,
+            &image,
+            input.target,
             w,
             h,
-            self.config.ssim_weight,
+            input.ssim_weight,
             &self.upstream,
-            !self.config.geo,
+            input.geo.is_none(),
         );
         if geo_on_gpu {
             let (g, grads) = self.geo_loss.finish(&self.ctx)?;

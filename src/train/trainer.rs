@@ -3,11 +3,11 @@
 //! losses, backward, Adam, and at their times densification and plane control. No global
 //! state: the app owns one on a worker thread and shares the `GpuContext`.
 //!
-//! Parameters live on the CPU as the master copy and are written to the GPU each step; the
-//! gradients are read back once per step. The losses that touch pixels, L_rgb
-//! (`image_loss_gpu`) and L_geo (`geo_gpu`), run on the GPU where the rendered image lies;
-//! only their sums and the planes' gradients are read back. On a CPU adapter L_geo runs on the
-//! CPU instead (`TrainConfig::geo_device`), on the image read back once.
+//! Parameters live on the CPU as the master copy. The pixel work (render, L_rgb, L_geo,
+//! backward) runs on a `backend::Backend`: on the GPU backend the parameters are written to
+//! the device each step, the losses run where the rendered image lies and the gradients are
+//! read back once; on the CPU backend (`TrainConfig::device`, chosen by default where the only
+//! adapter is a CPU one) the native rasterizer and the CPU losses work on the host copy.
 
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
@@ -15,9 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, Adam64};
-use super::config::{LossDevice, TrainConfig};
-use super::geo_gpu::GpuGeoLoss;
-use super::image_loss_gpu::GpuRgbLoss;
+use super::backend::{Backend, LossInput};
+use super::config::TrainConfig;
 use super::planes::{control, resolve, ControlReport, PlaneState};
 use super::topo::{topo_term, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
@@ -25,10 +24,7 @@ use crate::gpu::GpuContext;
 use crate::init::InitResult;
 use crate::model::geometry::Plane;
 use crate::scene::{Camera, Dataset};
-use crate::splat::{
-    GaussianBuffers, GaussianGrads, HostGaussians, Rasterizer, RenderImages, RenderOptions,
-    IMAGE_CHANNELS,
-};
+use crate::splat::{HostGaussians, RenderImages, RenderOptions};
 
 /// Loss values of one step (each unweighted; `total` is the weighted sum).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -144,35 +140,24 @@ impl GaussAdam {
 }
 
 pub struct Trainer {
-    pub(super) ctx: GpuContext,
-    pub(super) raster: Rasterizer,
+    pub(super) backend: Backend,
     pub(super) config: TrainConfig,
     pub(super) views: Vec<ViewData>,
     pub(super) train_views: Vec<usize>,
     pub(super) eval_views: Vec<usize>,
     pub(super) host: HostGaussians,
     pub(super) plane_ids: Vec<i32>,
-    pub(super) buffers: GaussianBuffers,
-    pub(super) grads: GaussianGrads,
     pub(super) adam: GaussAdam,
     pub(super) planes: Vec<PlaneState>,
     pub(super) plane_adam: Adam64,
     pub(super) iteration: u32,
     pub(super) extent: f64,
     pub(super) last: StepStats,
-    pub(super) upstream: wgpu::Buffer,
-    pub(super) rgb_loss: GpuRgbLoss,
-    pub(super) geo_loss: GpuGeoLoss,
-    /// Where L_geo runs (`TrainConfig::geo_device` resolved against the adapter).
-    pub(super) geo_on_gpu: bool,
     /// Wait for the GPU between the stages of a step so that `StepTimings` says where the
     /// time goes (`set_profiling`); off, a step waits only where it needs data back.
     pub(super) profiling: bool,
     /// (tile, Gaussian) pairs of the last step's forward.
     pub(super) last_intersections: u32,
-    /// Staging kept between steps for the gradients and (CPU L_geo) the image: see `ReadBack`.
-    pub(super) grads_readback: crate::gpu::ReadBack,
-    pub(super) image_readback: crate::gpu::ReadBack,
 }
 
 fn split_views(n: usize, holdout: usize) -> (Vec<usize>, Vec<usize>) {
@@ -203,8 +188,11 @@ fn scene_extent(ds: &Dataset) -> f64 {
 }
 
 impl Trainer {
+    /// A trainer on the backend `config.device` picks: `gpu` is the GPU backend on `gpu` (an
+    /// error without one), `cpu` the CPU backend, `auto` the GPU backend on a real GPU and
+    /// the CPU backend on a CPU adapter or with none.
     pub fn new(
-        ctx: GpuContext,
+        gpu: impl Into<Option<GpuContext>>,
         dataset: &Dataset,
         init: &InitResult,
         config: TrainConfig,
@@ -268,26 +256,11 @@ impl Trainer {
             .map(|v| (v.image.width() * v.image.height()) as u64)
             .max()
             .unwrap_or(1);
-        let upstream = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("train upstream"),
-            size: (4 * IMAGE_CHANNELS as u64 * max_px).max(16),
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let buffers = GaussianBuffers::upload(&ctx, &anchored.gaussians);
-        let grads = GaussianGrads::new(&ctx, &buffers);
+        let backend = Backend::new(gpu.into(), &config, &anchored.gaussians, max_px)?;
         let n = anchored.gaussians.len();
         let coeffs = anchored.gaussians.coeffs();
         Ok(Trainer {
-            raster: Rasterizer::new(&ctx),
-            rgb_loss: GpuRgbLoss::new(&ctx),
-            geo_loss: GpuGeoLoss::new(&ctx),
-            geo_on_gpu: match config.geo_device {
-                LossDevice::Gpu => true,
-                LossDevice::Cpu => false,
-                LossDevice::Auto => ctx.adapter_info.device_type != wgpu::DeviceType::Cpu,
-            },
-            ctx,
+            backend,
             extent: scene_extent(dataset),
             views,
             train_views,
@@ -297,16 +270,11 @@ impl Trainer {
             planes,
             host: anchored.gaussians,
             plane_ids: anchored.plane_ids,
-            buffers,
-            grads,
             iteration: 0,
             last: StepStats::default(),
-            upstream,
             config,
             profiling: false,
             last_intersections: 0,
-            grads_readback: crate::gpu::ReadBack::new("grads read-back"),
-            image_readback: crate::gpu::ReadBack::new("image read-back"),
         })
     }
 
@@ -317,20 +285,35 @@ impl Trainer {
     /// waited for, so that a UI sharing the device's queue is not held up by a whole pass
     /// (the app's trainer thread sets this; None, the default, is fastest).
     pub fn set_time_slice(&mut self, budget: Option<std::time::Duration>) {
-        self.raster.set_time_slice(budget);
+        if let Backend::Gpu(g) = &mut self.backend {
+            g.raster.set_time_slice(budget);
+        }
     }
 
     /// Per-stage waits (see `StepTimings`) and GPU timestamps (`stage_times`, where the
     /// adapter has them). Off by default: the waits cost time on every step.
     pub fn set_profiling(&mut self, on: bool) {
         self.profiling = on;
-        self.raster.set_profiling(on);
+        if let Backend::Gpu(g) = &mut self.backend {
+            g.raster.set_profiling(on);
+        }
     }
 
     /// GPU time per rasterizer stage of the last step (None unless profiling on an adapter
     /// with timestamps). Blocks.
     pub fn stage_times(&self) -> Result<Option<crate::splat::StageTimes>, TrainError> {
-        Ok(self.raster.stage_times()?)
+        match &self.backend {
+            Backend::Gpu(g) => Ok(g.raster.stage_times()?),
+            Backend::Cpu(_) => Ok(None),
+        }
+    }
+
+    /// (pixel, Gaussian) pairs the last step's forward walked (the CPU backend counts them).
+    pub fn last_pairs(&self) -> Option<u64> {
+        match &self.backend {
+            Backend::Cpu(c) => Some(c.raster.last_pairs()),
+            Backend::Gpu(_) => None,
+        }
     }
 
     /// (tile, Gaussian) pairs the last step's forward produced.
@@ -338,8 +321,33 @@ impl Trainer {
         self.last_intersections
     }
 
-    pub fn context(&self) -> &GpuContext {
-        &self.ctx
+    /// The GPU context the trainer was given (None where none was; the CPU backend keeps
+    /// one only for its name and memory counters).
+    pub fn context(&self) -> Option<&GpuContext> {
+        self.backend.context()
+    }
+
+    /// "cpu" or "gpu": the backend this trainer runs on.
+    pub fn backend_kind(&self) -> &'static str {
+        self.backend.kind()
+    }
+
+    /// The backend and what it runs on, for progress lines and reports.
+    pub fn backend_description(&self) -> String {
+        self.backend.describe()
+    }
+
+    /// The process's memory and, on the GPU backend, the device's buffer memory now.
+    pub fn memory(&self) -> super::memory::MemorySample {
+        match &self.backend {
+            Backend::Gpu(g) => super::memory::sample(&g.ctx.device),
+            Backend::Cpu(_) => super::memory::sample_process(),
+        }
+    }
+
+    /// Waits for the trainer's queued device work (none on the CPU backend).
+    pub fn wait(&self) -> Result<(), TrainError> {
+        self.backend.wait()
     }
 
     pub fn iteration(&self) -> u32 {
@@ -424,10 +432,8 @@ impl Trainer {
     /// Renders view `v` with the current state.
     pub fn render(&mut self, v: usize) -> Result<RenderImages, TrainError> {
         let opts = self.render_opts();
-        let out = self
-            .raster
-            .forward(&self.buffers, &self.views[v].camera, &opts)?;
-        Ok(out.read(&self.ctx)?)
+        self.backend
+            .render(&self.host, &self.views[v].camera, &opts)
     }
 
     /// One iteration (see the module documentation).
@@ -452,17 +458,14 @@ impl Trainer {
             clock = now;
         };
         if !self.host.is_empty() {
-            let out = self.raster.forward(&self.buffers, &cam, &opts)?;
-            self.last_intersections = out.num_intersections;
+            self.last_intersections = self.backend.forward(&self.host, &cam, &opts)?;
             if self.profiling {
-                self.ctx.wait()?;
+                self.backend.wait()?;
             }
             lap(&mut timings.render);
-            self.pixel_losses(v, &out.image, &mut losses, &mut plane_grads)?;
+            self.pixel_losses(v, &mut losses, &mut plane_grads)?;
             lap(&mut timings.losses);
-            self.raster
-                .backward(&self.buffers, &self.upstream, &self.grads)?;
-            host_grads = Some(self.grads.read_with(&self.ctx, &mut self.grads_readback)?);
+            host_grads = Some(self.backend.backward(&self.host)?);
             lap(&mut timings.backward);
         }
         if stage == 2 {
@@ -506,16 +509,47 @@ impl Trainer {
                 self.config.prune_min_gaussians,
             ));
         }
-        if changed {
-            self.rebuild_buffers();
-        } else {
-            self.write_params();
+        if let Some(g) = host_grads {
+            self.backend.recycle(g);
         }
+        self.backend.sync(&self.host, changed);
         lap(&mut timings.structure);
         stats.timings = timings;
         stats.gaussians = self.host.len();
         self.last = stats.clone();
         Ok(stats)
+    }
+
+    /// L_rgb and (when on) L_geo of view `v` on the last forward, on the backend.
+    fn pixel_losses(
+        &mut self,
+        v: usize,
+        losses: &mut Losses,
+        plane_grads: &mut [PlaneGrad],
+    ) -> Result<(), TrainError> {
+        let labels = if self.config.geo {
+            self.resolved_labels(v)
+        } else {
+            Vec::new()
+        };
+        let planes = self.current_planes();
+        let view = &self.views[v];
+        let weights: Option<Vec<f32>> = self.config.rgb_plane_pixels_only.then(|| {
+            view.plane_of_pixel
+                .iter()
+                .map(|&p| if p >= 0 { 1.0 } else { 0.0 })
+                .collect()
+        });
+        let input = LossInput {
+            camera: &view.camera,
+            target: &view.target,
+            labels: &labels,
+            planes: &planes,
+            geo: self.config.geo.then(|| self.geo_params()),
+            weights: weights.as_deref(),
+            ssim_weight: self.config.ssim_weight,
+        };
+        self.backend.pixel_losses(&input, losses, plane_grads)
     }
 
     /// The topology term of each observation of view `v` whose two planes still exist and are

@@ -8,7 +8,7 @@ use super::planes::resolve;
 use super::topo::PlaneGrad;
 use super::trainer::Trainer;
 use crate::model::geometry::Plane;
-use crate::splat::{GaussianBuffers, GaussianGrads, HostGrads};
+use crate::splat::HostGrads;
 
 impl Trainer {
     /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
@@ -150,29 +150,8 @@ impl Trainer {
         }
     }
 
-    pub(super) fn write_params(&self) {
-        let q = &self.ctx.queue;
-        let b = &self.buffers;
-        if self.host.is_empty() {
-            return;
-        }
-        q.write_buffer(&b.means, 0, bytemuck::cast_slice(&self.host.means));
-        q.write_buffer(&b.quats, 0, bytemuck::cast_slice(&self.host.quats));
-        q.write_buffer(
-            &b.log_scales,
-            0,
-            bytemuck::cast_slice(&self.host.log_scales),
-        );
-        q.write_buffer(
-            &b.logit_opacities,
-            0,
-            bytemuck::cast_slice(&self.host.logit_opacities),
-        );
-        q.write_buffer(&b.sh, 0, bytemuck::cast_slice(&self.host.sh));
-    }
-
+    /// After the Gaussians were replaced (a checkpoint loaded): the backend starts over.
     pub(super) fn rebuild_buffers(&mut self) {
-        self.buffers = GaussianBuffers::upload(&self.ctx, &self.host);
-        self.grads = GaussianGrads::new(&self.ctx, &self.buffers);
+        self.backend.sync(&self.host, true);
     }
 }

@@ -20,7 +20,7 @@ mod plane;
 
 pub use frame::{shoelace, PlaneFrame};
 pub use line_image::LineImage;
-pub use pixel::{pixel_centre, pixel_centre_at, pixel_centre_of};
+pub use pixel::{pixel_centre, pixel_centre_at, pixel_centre_f32, pixel_centre_of};
 pub use plane::{three_plane_point, Line3, Plane};
 
 pub const PARALLEL_EPS: f64 = 1e-9;

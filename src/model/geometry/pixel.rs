@@ -19,6 +19,13 @@ pub fn pixel_centre_of(p: [u32; 2]) -> DVec2 {
     pixel_centre(p[0] as usize, p[1] as usize)
 }
 
+/// The centre of pixel (x, y) in f32, for the CPU rasterizer's pixel loops (the same
+/// convention as `pixel_centre` in `shaders/common.wgsl`).
+#[inline(always)]
+pub fn pixel_centre_f32(x: u32, y: u32) -> glam::Vec2 {
+    glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -28,5 +35,6 @@ mod tests {
         assert_eq!(pixel_centre(3, 2), DVec2::new(3.5, 2.5));
         assert_eq!(pixel_centre_at(2 * 10 + 3, 10), pixel_centre(3, 2));
         assert_eq!(pixel_centre_of([3, 2]), pixel_centre(3, 2));
+        assert_eq!(pixel_centre_f32(3, 2).as_dvec2(), pixel_centre(3, 2));
     }
 }

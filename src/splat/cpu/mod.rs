@@ -1,0 +1,417 @@
+//! The differentiable rasterizer on the CPU: the same rules as the WGSL kernels (gsplat's
+//! classic rules, DESIGN section 3), in f32, laid out for a few CPU cores instead of thousands
+//! of GPU threads. Where the GPU path radix-sorts every (tile, Gaussian) key, this one sorts
+//! the visible Gaussians by depth once and bins them into tiles in that order; where the GPU
+//! sums gradients with float atomics, each worker here sums into its own buffer and the
+//! buffers are added once at the end.
+//!
+//! A forward pass: projection per Gaussian in parallel (rayon), the depth sort, the binning,
+//! then compositing per band of tile rows in parallel, each tile's splats copied into a
+//! contiguous list first. It keeps, per pixel, the final transmittance and the length of the
+//! contributing run for the backward. A backward pass: each worker takes tiles from a shared
+//! counter and walks each pixel's run back to front into the tile's own gradient list, which
+//! it adds into the worker's buffer; then the buffers are summed and the projection's chain
+//! rule runs per Gaussian in parallel. Every buffer is kept between calls, so a trainer's
+//! steps allocate nothing once the sizes settle.
+//!
+//! ```no_run
+//! # use topogs::{splat::*, scene::Camera};
+//! # fn demo(host: &HostGaussians, cam: &Camera, upstream: &[f32]) -> Result<(), RasterError> {
+//! let mut raster = CpuRasterizer::new();
+//! let mut grads = HostGrads::default();
+//! let out = raster.forward(host, cam, &RenderOptions::default())?;
+//! // `out.image` is [H*W][8] f32 (r g b depth nx ny nz alpha), as the GPU path's buffer.
+//! raster.backward(host, upstream, &mut grads)?;
+//! # Ok(()) }
+//! ```
+
+mod composite;
+mod project;
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use glam::{Vec3, Vec4};
+use rayon::prelude::*;
+
+use self::composite::{backward_tile, forward_tile, PixelState, TileSplat};
+use self::project::{project, project_backward, Grad2d, ParamGrads, Params, Splat, View};
+use super::{HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS};
+use crate::gpu::TILE_SIZE;
+use crate::scene::Camera;
+
+/// A forward pass's result, borrowed from the rasterizer until its next call.
+#[derive(Clone, Copy, Debug)]
+pub struct CpuOutput<'a> {
+    pub width: u32,
+    pub height: u32,
+    /// [H*W][8] f32: r g b, expected depth, normal, alpha (see [`IMAGE_CHANNELS`]).
+    pub image: &'a [f32],
+    /// (tile, Gaussian) pairs this view produced.
+    pub num_intersections: u32,
+}
+
+impl CpuOutput<'_> {
+    pub fn images(&self) -> RenderImages {
+        RenderImages::from_interleaved(self.width, self.height, self.image)
+    }
+}
+
+/// One worker's scratch for the backward: a tile's splats, their gradients, and the worker's
+/// sum over all its tiles (one entry per Gaussian).
+#[derive(Default)]
+struct Worker {
+    tile: Vec<TileSplat>,
+    tile_grads: Vec<Grad2d>,
+    sum: Vec<Grad2d>,
+}
+
+/// See the module documentation.
+#[derive(Default)]
+pub struct CpuRasterizer {
+    view: Option<View>,
+    count: usize,
+    feature_normals: Vec<[f32; 3]>,
+    splats: Vec<Splat>,
+    /// (depth bits << 32 | Gaussian id) of the visible Gaussians, sorted.
+    depth_order: Vec<u64>,
+    /// Tile t's splats are `isect[tile_start[t]..tile_start[t + 1]]`, front to back.
+    tile_start: Vec<u32>,
+    isect: Vec<u32>,
+    /// The binning's next free slot per tile.
+    cursor: Vec<u32>,
+    image: Vec<f32>,
+    state: Vec<PixelState>,
+    /// A contiguous copy of the tile being composited, one per band of tile rows.
+    band_scratch: Vec<Vec<TileSplat>>,
+    workers: Vec<Worker>,
+    grad2d: Vec<Grad2d>,
+}
+
+impl CpuRasterizer {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Sets the per-Gaussian normals that [`super::NormalMode::Feature`] composites.
+    pub fn set_feature_normals(&mut self, normals: &[[f32; 3]]) {
+        self.feature_normals = normals.to_vec();
+    }
+
+    fn params<'a>(&self, g: &'a HostGaussians, i: usize) -> Params<'a> {
+        let k = 3 * g.coeffs();
+        let [qw, qx, qy, qz] = g.quats[i];
+        Params {
+            mean: Vec3::from_array(g.means[i]),
+            quat: Vec4::new(qw, qx, qy, qz),
+            log_scale: Vec3::from_array(g.log_scales[i]),
+            logit_opacity: g.logit_opacities[i],
+            sh: &g.sh[i * k..(i + 1) * k],
+            feature_normal: self
+                .feature_normals
+                .get(i)
+                .map_or(Vec3::ZERO, |n| Vec3::from_array(*n)),
+        }
+    }
+
+    /// Renders `g` from `camera`.
+    pub fn forward(
+        &mut self,
+        g: &HostGaussians,
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<CpuOutput<'_>, RasterError> {
+        super::rasterizer::check_camera(camera)?;
+        if g.sh.len() != g.len() * 3 * g.coeffs() {
+            return Err(RasterError::Camera(format!(
+                "{} SH values for {} Gaussians of degree {}",
+                g.sh.len(),
+                g.len(),
+                g.sh_degree
+            )));
+        }
+        let view = View::new(camera, opts, g.sh_degree);
+        self.view = Some(view);
+        self.count = g.len();
+        self.project_all(g, &view);
+        self.sort_and_bin(&view);
+        self.composite(&view);
+        Ok(CpuOutput {
+            width: view.width,
+            height: view.height,
+            image: &self.image,
+            num_intersections: self.isect.len() as u32,
+        })
+    }
+
+    /// (pixel, Gaussian) pairs the last forward walked: each pixel's run up to its last
+    /// contributor, skipped splats included.
+    pub fn last_pairs(&self) -> u64 {
+        self.state.iter().map(|s| s.end as u64).sum()
+    }
+
+    /// The last forward's image ([H*W][8]).
+    pub fn image(&self) -> &[f32] {
+        &self.image
+    }
+
+    fn project_all(&mut self, g: &HostGaussians, view: &View) {
+        let n = g.len();
+        let mut splats = std::mem::take(&mut self.splats);
+        splats.resize(n, Splat::default());
+        let this = &*self;
+        splats.par_iter_mut().enumerate().for_each(|(i, s)| {
+            *s = project(view, &this.params(g, i)).unwrap_or_default();
+        });
+        self.splats = splats;
+    }
+
+    /// The depth sort of the visible Gaussians and their binning into tiles in that order.
+    fn sort_and_bin(&mut self, view: &View) {
+        let num_tiles = (view.tiles_x * view.tiles_y) as usize;
+        self.depth_order.clear();
+        // Positive floats order like their bit patterns; depth > near > 0 for every visible one.
+        self.depth_order.extend(
+            self.splats
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.visible())
+                .map(|(i, s)| ((s.depth.to_bits() as u64) << 32) | i as u64),
+        );
+        self.depth_order.par_sort_unstable();
+        self.tile_start.clear();
+        self.tile_start.resize(num_tiles + 1, 0);
+        for &key in &self.depth_order {
+            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[key as u32 as usize]);
+            for ty in y0..y1 {
+                for tx in x0..x1 {
+                    self.tile_start[(ty * view.tiles_x + tx) as usize + 1] += 1;
+                }
+            }
+        }
+        for t in 0..num_tiles {
+            self.tile_start[t + 1] += self.tile_start[t];
+        }
+        let total = self.tile_start[num_tiles] as usize;
+        self.isect.resize(total, 0);
+        // The next free slot of each tile, walking the Gaussians front to back.
+        let mut next = std::mem::take(&mut self.cursor);
+        next.clear();
+        next.extend_from_slice(&self.tile_start[..num_tiles]);
+        for &key in &self.depth_order {
+            let id = key as u32;
+            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[id as usize]);
+            for ty in y0..y1 {
+                for tx in x0..x1 {
+                    let t = (ty * view.tiles_x + tx) as usize;
+                    self.isect[next[t] as usize] = id;
+                    next[t] += 1;
+                }
+            }
+        }
+        self.cursor = next;
+    }
+
+    /// The tiles' splats in `isect` order, copied into `out`.
+    fn gather(&self, tile: usize, out: &mut Vec<TileSplat>) {
+        let (a, b) = (self.tile_start[tile] as usize, self.tile_start[tile + 1] as usize);
+        out.clear();
+        out.extend(
+            self.isect[a..b]
+                .iter()
+                .map(|&id| TileSplat::of(&self.splats[id as usize])),
+        );
+    }
+
+    fn composite(&mut self, view: &View) {
+        let (w, h) = (view.width as usize, view.height as usize);
+        let band_rows = TILE_SIZE as usize;
+        let mut image = std::mem::take(&mut self.image);
+        let mut state = std::mem::take(&mut self.state);
+        let mut scratch = std::mem::take(&mut self.band_scratch);
+        image.resize(IMAGE_CHANNELS * w * h, 0.0);
+        state.resize(w * h, PixelState::default());
+        scratch.resize_with(view.tiles_y as usize, Vec::new);
+        let this = &*self;
+        image
+            .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
+            .zip(state.par_chunks_mut(w * band_rows))
+            .zip(scratch.par_iter_mut())
+            .enumerate()
+            .for_each(|(ty, ((img, st), tile))| {
+                let ty = ty as u32;
+                for tx in 0..view.tiles_x {
+                    this.gather((ty * view.tiles_x + tx) as usize, tile);
+                    forward_tile(view, tile, tx, ty, ty * TILE_SIZE, img, st);
+                }
+            });
+        self.image = image;
+        self.state = state;
+        self.band_scratch = scratch;
+    }
+
+    /// Gradients of the loss whose image gradient is `upstream` ([H*W][8], the forward
+    /// image's layout) with respect to every parameter, written into `grads`; its
+    /// densification statistics accumulate (they restart when the Gaussian count changes).
+    /// Uses the last `forward`, so it must follow the forward of the same view and Gaussians.
+    pub fn backward(
+        &mut self,
+        g: &HostGaussians,
+        upstream: &[f32],
+        grads: &mut HostGrads,
+    ) -> Result<(), RasterError> {
+        let view = self.view.ok_or(RasterError::NoForward("view"))?;
+        if self.count != g.len() {
+            return Err(RasterError::NoForward("Gaussians"));
+        }
+        let need = IMAGE_CHANNELS * (view.width * view.height) as usize;
+        if upstream.len() < need {
+            return Err(RasterError::Upstream {
+                have: 4 * upstream.len() as u64,
+                need: 4 * need as u64,
+            });
+        }
+        self.tile_backward(&view, upstream);
+        self.sum_workers();
+        self.project_backward_all(g, &view, grads);
+        Ok(())
+    }
+
+    /// The tile passes of the backward, each worker into its own sum.
+    fn tile_backward(&mut self, view: &View, upstream: &[f32]) {
+        let n = self.count;
+        let num_tiles = (view.tiles_x * view.tiles_y) as usize;
+        let mut workers = std::mem::take(&mut self.workers);
+        workers.resize_with(rayon::current_num_threads().max(1), Worker::default);
+        // A shared counter hands out tiles, so a worker slowed by a dense tile takes fewer;
+        // the gradients themselves are never shared.
+        let next_tile = AtomicUsize::new(0);
+        let this = &*self;
+        workers.par_iter_mut().with_max_len(1).for_each(|wk| {
+            wk.sum.clear();
+            wk.sum.resize(n, Grad2d::default());
+            loop {
+                let t = next_tile.fetch_add(1, Ordering::Relaxed);
+                if t >= num_tiles {
+                    break;
+                }
+                this.gather(t, &mut wk.tile);
+                if wk.tile.is_empty() {
+                    continue;
+                }
+                wk.tile_grads.clear();
+                wk.tile_grads.resize(wk.tile.len(), Grad2d::default());
+                let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
+                backward_tile(
+                    view,
+                    &wk.tile,
+                    tx,
+                    ty,
+                    &this.image,
+                    &this.state,
+                    upstream,
+                    &mut wk.tile_grads,
+                );
+                let ids = &this.isect[this.tile_start[t] as usize..this.tile_start[t + 1] as usize];
+                for (&id, tg) in ids.iter().zip(&wk.tile_grads) {
+                    let s = &mut wk.sum[id as usize];
+                    s.xy += tg.xy;
+                    s.conic += tg.conic;
+                    s.opacity += tg.opacity;
+                    s.color += tg.color;
+                    s.depth += tg.depth;
+                    s.normal += tg.normal;
+                }
+            }
+        });
+        self.workers = workers;
+    }
+
+    fn sum_workers(&mut self) {
+        let n = self.count;
+        self.grad2d.clear();
+        self.grad2d.resize(n, Grad2d::default());
+        let workers = &self.workers;
+        self.grad2d
+            .par_chunks_mut(4096)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let base = c * 4096;
+                for wk in workers {
+                    for (o, s) in out.iter_mut().zip(&wk.sum[base..]) {
+                        o.xy += s.xy;
+                        o.conic += s.conic;
+                        o.opacity += s.opacity;
+                        o.color += s.color;
+                        o.depth += s.depth;
+                        o.normal += s.normal;
+                    }
+                }
+            });
+    }
+
+    fn project_backward_all(&self, g: &HostGaussians, view: &View, grads: &mut HostGrads) {
+        let n = g.len();
+        let k = 3 * g.coeffs();
+        grads.means.resize(n, [0.0; 3]);
+        grads.quats.resize(n, [0.0; 4]);
+        grads.log_scales.resize(n, [0.0; 3]);
+        grads.logit_opacities.resize(n, 0.0);
+        grads.sh.resize(n * k, 0.0);
+        grads.normals.resize(n, [0.0; 3]);
+        if grads.densify_count.len() != n || grads.densify_grad_norm.len() != n {
+            grads.densify_count = vec![0.0; n];
+            grads.densify_grad_norm = vec![0.0; n];
+        }
+        let HostGrads {
+            means,
+            quats,
+            log_scales,
+            logit_opacities,
+            sh,
+            normals,
+            densify_grad_norm,
+            densify_count,
+        } = grads;
+        means
+            .par_iter_mut()
+            .zip(quats.par_iter_mut())
+            .zip(log_scales.par_iter_mut())
+            .zip(logit_opacities.par_iter_mut())
+            .zip(sh.par_chunks_mut(k.max(1)))
+            .zip(normals.par_iter_mut())
+            .zip(densify_grad_norm.par_iter_mut())
+            .zip(densify_count.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
+                let sp = &self.splats[i];
+                if !sp.visible() {
+                    // Culled: every gradient is zero.
+                    *m = [0.0; 3];
+                    *q = [0.0; 4];
+                    *s = [0.0; 3];
+                    *o = 0.0;
+                    c.fill(0.0);
+                    *nrm = [0.0; 3];
+                    return;
+                }
+                let g2 = &self.grad2d[i];
+                project_backward(
+                    view,
+                    &self.params(g, i),
+                    sp,
+                    g2,
+                    ParamGrads {
+                        mean: m,
+                        quat: q,
+                        log_scale: s,
+                        logit_opacity: o,
+                        sh: c,
+                        normal: nrm,
+                    },
+                );
+                // This view's screen-space mean-gradient norm, for densification.
+                *dn += g2.xy.length();
+                *dc += 1.0;
+            });
+    }
+}
