@@ -9,6 +9,8 @@ pub struct Adam {
     pub v: Vec<f32>,
 }
 
+use rayon::prelude::*;
+
 const B1: f32 = 0.9;
 const B2: f32 = 0.999;
 const EPS: f32 = 1e-15;
@@ -23,16 +25,32 @@ impl Adam {
     }
 
     /// One update at step `t` (1-based); `lr(i)` gives the rate of element i.
-    pub fn step(&mut self, params: &mut [f32], grads: &[f32], t: u32, lr: impl Fn(usize) -> f32) {
+    pub fn step(
+        &mut self,
+        params: &mut [f32],
+        grads: &[f32],
+        t: u32,
+        lr: impl Fn(usize) -> f32 + Sync,
+    ) {
         let c1 = 1.0 - B1.powi(t as i32);
         let c2 = 1.0 - B2.powi(t as i32);
-        for i in 0..params.len().min(grads.len()) {
-            let g = if grads[i].is_finite() { grads[i] } else { 0.0 };
-            self.m[i] = B1 * self.m[i] + (1.0 - B1) * g;
-            self.v[i] = B2 * self.v[i] + (1.0 - B2) * g * g;
-            let step = lr(i) * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + EPS);
-            params[i] -= step;
-        }
+        let len = params.len().min(grads.len());
+        // In chunks on the rayon pool: a step updates a few million floats.
+        const CHUNK: usize = 1 << 14;
+        params[..len]
+            .par_chunks_mut(CHUNK)
+            .zip(self.m[..len].par_chunks_mut(CHUNK))
+            .zip(self.v[..len].par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((p, m), v))| {
+                for (k, ((p, m), v)) in p.iter_mut().zip(m).zip(v).enumerate() {
+                    let i = c * CHUNK + k;
+                    let g = if grads[i].is_finite() { grads[i] } else { 0.0 };
+                    *m = B1 * *m + (1.0 - B1) * g;
+                    *v = B2 * *v + (1.0 - B2) * g * g;
+                    *p -= lr(i) * (*m / c1) / ((*v / c2).sqrt() + EPS);
+                }
+            });
     }
 
     /// The state of the items at `old_from_new`, in that order.

@@ -12,7 +12,7 @@
 use super::config::{Device, LossDevice};
 use super::geo::{geo_loss, GeoParams};
 use super::geo_gpu::GpuGeoLoss;
-use super::image_loss::rgb_loss_weighted;
+use super::image_loss_cpu::CpuRgbLoss;
 use super::image_loss_gpu::GpuRgbLoss;
 use super::topo::PlaneGrad;
 use super::trainer::Losses;
@@ -52,8 +52,7 @@ pub(super) struct CpuBackend {
     /// Handed to the step by `backward` and given back by `recycle`; the densification
     /// statistics in it accumulate across steps.
     pub grads: HostGrads,
-    pub rgb: Vec<f32>,
-    pub rgb_grad: Vec<f32>,
+    pub rgb_loss: CpuRgbLoss,
 }
 
 pub(super) enum Backend {
@@ -100,8 +99,7 @@ impl Backend {
                     raster: CpuRasterizer::new(),
                     upstream: Vec::new(),
                     grads: HostGrads::default(),
-                    rgb: Vec::new(),
-                    rgb_grad: Vec::new(),
+                    rgb_loss: CpuRgbLoss::new(),
                 })))
             }
         };
@@ -303,30 +301,15 @@ impl CpuBackend {
             losses.geo_depth_m = g.depth;
             losses.geo_normal = g.normal;
         }
-        self.rgb.clear();
-        self.rgb.extend(
-            image
-                .chunks_exact(IMAGE_CHANNELS)
-                .flat_map(|px| [px[0], px[1], px[2]]),
-        );
-        self.rgb_grad.clear();
-        self.rgb_grad.resize(self.rgb.len(), 0.0);
-        let l = rgb_loss_weighted(
-            &self.rgb,
+        let l = self.rgb_loss.run(
+            image,
             input.target,
             w,
             h,
             input.ssim_weight,
             input.weights,
-            Some((&mut self.rgb_grad, 1.0)),
+            &mut self.upstream,
         );
-        for (u, g) in self
-            .upstream
-            .chunks_exact_mut(IMAGE_CHANNELS)
-            .zip(self.rgb_grad.chunks_exact(3))
-        {
-            u[..3].copy_from_slice(g);
-        }
         losses.rgb = l.loss;
         losses.l1 = l.l1;
         losses.ssim = l.ssim;

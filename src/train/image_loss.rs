@@ -2,14 +2,15 @@
 //! image, value and gradient with respect to the rendered colours. SSIM uses 3DGS's 11x11
 //! Gaussian window (sigma 1.5) with zero padding, whose adjoint is the same convolution, so the
 //! backward pass is three more blurs. This is the CPU reference (with rayon); the trainer runs
-//! the same loss on the GPU (`image_loss_gpu`), and tests hold the two together.
+//! the same loss on the GPU (`image_loss_gpu`) or, on the CPU backend, `image_loss_cpu`, and
+//! tests hold each to this one.
 
 use rayon::prelude::*;
 
-const WINDOW: usize = 11;
+pub(super) const WINDOW: usize = 11;
 const SIGMA: f32 = 1.5;
-const C1: f32 = 0.01 * 0.01;
-const C2: f32 = 0.03 * 0.03;
+pub(super) const C1: f32 = 0.01 * 0.01;
+pub(super) const C2: f32 = 0.03 * 0.03;
 
 pub(super) fn window() -> [f32; WINDOW] {
     let mut w = [0.0; WINDOW];

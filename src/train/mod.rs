@@ -14,6 +14,7 @@ mod densify;
 pub mod geo;
 pub mod geo_gpu;
 pub mod image_loss;
+pub mod image_loss_cpu;
 pub mod image_loss_gpu;
 mod inspect;
 pub mod memory;

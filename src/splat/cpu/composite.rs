@@ -3,6 +3,9 @@
 //! its backward, back to front, into a tile-local gradient list. The same rules and f32
 //! arithmetic as `shaders/rasterize.wgsl` and `shaders/rasterize_backward.wgsl`; the tile's
 //! splats are first copied into a contiguous list so that the pixel loops read memory in order.
+//! Where the GPU's backward walks every splat of a pixel's run again and recomputes each
+//! exponential, the forward here keeps each pixel's contributors with their Gaussian falloff
+//! (`Contrib`), so that the backward visits only those and calls no exp().
 
 use glam::{Vec2, Vec3};
 
@@ -54,12 +57,21 @@ impl TileSplat {
     }
 }
 
-/// What the backward needs of a pixel's forward: its final transmittance and how many of
-/// the tile's splats its contributing run spans.
+/// What the backward needs of a pixel's forward: its final transmittance, how many of the
+/// tile's splats its run walked, and where its contributors are in its band's list.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct PixelState {
     pub t_final: f32,
     pub end: u32,
+    pub first: u32,
+    pub count: u32,
+}
+
+/// One splat that shaded a pixel: its index in the tile's list and exp(-sigma) there.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Contrib {
+    pub j: u32,
+    pub gauss: f32,
 }
 
 /// The pixels of tile `(tx, ty)` that lie inside the image, as (x, y, index in the tile).
@@ -72,8 +84,70 @@ fn tile_pixels(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (u32, u32)
     (y0..y1).flat_map(move |y| (x0..x1).map(move |x| (x, y)))
 }
 
+/// A splat's span on one pixel row of a tile: its index in the tile's list and the tile-local
+/// columns [x0, x1] where its exponent can be under `sigma_cut`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RowSpan {
+    j: u32,
+    x0: u16,
+    x1: u16,
+}
+
+/// Each pixel row's spans of a tile, front to back (scratch kept by the caller).
+#[derive(Default)]
+pub(super) struct RowSpans {
+    spans: Vec<RowSpan>,
+    start: [usize; TILE_SIZE as usize + 1],
+}
+
+impl RowSpans {
+    /// The spans of the rows y0..y1 of the tile whose first column is x0 and which is `cols`
+    /// wide. On a row at dy from a splat's centre, sigma(dx) = a/2 dx^2 + b dy dx + c/2 dy^2
+    /// is a parabola in dx, so the columns where it is under the cut form one interval; it is
+    /// widened by a hundredth of a pixel, so that the exact test in the pixel loop, not this
+    /// one, decides at its edges.
+    fn build(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
+        self.spans.clear();
+        for (r, y) in (y0..y1).enumerate() {
+            self.start[r] = self.spans.len();
+            let py = y as f32 + 0.5;
+            for (j, s) in splats.iter().enumerate() {
+                let dy = py - s.xy.y;
+                let (a, b, c) = (s.conic.x, s.conic.y, s.conic.z);
+                // a/2 dx^2 + bb dx + cc <= 0
+                let bb = b * dy;
+                let cc = 0.5 * c * dy * dy - s.sigma_cut;
+                let disc = bb * bb - 2.0 * a * cc;
+                if disc < 0.0 || a <= 0.0 {
+                    continue;
+                }
+                let root = disc.sqrt();
+                // Pixel column x has dx = x + 0.5 - mean.x.
+                let base = s.xy.x - 0.5 - x0 as f32;
+                let lo = base + (-bb - root) / a - 0.01;
+                let hi = base + (-bb + root) / a + 0.01;
+                if hi < 0.0 || lo > (cols - 1) as f32 || !(lo <= hi) {
+                    continue;
+                }
+                self.spans.push(RowSpan {
+                    j: j as u32,
+                    x0: lo.ceil().max(0.0) as u16,
+                    x1: hi.floor().min((cols - 1) as f32) as u16,
+                });
+            }
+        }
+        self.start[(y1 - y0) as usize] = self.spans.len();
+    }
+
+    fn row(&self, r: usize) -> &[RowSpan] {
+        &self.spans[self.start[r]..self.start[r + 1]]
+    }
+}
+
 /// Composites tile `(tx, ty)` of a band of whole tile rows: `image` and `state` are the
-/// band's rows (row-major, `[W][8]` floats and `[W]` states a row), `band_y0` its first row.
+/// band's rows (row-major, `[W][8]` floats and `[W]` states a row), `band_y0` its first row;
+/// each pixel's contributors are appended to the band's `contribs`.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn forward_tile(
     view: &View,
     splats: &[TileSplat],
@@ -82,21 +156,35 @@ pub(super) fn forward_tile(
     band_y0: u32,
     image: &mut [f32],
     state: &mut [PixelState],
+    contribs: &mut Vec<Contrib>,
+    rows: &mut RowSpans,
 ) {
     let w = view.width as usize;
+    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
+    let x1 = (x0 + TILE_SIZE).min(view.width);
+    let y1 = (y0 + TILE_SIZE).min(view.height);
+    rows.build(splats, x0, y0, y1, x1 - x0);
     for (px, py) in tile_pixels(view, tx, ty) {
         let pixel = pixel_centre_f32(px, py);
+        let lx = (px - x0) as u16;
         let mut t = 1.0f32;
         let mut rgb = Vec3::ZERO;
         let mut depth = 0.0f32;
         let mut normal = Vec3::ZERO;
         let mut end = 0u32;
-        for (j, s) in splats.iter().enumerate() {
+        let first = contribs.len() as u32;
+        for span in rows.row((py - y0) as usize) {
+            if lx < span.x0 || lx > span.x1 {
+                continue;
+            }
+            let j = span.j as usize;
+            let s = &splats[j];
             let (sigma, _) = s.sigma(pixel);
             if sigma > s.sigma_cut {
                 continue;
             }
-            let alpha = ALPHA_MAX.min(s.opacity * (-sigma).exp());
+            let gauss = (-sigma).exp();
+            let alpha = ALPHA_MAX.min(s.opacity * gauss);
             if sigma < 0.0 || alpha < ALPHA_MIN {
                 continue;
             }
@@ -110,6 +198,10 @@ pub(super) fn forward_tile(
             normal += wgt * s.normal;
             t = next_t;
             end = j as u32 + 1;
+            contribs.push(Contrib {
+                j: j as u32,
+                gauss,
+            });
         }
         let i = (py - band_y0) as usize * w + px as usize;
         let a = 1.0 - t;
@@ -123,12 +215,18 @@ pub(super) fn forward_tile(
             normal.z,
             a,
         ]);
-        state[i] = PixelState { t_final: t, end };
+        state[i] = PixelState {
+            t_final: t,
+            end,
+            first,
+            count: contribs.len() as u32 - first,
+        };
     }
 }
 
 /// Adds into `grads` (one per splat of the tile) the gradients of the loss whose image
-/// gradient is `upstream` (whole image, `[H*W][8]`), for the pixels of tile `(tx, ty)`.
+/// gradient is `upstream` (whole image, `[H*W][8]`), for the pixels of tile `(tx, ty)`;
+/// `contribs` is the tile's band's list from the forward.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn backward_tile(
     view: &View,
@@ -137,6 +235,7 @@ pub(super) fn backward_tile(
     ty: u32,
     image: &[f32],
     state: &[PixelState],
+    contribs: &[Contrib],
     upstream: &[f32],
     grads: &mut [Grad2d],
 ) {
@@ -144,7 +243,7 @@ pub(super) fn backward_tile(
     for (px, py) in tile_pixels(view, tx, ty) {
         let pix = py as usize * w + px as usize;
         let st = state[pix];
-        if st.end == 0 {
+        if st.count == 0 {
             continue;
         }
         let pixel = pixel_centre_f32(px, py);
@@ -165,18 +264,14 @@ pub(super) fn backward_tile(
         let mut acc_rgb = Vec3::ZERO;
         let mut acc_d = 0.0f32;
         let mut acc_n = Vec3::ZERO;
-        for j in (0..st.end as usize).rev() {
+        let run = &contribs[st.first as usize..(st.first + st.count) as usize];
+        for c in run.iter().rev() {
+            let j = c.j as usize;
             let s = &splats[j];
-            let (sigma, d) = s.sigma(pixel);
-            if sigma > s.sigma_cut {
-                continue;
-            }
-            let gauss = (-sigma).exp();
+            let d = pixel - s.xy;
+            let gauss = c.gauss;
             let raw_alpha = s.opacity * gauss;
             let alpha = ALPHA_MAX.min(raw_alpha);
-            if sigma < 0.0 || alpha < ALPHA_MIN {
-                continue;
-            }
             let ra = 1.0 / (1.0 - alpha);
             t *= ra;
             let wgt = alpha * t;

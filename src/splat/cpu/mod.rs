@@ -33,7 +33,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use self::composite::{backward_tile, forward_tile, PixelState, TileSplat};
+use self::composite::{backward_tile, forward_tile, Contrib, PixelState, RowSpans, TileSplat};
 use self::project::{project, project_backward, Grad2d, ParamGrads, Params, Splat, View};
 use super::{HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS};
 use crate::gpu::TILE_SIZE;
@@ -81,8 +81,11 @@ pub struct CpuRasterizer {
     cursor: Vec<u32>,
     image: Vec<f32>,
     state: Vec<PixelState>,
-    /// A contiguous copy of the tile being composited, one per band of tile rows.
-    band_scratch: Vec<Vec<TileSplat>>,
+    /// A contiguous copy of the tile being composited and its row spans, one per band of
+    /// tile rows.
+    band_scratch: Vec<(Vec<TileSplat>, RowSpans)>,
+    /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`).
+    band_contribs: Vec<Vec<Contrib>>,
     workers: Vec<Worker>,
     grad2d: Vec<Grad2d>,
 }
@@ -228,25 +231,30 @@ impl CpuRasterizer {
         let mut image = std::mem::take(&mut self.image);
         let mut state = std::mem::take(&mut self.state);
         let mut scratch = std::mem::take(&mut self.band_scratch);
+        let mut contribs = std::mem::take(&mut self.band_contribs);
         image.resize(IMAGE_CHANNELS * w * h, 0.0);
         state.resize(w * h, PixelState::default());
-        scratch.resize_with(view.tiles_y as usize, Vec::new);
+        scratch.resize_with(view.tiles_y as usize, Default::default);
+        contribs.resize_with(view.tiles_y as usize, Vec::new);
         let this = &*self;
         image
             .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
             .zip(state.par_chunks_mut(w * band_rows))
             .zip(scratch.par_iter_mut())
+            .zip(contribs.par_iter_mut())
             .enumerate()
-            .for_each(|(ty, ((img, st), tile))| {
+            .for_each(|(ty, (((img, st), (tile, rows)), list))| {
                 let ty = ty as u32;
+                list.clear();
                 for tx in 0..view.tiles_x {
                     this.gather((ty * view.tiles_x + tx) as usize, tile);
-                    forward_tile(view, tile, tx, ty, ty * TILE_SIZE, img, st);
+                    forward_tile(view, tile, tx, ty, ty * TILE_SIZE, img, st, list, rows);
                 }
             });
         self.image = image;
         self.state = state;
         self.band_scratch = scratch;
+        self.band_contribs = contribs;
     }
 
     /// Gradients of the loss whose image gradient is `upstream` ([H*W][8], the forward
@@ -308,6 +316,7 @@ impl CpuRasterizer {
                     ty,
                     &this.image,
                     &this.state,
+                    &this.band_contribs[ty as usize],
                     upstream,
                     &mut wk.tile_grads,
                 );
