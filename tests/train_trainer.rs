@@ -1,5 +1,5 @@
-//! The trainer end to end on a small demo room (4 views at 96x72, tens of iterations, lavapipe
-//! on two cores): it lowers the photometric loss, keeps every parameter finite, reports
+//! The trainer end to end on a small demo room (4 views at 96x72, tens of iterations, on the
+//! backend `auto` picks: the CPU one on lavapipe): it lowers the photometric loss, keeps every parameter finite, reports
 //! snapshots, resumes from a checkpoint, and survives degenerate inputs.
 
 mod common;
@@ -11,7 +11,7 @@ use topogs::scene::synthetic;
 use topogs::scene::Dataset;
 use topogs::train::image_loss::rgb_loss;
 use topogs::train::topo::topo_term;
-use topogs::train::{LossDevice, TrainConfig, Trainer};
+use topogs::train::{Device, LossDevice, TrainConfig, Trainer};
 
 fn scene(views: usize) -> (Dataset, InitResult) {
     let spec = common::small_spec("demo_room", views, 96, 72);
@@ -282,6 +282,7 @@ fn l_geo_on_the_gpu_trains_as_l_geo_on_the_cpu() {
     let run = |device: LossDevice| {
         let mut c = config(6);
         c.geo_device = device;
+        c.device = Device::Gpu;
         // Planes learn from the first step, so their gradients from L_geo are used.
         c.planes_in_stage1 = true;
         let mut t = Trainer::new(ctx(), &ds, &init, c).unwrap();
@@ -321,4 +322,76 @@ fn l_geo_on_the_gpu_trains_as_l_geo_on_the_cpu() {
         (mg - mc).abs() <= 0.1 * mc,
         "plane offsets moved {mg} (GPU) and {mc} (CPU) in all"
     );
+}
+
+/// The two backends run the same step: the same losses at every step and the planes moved
+/// alike, to the f32 noise that two rasterizers summing in different orders give.
+#[test]
+fn the_cpu_backend_trains_as_the_gpu_backend() {
+    let (ds, init) = scene(3);
+    let run = |device: Device| {
+        let mut c = config(8);
+        c.device = device;
+        c.planes_in_stage1 = true;
+        let mut t = Trainer::new(ctx(), &ds, &init, c).unwrap();
+        assert_eq!(t.backend_kind(), device.name());
+        let mut losses = Vec::new();
+        while !t.done() {
+            losses.push(t.step().unwrap().losses);
+        }
+        assert!(t.all_finite());
+        (losses, t.planes().to_vec(), t.gaussians().clone())
+    };
+    let (gpu, planes_gpu, g_gpu) = run(Device::Gpu);
+    let (cpu, planes_cpu, g_cpu) = run(Device::Cpu);
+    for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+        for (name, a, b) in [
+            ("rgb", g.rgb, c.rgb),
+            ("ssim", g.ssim, c.ssim),
+            ("geo", g.geo, c.geo),
+            ("scale", g.scale, c.scale),
+            ("total", g.total, c.total),
+        ] {
+            assert!(
+                (a - b).abs() <= 1e-2 * b.abs() + 1e-6,
+                "step {i}: {name} GPU {a} CPU {b}"
+            );
+        }
+    }
+    assert_eq!(g_gpu.len(), g_cpu.len());
+    let max_move = g_gpu
+        .means
+        .iter()
+        .zip(&g_cpu.means)
+        .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
+        .fold(0.0f32, f32::max);
+    assert!(max_move < 1e-3, "a mean differs by {max_move} m between the backends");
+    for (a, b) in planes_gpu.iter().zip(&planes_cpu) {
+        assert!(
+            (a.plane.d - b.plane.d).abs() < 1e-4 && a.plane.normal.dot(b.plane.normal) > 1.0 - 1e-8,
+            "plane {}: {:?} (GPU) vs {:?} (CPU)",
+            a.id,
+            a.plane,
+            b.plane
+        );
+    }
+}
+
+#[test]
+fn auto_picks_the_cpu_backend_on_a_cpu_adapter_and_without_one() {
+    let (ds, init) = scene(2);
+    let ctx = ctx();
+    let t = Trainer::new(ctx.clone(), &ds, &init, config(2)).unwrap();
+    let want = if topogs::train::is_cpu_adapter(&ctx) {
+        "cpu"
+    } else {
+        "gpu"
+    };
+    assert_eq!(t.backend_kind(), want, "{}", ctx.describe());
+    let t = Trainer::new(None, &ds, &init, config(2)).unwrap();
+    assert_eq!(t.backend_kind(), "cpu");
+    let mut c = config(2);
+    c.device = Device::Gpu;
+    let e = Trainer::new(None, &ds, &init, c).err().expect("no GPU for --device gpu");
+    assert!(e.to_string().contains("--device gpu"), "{e}");
 }

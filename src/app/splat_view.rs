@@ -14,7 +14,7 @@ use wgpu::util::DeviceExt;
 use crate::gpu::layout::{bindings, gpu_struct, Wgsl};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
-use crate::splat::{GaussianBuffers, HostGaussians, Rasterizer, SH_C0};
+use crate::splat::{HostGaussians, SH_C0};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RenderMode {
@@ -113,12 +113,11 @@ bindings! {
 /// Lives in egui-wgpu's callback resources: one per app.
 pub struct ViewportGpu {
     ctx: GpuContext,
-    raster: Rasterizer,
+    raster: super::viewport_render::ViewportRaster,
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
     uniform: wgpu::Buffer,
     srgb_target: bool,
-    uploaded: Option<(u64, bool, GaussianBuffers)>,
     /// The image presented: what it shows, its size and the blit's bind group.
     last: Option<(RenderKey, (u32, u32), wgpu::BindGroup)>,
     /// Set for the window: renders run there, and `in_flight` is what it is rendering.
@@ -207,7 +206,7 @@ impl ViewportGpu {
             contents: bytemuck::bytes_of(&BlitUniform::zeroed()),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let raster = Rasterizer::new(&ctx);
+        let raster = super::viewport_render::ViewportRaster::for_adapter(&ctx, false);
         ViewportGpu {
             raster,
             pipeline,
@@ -215,7 +214,6 @@ impl ViewportGpu {
             uniform,
             srgb_target: target_format.is_srgb(),
             ctx,
-            uploaded: None,
             last: None,
             thread: None,
             in_flight: None,
@@ -304,7 +302,6 @@ impl ViewportGpu {
         match super::viewport_render::upload_and_render(
             &self.ctx,
             &mut self.raster,
-            &mut self.uploaded,
             scene,
             camera,
             by_plane,

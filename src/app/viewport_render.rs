@@ -1,5 +1,8 @@
-//! The window's viewport render thread: it owns a rasterizer (time-sliced, so that the UI's
-//! frames and the trainer interleave with it on the one queue) and turns the newest request
+//! The viewport's rasterizer (`ViewportRaster`: the wgpu one on a GPU; on a CPU adapter the
+//! native CPU one, whose image is uploaded for the blit, since lavapipe draws a frame many
+//! times slower: `topogs bench --speed` prints both) and the window's viewport render thread:
+//! it owns a rasterizer (time-sliced, so that the UI's frames and the trainer interleave with
+//! it on the one queue) and turns the newest request
 //! (Gaussians, camera, mode) into an image in a buffer of its own, which the paint callback
 //! presents. Requests that arrive while it renders are collapsed to the newest: a dragging user
 //! sees the latest camera, not a backlog. Each image is a fresh buffer, so an image being
@@ -11,7 +14,41 @@ use std::sync::{Arc, Mutex};
 use super::splat_view::{RenderKey, SplatScene};
 use crate::gpu::GpuContext;
 use crate::scene::Camera;
-use crate::splat::{DepthMode, GaussianBuffers, Rasterizer, RenderOptions, RenderOutput};
+use crate::splat::{
+    CpuRasterizer, DepthMode, GaussianBuffers, Rasterizer, RenderOptions, RenderOutput,
+};
+use wgpu::util::DeviceExt;
+
+/// What draws the viewport's splats.
+pub(super) enum ViewportRaster {
+    /// The wgpu rasterizer, with the Gaussians it last uploaded (generation, by plane).
+    Gpu {
+        raster: Box<Rasterizer>,
+        uploaded: Option<(u64, bool, GaussianBuffers)>,
+    },
+    /// The CPU rasterizer on the host Gaussians; its image is uploaded for the blit.
+    Cpu(Box<CpuRasterizer>),
+}
+
+impl ViewportRaster {
+    /// The CPU rasterizer on a CPU adapter (unless `TOPOGS_VIEWPORT_RASTER=gpu`), else wgpu's,
+    /// time-sliced when `sliced` (the render thread).
+    pub fn for_adapter(ctx: &GpuContext, sliced: bool) -> Self {
+        let forced_gpu = std::env::var("TOPOGS_VIEWPORT_RASTER").is_ok_and(|v| v == "gpu");
+        if crate::train::is_cpu_adapter(ctx) && !forced_gpu {
+            return ViewportRaster::Cpu(Box::default());
+        }
+        let mut raster = Rasterizer::new(ctx);
+        if sliced {
+            // The same chunk budget as the trainer thread.
+            raster.set_time_slice(Some(super::training::DEFAULT_TIME_SLICE));
+        }
+        ViewportRaster::Gpu {
+            raster: Box::new(raster),
+            uploaded: None,
+        }
+    }
+}
 
 pub(super) struct Request {
     pub key: RenderKey,
@@ -39,16 +76,13 @@ impl RenderThread {
         std::thread::Builder::new()
             .name("viewport render".into())
             .spawn(move || {
-                let mut raster = Rasterizer::new(&ctx);
-                // The same chunk budget as the trainer thread.
-                raster.set_time_slice(Some(super::training::DEFAULT_TIME_SLICE));
-                let mut uploaded: Option<(u64, bool, GaussianBuffers)> = None;
+                let mut raster = ViewportRaster::for_adapter(&ctx, true);
                 // Ends when the app (the sender) is gone.
                 while let Ok(mut r) = rx.recv() {
                     while let Ok(newer) = rx.try_recv() {
                         r = newer;
                     }
-                    let image = render(&ctx, &mut raster, &mut uploaded, &r);
+                    let image = render(&ctx, &mut raster, &r);
                     if tx.send(Done { key: r.key, image }).is_err() {
                         return;
                     }
@@ -83,21 +117,48 @@ impl RenderThread {
 /// in-frame path.
 pub(super) fn upload_and_render(
     ctx: &GpuContext,
-    raster: &mut Rasterizer,
-    uploaded: &mut Option<(u64, bool, GaussianBuffers)>,
+    raster: &mut ViewportRaster,
     scene: &SplatScene,
     camera: &Camera,
     by_plane: bool,
 ) -> Result<RenderOutput, String> {
+    // Plane depth, as the trainer renders it: the depth mode then shows what L_geo sees.
+    let opts = RenderOptions {
+        depth: DepthMode::Plane,
+        ..Default::default()
+    };
+    let host = if by_plane {
+        &scene.by_plane
+    } else {
+        &scene.gaussians
+    };
+    let (raster, uploaded) = match raster {
+        ViewportRaster::Gpu { raster, uploaded } => (raster, uploaded),
+        ViewportRaster::Cpu(cpu) => {
+            let out = cpu
+                .forward(host, camera, &opts)
+                .map_err(|e| e.to_string())?;
+            let image = ctx
+                .device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("viewport image (CPU rasterizer)"),
+                    contents: bytemuck::cast_slice(out.image),
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_SRC
+                        | wgpu::BufferUsages::COPY_DST,
+                });
+            return Ok(RenderOutput {
+                width: out.width,
+                height: out.height,
+                image,
+                num_intersections: out.num_intersections,
+            });
+        }
+    };
     let fresh = uploaded
         .as_ref()
         .is_none_or(|(g, p, _)| *g != scene.generation || *p != by_plane);
     if fresh {
-        let host = if by_plane {
-            &scene.by_plane
-        } else {
-            &scene.gaussians
-        };
         *uploaded = Some((
             scene.generation,
             by_plane,
@@ -105,11 +166,6 @@ pub(super) fn upload_and_render(
         ));
     }
     let buffers = &uploaded.as_ref().expect("uploaded above").2;
-    // Plane depth, as the trainer renders it: the depth mode then shows what L_geo sees.
-    let opts = RenderOptions {
-        depth: DepthMode::Plane,
-        ..Default::default()
-    };
     raster
         .forward(buffers, camera, &opts)
         .map_err(|e| e.to_string())
@@ -117,11 +173,10 @@ pub(super) fn upload_and_render(
 
 fn render(
     ctx: &GpuContext,
-    raster: &mut Rasterizer,
-    uploaded: &mut Option<(u64, bool, GaussianBuffers)>,
+    raster: &mut ViewportRaster,
     r: &Request,
 ) -> Result<(wgpu::Buffer, (u32, u32)), String> {
-    let out = upload_and_render(ctx, raster, uploaded, &r.scene, &r.camera, r.by_plane)?;
+    let out = upload_and_render(ctx, raster, &r.scene, &r.camera, r.by_plane)?;
     let image = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("viewport image"),
         size: out.image.size(),

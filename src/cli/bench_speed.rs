@@ -178,6 +178,7 @@ fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyho
         }
         measure_backend(&scene, &dataset, &init, ctx.clone(), device, args, px, lines, &mut cpu_it_s)?;
     }
+    viewport_frame(&scene, &dataset, &init, ctx.as_ref(), lines)?;
     Ok(())
 }
 
@@ -243,6 +244,68 @@ fn measure_backend(
     if let Some(g) = profiled.gpu_stages.as_ref() {
         lines.push(format!("  {label}: GPU timestamps per step: {g}"));
     }
+    Ok(())
+}
+
+/// What a viewport frame costs (a forward pass only, best of 5) at 1000x700 from the first
+/// view's pose, on the wgpu rasterizer and on the CPU one, with the scene's starting
+/// Gaussians: whether the app's viewport would draw faster on the CPU rasterizer.
+fn viewport_frame(
+    scene: &str,
+    dataset: &crate::scene::Dataset,
+    init: &crate::init::InitResult,
+    ctx: Option<&GpuContext>,
+    lines: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let g = crate::train::anchored_gaussians(dataset, init, &TrainConfig::default().anchor)
+        .gaussians;
+    let cam0 = dataset.views[0].camera;
+    let k0 = cam0.intrinsics;
+    let s = 1000.0 / k0.width as f64;
+    let k = Intrinsics {
+        width: 1000,
+        height: (k0.height as f64 * s).round() as u32,
+        fx: k0.fx * s,
+        fy: k0.fy * s,
+        cx: k0.cx * s,
+        cy: k0.cy * s,
+    };
+    let cam = Camera::new(k, cam0.world_to_camera());
+    let opts = RenderOptions::default();
+    let best = |f: &mut dyn FnMut() -> anyhow::Result<()>| -> anyhow::Result<f64> {
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let c = Instant::now();
+            f()?;
+            best = best.min(c.elapsed().as_secs_f64());
+        }
+        Ok(1e3 * best)
+    };
+    let mut cpu = crate::splat::CpuRasterizer::new();
+    let cpu_ms = best(&mut || {
+        cpu.forward(&g, &cam, &opts)?;
+        Ok(())
+    })?;
+    let gpu_ms = match ctx {
+        Some(ctx) => {
+            let buffers = GaussianBuffers::upload(ctx, &g);
+            let mut r = Rasterizer::new(ctx);
+            let ms = best(&mut || {
+                r.forward(&buffers, &cam, &opts)?;
+                ctx.wait()?;
+                Ok(())
+            })?;
+            format!("{ms:.1} ms on wgpu ({})", ctx.adapter_info.name)
+        }
+        None => "no adapter for wgpu".into(),
+    };
+    lines.push(format!(
+        "  {scene}: a viewport frame of {} Gaussians at {}x{} (forward only, best of 5): \
+         {cpu_ms:.1} ms on the CPU rasterizer, {gpu_ms}",
+        g.len(),
+        k.width,
+        k.height
+    ));
     Ok(())
 }
 

@@ -9,7 +9,9 @@
 
 use glam::{Vec2, Vec3};
 
-use super::project::{plane_depth_ratio, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN};
+use super::project::{
+    pixel_ray, plane_depth_ratio, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
+};
 use crate::gpu::TILE_SIZE;
 use crate::model::geometry::pixel_centre_f32;
 
@@ -166,6 +168,7 @@ pub(super) fn forward_tile(
     rows.build(splats, x0, y0, y1, x1 - x0);
     for (px, py) in tile_pixels(view, tx, ty) {
         let pixel = pixel_centre_f32(px, py);
+        let ray = pixel_ray(view, pixel);
         let lx = (px - x0) as u16;
         let mut t = 1.0f32;
         let mut rgb = Vec3::ZERO;
@@ -194,7 +197,7 @@ pub(super) fn forward_tile(
             }
             let wgt = alpha * t;
             rgb += wgt * s.color;
-            depth += wgt * s.depth * plane_depth_ratio(view, s.plane_num, s.n_cam, pixel);
+            depth += wgt * s.depth * plane_depth_ratio(view, s.plane_num, s.n_cam, ray);
             normal += wgt * s.normal;
             t = next_t;
             end = j as u32 + 1;
@@ -247,6 +250,7 @@ pub(super) fn backward_tile(
             continue;
         }
         let pixel = pixel_centre_f32(px, py);
+        let ray = pixel_ray(view, pixel);
         let u = &upstream[8 * pix..8 * pix + 8];
         let im = &image[8 * pix..8 * pix + 8];
         let (a_out, ed) = (im[7], im[3]);
@@ -276,7 +280,7 @@ pub(super) fn backward_tile(
             t *= ra;
             let wgt = alpha * t;
             // The plane-depth ratio is a constant here (DepthMode::Plane).
-            let ratio = plane_depth_ratio(view, s.plane_num, s.n_cam, pixel);
+            let ratio = plane_depth_ratio(view, s.plane_num, s.n_cam, ray);
             let zd = s.depth * ratio;
             let mut v_alpha = (s.color * t - acc_rgb * ra).dot(v_rgb);
             v_alpha += (zd * t - acc_d * ra) * v_dsum;

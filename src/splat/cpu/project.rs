@@ -286,11 +286,7 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
         n = p.feature_normal;
     }
     let n_cam = view.rot * n;
-    let mpx = Vec3::new(
-        (xy.x - view.cx) / view.fx,
-        (xy.y - view.cy) / view.fy,
-        1.0,
-    );
+    let mpx = pixel_ray(view, xy);
     Some(Splat {
         xy,
         opacity,
@@ -305,19 +301,24 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     })
 }
 
-/// The factor that turns a splat's centre depth into its depth at `pixel` (1 unless
-/// DepthMode::Plane), as `plane_depth_ratio` in `shaders/common.wgsl`.
+/// The ray of `pixel` at camera z = 1 (what the plane-depth ratio divides by).
 #[inline(always)]
-pub(super) fn plane_depth_ratio(view: &View, s_num: f32, n_cam: Vec3, pixel: Vec2) -> f32 {
-    if !view.plane_depth {
-        return 1.0;
-    }
-    let r = Vec3::new(
+pub(super) fn pixel_ray(view: &View, pixel: Vec2) -> Vec3 {
+    Vec3::new(
         (pixel.x - view.cx) / view.fx,
         (pixel.y - view.cy) / view.fy,
         1.0,
-    );
-    let den = n_cam.dot(r);
+    )
+}
+
+/// The factor that turns a splat's centre depth into its depth at the pixel whose ray is
+/// `ray` (1 unless DepthMode::Plane), as `plane_depth_ratio` in `shaders/common.wgsl`.
+#[inline(always)]
+pub(super) fn plane_depth_ratio(view: &View, s_num: f32, n_cam: Vec3, ray: Vec3) -> f32 {
+    if !view.plane_depth {
+        return 1.0;
+    }
+    let den = n_cam.dot(ray);
     if den.abs() < 1e-6 {
         return 1.0;
     }
