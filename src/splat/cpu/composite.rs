@@ -76,7 +76,7 @@ pub(super) struct Contrib {
     pub gauss: f32,
 }
 
-/// The pixels of tile `(tx, ty)` that lie inside the image, as (x, y, index in the tile).
+/// The pixels (x, y) of tile `(tx, ty)` that lie inside the image, row by row.
 fn tile_pixels(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (u32, u32)> {
     let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
     let (x1, y1) = (
@@ -128,7 +128,7 @@ impl RowSpans {
                 let base = s.xy.x - 0.5 - x0 as f32;
                 let lo = base + (-bb - root) / a - 0.01;
                 let hi = base + (-bb + root) / a + 0.01;
-                if hi < 0.0 || lo > (cols - 1) as f32 || !(lo <= hi) {
+                if hi < 0.0 || lo > (cols - 1) as f32 || lo > hi || lo.is_nan() || hi.is_nan() {
                     continue;
                 }
                 self.spans.push(RowSpan {
