@@ -291,11 +291,20 @@ fn cpu_and_gpu_rasterizers_agree() {
     };
     assert_close("rgb", &keep(&ci.rgb, 3), &keep(&gi.rgb, 3), 0.0, 1e-4);
     assert_close("alpha", &keep(&ci.alpha, 1), &keep(&gi.alpha, 1), 0.0, 1e-4);
-    assert_close("normal", &keep(&ci.normal, 3), &keep(&gi.normal, 3), 0.0, 1e-4);
+    assert_close(
+        "normal",
+        &keep(&ci.normal, 3),
+        &keep(&gi.normal, 3),
+        0.0,
+        1e-4,
+    );
     let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
     assert_close_vec("grad means", &g3(&cg.means), &g3(&gg.means), 3, 1e-3, 1e-6);
     assert_close_vec("grad sh", &f64s(&cg.sh), &f64s(&gg.sh), 27, 1e-3, 1e-6);
-    assert_eq!(cg.densify_count, gg.densify_count, "views that saw each Gaussian");
+    assert_eq!(
+        cg.densify_count, gg.densify_count,
+        "views that saw each Gaussian"
+    );
 }
 
 #[test]

@@ -8,8 +8,8 @@ mod raster_common;
 
 use raster_common::*;
 use topogs::splat::{
-    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGrads, NormalMode, Rasterizer,
-    RenderImages, RenderOptions, SH_C0,
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGrads, NormalMode, Rasterizer, RenderImages,
+    RenderOptions, SH_C0,
 };
 
 fn opts() -> RenderOptions {

@@ -150,7 +150,10 @@ fn the_cpu_backend_heap_does_not_grow_per_training_step() {
         memory::mib(start.resident),
         memory::mib(end.resident)
     );
-    assert_eq!(end.gpu_buffers, 0, "the CPU backend counts no device buffers");
+    assert_eq!(
+        end.gpu_buffers, 0,
+        "the CPU backend counts no device buffers"
+    );
     if let Some(g) = growth {
         assert!(
             g < 16.0 * 1024.0,

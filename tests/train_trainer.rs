@@ -365,7 +365,10 @@ fn the_cpu_backend_trains_as_the_gpu_backend() {
         .zip(&g_cpu.means)
         .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
         .fold(0.0f32, f32::max);
-    assert!(max_move < 1e-3, "a mean differs by {max_move} m between the backends");
+    assert!(
+        max_move < 1e-3,
+        "a mean differs by {max_move} m between the backends"
+    );
     for (a, b) in planes_gpu.iter().zip(&planes_cpu) {
         assert!(
             (a.plane.d - b.plane.d).abs() < 1e-4 && a.plane.normal.dot(b.plane.normal) > 1.0 - 1e-8,
@@ -392,6 +395,8 @@ fn auto_picks_the_cpu_backend_on_a_cpu_adapter_and_without_one() {
     assert_eq!(t.backend_kind(), "cpu");
     let mut c = config(2);
     c.device = Device::Gpu;
-    let e = Trainer::new(None, &ds, &init, c).err().expect("no GPU for --device gpu");
+    let e = Trainer::new(None, &ds, &init, c)
+        .err()
+        .expect("no GPU for --device gpu");
     assert!(e.to_string().contains("--device gpu"), "{e}");
 }

@@ -24,7 +24,7 @@ pub(super) enum ViewportRaster {
     /// The wgpu rasterizer, with the Gaussians it last uploaded (generation, by plane).
     Gpu {
         raster: Box<Rasterizer>,
-        uploaded: Option<(u64, bool, GaussianBuffers)>,
+        uploaded: Box<Option<(u64, bool, GaussianBuffers)>>,
     },
     /// The CPU rasterizer on the host Gaussians; its image is uploaded for the blit.
     Cpu(Box<CpuRasterizer>),
@@ -45,7 +45,7 @@ impl ViewportRaster {
         }
         ViewportRaster::Gpu {
             raster: Box::new(raster),
-            uploaded: None,
+            uploaded: Box::new(None),
         }
     }
 }
@@ -155,6 +155,7 @@ pub(super) fn upload_and_render(
             });
         }
     };
+    let uploaded = &mut **uploaded;
     let fresh = uploaded
         .as_ref()
         .is_none_or(|(g, p, _)| *g != scene.generation || *p != by_plane);

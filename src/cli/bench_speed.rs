@@ -176,7 +176,17 @@ fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyho
             ));
             continue;
         }
-        measure_backend(&scene, &dataset, &init, ctx.clone(), device, args, px, lines, &mut cpu_it_s)?;
+        measure_backend(
+            &scene,
+            &dataset,
+            &init,
+            ctx.clone(),
+            device,
+            args,
+            px,
+            lines,
+            &mut cpu_it_s,
+        )?;
     }
     viewport_frame(&scene, &dataset, &init, ctx.as_ref(), lines)?;
     Ok(())
@@ -257,8 +267,8 @@ fn viewport_frame(
     ctx: Option<&GpuContext>,
     lines: &mut Vec<String>,
 ) -> anyhow::Result<()> {
-    let g = crate::train::anchored_gaussians(dataset, init, &TrainConfig::default().anchor)
-        .gaussians;
+    let g =
+        crate::train::anchored_gaussians(dataset, init, &TrainConfig::default().anchor).gaussians;
     let cam0 = dataset.views[0].camera;
     let k0 = cam0.intrinsics;
     let s = 1000.0 / k0.width as f64;

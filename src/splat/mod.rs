@@ -38,10 +38,10 @@ mod slicing;
 mod sort;
 mod timing;
 
+pub use cpu::{CpuOutput, CpuRasterizer};
 pub use gaussians::{
     sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
 };
-pub use cpu::{CpuOutput, CpuRasterizer};
 pub use rasterizer::{Rasterizer, RenderImages, RenderOutput};
 pub use timing::StageTimes;
 

@@ -47,7 +47,11 @@ impl RenderOutput {
             0,
             (4 * IMAGE_CHANNELS * p) as u64,
         )?);
-        Ok(RenderImages::from_interleaved(self.width, self.height, &raw))
+        Ok(RenderImages::from_interleaved(
+            self.width,
+            self.height,
+            &raw,
+        ))
     }
 }
 

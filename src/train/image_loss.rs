@@ -9,8 +9,8 @@ use rayon::prelude::*;
 
 pub(super) const WINDOW: usize = 11;
 const SIGMA: f32 = 1.5;
-pub(super) const C1: f32 = 0.01 * 0.01;
-pub(super) const C2: f32 = 0.03 * 0.03;
+const C1: f32 = 0.01 * 0.01;
+const C2: f32 = 0.03 * 0.03;
 
 pub(super) fn window() -> [f32; WINDOW] {
     let mut w = [0.0; WINDOW];
@@ -53,6 +53,34 @@ fn blur(src: &[f32], w: usize, h: usize, k: &[f32; WINDOW]) -> Vec<f32> {
         }
     });
     out
+}
+
+/// SSIM at a pixel from its window's means, second moments and cross moment, and the maps
+/// whose blurs give its gradient (G_mu, G_xx, G_xy), scaled by the pixel's weight `m` (which
+/// scales its SSIM's gradient maps before their blur).
+#[inline(always)]
+pub(super) fn ssim_at(
+    ux: f32,
+    uy: f32,
+    exx: f32,
+    eyy: f32,
+    exy: f32,
+    m: f32,
+) -> (f32, f32, f32, f32) {
+    let sxx = exx - ux * ux;
+    let syy = eyy - uy * uy;
+    let sxy = exy - ux * uy;
+    let a1 = 2.0 * ux * uy + C1;
+    let a2 = 2.0 * sxy + C2;
+    let b1 = ux * ux + uy * uy + C1;
+    let b2 = sxx + syy + C2;
+    let s = a1 * a2 / (b1 * b2);
+    (
+        s,
+        m * s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2),
+        m * -s / b2,
+        m * 2.0 * s / a2,
+    )
 }
 
 /// Value of L_rgb and its terms.
@@ -121,21 +149,10 @@ pub fn rgb_loss_weighted(
         let mut g_xx = vec![0.0; w * h];
         let mut g_xy = vec![0.0; w * h];
         for p in 0..w * h {
-            let (ux, uy) = (mx[p], my[p]);
-            let sxx = exx[p] - ux * ux;
-            let syy = eyy[p] - uy * uy;
-            let sxy = exy[p] - ux * uy;
-            let a1 = 2.0 * ux * uy + C1;
-            let a2 = 2.0 * sxy + C2;
-            let b1 = ux * ux + uy * uy + C1;
-            let b2 = sxx + syy + C2;
-            let s = a1 * a2 / (b1 * b2);
             let mp = m(p);
+            let (s, gm, gx, gy) = ssim_at(mx[p], my[p], exx[p], eyy[p], exy[p], mp);
             ssim_sum += (mp * s) as f64;
-            // The pixel's weight scales its SSIM's gradient maps before their blur.
-            g_mu[p] = mp * s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2);
-            g_xx[p] = mp * -s / b2;
-            g_xy[p] = mp * 2.0 * s / a2;
+            (g_mu[p], g_xx[p], g_xy[p]) = (gm, gx, gy);
         }
         if grad.is_some() {
             let (bm, bxx, bxy) = (

@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use super::image_loss::{window, RgbLoss, C1, C2, WINDOW};
+use super::image_loss::{ssim_at, window, RgbLoss, WINDOW};
 use crate::splat::IMAGE_CHANNELS;
 
 /// Scratch maps of one channel (each W*H), kept between calls.
@@ -142,24 +142,11 @@ impl CpuRgbLoss {
                     let (mut l, mut s_sum) = (0.0f64, 0.0f64);
                     for i in 0..w {
                         let p = row * w + i;
-                        let (ux, uy) = (mx[p], my[p]);
-                        let sxx = exx[p] - ux * ux;
-                        let syy = eyy[p] - uy * uy;
-                        let sxy = exy[p] - ux * uy;
-                        let a1 = 2.0 * ux * uy + C1;
-                        let a2 = 2.0 * sxy + C2;
-                        let b1 = ux * ux + uy * uy + C1;
-                        let b2 = sxx + syy + C2;
-                        let s = a1 * a2 / (b1 * b2);
                         let mp = m(p);
+                        let (s, g_m, g_x, g_y) = ssim_at(mx[p], my[p], exx[p], eyy[p], exy[p], mp);
                         s_sum += (mp * s) as f64;
                         l += (mp * (xs[p] - ys[p]).abs()) as f64;
-                        // The pixel's weight scales its SSIM's gradient maps before their blur.
-                        gm[i] = mp
-                            * s
-                            * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2);
-                        gx[i] = mp * -s / b2;
-                        gy[i] = mp * 2.0 * s / a2;
+                        (gm[i], gx[i], gy[i]) = (g_m, g_x, g_y);
                     }
                     (l, s_sum)
                 })

@@ -27,8 +27,8 @@ pub mod trainer;
 mod update;
 
 pub use anchor::{anchored_gaussians, AnchorParams, Anchored};
-pub use checkpoint::{checkpoint_info, validate_checkpoint, CheckpointInfo};
 pub use backend::is_cpu_adapter;
+pub use checkpoint::{checkpoint_info, validate_checkpoint, CheckpointInfo};
 pub use config::{Device, LossDevice, TrainConfig};
 pub use inspect::{HeldoutPsnr, PlaneMotion};
 pub use planes::{plane_params, PlaneState};

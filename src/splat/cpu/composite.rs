@@ -201,10 +201,7 @@ pub(super) fn forward_tile(
             normal += wgt * s.normal;
             t = next_t;
             end = j as u32 + 1;
-            contribs.push(Contrib {
-                j: j as u32,
-                gauss,
-            });
+            contribs.push(Contrib { j: j as u32, gauss });
         }
         let i = (py - band_y0) as usize * w + px as usize;
         let a = 1.0 - t;

@@ -216,7 +216,10 @@ impl CpuRasterizer {
 
     /// The tiles' splats in `isect` order, copied into `out`.
     fn gather(&self, tile: usize, out: &mut Vec<TileSplat>) {
-        let (a, b) = (self.tile_start[tile] as usize, self.tile_start[tile + 1] as usize);
+        let (a, b) = (
+            self.tile_start[tile] as usize,
+            self.tile_start[tile + 1] as usize,
+        );
         out.clear();
         out.extend(
             self.isect[a..b]
@@ -322,13 +325,7 @@ impl CpuRasterizer {
                 );
                 let ids = &this.isect[this.tile_start[t] as usize..this.tile_start[t + 1] as usize];
                 for (&id, tg) in ids.iter().zip(&wk.tile_grads) {
-                    let s = &mut wk.sum[id as usize];
-                    s.xy += tg.xy;
-                    s.conic += tg.conic;
-                    s.opacity += tg.opacity;
-                    s.color += tg.color;
-                    s.depth += tg.depth;
-                    s.normal += tg.normal;
+                    wk.sum[id as usize] += *tg;
                 }
             }
         });
@@ -347,12 +344,7 @@ impl CpuRasterizer {
                 let base = c * 4096;
                 for wk in workers {
                     for (o, s) in out.iter_mut().zip(&wk.sum[base..]) {
-                        o.xy += s.xy;
-                        o.conic += s.conic;
-                        o.opacity += s.opacity;
-                        o.color += s.color;
-                        o.depth += s.depth;
-                        o.normal += s.normal;
+                        *o += *s;
                     }
                 }
             });

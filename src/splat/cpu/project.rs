@@ -182,14 +182,7 @@ fn sh_basis_grad(d: Vec3, k: usize) -> Vec3 {
         9 => -0.590_043_6 * Vec3::new(6.0 * x * y, 3.0 * xx - 3.0 * yy, 0.0),
         10 => 2.890_611_4 * Vec3::new(y * z, x * z, x * y),
         11 => -0.457_045_8 * Vec3::new(-2.0 * x * y, 4.0 * zz - xx - 3.0 * yy, 8.0 * y * z),
-        12 => {
-            0.373_176_33
-                * Vec3::new(
-                    -6.0 * x * z,
-                    -6.0 * y * z,
-                    6.0 * zz - 3.0 * xx - 3.0 * yy,
-                )
-        }
+        12 => 0.373_176_33 * Vec3::new(-6.0 * x * z, -6.0 * y * z, 6.0 * zz - 3.0 * xx - 3.0 * yy),
         13 => -0.457_045_8 * Vec3::new(4.0 * zz - 3.0 * xx - yy, -2.0 * x * y, 8.0 * x * z),
         14 => 1.445_305_7 * Vec3::new(2.0 * x * z, -2.0 * y * z, xx - yy),
         15 => -0.590_043_6 * Vec3::new(3.0 * xx - 3.0 * yy, -6.0 * x * y, 0.0),
@@ -226,7 +219,11 @@ fn not_finite(v: f32) -> bool {
 /// Projects one Gaussian; `None` when it is culled (non-finite or degenerate input, outside
 /// the depth range, alpha under 1/255 everywhere, or off the image).
 pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
-    let s = Vec3::new(p.log_scale.x.exp(), p.log_scale.y.exp(), p.log_scale.z.exp());
+    let s = Vec3::new(
+        p.log_scale.x.exp(),
+        p.log_scale.y.exp(),
+        p.log_scale.z.exp(),
+    );
     let opacity = sigmoid(p.logit_opacity);
     let qq = p.quat.dot(p.quat);
     let mut bad = not_finite(qq) || qq < 1e-20 || not_finite(opacity);
@@ -250,10 +247,7 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     let c01 = j1.dot(sigma_c * j0);
     let det = (c00 * c11 - c01 * c01).max(1e-10);
     let rz = 1.0 / t.z;
-    let xy = Vec2::new(
-        view.fx * t.x * rz + view.cx,
-        view.fy * t.y * rz + view.cy,
-    );
+    let xy = Vec2::new(view.fx * t.x * rz + view.cx, view.fy * t.y * rz + view.cy);
     // Past k sigmas alpha is under ALPHA_MIN and the compositor skips the splat (gsplat's
     // 3.33 is k at opacity 1).
     let k = 3.33f32.min((2.0 * (opacity / ALPHA_MIN).max(1.0).ln()).sqrt());
@@ -336,6 +330,17 @@ pub(super) struct Grad2d {
     pub normal: Vec3,
 }
 
+impl std::ops::AddAssign for Grad2d {
+    fn add_assign(&mut self, o: Grad2d) {
+        self.xy += o.xy;
+        self.conic += o.conic;
+        self.opacity += o.opacity;
+        self.color += o.color;
+        self.depth += o.depth;
+        self.normal += o.normal;
+    }
+}
+
 /// One Gaussian's parameter gradients.
 pub(super) struct ParamGrads<'a> {
     pub mean: &'a mut [f32; 3],
@@ -349,7 +354,11 @@ pub(super) struct ParamGrads<'a> {
 /// The chain rule from `g` (summed over the view's pixels) to the parameters of a visible
 /// Gaussian, written (not added) into `out`.
 pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, out: ParamGrads) {
-    let s = Vec3::new(p.log_scale.x.exp(), p.log_scale.y.exp(), p.log_scale.z.exp());
+    let s = Vec3::new(
+        p.log_scale.x.exp(),
+        p.log_scale.y.exp(),
+        p.log_scale.z.exp(),
+    );
     let qlen = p.quat.length();
     let qn = p.quat / qlen;
     let r = quat_to_rotmat(qn);
@@ -473,9 +482,18 @@ pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, 
     let v22 = v_r.z_axis.z;
     let v_qn = Vec4::new(
         2.0 * (-z * v01 + y * v02 + z * v10 - x * v12 - y * v20 + x * v21),
-        -4.0 * x * (v11 + v22) + 2.0 * y * (v01 + v10) + 2.0 * z * (v02 + v20) + 2.0 * w * (v21 - v12),
-        -4.0 * y * (v00 + v22) + 2.0 * x * (v01 + v10) + 2.0 * w * (v02 - v20) + 2.0 * z * (v12 + v21),
-        -4.0 * z * (v00 + v11) + 2.0 * w * (v10 - v01) + 2.0 * x * (v02 + v20) + 2.0 * y * (v12 + v21),
+        -4.0 * x * (v11 + v22)
+            + 2.0 * y * (v01 + v10)
+            + 2.0 * z * (v02 + v20)
+            + 2.0 * w * (v21 - v12),
+        -4.0 * y * (v00 + v22)
+            + 2.0 * x * (v01 + v10)
+            + 2.0 * w * (v02 - v20)
+            + 2.0 * z * (v12 + v21),
+        -4.0 * z * (v00 + v11)
+            + 2.0 * w * (v10 - v01)
+            + 2.0 * x * (v02 + v20)
+            + 2.0 * y * (v12 + v21),
     );
     *out.quat = ((v_qn - qn * qn.dot(v_qn)) / qlen).to_array();
 }
