@@ -206,6 +206,10 @@ impl Project {
         for f in ALL_FILES {
             let _ = std::fs::remove_file(dir.join(f));
         }
+        // A save killed while writing the manifest leaves its temporary file beside it.
+        for stale in stale_manifest_temps(dir) {
+            let _ = std::fs::remove_file(dir.join(stale));
+        }
         Ok(())
     }
 
@@ -343,6 +347,19 @@ fn existing_generations(dir: &Path) -> Result<Vec<String>, ProjectError> {
     Ok(out)
 }
 
+/// Temporary manifests (`.project.json.PID.tmp`) that killed saves left behind.
+fn stale_manifest_temps(dir: &Path) -> Vec<String> {
+    let prefix = format!(".{PROJECT_FILE}.");
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix) && n.ends_with(".tmp"))
+        .collect()
+}
+
 /// The rename of a folder into `dir` is durable only once `dir`'s entry is.
 fn sync_dir(dir: &Path) {
     if let Ok(d) = std::fs::File::open(dir) {
@@ -424,6 +441,19 @@ mod tests {
         let gens = existing_generations(dir.path()).unwrap();
         assert_eq!(gens.len(), 1, "{gens:?}");
         assert!(!generation(dir.path()).join(CHECKPOINT_FILE).exists());
+        assert_eq!(Project::load(dir.path()).unwrap(), p);
+    }
+
+    #[test]
+    fn a_save_removes_the_temporary_manifest_a_killed_save_left() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = project(2);
+        p.save(dir.path()).unwrap();
+        let stale = dir.path().join(format!(".{PROJECT_FILE}.4242.tmp"));
+        std::fs::write(&stale, b"{\"version\": 2, \"dat").unwrap();
+        p.save(dir.path()).unwrap();
+        assert!(!stale.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
         assert_eq!(Project::load(dir.path()).unwrap(), p);
     }
 

@@ -112,6 +112,10 @@ fn a_save_killed_at_random_points_leaves_the_old_or_the_new_project() {
     assert_eq!(olds + news, KILLS);
     // A save after the kills cleans up whatever they left: one generation and the manifest.
     new.save(&project).unwrap();
-    assert_eq!(std::fs::read_dir(&project).unwrap().count(), 2);
+    let left: Vec<_> = std::fs::read_dir(&project)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 2, "left after a clean save: {left:?}");
     assert_eq!(Project::load(&project).unwrap(), new);
 }
