@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 use glam::{DVec2, DVec3};
 
-use crate::init::adjacency::{aggregate, boundary_pixels, find_corners, fit_line};
+use crate::init::topology::adjacency::{aggregate, boundary_pixels, find_corners, fit_line};
 use crate::init::{AdjacencyObservation, Line2};
 use crate::init::{GlobalPlane, InitParams, InitResult, Region, RegionRef, ViewInit};
 use crate::model::geometry::{pixel_centre_at, pixel_centre_of, LineImage, Plane};

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use crate::init::gt_report::{evaluate, GtCriteria};
+use crate::init::report::gt_report::{evaluate, GtCriteria};
 use crate::init::{self, InitParams, InitStage};
 use crate::io;
 use crate::scene::Dataset;
@@ -81,7 +81,7 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
         if vi.skipped.is_some() {
             continue;
         }
-        let overlay = init::overlay::render(&view.image, vi);
+        let overlay = init::report::overlay::render(&view.image, vi);
         let path = args.out.join("overlays").join(format!("{}.png", vi.name));
         io::write_rgb8_png(&path, vi.width, vi.height, overlay.as_raw())?;
         let labels: Vec<u16> = vi
@@ -107,7 +107,7 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
         result.planes.len(),
         result.adjacencies.len(),
     );
-    let quality = init::quality::measure(&result, &dataset);
+    let quality = init::report::quality::measure(&result, &dataset);
     println!("{quality}");
     io::write_json_atomic(&args.out.join("quality.json"), &quality)?;
     if let Some(gt) = &dataset.gt {

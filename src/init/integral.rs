@@ -5,7 +5,7 @@
 
 use glam::{DMat3, DVec3};
 
-use super::plane_fit::Moments;
+use crate::init::planes::plane_fit::Moments;
 use crate::model::geometry::pixel_centre_at;
 use crate::scene::Camera;
 

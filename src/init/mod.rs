@@ -1,27 +1,41 @@
 //! Geometry and topology initialization (paper section 3.1): from a dataset with depth (and
 //! optionally normal and mask) priors to per-view planar regions, global world-space planes
 //! and the 2D adjacency graph with its corners, as an `InitResult` (see `result` for what each
-//! later stage reads from it). Stages, one file each: `segment` (masks or `felzenszwalb`, then
-//! `meanshift` on normals, components), `plane_fit` (Eq. 1, RANSAC), `associate` (cross-view
-//! identity, depth scale, refit), `adjacency` (B_ij, lines, corners), `overlay` (pictures),
-//! `gt_report` (checks against synthetic ground truth). This module only sequences them.
+//! later stage reads from it). This module only sequences the stages.
+//!
+//! **Which path a view takes** (`segment::uses_cells`): a view with a mask prior (SAM-like
+//! instance masks, as the paper assumes) goes through `masks`: each mask is split by
+//! mean shift on its normals (the paper's hierarchical segmentation; normals estimated from
+//! depth where the view has none). A view without masks, as a depth sensor's frames come, goes
+//! through `sensor`: planar cells of the depth merged and flooded pixel by pixel (after PEAC),
+//! which needs no normals and follows the sensor's noise model; `InitParams::segmentation =
+//! felzenszwalb` sends such views through the `masks` path instead, with graph-segmented
+//! stand-in masks. Both paths hand `segment` a label image; from there every view goes
+//! through the same shared stages:
+//! - `segment`: the choice above, then connected components that never cross a depth jump;
+//! - `planes`: `plane_fit` (Eq. 1, RANSAC), `associate` (cross-view identity, depth scale,
+//!   refit), `depth_field` (a smooth per-view correction of monocular depth);
+//! - `topology`: `adjacency` (B_ij, the lines l_ij, corners);
+//! - `report`: `quality` (how well the planes explain the input), `gt_report` (against
+//!   synthetic ground truth), `overlay` (pictures for people).
+//!
+//! `params` holds every threshold, `integral` and `unionfind` are helpers the paths share.
 
-pub mod adjacency;
-pub mod associate;
-pub mod cells;
-pub mod depth_field;
-pub mod felzenszwalb;
-pub mod gt_report;
 mod integral;
-pub mod meanshift;
-pub mod normals;
-pub mod overlay;
+pub mod masks;
 pub mod params;
-pub mod plane_fit;
-pub mod quality;
+pub mod planes;
+pub mod report;
 pub mod result;
 pub mod segment;
+pub mod sensor;
+pub mod topology;
 mod unionfind;
+
+// The stages by name, as `run` sequences them.
+use masks::normals;
+use planes::{associate, depth_field, plane_fit};
+use topology::adjacency;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 

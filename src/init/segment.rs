@@ -6,11 +6,11 @@
 
 use glam::DVec3;
 
-use super::cells;
-use super::felzenszwalb;
-use super::meanshift::{mean_shift_modes, nearest_mode};
-use super::params::{DepthNoise, InitParams, SegmentationMethod};
 use super::ViewInput;
+use crate::init::masks::felzenszwalb;
+use crate::init::masks::meanshift::{mean_shift_modes, nearest_mode};
+use crate::init::params::{DepthNoise, InitParams, SegmentationMethod};
+use crate::init::sensor::cells;
 
 /// Planar-region candidates of one view: `labels[pixel]` is the region index or -1.
 #[derive(Clone, Debug, Default)]

@@ -21,7 +21,7 @@ pub struct AnchorParams {
     /// plane's pixels, L_topo and plane control never see them.
     pub free_stride_px: u32,
     /// Free Gaussians are made only when the planes cover less than this share of the pixels
-    /// with depth (`init::quality`, median over the views; above 1: always). Measured over
+    /// with depth (`init::report::quality`, median over the views; above 1: always). Measured over
     /// 300 iterations on the SUN3D study room (5 real 640x480 frames, planes on 86% of the
     /// depth pixels, held-out frame 0): without free Gaussians the held-out PSNR is 18.35 dB
     /// on all pixels and 19.39 dB on the plane pixels (15.85 dB off them); with them at stride
@@ -80,7 +80,7 @@ impl AnchorParams {
         if self.free_stride_px == 0 || self.free_below_coverage > 1.0 {
             return self.free_stride_px;
         }
-        let coverage = crate::init::quality::measure(init, dataset).median_coverage;
+        let coverage = crate::init::report::quality::measure(init, dataset).median_coverage;
         if coverage < self.free_below_coverage {
             self.free_stride_px
         } else {

@@ -19,7 +19,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::InitResult;
+use crate::init::InitResult;
 use crate::scene::GroundTruth;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -10,9 +10,9 @@
 
 use glam::DVec3;
 
-use super::params::InitParams;
-use super::plane_fit::Moments;
-use super::unionfind::UnionFind;
+use crate::init::params::InitParams;
+use crate::init::planes::plane_fit::Moments;
+use crate::init::unionfind::UnionFind;
 use crate::model::geometry::Plane;
 use crate::scene::Camera;
 

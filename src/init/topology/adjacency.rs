@@ -9,11 +9,11 @@ use std::collections::BTreeMap;
 
 use glam::DVec2;
 
-use super::params::{DepthNoise, InitParams};
-use super::result::{
+use crate::init::params::{DepthNoise, InitParams};
+use crate::init::result::{
     Adjacency, AdjacencyObservation, Corner, CornerEnd, Line2, ObservationRef, ViewInit,
 };
-use super::unionfind::UnionFind;
+use crate::init::unionfind::UnionFind;
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 

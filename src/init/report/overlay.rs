@@ -6,7 +6,7 @@
 use glam::DVec2;
 use image::{Rgb, RgbImage};
 
-use super::ViewInit;
+use crate::init::ViewInit;
 
 const WHITE: Rgb<u8> = Rgb([255, 255, 255]);
 const RED: Rgb<u8> = Rgb([255, 40, 40]);

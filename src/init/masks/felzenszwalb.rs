@@ -4,10 +4,10 @@
 //! masks, so that any posed RGB-D dataset initializes; `segment` subdivides its output by
 //! normals exactly as it does masks.
 
-use super::params::InitParams;
-use super::segment::valid;
-use super::unionfind::UnionFind;
-use super::ViewInput;
+use crate::init::params::InitParams;
+use crate::init::segment::valid;
+use crate::init::unionfind::UnionFind;
+use crate::init::ViewInput;
 
 /// Coarse segment per pixel, numbered from 1 (-1 where priors are missing).
 pub fn segment(input: &ViewInput, params: &InitParams) -> Vec<i32> {

@@ -10,8 +10,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::integral::view_table;
-use super::params::DepthNoise;
+use crate::init::integral::view_table;
+use crate::init::params::DepthNoise;
 use crate::scene::Camera;
 
 const MIN_HALF_PX: usize = 2;

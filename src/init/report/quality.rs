@@ -6,7 +6,7 @@ use glam::DVec2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::InitResult;
+use crate::init::InitResult;
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Dataset;
 

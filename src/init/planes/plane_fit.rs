@@ -8,7 +8,7 @@ use glam::{DMat3, DVec3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::params::{DepthNoise, InitParams};
+use crate::init::params::{DepthNoise, InitParams};
 use crate::model::geometry::{pixel_centre, Plane};
 use crate::scene::Camera;
 
