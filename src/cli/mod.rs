@@ -62,6 +62,7 @@ pub enum Command {
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    quiet_wayland_probe();
     let result = match cli.command {
         None => gui::run(gui::GuiArgs::default()),
         Some(Command::Gui(a)) => gui::run(a),
@@ -83,6 +84,24 @@ pub fn main() -> ExitCode {
             eprintln!("error: {}", chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Mesa's Vulkan drivers probe Wayland when wgpu opens an instance, and libwayland prints
+/// `error: XDG_RUNTIME_DIR is invalid or not set in the environment.` (twice) when that
+/// variable is missing, as on a headless server, although nothing here needs a Wayland
+/// display. Without a Wayland session (no `WAYLAND_DISPLAY`), pointing the variable at the
+/// temporary folder only silences that probe; with one, the environment is left alone.
+fn quiet_wayland_probe() {
+    if std::env::var_os("WAYLAND_DISPLAY").is_some() {
+        return;
+    }
+    let valid =
+        std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_absolute());
+    if !valid {
+        // Called first thing in main, before any thread exists that could read the
+        // environment concurrently.
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
 }
 

@@ -134,7 +134,8 @@ pub(super) fn trainer(
 pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result<TrainRun> {
     let config = t.config().clone();
     let t1 = Instant::now();
-    let bar = crate::progress::bar(config.iters as u64, label);
+    let progress = crate::progress::bar(config.iters as u64, label);
+    let bar = progress.bar();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
             .expect("static template")
@@ -143,7 +144,7 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
     let mut stage_seconds = [0.0; 2];
     let mut parts = StepTimings::default();
     let mut last = None;
-    let quiet_log = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let log = crate::progress::LogLines::detect(config.iters as u64);
     while !t.done() {
         let s0 = Instant::now();
         let s = t.step()?;
@@ -165,24 +166,20 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
             s.gaussians,
             (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
         ));
-        // The bar is hidden off a terminal; long runs still say where they are in a log, with
-        // the resident memory (step 500 too: the leak check compares it with the end).
-        let tenth = (config.iters / 10).max(1);
-        let logged = (s.iteration + 1).is_multiple_of(tenth) || s.iteration + 1 == 500;
-        if !quiet_log && config.iters >= 100 && logged {
-            eprintln!(
-                "{label}: {}/{} stage {} rgb {:.4} geo {:.4} topo {:.2} | {} G | {:.2} it/s | \
-                 {} MiB resident",
-                s.iteration + 1,
-                config.iters,
+        // The bar is hidden off a terminal; a log still hears where the run is, with the
+        // resident memory (step 500 too: the leak check compares it with the end).
+        let done = s.iteration as u64 + 1;
+        if log.due(done) || (log.enabled() && done == 500) {
+            log.line(&format!(
+                "{label}: stage {} rgb {:.4} geo {:.4} topo {:.2} | {} G | {} MiB resident | {}",
                 s.stage,
                 s.losses.rgb,
                 s.losses.geo,
                 s.losses.topo,
                 s.gaussians,
-                (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64(),
-                mib(memory::process_memory().0)
-            );
+                mib(memory::process_memory().0),
+                log.counts(done).replacen("/s", " it/s", 1),
+            ));
         }
         last = Some(s);
     }
@@ -233,7 +230,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     io::write_json_atomic(&a.out.join("init.json"), &init.summary())?;
     let t_init = t0.elapsed().as_secs_f64();
-    let quality = init::quality::measure(&init, &ds);
+    let quality = init::report::quality::measure(&init, &ds);
     println!(
         "init: {} planes, {} adjacencies; {quality}",
         init.planes.len(),
