@@ -3,7 +3,8 @@
 //! folder opens as a project equal to the previous save or to the new one, never a mix. The
 //! kill points are drawn from the save's own span, timed from the "saving the project" line.
 
-mod common;
+#[path = "it/support/mod.rs"]
+mod support;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -17,9 +18,8 @@ use topogs::scene::synthetic;
 const KILLS: usize = 20;
 
 fn init_command(data: &Path, project: &Path, out: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_topogs"));
-    c.args(["init", data.to_str().unwrap(), "--no-masks"])
-        .args(["--out", out.to_str().unwrap()])
+    let mut c = support::topogs(["init", data.to_str().unwrap(), "--no-masks"]);
+    c.args(["--out", out.to_str().unwrap()])
         .args(["--project", project.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::null());
@@ -60,7 +60,7 @@ fn run(mut c: Command, delay: Option<Duration>) -> Duration {
 fn a_save_killed_at_random_points_leaves_the_old_or_the_new_project() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    synthetic::generate(&common::small_spec("demo_room", 4, 160, 120))
+    synthetic::generate(&support::small_spec("demo_room", 4, 160, 120))
         .unwrap()
         .save(&data)
         .unwrap();

@@ -5,7 +5,8 @@
 //! gone with the parameters in storage). The resident-memory trend over hundreds of steps is
 //! printed by `topogs bench --speed --steps N`.
 
-mod common;
+#[path = "it/support/mod.rs"]
+mod support;
 
 use topogs::gpu::{read_buffer, GpuContext, GpuOptions, ReadBack};
 use topogs::init::{self, InitParams};
@@ -22,8 +23,8 @@ fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
     let ctx = ctx();
     let a: Vec<f32> = (0..1000).map(|i| i as f32 * 0.5).collect();
     let b: Vec<f32> = (0..37).map(|i| -(i as f32)).collect();
-    let ba = common::storage_buffer(&ctx, &a);
-    let bb = common::storage_buffer(&ctx, &b);
+    let ba = support::storage_buffer(&ctx, &a);
+    let bb = support::storage_buffer(&ctx, &b);
     let mut rb = ReadBack::new("test read-back");
     // Odd sizes and an offset: the ranges are packed at 8-byte steps inside one staging buffer.
     let got = rb
@@ -56,7 +57,7 @@ fn train_steps(
     steps: usize,
 ) -> (Option<f64>, memory::MemorySample, memory::MemorySample) {
     let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
-    let spec = common::small_spec("demo_room", 3, 96, 72);
+    let spec = support::small_spec("demo_room", 3, 96, 72);
     let ds = synthetic::generate(&spec).unwrap();
     let init = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
     // A long schedule: its first densification (5% in) is past the steps run here.

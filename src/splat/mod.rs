@@ -2,7 +2,7 @@
 //! forward rendering of RGB (SH degree 0 to 3), expected depth, world normal and alpha, and
 //! the backward pass to every Gaussian parameter, on wgpu compute shaders; and the 3DGS PLY
 //! format. `CpuRasterizer` (`cpu`) implements the same rules natively on the CPU, for
-//! machines whose only adapter is a CPU one. The f64 CPU reference it is tested against lives in `tests/raster_common/reference.rs`.
+//! machines whose only adapter is a CPU one. The f64 CPU reference it is tested against lives in `tests/it/support/raster/reference.rs`.
 //! It does not own losses, optimizers or the viewport's presentation.
 //!
 //! # Using it from a trainer or a viewport

@@ -1,0 +1,6 @@
+//! Integration tests of the assemble area.
+
+mod decisions;
+mod exact;
+mod gaps;
+mod noisy;

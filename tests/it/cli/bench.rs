@@ -1,0 +1,88 @@
+//! `topogs bench` runs the pipeline on a scene (a few training iterations, to stay small on
+//! CI) and prints both of the paper's tables with a row per variant, the seconds per stage,
+//! and writes the same metrics as JSON.
+
+use crate::support;
+
+#[test]
+fn bench_prints_both_tables_and_writes_the_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench.json");
+    let stdout = support::stdout_of(
+        support::topogs(["bench", "demo_room", "--iters", "3", "--ablate"])
+            .args(["--out", out.to_str().unwrap()]),
+    );
+    assert!(
+        stdout.contains("Table 1") && stdout.contains("Table 2"),
+        "{stdout}"
+    );
+    for truth in ["observed truth", "all of the truth"] {
+        assert!(
+            stdout.contains(&format!("Table 2, {truth}")),
+            "{truth}: {stdout}"
+        );
+    }
+    for row in ["init", "ours", "w/o Topo", "w/o Geom"] {
+        let label = format!("demo_room / {row}");
+        // Once in each table of each truth (observed, all) and once in the seconds.
+        assert_eq!(stdout.matches(&label).count(), 5, "{label}: {stdout}");
+    }
+    assert!(stdout.contains("it/s"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(v["demo_room"]["w/o Geom"]["observed"]["chamfer_cm"].is_f64());
+    assert_eq!(v["demo_room"]["ours"]["observed"]["truth"], "observed");
+    assert_eq!(v["demo_room"]["ours"]["all"]["truth"], "all");
+    // Fewer GT elements to find when only the observed ones count.
+    let gt_edges = |t: &str| v["demo_room"]["init"][t]["topology"]["0.1"]["edges"]["gt"].as_u64();
+    assert!(gt_edges("observed").unwrap() < gt_edges("all").unwrap());
+    let m = &v["demo_room"]["init"]["observed"];
+    let cd = m["chamfer_cm"].as_f64().unwrap();
+    // The initial planes of the demo room are centimetres off, not metres.
+    assert!(cd > 0.0 && cd < 10.0, "chamfer {cd} cm");
+    assert!(m["topology"]["0.5"]["plane_f"].as_f64().unwrap() > 0.5);
+    // The trained rows are trained: found by their label (the tables' layout may change),
+    // their numbers are finite and not a copy of the init row's.
+    let numbers = |line: &str| -> Vec<f64> {
+        line.split(['|', ' ', '\t'])
+            .filter_map(|w| w.trim_end_matches('%').parse::<f64>().ok())
+            .collect()
+    };
+    for table in ["Table 1", "Table 2"] {
+        let text = &stdout[stdout.find(table).unwrap()..];
+        let row = |label: &str| {
+            let line = text
+                .lines()
+                .find(|l| l.contains(&format!("demo_room / {label}")))
+                .unwrap_or_else(|| panic!("{table}: no {label} row: {stdout}"));
+            numbers(line.split_once(label).unwrap().1)
+        };
+        let init = row("init");
+        assert!(
+            !init.is_empty() && init.iter().all(|x| x.is_finite()),
+            "{table}: {init:?}"
+        );
+        for trained in ["ours", "w/o Topo", "w/o Geom"] {
+            let r = row(trained);
+            assert_eq!(r.len(), init.len(), "{table} {trained}: {r:?} vs {init:?}");
+            assert!(r.iter().all(|x| x.is_finite()), "{table} {trained}: {r:?}");
+            // Three steps move the planes (Table 1's geometry) but need not change which
+            // edges are found (Table 2's topology F, which matched init's in our runs).
+            if table == "Table 1" {
+                assert_ne!(r, init, "{table}: the {trained} row equals the init row");
+            } else {
+                assert!(
+                    r.iter().all(|x| (0.0..=1.0).contains(x)),
+                    "{table} {trained}: {r:?}"
+                );
+            }
+        }
+    }
+    let ours = v["demo_room"]["ours"]["observed"]["chamfer_cm"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        ours.is_finite() && ours < 2.0 * cd,
+        "chamfer {cd} -> {ours} cm after training"
+    );
+}

@@ -1,0 +1,9 @@
+//! Integration tests of the cli area.
+
+mod bench;
+mod eval;
+mod import;
+mod init;
+mod raster;
+mod real_capture;
+mod reconstruct;

@@ -1,0 +1,170 @@
+//! `topogs reconstruct` end to end from a dataset folder, as a user runs it: it writes the
+//! Gaussians, a checkpoint, the report and the assembled model, and `topogs assemble` and
+//! `topogs render` read what it wrote. A small room (4 views at 96x72, a few iterations).
+
+use crate::support;
+
+use std::path::Path;
+
+fn topogs(args: &[&str]) -> std::process::Output {
+    support::succeeds(&mut support::topogs(args))
+}
+
+fn dataset(dir: &Path) -> String {
+    let spec = support::small_spec("demo_room", 4, 96, 72);
+    let spec_path = dir.join("spec.json");
+    std::fs::write(&spec_path, serde_json::to_string(&spec).unwrap()).unwrap();
+    let data = dir.join("data");
+    topogs(&[
+        "synth",
+        spec_path.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    data.to_str().unwrap().to_string()
+}
+
+#[test]
+fn reconstruct_writes_gaussians_checkpoint_report_and_model_that_other_commands_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let run = topogs(&[
+        "reconstruct",
+        &data,
+        "--out",
+        o,
+        "--iters",
+        "9",
+        "--holdout",
+        "4",
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("held-out PSNR"), "{stdout}");
+    assert!(
+        stdout.contains("planes cover"),
+        "no init quality line: {stdout}"
+    );
+    for f in [
+        "gaussians.ply",
+        "checkpoint.bin",
+        "report.json",
+        "model.json",
+        "model.glb",
+        "model.obj",
+        "init_full.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["iterations"], 9);
+    let psnr = report["psnr_heldout_db"].as_f64().unwrap();
+    let start = report["metrics"]["before"]["psnr_heldout_db"]
+        .as_f64()
+        .unwrap();
+    // Nine steps on the demo room must not make the held-out views worse than the anchored
+    // Gaussians it started from (measured: 11.16 -> 11.22 dB at these sizes), and the start
+    // itself is a picture of the room, not an empty render.
+    assert!(psnr.is_finite() && start > 10.0, "PSNR {start} -> {psnr}");
+    assert!(
+        psnr >= start - 0.05,
+        "held-out PSNR fell: {start} -> {psnr}"
+    );
+    // The masks label nearly every pixel with a plane, so the plane pixels' PSNR is close.
+    let plane_psnr = report["psnr_heldout_plane_db"].as_f64().unwrap();
+    assert!(
+        (plane_psnr - psnr).abs() < 3.0,
+        "PSNR {psnr}, on plane pixels {plane_psnr}"
+    );
+    let share = report["heldout_plane_share"].as_f64().unwrap();
+    assert!(share > 0.8 && share <= 1.0, "plane share {share}");
+    let coverage = report["init_quality"]["median_coverage"].as_f64().unwrap();
+    assert!(coverage > 0.9, "init coverage {coverage}");
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["model"]["edges"],
+        model["edges"].as_array().unwrap().len()
+    );
+    assert!(
+        report["seconds"]["step_parts"]["backward"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert!(!report["adjacencies"].as_array().unwrap().is_empty());
+    // The same folder re-assembles, and the Gaussians render.
+    let again = dir.path().join("again");
+    topogs(&["assemble", o, "--out", again.to_str().unwrap()]);
+    assert!(again.join("model.glb").is_file());
+    let ds = topogs::scene::Dataset::open(&data).unwrap();
+    let cam = ds.views[1].camera;
+    let (r, t) = (cam.rotation, cam.translation);
+    let k = cam.intrinsics;
+    let w2c: Vec<Vec<f64>> = (0..3)
+        .map(|i| vec![r.col(0)[i], r.col(1)[i], r.col(2)[i], t[i]])
+        .chain([vec![0.0, 0.0, 0.0, 1.0]])
+        .collect();
+    let cam_path = dir.path().join("camera.json");
+    let cam_json = serde_json::json!({"width": k.width, "height": k.height, "fx": k.fx,
+        "fy": k.fy, "cx": k.cx, "cy": k.cy, "world_to_camera": w2c});
+    std::fs::write(&cam_path, cam_json.to_string()).unwrap();
+    let png = dir.path().join("v1.png");
+    topogs(&[
+        "render",
+        "--ply",
+        out.join("gaussians.ply").to_str().unwrap(),
+        "--camera",
+        cam_path.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!((img.width(), img.height()), (96, 72));
+    // The room fills the view: most pixels are rendered, not background black.
+    let lit = img.pixels().filter(|p| p.0.iter().any(|&c| c > 10)).count();
+    assert!(lit * 2 > (96 * 72) as usize, "{lit} lit pixels");
+}
+
+/// Into a log (stdout and stderr pipes, as `reconstruct ... > log.txt 2>&1`): progress lines at
+/// least every 25 iterations, and on a machine without `XDG_RUNTIME_DIR` no line that starts
+/// with `error:` (the Vulkan drivers' Wayland probe used to print two).
+#[test]
+fn a_run_into_a_log_prints_progress_lines_and_no_error_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let out = dir.path().join("out");
+    let run = support::succeeds(
+        support::topogs(["reconstruct", &data, "--iters", "60", "--out"])
+            .arg(&out)
+            .env_remove("XDG_RUNTIME_DIR"),
+    );
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr),
+    );
+    // On stderr, so that stdout keeps only the results.
+    let progress: Vec<&str> = stderr.lines().filter(|l| l.contains("/60 |")).collect();
+    assert!(
+        progress.len() >= 3,
+        "progress lines: {progress:?}\n{stderr}"
+    );
+    assert!(
+        progress
+            .iter()
+            .all(|l| l.contains("it/s") && l.contains("eta")),
+        "{progress:?}"
+    );
+    assert!(
+        progress.last().unwrap().contains(" 60/60 |"),
+        "{progress:?}"
+    );
+    let errors: Vec<&str> = stdout
+        .lines()
+        .chain(stderr.lines())
+        .filter(|l| l.starts_with("error:"))
+        .collect();
+    assert!(errors.is_empty(), "{errors:?}");
+}

@@ -1,0 +1,5 @@
+//! Integration tests of the eval area.
+
+mod known_answers;
+mod observed;
+mod synthetic;

@@ -1,0 +1,6 @@
+//! Integration tests of the init area.
+
+mod priors;
+mod result;
+mod scenes;
+mod sensor;

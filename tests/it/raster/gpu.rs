@@ -1,0 +1,414 @@
+//! Both rasterizers, the wgpu one and the native CPU one (`CpuRasterizer`), against the f64
+//! CPU reference on random scenes: thousands of Gaussians,
+//! image sizes that are not multiples of the 16-pixel tile, splats straddling tile borders, the
+//! image border and the near plane, SH degrees 1 and 3, the shortest-axis normals whose
+//! gradient reaches the rotation, and both atomic paths. Tolerances as for gsplat's oracle:
+//! forward 1e-4 absolute (expected depth 1e-4 relative where alpha > 0.5), gradients 1e-3
+//! relative + 1e-6 absolute, the relative part against the norm of each Gaussian's gradient of
+//! that parameter (a mean's gradient is a 3-vector; its smallest world component is f32 noise
+//! of the whole). Pixels where a Gaussian sits within 2e-4 (relative) of a cutoff
+//! are left out (forward) or carry no loss (backward): there f32 and f64 may take different
+//! branches, which is a property of the cutoffs, not an error (the oracle README says the
+//! same of gradients there).
+
+use crate::support::raster as raster_common;
+
+use raster_common::reference::{ambiguous_pixels, backward, render, Params};
+use raster_common::*;
+use topogs::gpu::{GpuContext, GpuOptions};
+use topogs::splat::{
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Rasterizer,
+    RenderImages, RenderOptions,
+};
+
+/// Which rasterizer a comparison runs.
+enum Raster<'a> {
+    /// The wgpu one, with its tile passes optionally time-sliced (`set_time_slice`).
+    Gpu(&'a GpuContext, Option<std::time::Duration>),
+    Cpu,
+}
+
+impl Raster<'_> {
+    /// Forward (images, intersections) and backward of `upstream` on this rasterizer.
+    fn run(
+        &self,
+        g: &HostGaussians,
+        cam: &topogs::scene::Camera,
+        opts: &RenderOptions,
+        upstream: &[f64],
+    ) -> (RenderImages, u32, HostGrads) {
+        match self {
+            Raster::Gpu(ctx, slice) => {
+                let mut r = Rasterizer::new(ctx);
+                r.set_time_slice(*slice);
+                let buf = GaussianBuffers::upload(ctx, g);
+                let out = r.forward(&buf, cam, opts).unwrap();
+                let img = out.read(ctx).unwrap();
+                let grads = GaussianGrads::new(ctx, &buf);
+                r.backward(&buf, &upload_upstream(ctx, upstream), &grads)
+                    .unwrap();
+                (img, out.num_intersections, grads.read(ctx).unwrap())
+            }
+            Raster::Cpu => {
+                let mut r = CpuRasterizer::new();
+                let out = r.forward(g, cam, opts).unwrap();
+                let (img, n) = (out.images(), out.num_intersections);
+                let u: Vec<f32> = upstream.iter().map(|&v| v as f32).collect();
+                let mut grads = HostGrads::default();
+                r.backward(g, &u, &mut grads).unwrap();
+                (img, n, grads)
+            }
+        }
+    }
+}
+
+fn compare(
+    ctx: &GpuContext,
+    g: &HostGaussians,
+    cam: &topogs::scene::Camera,
+    opts: &RenderOptions,
+    seed: u64,
+) {
+    compare_on(&Raster::Gpu(ctx, None), g, cam, opts, seed)
+}
+
+fn compare_on(
+    raster: &Raster,
+    g: &HostGaussians,
+    cam: &topogs::scene::Camera,
+    opts: &RenderOptions,
+    seed: u64,
+) {
+    let p = Params::from_host(g);
+    let want = render(&p, cam, opts);
+    let skip = ambiguous_pixels(&p, cam, opts, 2e-4);
+    assert!(
+        skip.iter().filter(|s| **s).count() * 50 < skip.len(),
+        "too many ambiguous pixels"
+    );
+    let k = &cam.intrinsics;
+    let mut u = random_upstream(k.pixel_count(), seed);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let (img, intersections, got) = raster.run(g, cam, opts, &u);
+    assert!(intersections > 0);
+    // Keeps channel values of the unambiguous pixels (and, for depth, the opaque ones).
+    let keep = |v: &[f64], c: usize, opaque_only: bool| -> Vec<f64> {
+        v.chunks_exact(c)
+            .zip(skip.iter().zip(&want.alpha))
+            .filter(|(_, (s, a))| !**s && (!opaque_only || **a > 0.5))
+            .flat_map(|(x, _)| x.iter().copied())
+            .collect()
+    };
+    assert_close(
+        "rgb",
+        &keep(&f64s(&img.rgb), 3, false),
+        &keep(&want.rgb, 3, false),
+        0.0,
+        1e-4,
+    );
+    assert_close(
+        "normal",
+        &keep(&f64s(&img.normal), 3, false),
+        &keep(&want.normal, 3, false),
+        0.0,
+        1e-4,
+    );
+    assert_close(
+        "alpha",
+        &keep(&f64s(&img.alpha), 1, false),
+        &keep(&want.alpha, 1, false),
+        0.0,
+        1e-4,
+    );
+    let want_depth = keep(&want.depth, 1, true);
+    assert!(want_depth.len() > 50, "scene too sparse to test depth");
+    assert_close(
+        "expected depth",
+        &keep(&f64s(&img.depth), 1, true),
+        &want_depth,
+        1e-4,
+        0.0,
+    );
+
+    let want = backward(&p, cam, opts, &u);
+    let (rel, abs) = (1e-3, 1e-6);
+    let w3 = |v: &[glam::DVec3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
+    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+    assert_close_vec("grad means", &g3(&got.means), &w3(&want.means), 3, rel, abs);
+    let q: Vec<f64> = got.quats.iter().flatten().map(|&x| x as f64).collect();
+    assert_close_vec(
+        "grad quats",
+        &q,
+        &want
+            .quats
+            .iter()
+            .flat_map(|x| x.to_array())
+            .collect::<Vec<_>>(),
+        4,
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad log scales",
+        &g3(&got.log_scales),
+        &w3(&want.log_scales),
+        3,
+        rel,
+        abs,
+    );
+    assert_close(
+        "grad logit opacities",
+        &f64s(&got.logit_opacities),
+        &want.logit_opacities,
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad sh",
+        &f64s(&got.sh),
+        &want.sh,
+        3 * g.coeffs(),
+        rel,
+        abs,
+    );
+    assert_close_vec(
+        "grad normals",
+        &g3(&got.normals),
+        &w3(&want.normals),
+        3,
+        rel,
+        abs,
+    );
+}
+
+#[test]
+fn gpu_matches_reference_on_random_scenes_with_sh_degree_3() {
+    let ctx = gpu();
+    for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
+        let (g, cam) = random_scene(3000, w, h, 3, seed);
+        compare(&ctx, &g, &cam, &RenderOptions::default(), seed);
+    }
+}
+
+#[test]
+fn gpu_matches_reference_with_a_lower_active_sh_degree() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(2000, 77, 119, 3, 3);
+    compare(
+        &ctx,
+        &g,
+        &cam,
+        &RenderOptions {
+            sh_degree: 1,
+            ..Default::default()
+        },
+        3,
+    );
+}
+
+#[test]
+fn plane_depth_matches_reference() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(2500, 121, 89, 1, 6);
+    compare(
+        &ctx,
+        &g,
+        &cam,
+        &RenderOptions {
+            depth: topogs::splat::DepthMode::Plane,
+            ..Default::default()
+        },
+        6,
+    );
+}
+
+#[test]
+fn time_sliced_tile_passes_match_reference() {
+    let ctx = gpu();
+    // A zero budget runs every row of tiles as its own chunk, the most cuts there can be;
+    // 97 rows of pixels end in a part-filled row of tiles.
+    let (g, cam) = random_scene(2000, 131, 97, 1, 5);
+    compare_on(
+        &Raster::Gpu(&ctx, Some(std::time::Duration::ZERO)),
+        &g,
+        &cam,
+        &RenderOptions::default(),
+        5,
+    );
+}
+
+#[test]
+fn cpu_matches_reference_on_random_scenes_with_sh_degree_3() {
+    for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
+        let (g, cam) = random_scene(3000, w, h, 3, seed);
+        compare_on(&Raster::Cpu, &g, &cam, &RenderOptions::default(), seed);
+    }
+}
+
+#[test]
+fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
+    let (g, cam) = random_scene(2000, 77, 119, 3, 3);
+    let opts = RenderOptions {
+        sh_degree: 1,
+        ..Default::default()
+    };
+    compare_on(&Raster::Cpu, &g, &cam, &opts, 3);
+    let (g, cam) = random_scene(2500, 121, 89, 1, 6);
+    let opts = RenderOptions {
+        depth: topogs::splat::DepthMode::Plane,
+        ..Default::default()
+    };
+    compare_on(&Raster::Cpu, &g, &cam, &opts, 6);
+}
+
+/// Both rasterizers on the same scene give the same images and gradients, to f32 noise, away
+/// from the cutoffs where two f32 computations may branch apart (as against the reference).
+#[test]
+fn cpu_and_gpu_rasterizers_agree() {
+    let ctx = gpu();
+    let (g, cam) = random_scene(3000, 150, 100, 2, 9);
+    let opts = RenderOptions::default();
+    let skip = ambiguous_pixels(&Params::from_host(&g), &cam, &opts, 2e-4);
+    let mut u = random_upstream(cam.intrinsics.pixel_count(), 9);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let (gi, gn, gg) = Raster::Gpu(&ctx, None).run(&g, &cam, &opts, &u);
+    let (ci, cn, cg) = Raster::Cpu.run(&g, &cam, &opts, &u);
+    assert_eq!(gn, cn, "(tile, Gaussian) pairs");
+    let keep = |v: &[f32], c: usize| -> Vec<f64> {
+        v.chunks_exact(c)
+            .zip(&skip)
+            .filter(|(_, s)| !**s)
+            .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
+            .collect()
+    };
+    assert_close("rgb", &keep(&ci.rgb, 3), &keep(&gi.rgb, 3), 0.0, 1e-4);
+    assert_close("alpha", &keep(&ci.alpha, 1), &keep(&gi.alpha, 1), 0.0, 1e-4);
+    assert_close(
+        "normal",
+        &keep(&ci.normal, 3),
+        &keep(&gi.normal, 3),
+        0.0,
+        1e-4,
+    );
+    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+    assert_close_vec("grad means", &g3(&cg.means), &g3(&gg.means), 3, 1e-3, 1e-6);
+    assert_close_vec("grad sh", &f64s(&cg.sh), &f64s(&gg.sh), 27, 1e-3, 1e-6);
+    assert_eq!(
+        cg.densify_count, gg.densify_count,
+        "views that saw each Gaussian"
+    );
+}
+
+#[test]
+fn fallback_paths_without_float_atomics_or_subgroups_match_reference() {
+    let ctx = gpu_with(GpuOptions {
+        allow_float_atomics: false,
+        allow_subgroups: false,
+        allow_timestamps: false,
+        allow_params_in_storage: true,
+    });
+    assert!(!ctx.caps.float_atomics && !ctx.caps.subgroups);
+    let (g, cam) = random_scene(2000, 99, 73, 1, 4);
+    compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
+}
+
+/// The parameters read from uniforms, as on a GPU: on a CPU adapter they are read from
+/// storage by default, so without this case CI (lavapipe) would never run the GPU's path.
+#[test]
+fn parameters_in_uniforms_match_reference() {
+    let ctx = gpu_with(GpuOptions {
+        allow_params_in_storage: false,
+        ..Default::default()
+    });
+    assert!(!ctx.caps.params_in_storage);
+    if ctx.adapter_info.device_type == wgpu::DeviceType::Cpu {
+        assert!(
+            gpu().caps.params_in_storage,
+            "a CPU adapter reads the parameters from storage by default"
+        );
+    }
+    let (g, cam) = random_scene(2000, 99, 73, 1, 6);
+    compare(&ctx, &g, &cam, &RenderOptions::default(), 4);
+}
+
+#[test]
+fn plane_depth_follows_a_slanted_surface_that_centre_depth_misses() {
+    // Flat splats tiling the plane z = 2 + 0.6 x seen by a camera at the origin looking down +z:
+    // the true depth at a pixel is 2 / (1 - 0.6 r.x). Centre depth composites the nearer
+    // splats' centres; plane depth intersects each splat's plane and lands on the surface.
+    use glam::{DMat4, DVec3};
+    use topogs::scene::{Camera, Intrinsics};
+    use topogs::splat::DepthMode;
+    let k = Intrinsics {
+        width: 128,
+        height: 96,
+        fx: 100.0,
+        fy: 100.0,
+        cx: 64.0,
+        cy: 48.0,
+    };
+    let cam = Camera::new(k, DMat4::IDENTITY);
+    // Rotation about y taking the splat's flat axis (local z) to the normal (-0.6, 0, 1)/|.|.
+    let phi = -(0.6f64).atan();
+    let quat = [(phi / 2.0).cos() as f32, 0.0, (phi / 2.0).sin() as f32, 0.0];
+    let mut g = HostGaussians {
+        means: Vec::new(),
+        quats: Vec::new(),
+        log_scales: Vec::new(),
+        logit_opacities: Vec::new(),
+        sh: Vec::new(),
+        sh_degree: 0,
+    };
+    let step = 0.03;
+    for i in -60..=60 {
+        for j in -45..=45 {
+            let (x, y) = (i as f64 * step, j as f64 * step);
+            g.means.push([x as f32, y as f32, (2.0 + 0.6 * x) as f32]);
+            g.quats.push(quat);
+            g.log_scales.push([
+                (0.8 * step).ln() as f32,
+                (0.8 * step).ln() as f32,
+                (1e-4f32).ln(),
+            ]);
+            g.logit_opacities.push(3.0);
+            g.sh.extend_from_slice(&[0.0, 0.0, 0.0]);
+        }
+    }
+    let ctx = gpu();
+    let buf = GaussianBuffers::upload(&ctx, &g);
+    let mut r = Rasterizer::new(&ctx);
+    let mut error = |depth: DepthMode| {
+        let opts = RenderOptions {
+            sh_degree: 0,
+            depth,
+            ..Default::default()
+        };
+        let img = r.forward(&buf, &cam, &opts).unwrap().read(&ctx).unwrap();
+        let (mut sum, mut n) = (0.0, 0);
+        for p in 0..k.pixel_count() {
+            if img.alpha[p] < 0.9 {
+                continue;
+            }
+            let (u, v) = ((p % 128) as f64 + 0.5, (p / 128) as f64 + 0.5);
+            let ray = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+            sum += (img.depth[p] as f64 - 2.0 / (1.0 - 0.6 * ray.x)).abs();
+            n += 1;
+        }
+        assert!(n > 5000, "only {n} covered pixels");
+        sum / n as f64
+    };
+    let (centre, plane) = (error(DepthMode::Centre), error(DepthMode::Plane));
+    println!("slanted plane, mean depth error: centre {centre:.5} m, plane {plane:.5} m");
+    assert!(
+        plane < 0.25 * centre && plane < 2e-3,
+        "mean depth error: centre {centre:.5} m, plane {plane:.5} m"
+    );
+}

@@ -1,0 +1,7 @@
+//! Integration tests of the scene area.
+
+mod export;
+mod ground_truth;
+mod realdata;
+mod roundtrip;
+mod sensor_noise;

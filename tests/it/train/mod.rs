@@ -1,0 +1,5 @@
+//! Integration tests of the train area.
+
+mod geo_gpu;
+mod rgb_loss_gpu;
+mod trainer;
