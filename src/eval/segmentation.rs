@@ -4,12 +4,13 @@
 //! PlaneRCNN and PlanarRecon compute them and AirPlanes reuses. Only counts are used, so label
 //! values are arbitrary; how labels reach the points is `mod.rs`'s business.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// The contingency table of two labelings: n_ij = points with label i in `a` and j in `b`.
 struct Contingency {
-    /// (row, column) -> count, rows from the first labeling.
-    cells: HashMap<(usize, usize), u64>,
+    /// (row, column) -> count, rows from the first labeling; ordered, so that the sums over
+    /// it (VOI, SC) come out the same to the last bit in every run.
+    cells: BTreeMap<(usize, usize), u64>,
     rows: Vec<u64>,
     cols: Vec<u64>,
     total: u64,
@@ -23,7 +24,7 @@ impl Contingency {
         assert_eq!(a.len(), b.len(), "two labelings of the same points");
         let (mut row_of, mut col_of) = (HashMap::new(), HashMap::new());
         let mut c = Contingency {
-            cells: HashMap::new(),
+            cells: BTreeMap::new(),
             rows: Vec::new(),
             cols: Vec::new(),
             total: 0,
