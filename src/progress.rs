@@ -54,14 +54,20 @@ pub struct Progress {
 impl Progress {
     pub fn set_position(&self, done: u64) {
         self.bar.set_position(done);
+        self.log_at(done);
+    }
+
+    /// Safe from several threads at once: the bar's own counter adds, so no step is lost.
+    pub fn inc(&self, by: u64) {
+        self.bar.inc(by);
+        self.log_at(self.bar.position());
+    }
+
+    fn log_at(&self, done: u64) {
         if self.log.due(done) {
             self.log
                 .line(&format!("{}: {}", self.what, self.log.counts(done)));
         }
-    }
-
-    pub fn inc(&self, by: u64) {
-        self.set_position(self.bar.position() + by);
     }
 
     /// The underlying bar, for a caller that styles it or sets its message.
