@@ -66,7 +66,7 @@ impl Progress {
     fn log_at(&self, done: u64) {
         if self.log.due(done) {
             self.log
-                .line(&format!("{}: {}", self.what, self.log.counts(done)));
+                .line(&format!("{}: {}", self.what, self.log.counts(done, "/s")));
         }
     }
 
@@ -160,13 +160,14 @@ impl LogLines {
         due
     }
 
-    /// `done/len`, the rate so far and the time left at that rate.
-    pub fn counts(&self, done: u64) -> String {
+    /// `done/len`, the rate so far (`rate_unit` names its unit: `" it/s"`, `"/s"`) and the time
+    /// left at that rate.
+    pub fn counts(&self, done: u64, rate_unit: &str) -> String {
         let secs = self.start.elapsed().as_secs_f64();
         let rate = done as f64 / secs.max(1e-9);
         let left = self.len.saturating_sub(done) as f64 / rate.max(1e-9);
         format!(
-            "{done}/{} | {rate:.2}/s | {:.0} s elapsed, eta {}",
+            "{done}/{} | {rate:.2}{rate_unit} | {:.0} s elapsed, eta {}",
             self.len,
             secs,
             eta(left)

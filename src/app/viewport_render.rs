@@ -177,7 +177,12 @@ fn render(
     raster: &mut ViewportRaster,
     r: &Request,
 ) -> Result<(wgpu::Buffer, (u32, u32)), String> {
+    let owned = matches!(raster, ViewportRaster::Cpu(_));
     let out = upload_and_render(ctx, raster, &r.scene, &r.camera, r.by_plane)?;
+    if owned {
+        // The CPU rasterizer's image was uploaded into a fresh buffer of its own: no copy.
+        return Ok((out.image, (out.width, out.height)));
+    }
     let image = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("viewport image"),
         size: out.image.size(),

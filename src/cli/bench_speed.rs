@@ -257,8 +257,8 @@ fn measure_backend(
     Ok(())
 }
 
-/// What a viewport frame costs (a forward pass only, best of 5) at 1000x700 from the first
-/// view's pose, on the wgpu rasterizer and on the CPU one, with the scene's starting
+/// What a viewport frame costs (a forward pass only, best of 5) 1000 pixels wide (the first
+/// view's intrinsics scaled) from the first view's pose, on the wgpu rasterizer and on the CPU one, with the scene's starting
 /// Gaussians: whether the app's viewport would draw faster on the CPU rasterizer.
 fn viewport_frame(
     scene: &str,

@@ -178,7 +178,7 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
                 s.losses.topo,
                 s.gaussians,
                 mib(memory::process_memory().0),
-                log.counts(done).replacen("/s", " it/s", 1),
+                log.counts(done, " it/s"),
             ));
         }
         last = Some(s);
