@@ -21,6 +21,7 @@
 //!
 //! `params` holds every threshold, `integral` and `unionfind` are helpers the paths share.
 
+mod corrections;
 mod integral;
 pub mod masks;
 pub mod params;
@@ -171,8 +172,48 @@ pub fn run(
     let mut stages = stages;
     let (mut locals, mut local_of_region) = local_planes(&stages, params);
     let mut assoc = associate::associate(&locals, &geoms(&stages, dataset), params);
+    let mut poses: Vec<Option<PoseRefinement>> = vec![None; stages.len()];
+    if params.pose_refine.enabled {
+        // Rounds, because association and poses depend on each other: a ceiling that three
+        // views saw 6 cm apart is three planes until their tilt is corrected by the walls,
+        // and only then one plane that fixes their height.
+        let given: Vec<Camera> = dataset.views.iter().map(|v| v.camera).collect();
+        for round in 0..params.pose_refine.rounds.max(1) {
+            let out = corrections::refine_poses(
+                &mut stages,
+                &given,
+                round == 0,
+                &local_of_region,
+                &locals,
+                &assoc,
+                params,
+            );
+            for (p, o) in poses.iter_mut().zip(out) {
+                let before = p.as_ref().map(|p| p.residual_before_m);
+                *p = o.map(|o| PoseRefinement {
+                    residual_before_m: before.unwrap_or(o.residual_before_m),
+                    ..o
+                });
+            }
+            let moved = poses
+                .iter()
+                .flatten()
+                .any(|p| p.status == PoseStatus::Refined);
+            if !moved {
+                break;
+            }
+            (locals, local_of_region) = local_planes(&stages, params);
+            let next = associate::associate(&locals, &geoms(&stages, dataset), params);
+            let same = next.global_from_local == assoc.global_from_local && round > 0;
+            assoc = next;
+            if same {
+                break;
+            }
+        }
+    }
     if params.depth_correction {
-        let scales = correct_depth(&mut stages, &local_of_region, &locals, &assoc, params);
+        let scales =
+            corrections::correct_depth(&mut stages, &local_of_region, &locals, &assoc, params);
         (locals, local_of_region) = local_planes(&stages, params);
         let second = InitParams {
             estimate_depth_scale: false,
@@ -205,6 +246,10 @@ pub fn run(
                     depth_scale: 1.0,
                     ..Default::default()
                 },
+            };
+            let out = ViewInit {
+                pose: poses[i].clone(),
+                ..out
             };
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(InitProgress {
@@ -295,10 +340,30 @@ fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> V
 }
 
 fn fit_view<'a>(view: usize, mut input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
-    let seg = segment::segment(&input, params);
+    let mut seg = segment::segment(&input, params);
     // Normals are for segmentation only; at 24 bytes a pixel they are the largest buffer.
     input.normals = Vec::new();
-    let fits = fit_regions(view, &input, &seg, params);
+    let mut fits = fit_regions(view, &input, &seg, params);
+    if params.pixel_borders && segment::uses_cells(input.mask.is_some(), params) {
+        let planar: Vec<Option<&plane_fit::RegionFit>> = fits
+            .iter()
+            .map(|f| {
+                f.as_ref()
+                    .filter(|f| f.inlier_ratio >= params.min_inlier_ratio)
+            })
+            .collect();
+        let noise = seg.noise;
+        let band = params.cell_size(input.width);
+        sensor::borders::refine(
+            &input,
+            &mut seg,
+            &planar,
+            &noise,
+            band,
+            params.border_max_sigmas,
+        );
+        fits = fit_regions(view, &input, &seg, params);
+    }
     ViewStage { input, seg, fits }
 }
 
@@ -344,101 +409,6 @@ fn fit_regions(
             Some(fit)
         })
         .collect()
-}
-
-/// Multiplies each view's depth prior by its `depth_field` fitted to the first association's
-/// multi-view planes and refits its regions. Returns the per-view overall scale (the factor
-/// the prior was too large by); a view without enough shared planes keeps its first scale.
-fn correct_depth(
-    stages: &mut [Result<ViewStage, String>],
-    local_of_region: &[Vec<Option<usize>>],
-    locals: &[LocalPlane],
-    assoc: &associate::Association,
-    params: &InitParams,
-) -> Vec<f64> {
-    let shared: Vec<bool> = assoc
-        .planes
-        .iter()
-        .map(|g| {
-            g.members
-                .iter()
-                .any(|&m| locals[m].view != locals[g.members[0]].view)
-        })
-        .collect();
-    let mut fields: Vec<Option<depth_field::DepthField>> = stages
-        .par_iter()
-        .enumerate()
-        .map(|(v, s)| {
-            let Ok(s) = s else { return None };
-            let (w, h) = (s.input.width as usize, s.input.height as usize);
-            let centre = |p: usize| pixel_centre_at(p, w);
-            let mut samples = Vec::new();
-            for (r, region) in s.seg.regions.iter().enumerate() {
-                let (Some(l), Some(fit)) = (local_of_region[v][r], s.fits[r].as_ref()) else {
-                    continue;
-                };
-                let g = assoc.global_from_local[l];
-                if !shared[g] {
-                    continue;
-                }
-                let plane = &assoc.planes[g];
-                for &i in fit.inliers.iter().step_by(2) {
-                    let p = region.pixels[i as usize] as usize;
-                    if let Some(z) =
-                        Plane::new(plane.normal, plane.d).pixel_depth(&s.input.camera, centre(p))
-                    {
-                        samples.push((centre(p), z / s.input.depth[p] as f64));
-                    }
-                }
-            }
-            let [gx, gy] = params.depth_field_grid;
-            let fitted = depth_field::fit(
-                &samples,
-                w as f64,
-                h as f64,
-                (gx, gy),
-                params.depth_field_smoothness,
-                200,
-            );
-            Some(fitted.unwrap_or_else(|| depth_field::DepthField {
-                nx: 2,
-                ny: 2,
-                width: w as f64,
-                height: h as f64,
-                values: vec![1.0 / assoc.depth_scale[v]; 4],
-            }))
-        })
-        .collect();
-    // The same anchoring as for the first pass's scales (see `normalize_scales`).
-    let mut scales: Vec<f64> = fields
-        .iter()
-        .map(|f| f.as_ref().map_or(1.0, |f| 1.0 / f.median()))
-        .collect();
-    let before = scales.clone();
-    associate::normalize_scales(&mut scales);
-    for (f, (b, a)) in fields.iter_mut().zip(before.iter().zip(&scales)) {
-        if let Some(f) = f {
-            f.values.iter_mut().for_each(|x| *x *= b / a);
-        }
-    }
-    stages
-        .par_iter_mut()
-        .zip(fields)
-        .enumerate()
-        .for_each(|(v, (s, field))| {
-            let (Ok(s), Some(field)) = (s, field) else {
-                return;
-            };
-            let w = s.input.width as usize;
-            for (p, z) in s.input.depth.iter_mut().enumerate() {
-                if *z > 0.0 {
-                    let centre = pixel_centre_at(p, w);
-                    *z = (*z as f64 * field.at(centre)) as f32;
-                }
-            }
-            s.fits = fit_regions(v, &s.input, &s.seg, params);
-        });
-    scales
 }
 
 /// Local planes of all planar regions, and per view the local index of each region.
@@ -550,6 +520,7 @@ fn view_result(
         observations,
         corners,
         depth_scale: assoc.depth_scale[i],
+        pose: None,
     }
 }
 

@@ -91,6 +91,13 @@ pub struct InitParams {
     /// A region whose RANSAC inlier share is below this is non-planar and gets no plane.
     pub min_inlier_ratio: f64,
     pub seed: u64,
+    /// After the sensor path's flood, give every pixel within a cell of a region border to the
+    /// neighbouring plane its depth fits (or to none), so that borders follow depth edges, not
+    /// cells (`sensor::borders`).
+    pub pixel_borders: bool,
+    /// How well a border pixel's depth must fit a plane to join it, in sigmas of the view's
+    /// depth noise.
+    pub border_max_sigmas: f64,
 
     // --- Cross-view association ---
     /// Two per-view planes may be one surface only if their normals are this close.
@@ -119,6 +126,9 @@ pub struct InitParams {
     pub depth_field_smoothness: f64,
     /// `assoc_offset_rel` for the second association, on corrected depth.
     pub assoc_offset_rel_corrected: f64,
+    /// The planar bundle adjustment of the views' poses after the first association (see
+    /// `planes::pose_refine`); `--no-pose-refine` turns it off.
+    pub pose_refine: crate::init::planes::pose_refine::PoseRefineParams,
 
     // --- Adjacency ---
     /// Pixels of region i within this many pixels (along an axis) of region j are boundary
@@ -182,6 +192,8 @@ impl Default for InitParams {
             ransac_max_points: 1500,
             min_inlier_ratio: 0.75,
             seed: 0,
+            pixel_borders: true,
+            border_max_sigmas: 2.5,
             assoc_angle_deg: 6.0,
             assoc_offset_m: 0.05,
             assoc_offset_rel: 0.08,
@@ -192,6 +204,7 @@ impl Default for InitParams {
             depth_field_grid: [6, 5],
             depth_field_smoothness: 0.05,
             assoc_offset_rel_corrected: 0.03,
+            pose_refine: Default::default(),
             adjacency_gap_px: 2,
             line_max_rms_px: 1.5,
             line_noise_sigmas: 1.5,

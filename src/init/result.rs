@@ -14,7 +14,9 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::init::planes::pose_refine::{PoseRefinement, PoseStatus};
 use crate::model::geometry::Plane;
+use crate::scene::{Camera, Dataset};
 
 /// Everything initialization found. Plain data with serde; views keep the dataset's order.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -45,6 +47,10 @@ pub struct ViewInit {
     pub corners: Vec<Corner>,
     /// The factor this view's depth prior was estimated to be too large by (1 if unknown).
     pub depth_scale: f64,
+    /// The view's pose refined against the planes, and how far it moved; None when pose
+    /// refinement was off or the view skipped. The dataset keeps the original pose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<PoseRefinement>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -196,6 +202,43 @@ impl InitResult {
     }
 
     /// The `init.json` shape of DESIGN section 4.
+    /// The camera later stages use for dataset view `view`: the refined one where
+    /// initialization refined it, else `original`.
+    pub fn camera(&self, view: usize, original: &Camera) -> Camera {
+        self.views
+            .get(view)
+            .and_then(|v| v.pose.as_ref())
+            .map_or(*original, |p| p.camera)
+    }
+
+    /// Puts the refined poses into `dataset`'s views (the same views, in order), so that
+    /// training, assembly, evaluation and the app see the cameras the planes were fused with.
+    pub fn apply_poses(&self, dataset: &mut Dataset) {
+        for (i, view) in dataset.views.iter_mut().enumerate() {
+            view.camera = self.camera(i, &view.camera);
+        }
+    }
+
+    /// The views whose pose moved the most, largest first: (view index, degrees, metres).
+    pub fn largest_pose_corrections(&self, count: usize) -> Vec<(usize, f64, f64)> {
+        let mut moved: Vec<(usize, f64, f64)> = self
+            .views
+            .iter()
+            .filter_map(|v| {
+                let p = v.pose.as_ref()?;
+                (p.status == PoseStatus::Refined).then_some((
+                    v.view,
+                    p.rotation_deg,
+                    p.translation_m,
+                ))
+            })
+            .collect();
+        // Degrees and metres on one scale: a degree at 2 m moves a point 3.5 cm.
+        moved.sort_by(|a, b| (b.1 * 0.035 + b.2).total_cmp(&(a.1 * 0.035 + a.2)));
+        moved.truncate(count);
+        moved
+    }
+
     pub fn summary(&self) -> InitSummary {
         InitSummary {
             planes: self
@@ -238,6 +281,7 @@ impl InitResult {
                     skipped: v.skipped.clone(),
                     regions: v.regions.len(),
                     depth_scale: v.depth_scale,
+                    pose: v.pose.clone(),
                     corners: v
                         .corners
                         .iter()
@@ -293,6 +337,8 @@ pub struct SummaryView {
     pub skipped: Option<String>,
     pub regions: usize,
     pub depth_scale: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<PoseRefinement>,
     pub corners: Vec<SummaryCorner>,
 }
 

@@ -297,3 +297,61 @@ fn median(v: &mut [f64]) -> f64 {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
+
+/// How far the views' poses are from the true ones, before and after pose refinement
+/// (medians over the views but the first, which holds the world in place).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseErrors {
+    pub views: usize,
+    pub median_rotation_deg_before: f64,
+    pub median_translation_m_before: f64,
+    pub median_rotation_deg_after: f64,
+    pub median_translation_m_after: f64,
+}
+
+impl std::fmt::Display for PoseErrors {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "pose error (median over {} views): {:.3} deg / {:.1} mm as given, {:.3} deg / {:.1} mm refined",
+            self.views,
+            self.median_rotation_deg_before,
+            1000.0 * self.median_translation_m_before,
+            self.median_rotation_deg_after,
+            1000.0 * self.median_translation_m_after,
+        )
+    }
+}
+
+/// The poses `given` (the dataset's) and the ones `result` refined, against `truth`.
+pub fn pose_errors(
+    result: &InitResult,
+    given: &[crate::scene::Camera],
+    truth: &[crate::scene::Camera],
+) -> PoseErrors {
+    use crate::init::planes::pose_refine::pose_difference;
+    let mut before = (Vec::new(), Vec::new());
+    let mut after = (Vec::new(), Vec::new());
+    for (v, (g, t)) in given.iter().zip(truth).enumerate().skip(1) {
+        let (deg, m) = pose_difference(g, t);
+        before.0.push(deg);
+        before.1.push(m);
+        let (deg, m) = pose_difference(&result.camera(v, g), t);
+        after.0.push(deg);
+        after.1.push(m);
+    }
+    let med = |v: &mut Vec<f64>| {
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    PoseErrors {
+        views: before.0.len(),
+        median_rotation_deg_before: med(&mut before.0),
+        median_translation_m_before: med(&mut before.1),
+        median_rotation_deg_after: med(&mut after.0),
+        median_translation_m_after: med(&mut after.1),
+    }
+}
