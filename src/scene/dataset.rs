@@ -29,6 +29,8 @@ pub struct View {
 
 /// The file in `gt/` that says what the views observe of the ground truth.
 pub const OBSERVED_FILE: &str = "observed.json";
+/// The file in `gt/` with the views' true cameras, in the views' order.
+pub const CAMERAS_FILE: &str = "cameras.json";
 
 /// Exact geometry of a synthetic scene, or whatever `gt/` holds for a real one.
 #[derive(Clone, Debug)]
@@ -40,6 +42,9 @@ pub struct GroundTruth {
     /// What the views observe of `model` (`gt/observed.json`); None for a dataset written
     /// before it existed, which evaluation then scores against all of the truth.
     pub observed: Option<super::Observed>,
+    /// The views' true cameras (`gt/cameras.json`), where the dataset's poses are not exact
+    /// (a synthetic room with `priors.pose_noise_deg`): what pose refinement is scored against.
+    pub cameras: Option<Vec<super::Camera>>,
 }
 
 #[derive(Clone, Debug)]
@@ -207,6 +212,9 @@ impl Dataset {
             if let Some(observed) = &gt.observed {
                 observed.save(&g.join(OBSERVED_FILE))?;
             }
+            if let Some(cameras) = &gt.cameras {
+                io::write_json_atomic(&g.join(CAMERAS_FILE), cameras)?;
+            }
             for (v, ids) in self.views.iter().zip(&gt.plane_ids) {
                 if let Some(ids) = ids {
                     // Stored as id + 1 so that 0 can mean "no surface".
@@ -350,10 +358,31 @@ fn load_gt(root: &Path, views: &[View]) -> Result<Option<GroundTruth>, SceneErro
     } else {
         None
     };
+    let cameras_path = g.join(CAMERAS_FILE);
+    let cameras = if cameras_path.is_file() {
+        let cameras: Vec<super::Camera> = io::read_json(&cameras_path)?;
+        if cameras.len() != views.len() {
+            return Err(invalid(
+                &cameras_path,
+                format!("has {} cameras for {} views", cameras.len(), views.len()),
+            ));
+        }
+        if let Some((i, e)) = cameras
+            .iter()
+            .enumerate()
+            .find_map(|(i, c)| c.validate().err().map(|e| (i, e)))
+        {
+            return Err(invalid(&cameras_path, format!("camera {i}: {e}")));
+        }
+        Some(cameras)
+    } else {
+        None
+    };
     Ok(Some(GroundTruth {
         model,
         mesh,
         plane_ids,
         observed,
+        cameras,
     }))
 }

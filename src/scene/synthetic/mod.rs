@@ -82,7 +82,7 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
             View {
                 name: format!("frame_{i:04}"),
                 image_path: None,
-                camera: *cam,
+                camera: tracked(cam, i, &spec.priors, spec.seed),
                 image,
                 depth: Some(p.depth),
                 normals: p.normals,
@@ -94,9 +94,10 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
     let view_truths: Vec<observed::ViewTruth> = views
         .iter()
         .zip(&exact)
-        .map(|(v, r)| observed::ViewTruth {
+        .zip(&cams)
+        .map(|((v, r), cam)| observed::ViewTruth {
             name: v.name.clone(),
-            camera: v.camera,
+            camera: *cam,
             plane_ids: &r.plane,
         })
         .collect();
@@ -111,6 +112,11 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
         model: truth.model.clone(),
         mesh: Some(mesh),
         observed: Some(observed),
+        cameras: views
+            .iter()
+            .zip(&cams)
+            .any(|(v, c)| v.camera != *c)
+            .then(|| cams.clone()),
     };
     let dataset = Dataset {
         name: spec.name.clone(),
@@ -125,4 +131,43 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
         world,
         planes_from_face: truth.planes_from_face,
     })
+}
+
+/// The pose a tracker would have given view `i` (see `PriorSpec::pose_noise_deg`): the true
+/// camera turned about its centre and moved, by seeded random amounts; the first view exact.
+fn tracked(
+    camera: &crate::scene::Camera,
+    i: usize,
+    priors: &spec::PriorSpec,
+    seed: u64,
+) -> crate::scene::Camera {
+    use glam::{DMat3, DQuat};
+    use rand::{Rng, SeedableRng};
+    if i == 0 || (priors.pose_noise_deg == 0.0 && priors.pose_noise_m == 0.0) {
+        return *camera;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15 ^ i as u64);
+    let mut direction = || loop {
+        let v = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if (0.01..=1.0).contains(&v.length_squared()) {
+            break v.normalize();
+        }
+    };
+    let (axis, shift) = (direction(), direction());
+    let angle = priors.pose_noise_deg.to_radians() * rng.random_range(0.5..1.5);
+    let distance = priors.pose_noise_m * rng.random_range(0.5..1.5);
+    // World-to-camera R' = R A^T about the centre C: the camera turns by A and its centre
+    // moves to C + shift.
+    let a = DMat3::from_quat(DQuat::from_axis_angle(axis, angle));
+    let rotation = camera.rotation * a.transpose();
+    let centre = camera.center() + shift * distance;
+    crate::scene::Camera {
+        intrinsics: camera.intrinsics,
+        rotation,
+        translation: -(rotation * centre),
+    }
 }

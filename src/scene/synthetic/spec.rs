@@ -126,6 +126,12 @@ pub struct PriorSpec {
     pub merge_walls_in_masks: bool,
     /// The structured-light sensor's parameters (used when `depth_model` is `sensor`).
     pub sensor: SensorSpec,
+    /// Tracking error of the poses the dataset gives (the images are rendered from the true
+    /// ones, kept in `gt/cameras.json`): every view but the first, where tracking starts, is
+    /// turned about a random axis through its centre by 0.5 to 1.5 times this angle...
+    pub pose_noise_deg: f64,
+    /// ... and moved in a random direction by 0.5 to 1.5 times this distance (metres).
+    pub pose_noise_m: f64,
 }
 
 impl Default for PriorSpec {
@@ -142,6 +148,8 @@ impl Default for PriorSpec {
             mask_boundary_jitter_px: 1.0,
             merge_walls_in_masks: false,
             sensor: SensorSpec::default(),
+            pose_noise_deg: 0.0,
+            pose_noise_m: 0.0,
         }
     }
 }
@@ -255,6 +263,10 @@ const BUILTIN: &[(&str, &str)] = &[
     (
         "sensor_room",
         include_str!("../../../assets/scenes/sensor_room.json"),
+    ),
+    (
+        "tracked_room",
+        include_str!("../../../assets/scenes/tracked_room.json"),
     ),
 ];
 
@@ -423,9 +435,18 @@ impl SceneSpec {
             p.depth_warp,
             p.normal_noise_deg,
             p.mask_boundary_jitter_px,
+            p.pose_noise_deg,
+            p.pose_noise_m,
         ];
         if finite.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err("priors: noise levels must be finite and non-negative".into());
+        }
+        if p.pose_noise_deg > 20.0 || p.pose_noise_m > 1.0 {
+            return Err(format!(
+                "priors.pose_noise_deg {} / pose_noise_m {} are beyond what tracking gets wrong \
+                 (up to 20 deg and 1 m)",
+                p.pose_noise_deg, p.pose_noise_m
+            ));
         }
         if p.depth_model != "metric" && p.depth_model != "sensor" {
             return Err(format!(
