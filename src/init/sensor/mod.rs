@@ -3,5 +3,6 @@
 //! regions pixel by pixel (`flood`), after PEAC; every tolerance is a multiple of the depth
 //! noise model. `segment` drives it.
 
+pub mod borders;
 pub mod cells;
 mod flood;
