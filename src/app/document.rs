@@ -62,7 +62,10 @@ pub struct Document {
 }
 
 impl Document {
-    pub fn new(dataset: Dataset, init: InitResult) -> Self {
+    /// The document of a dataset and its initialization; the views' cameras become the ones
+    /// initialization refined (`InitResult::apply_poses`), which every view of the app uses.
+    pub fn new(mut dataset: Dataset, init: InitResult) -> Self {
+        init.apply_poses(&mut dataset);
         Document {
             source: String::new(),
             dataset: Arc::new(dataset),

@@ -70,7 +70,6 @@ fn load_input(args: &AssembleArgs) -> anyhow::Result<Input> {
         )
     })?;
     let gt = dataset.gt.as_ref().map(|g| g.model.clone());
-    let cameras = dataset.views.iter().map(|v| v.camera).collect();
     let init = if args.exact {
         testing::exact_init(&dataset, &InitParams::default(), |_| true)
             .with_context(|| format!("{}: --exact needs ground truth (gt/)", args.state))?
@@ -80,6 +79,12 @@ fn load_input(args: &AssembleArgs) -> anyhow::Result<Input> {
         bar.finish_and_clear();
         r
     };
+    let cameras = dataset
+        .views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| init.camera(i, &v.camera))
+        .collect();
     let planes = args.exact.then(|| testing::planes_of(gt.as_ref().unwrap()));
     Ok(Input {
         state: AssembleState {

@@ -128,11 +128,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let spec = SceneSpec::resolve(name)?;
         let bar = crate::progress::spinner(&format!("{}: synthesizing", spec.name));
         let t = Instant::now();
-        let dataset = synthetic::generate(&spec)?;
+        let mut dataset = synthetic::generate(&spec)?;
         let t_synth = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: initializing", spec.name));
         let t = Instant::now();
         let init = init::run(&dataset, &InitParams::default(), &|_| {})?;
+        init.apply_poses(&mut dataset);
         let t_init = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: assembling", spec.name));
         let t = Instant::now();

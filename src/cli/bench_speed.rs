@@ -155,8 +155,9 @@ const HEADER: &str = "| scene, backend             | Gauss. | it/s   | kGauss/s 
 
 fn measure_scene(name: &str, args: &SpeedArgs, lines: &mut Vec<String>) -> anyhow::Result<()> {
     let spec = SceneSpec::resolve(name)?;
-    let dataset = synthetic::generate(&spec)?;
+    let mut dataset = synthetic::generate(&spec)?;
     let init = init::run(&dataset, &InitParams::default(), &|_| {})?;
+    init.apply_poses(&mut dataset);
     let px = dataset
         .views
         .first()

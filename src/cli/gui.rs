@@ -111,6 +111,10 @@ pub struct ScreenshotArgs {
     /// With --iters, the run's schedule length.
     #[arg(long, value_name = "SECONDS")]
     pub measure_frames: Option<f64>,
+    /// Press "Fit view" before the picture (after --view): the viewport frames what the views
+    /// see, turning about its middle.
+    #[arg(long)]
+    pub fit: bool,
 }
 
 fn parse_pair(s: &str) -> Result<(usize, usize), String> {
@@ -142,6 +146,7 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         view: args.view,
         select: args.select,
         iters: args.iters,
+        fit: args.fit,
     };
     let image = if let Some(secs) = args.measure_frames {
         anyhow::ensure!(

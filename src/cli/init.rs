@@ -38,6 +38,10 @@ pub struct InitArgs {
     /// Ignore the dataset's masks and use the built-in segmentation.
     #[arg(long)]
     pub no_masks: bool,
+    /// Keep the dataset's poses as they are: no refinement of the views' poses against the
+    /// planes they share (see `init.json`'s per-view `pose` for what it corrected).
+    #[arg(long)]
+    pub no_pose_refine: bool,
     /// Also save a project folder with this initialization, which `topogs gui DIR` opens
     /// without initializing again (an existing project there is replaced, crash-safely).
     #[arg(long)]
@@ -45,10 +49,13 @@ pub struct InitArgs {
 }
 
 pub fn run(args: InitArgs) -> anyhow::Result<()> {
-    let params: InitParams = match &args.params {
+    let mut params: InitParams = match &args.params {
         Some(p) => io::read_json(p)?,
         None => InitParams::default(),
     };
+    if args.no_pose_refine {
+        params.pose_refine.enabled = false;
+    }
     let spinner = crate::progress::spinner(&format!("loading {}", args.dataset));
     let mut dataset = Dataset::open(&args.dataset)?;
     spinner.finish_and_clear();
@@ -73,6 +80,10 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
     for w in &result.warnings {
         eprintln!("warning: {w}");
     }
+    let given: Vec<crate::scene::Camera> = dataset.views.iter().map(|v| v.camera).collect();
+    // Everything below (overlays, quality, the ground-truth report) looks through the cameras
+    // the planes were fused with.
+    result.apply_poses(&mut dataset);
 
     io::create_dir_all(&args.out.join("overlays"))?;
     io::create_dir_all(&args.out.join("labels"))?;
@@ -107,12 +118,19 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
         result.planes.len(),
         result.adjacencies.len(),
     );
+    print_poses(&result, &dataset);
     let quality = init::report::quality::measure(&result, &dataset);
     println!("{quality}");
     io::write_json_atomic(&args.out.join("quality.json"), &quality)?;
     if let Some(gt) = &dataset.gt {
         let report = evaluate(&result, gt, &GtCriteria::default());
         println!("ground truth: {report}");
+        if let Some(truth) = &gt.cameras {
+            println!(
+                "ground truth: {}",
+                init::report::gt_report::pose_errors(&result, &given, truth)
+            );
+        }
         io::write_json_atomic(&args.out.join("gt_report.json"), &report)
             .with_context(|| format!("writing the report into {}", args.out.display()))?;
     }
@@ -134,4 +152,67 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
         println!("saved the project");
     }
     Ok(())
+}
+
+/// The pose refinement in a few lines: how many views moved, the largest corrections, and
+/// every view that was left where its tracker put it, with the reason.
+fn print_poses(result: &init::InitResult, dataset: &Dataset) {
+    let poses: Vec<(&str, &init::PoseRefinement)> = result
+        .views
+        .iter()
+        .filter_map(|v| Some((v.name.as_str(), v.pose.as_ref()?)))
+        .collect();
+    if poses.is_empty() {
+        return;
+    }
+    let refined = poses
+        .iter()
+        .filter(|(_, p)| p.status == init::PoseStatus::Refined)
+        .count();
+    let (before, after) = poses.iter().fold((0.0f64, 0.0f64), |(b, a), (_, p)| {
+        (b.max(p.residual_before_m), a.max(p.residual_after_m))
+    });
+    if refined > 0 {
+        println!(
+            "poses refined against the shared planes: {refined} of {} views moved; the worst \
+             view's median point-to-plane distance {:.1} cm -> {:.1} cm",
+            dataset.views.len(),
+            100.0 * before,
+            100.0 * after
+        );
+    } else {
+        println!("poses not refined:");
+    }
+    let largest = result.largest_pose_corrections(3);
+    if !largest.is_empty() {
+        let list: Vec<String> = largest
+            .iter()
+            .map(|&(v, deg, m)| {
+                format!(
+                    "{} {deg:.2} deg / {:.1} cm",
+                    result.views[v].name,
+                    100.0 * m
+                )
+            })
+            .collect();
+        println!("  largest corrections: {}", list.join(", "));
+    }
+    // One line per reason: a refinement refused for the whole dataset gives every view the
+    // same one.
+    let mut reasons: Vec<(&str, Vec<&str>)> = Vec::new();
+    for (name, p) in &poses {
+        if let init::PoseStatus::Kept(why) = &p.status {
+            match reasons.iter_mut().find(|(w, _)| w == why) {
+                Some((_, names)) => names.push(name),
+                None => reasons.push((why, vec![name])),
+            }
+        }
+    }
+    for (why, names) in reasons {
+        let who = match names.as_slice() {
+            [one] => one.to_string(),
+            many => format!("{} views", many.len()),
+        };
+        println!("  {who}: {why}");
+    }
 }

@@ -223,10 +223,11 @@ pub(super) fn assemble_trained(
 
 pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let ds = Dataset::open(&a.dataset)?;
+    let mut ds = Dataset::open(&a.dataset)?;
     io::create_dir_all(&a.out)?;
     let bar = crate::progress::spinner(&format!("initializing {}", ds.name));
     let init = init::run(&ds, &InitParams::default(), &|_| {})?;
+    init.apply_poses(&mut ds);
     bar.finish_and_clear();
     io::write_json_atomic(&a.out.join("init.json"), &init.summary())?;
     let t_init = t0.elapsed().as_secs_f64();

@@ -23,6 +23,21 @@ pub struct ViewQuality {
     /// The same against each region's own plane fitted in this view alone: the part of the
     /// residual that is not pose or scale disagreement between views.
     pub median_local_residual_m: f64,
+    /// Each global plane covering at least 1% of the view's depth pixels, largest first:
+    /// where a pose or a plane is off, one plane of one view stands out here.
+    pub planes: Vec<PlaneQuality>,
+    /// Of the pixels of planar regions next to another label (or none), the share whose depth
+    /// is within 2.5 sigma (Kinect-class noise model, `DepthNoise::default`) of their region's
+    /// own plane: how well region borders follow the depth.
+    pub border_fit_share: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlaneQuality {
+    pub plane: usize,
+    pub pixels: usize,
+    /// Median |depth - the plane's depth| over the plane's pixels in this view, metres.
+    pub median_residual_m: f64,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -36,6 +51,8 @@ pub struct InitQuality {
     pub median_residual_m: f64,
     /// The same against the regions' own per-view planes.
     pub median_local_residual_m: f64,
+    /// `ViewQuality::border_fit_share` over all views' border pixels.
+    pub border_fit_share: f64,
 }
 
 impl std::fmt::Display for InitQuality {
@@ -44,12 +61,13 @@ impl std::fmt::Display for InitQuality {
             f,
             "planes cover {:.0}% of the pixels with depth (median over views; {:.0}-{:.0}%), \
              and fit their pixels' depth to {:.1} cm (median; each view's own region planes: \
-             {:.1} cm)",
+             {:.1} cm); {:.0}% of the regions' border pixels fit their plane",
             100.0 * self.median_coverage,
             100.0 * self.min_coverage,
             100.0 * self.max_coverage,
             100.0 * self.median_residual_m,
             100.0 * self.median_local_residual_m,
+            100.0 * self.border_fit_share,
         )
     }
 }
@@ -64,7 +82,9 @@ fn median(values: &mut [f64]) -> f64 {
 
 /// Measures `result` against the depth of `dataset`'s views (the same views, in order).
 pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
-    let per_view: Vec<(ViewQuality, Vec<f64>, Vec<f64>)> = result
+    // Per view: its quality, its pixels' residuals (global, local) and its border counts.
+    type PerView = (ViewQuality, Vec<f64>, Vec<f64>, (usize, usize));
+    let per_view: Vec<PerView> = result
         .views
         .par_iter()
         .filter(|v| v.skipped.is_none())
@@ -88,6 +108,7 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
             };
             let mut global = Vec::new();
             let mut local = Vec::new();
+            let mut by_plane: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
             let mut depth_pixels = 0;
             for (p, (&z, &l)) in depth.iter().zip(&labels).enumerate() {
                 if !(z.is_finite() && z > 0.0) {
@@ -98,7 +119,9 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
                     continue;
                 };
                 let pixel = pixel_centre_at(p, w);
-                global.push(residual(pixel, z as f64 / scale, &plane.plane));
+                let r = residual(pixel, z as f64 / scale, &plane.plane);
+                global.push(r);
+                by_plane.entry(l as usize).or_default().push(r);
                 let own = usize::try_from(v.labels[p])
                     .ok()
                     .and_then(|r| v.regions.get(r))
@@ -107,7 +130,40 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
                     local.push(residual(pixel, z as f64, &own));
                 }
             }
+            let (mut border, mut border_fit) = (0usize, 0usize);
+            let noise = crate::init::params::DepthNoise::default();
+            let h = v.height as usize;
+            for (p, &l) in v.labels.iter().enumerate() {
+                let Some(own) = usize::try_from(l)
+                    .ok()
+                    .and_then(|r| v.regions.get(r))
+                    .and_then(|r| r.plane.and(r.local_plane))
+                else {
+                    continue;
+                };
+                if !crate::init::neighbours4(p, w, h).any(|q| v.labels[q] != l) {
+                    continue;
+                }
+                let z = depth[p] as f64;
+                if !(z.is_finite() && z > 0.0) {
+                    continue;
+                }
+                border += 1;
+                if residual(pixel_centre_at(p, w), z, &own) <= 2.5 * noise.sigma(z) {
+                    border_fit += 1;
+                }
+            }
             let planar_pixels = global.len();
+            let mut planes: Vec<PlaneQuality> = by_plane
+                .into_iter()
+                .filter(|(_, r)| r.len() * 100 >= depth_pixels)
+                .map(|(plane, mut r)| PlaneQuality {
+                    plane,
+                    pixels: r.len(),
+                    median_residual_m: median(&mut r),
+                })
+                .collect();
+            planes.sort_by_key(|p| std::cmp::Reverse(p.pixels));
             let q = ViewQuality {
                 name: v.name.clone(),
                 depth_pixels,
@@ -115,11 +171,16 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
                 coverage: planar_pixels as f64 / depth_pixels.max(1) as f64,
                 median_residual_m: median(&mut global.clone()),
                 median_local_residual_m: median(&mut local.clone()),
+                planes,
+                border_fit_share: border_fit as f64 / border.max(1) as f64,
             };
-            Some((q, global, local))
+            Some((q, global, local, (border, border_fit)))
         })
         .collect();
-    let mut coverages: Vec<f64> = per_view.iter().map(|(q, _, _)| q.coverage).collect();
+    let mut coverages: Vec<f64> = per_view.iter().map(|(q, ..)| q.coverage).collect();
+    let (border, border_fit) = per_view
+        .iter()
+        .fold((0, 0), |(a, b), v| (a + v.3 .0, b + v.3 .1));
     let mut all: Vec<f64> = per_view.iter().flat_map(|v| v.1.iter().copied()).collect();
     let mut all_local: Vec<f64> = per_view.iter().flat_map(|v| v.2.iter().copied()).collect();
     InitQuality {
@@ -132,6 +193,7 @@ pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
         max_coverage: coverages.iter().copied().fold(0.0, f64::max),
         median_residual_m: median(&mut all),
         median_local_residual_m: median(&mut all_local),
-        views: per_view.into_iter().map(|(q, _, _)| q).collect(),
+        border_fit_share: border_fit as f64 / border.max(1) as f64,
+        views: per_view.into_iter().map(|(q, ..)| q).collect(),
     }
 }
