@@ -26,11 +26,26 @@ pub fn hidden_planes(doc: &Document, eye: DVec3) -> Vec<bool> {
         .collect()
 }
 
-/// Whether `eye` is outside the box of the dataset's cameras and surfaces: where the dollhouse
-/// is on by default.
+/// Whether `eye` is outside the room the cameras stood in: further from the cameras'
+/// centroid than the furthest camera, and by more than half a metre. Where the dollhouse is on
+/// by default. (The box of cameras and surfaces was the test before; a capture's first camera
+/// often is one of its faces, so a view from there counted as outside by rounding.)
 pub fn outside_room(doc: &Document, eye: DVec3) -> bool {
-    let (lo, hi) = doc.dataset.bounds();
-    eye.cmplt(lo).any() || eye.cmpgt(hi).any()
+    let centres: Vec<DVec3> = doc
+        .dataset
+        .views
+        .iter()
+        .map(|v| v.camera.center())
+        .collect();
+    if centres.is_empty() {
+        return true;
+    }
+    let centroid = centres.iter().sum::<DVec3>() / centres.len() as f64;
+    let reach = centres
+        .iter()
+        .map(|c| c.distance(centroid))
+        .fold(0.0f64, f64::max);
+    eye.distance(centroid) > reach + 0.5
 }
 
 /// The last filtered scene: what it was made from, so that it is made again only on change.

@@ -362,6 +362,10 @@ impl TopoApp {
                     if let Some(v) = loaded.doc.dataset.views.first() {
                         self.view.orbit.snap_to(&v.camera);
                     }
+                    // The same picture, but turning and zooming about the room's middle.
+                    if let Some((centre, _, _)) = super::orbit::seen_extent(&loaded.doc.dataset) {
+                        self.view.orbit.pivot_at_depth_of(centre);
+                    }
                 }
                 // From outside the room, its near walls and ceiling would hide the interior.
                 let eye = self.view.orbit.camera(16, 16).center();

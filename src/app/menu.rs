@@ -117,6 +117,13 @@ impl TopoApp {
                     "Hide the planes whose back faces the camera, to see into the room from \
                      outside",
                 );
+            if ui
+                .add_enabled(self.doc.is_some(), egui::Button::new("Fit view"))
+                .on_hover_text("Turn about and frame what the views see (F)")
+                .clicked()
+            {
+                actions.push(UiAction::FitView);
+            }
             ui.separator();
             let busy = self.loading.is_some() || self.doc.is_none();
             if ui

@@ -59,6 +59,8 @@ pub enum UiAction {
     /// Write the Gaussians as a standard 3DGS PLY with a `plane_id` property.
     ExportPly(std::path::PathBuf),
     Optimize(OptimizeAction),
+    /// Put the orbit's pivot at the middle of what the views see and frame it.
+    FitView,
 }
 
 /// The state of the view, not of the document: selection, camera, panels.
@@ -279,6 +281,15 @@ impl TopoApp {
                     d.redo();
                 }
             }
+            UiAction::FitView => {
+                if let Some((centre, lo, hi)) = self
+                    .doc
+                    .as_ref()
+                    .and_then(|d| orbit::seen_extent(&d.dataset))
+                {
+                    self.view.orbit.fit(centre, lo, hi);
+                }
+            }
             UiAction::Select(s) => self.view.selected = s,
             UiAction::SelectView(v) => self.view.view = v,
             UiAction::SnapToView(v) => {
@@ -321,6 +332,7 @@ impl TopoApp {
             self.start_when_loaded = false;
             actions.push(UiAction::Optimize(OptimizeAction::Start));
         }
+        let typing = ctx.egui_wants_keyboard_input();
         ctx.input(|i| {
             if i.modifiers.command && i.key_pressed(egui::Key::Z) {
                 actions.push(if i.modifiers.shift {
@@ -328,6 +340,9 @@ impl TopoApp {
                 } else {
                     UiAction::Undo
                 });
+            }
+            if i.key_pressed(egui::Key::F) && i.modifiers.is_none() && !typing {
+                actions.push(UiAction::FitView);
             }
             for f in &i.raw.dropped_files {
                 actions.push(UiAction::Open(f.path().display().to_string()));

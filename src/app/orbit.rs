@@ -56,7 +56,63 @@ pub fn world_up(dataset: &Dataset, init: &InitResult) -> DVec3 {
         .map_or(mean, |(_, n)| n)
 }
 
+/// What the views see: the per-axis median of their depth points, and the box from the 5th to
+/// the 95th percentile around it. A capture's bounds reach through windows and into far
+/// sensor noise, so their middle is off to one side of the room; these are not. None without
+/// depth.
+pub fn seen_extent(dataset: &Dataset) -> Option<(DVec3, DVec3, DVec3)> {
+    let mut axes: [Vec<f64>; 3] = Default::default();
+    for v in &dataset.views {
+        let Some(d) = &v.depth else { continue };
+        let k = v.camera.intrinsics;
+        // Every 53rd pixel: some 6000 points of a 640x480 view, enough for percentiles.
+        for (i, z) in d.iter().enumerate().step_by(53) {
+            if *z > 0.0 && z.is_finite() {
+                let px = crate::model::geometry::pixel_centre_at(i, k.width as usize);
+                let (o, dir) = v.camera.ray_world(px);
+                let p = o + dir * *z as f64;
+                for (a, x) in axes.iter_mut().zip(p.to_array()) {
+                    a.push(x);
+                }
+            }
+        }
+    }
+    if axes[0].is_empty() {
+        return None;
+    }
+    let mut at = |q: f64| {
+        let v: Vec<f64> = axes
+            .iter_mut()
+            .map(|a| {
+                let i = ((a.len() - 1) as f64 * q).round() as usize;
+                *a.select_nth_unstable_by(i, f64::total_cmp).1
+            })
+            .collect();
+        DVec3::new(v[0], v[1], v[2])
+    };
+    Some((at(0.5), at(0.05), at(0.95)))
+}
+
 impl OrbitCamera {
+    /// Frames the box `lo`..`hi` about `centre` from the current direction: the pivot at the
+    /// centre, far enough back for the box to fill the view (the "Fit view" action).
+    pub fn fit(&mut self, centre: DVec3, lo: DVec3, hi: DVec3) {
+        let radius = 0.5 * (hi - lo).length().max(0.5);
+        self.target = centre;
+        self.distance = 1.1 * radius / (0.5 * self.fov_y_deg.to_radians()).tan();
+    }
+
+    /// Keeps the eye and the viewing direction but moves the pivot along the view to the depth
+    /// of `point`, so that orbiting and zooming turn about the middle of the room, not a point
+    /// 1.5 m in front of the camera.
+    pub fn pivot_at_depth_of(&mut self, point: DVec3) {
+        let eye = self.eye();
+        let forward = (self.target - eye).normalize_or_zero();
+        let depth = (point - eye).dot(forward).max(0.5);
+        self.target = eye + forward * depth;
+        self.distance = depth;
+    }
+
     /// Looks at the middle of a bounding box from outside and above it (z up).
     pub fn framing(lo: DVec3, hi: DVec3) -> Self {
         Self::framing_up(lo, hi, DVec3::Z)

@@ -16,6 +16,8 @@ pub struct ShotOptions {
     pub select: Option<(usize, usize)>,
     /// Optimize for this many iterations (the run's whole schedule) before the picture.
     pub iters: Option<u32>,
+    /// Press "Fit view" (after `view`): the whole of what the views see, about its middle.
+    pub fit: bool,
 }
 
 /// A harness on `source` that has finished loading (or failed to, with the error shown). Its
@@ -125,6 +127,9 @@ fn prepare(source: &str, opts: &ShotOptions) -> Result<Harness<'static, TopoApp>
             return Err(format!("--view {v}: the dataset has {n} views"));
         }
         app.apply(UiAction::SnapToView(v));
+    }
+    if opts.fit {
+        app.apply(UiAction::FitView);
     }
     if let Some((a, b)) = opts.select {
         let id = app
