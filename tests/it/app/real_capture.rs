@@ -161,6 +161,37 @@ fn topogs_gui_on_the_folder_opens_it_as_the_window_does() {
         0,
         "it opens on the first view"
     );
+    // From inside the room: at the first camera, no dollhouse, and turning about the middle
+    // of what the views see (at its depth along the view), not 1.5 m in front of the lens.
+    let doc = h.state().document().unwrap();
+    let first = doc.dataset.views[0].camera;
+    let (centre, lo, hi) = topogs::app::orbit::seen_extent(&doc.dataset).expect("depth");
+    let view = h.state_mut().view_state();
+    assert!(!view.dollhouse, "the dollhouse is off inside the room");
+    let orbit = view.orbit;
+    assert!(
+        orbit.eye().distance(first.center()) < 1e-6,
+        "it opens at the first camera"
+    );
+    let depth = (centre - orbit.eye()).dot((orbit.target - orbit.eye()).normalize());
+    assert!(
+        (orbit.distance - depth).abs() < 1e-6 && depth > 1.0,
+        "the pivot is {:.2} m ahead, the room's middle {depth:.2} m",
+        orbit.distance
+    );
+    // Fit view (F): the pivot at the middle, the whole 5-95% box in view.
+    h.key_press(egui::Key::F);
+    h.step();
+    let orbit = h.state_mut().view_state().orbit;
+    assert!(
+        orbit.target.distance(centre) < 1e-9,
+        "fit view pivots on the middle"
+    );
+    let half_fov = (0.5 * orbit.fov_y_deg).to_radians();
+    assert!(
+        orbit.distance * half_fov.tan() >= 0.5 * (hi - lo).length(),
+        "the box is in view"
+    );
     // The threaded viewport delivers the first camera's splats.
     let start = std::time::Instant::now();
     let mut cover = 0.0;

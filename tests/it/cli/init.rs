@@ -73,3 +73,53 @@ fn built_in_scene_names_open_in_init_and_info() {
         support::succeeds(&mut support::topogs(["info", name]));
     }
 }
+
+/// On a room with tracking error, init says how far the poses moved and, against the true
+/// poses in gt/cameras.json, how far off they were and are; init.json keeps each view's
+/// refined camera. `--no-pose-refine` leaves them, and says nothing of poses.
+#[test]
+fn init_reports_the_pose_corrections_and_no_pose_refine_turns_them_off() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let data = out.path().join("room");
+    support::succeeds(support::topogs(["synth", "tracked_room", "--out"]).arg(&data));
+    assert!(
+        data.join("gt/cameras.json").is_file(),
+        "synth writes the true cameras"
+    );
+    let refined = out.path().join("refined");
+    let stdout = support::stdout_of(
+        support::topogs(["init"])
+            .arg(&data)
+            .arg("--out")
+            .arg(&refined),
+    );
+    println!("{stdout}");
+    assert!(
+        stdout.contains("poses refined against the shared planes: 11 of 12 views moved"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("largest corrections: frame_"), "{stdout}");
+    assert!(
+        stdout.contains("ground truth: pose error (median over 11 views)"),
+        "{stdout}"
+    );
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(refined.join("init.json")).unwrap()).unwrap();
+    let views = json["views"].as_array().expect("views");
+    assert_eq!(views[0]["pose"]["status"], "reference");
+    assert_eq!(views[1]["pose"]["status"], "refined");
+    assert!(views[1]["pose"]["rotation_deg"].as_f64().unwrap() > 0.1);
+    assert!(!views[1]["pose"]["camera"]["rotation"].is_null());
+
+    let kept = out.path().join("kept");
+    let stdout = support::stdout_of(
+        support::topogs(["init", "--no-pose-refine"])
+            .arg(&data)
+            .arg("--out")
+            .arg(&kept),
+    );
+    assert!(!stdout.contains("poses refined"), "{stdout}");
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(kept.join("init.json")).unwrap()).unwrap();
+    assert!(json["views"][1]["pose"].is_null(), "no refinement, no pose");
+}

@@ -1,5 +1,6 @@
 //! Integration tests of the init area.
 
+mod poses;
 mod priors;
 mod result;
 mod scenes;
