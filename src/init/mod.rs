@@ -172,6 +172,13 @@ pub fn run(
     let mut stages = stages;
     let (mut locals, mut local_of_region) = local_planes(&stages, params);
     let mut assoc = associate::associate(&locals, &geoms(&stages, dataset), params);
+    let sensor_like = corrections::depth_scale_spread(&assoc, |v| stages[v].is_ok())
+        <= params.pose_refine.max_scale_spread;
+    if params.pixel_borders && sensor_like {
+        corrections::pixel_borders(&mut stages, params);
+        (locals, local_of_region) = local_planes(&stages, params);
+        assoc = associate::associate(&locals, &geoms(&stages, dataset), params);
+    }
     let mut poses: Vec<Option<PoseRefinement>> = vec![None; stages.len()];
     if params.pose_refine.enabled {
         // Rounds, because association and poses depend on each other: a ceiling that three
@@ -340,30 +347,10 @@ fn geoms<'a>(stages: &'a [Result<ViewStage, String>], dataset: &'a Dataset) -> V
 }
 
 fn fit_view<'a>(view: usize, mut input: ViewInput<'a>, params: &InitParams) -> ViewStage<'a> {
-    let mut seg = segment::segment(&input, params);
+    let seg = segment::segment(&input, params);
     // Normals are for segmentation only; at 24 bytes a pixel they are the largest buffer.
     input.normals = Vec::new();
-    let mut fits = fit_regions(view, &input, &seg, params);
-    if params.pixel_borders && segment::uses_cells(input.mask.is_some(), params) {
-        let planar: Vec<Option<&plane_fit::RegionFit>> = fits
-            .iter()
-            .map(|f| {
-                f.as_ref()
-                    .filter(|f| f.inlier_ratio >= params.min_inlier_ratio)
-            })
-            .collect();
-        let noise = seg.noise;
-        let band = params.cell_size(input.width);
-        sensor::borders::refine(
-            &input,
-            &mut seg,
-            &planar,
-            &noise,
-            band,
-            params.border_max_sigmas,
-        );
-        fits = fit_regions(view, &input, &seg, params);
-    }
+    let fits = fit_regions(view, &input, &seg, params);
     ViewStage { input, seg, fits }
 }
 
