@@ -483,8 +483,8 @@ fn joint_step(
             };
             let (tu, tv) = tangents[p];
             let normal = (plane.normal - tu * delta[o] - tv * delta[o + 1]).normalize();
-            // d is re-expressed for the new normal through the old plane's closest point to the
-            // origin, so that the turn does not shift the plane where it is observed.
+            // The step is -delta, as for the views: the tilt along the tangents and the offset
+            // are the linearization the Jacobian used (dr/da = u . X, dr/de = 1).
             Plane::new(normal, plane.d - delta[o + 2])
         })
         .collect();
