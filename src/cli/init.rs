@@ -20,9 +20,14 @@ use crate::scene::Dataset;
 /// boundaries, fitted lines, graph, corners) and DIR/labels/<view>.png (16-bit global plane
 /// id + 1 per pixel, 0 = none). Needs a depth prior per view; normals and masks are optional.
 ///
+/// Real captures' tracking poses are off by centimetres: each view's pose is refined against
+/// the planes it shares with other views (the first view holds the world), and the largest
+/// corrections are printed; `--no-pose-refine` keeps the poses as given.
+///
 /// Examples:
 ///   topogs init demo --out out/demo_init
 ///   topogs init data/l_room --out out/l_room_init --no-masks
+///   topogs init tracked_room --out out/tracked   # poses 1 deg / 3 cm off, and the truth
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct InitArgs {
