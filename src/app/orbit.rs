@@ -62,19 +62,10 @@ pub fn world_up(dataset: &Dataset, init: &InitResult) -> DVec3 {
 /// depth.
 pub fn seen_extent(dataset: &Dataset) -> Option<(DVec3, DVec3, DVec3)> {
     let mut axes: [Vec<f64>; 3] = Default::default();
-    for v in &dataset.views {
-        let Some(d) = &v.depth else { continue };
-        let k = v.camera.intrinsics;
-        // Every 53rd pixel: some 6000 points of a 640x480 view, enough for percentiles.
-        for (i, z) in d.iter().enumerate().step_by(53) {
-            if *z > 0.0 && z.is_finite() {
-                let px = crate::model::geometry::pixel_centre_at(i, k.width as usize);
-                let (o, dir) = v.camera.ray_world(px);
-                let p = o + dir * *z as f64;
-                for (a, x) in axes.iter_mut().zip(p.to_array()) {
-                    a.push(x);
-                }
-            }
+    // Every 53rd pixel: some 6000 points of a 640x480 view, enough for percentiles.
+    for p in dataset.depth_points(53) {
+        for (a, x) in axes.iter_mut().zip(p.to_array()) {
+            a.push(x);
         }
     }
     if axes[0].is_empty() {

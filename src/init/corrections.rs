@@ -6,7 +6,7 @@
 use rayon::prelude::*;
 
 use super::planes::pose_refine::{self, PoseRefinement, Sample, ViewSamples};
-use super::{associate, depth_field, fit_regions, InitParams, ViewStage};
+use super::{associate, depth_field, fit_regions, median, InitParams, ViewStage};
 use crate::model::geometry::{pixel_centre_at, Plane};
 use associate::LocalPlane;
 
@@ -189,8 +189,8 @@ pub(super) fn refine_poses(
                     let p = region.pixels[i as usize] as usize;
                     let z = s.input.depth[p] as f64 / scale;
                     let ray = s.input.camera.ray_camera(pixel_centre_at(p, w));
-                    let world = s.input.camera.rotation.transpose()
-                        * (ray * s.input.depth[p] as f64 - s.input.camera.translation);
+                    // The region's own plane was fitted to the raw depth, so it is measured there.
+                    let world = super::world_point(&s.input, p as u32);
                     own.push(fit.plane.signed_distance(world).abs());
                     samples.push(Sample {
                         point: ray * z,
@@ -229,7 +229,7 @@ pub(super) fn refine_poses(
              pose_refine.network_depth refines anyway): poses left as given",
             100.0 * spread
         );
-        return samples
+        let mut outcomes: Vec<Option<PoseRefinement>> = samples
             .iter()
             .enumerate()
             .map(|(v, s)| {
@@ -239,7 +239,7 @@ pub(super) fn refine_poses(
                     status: if v == reference {
                         pose_refine::PoseStatus::Reference
                     } else {
-                        pose_refine::PoseStatus::Kept(why.clone())
+                        pose_refine::PoseStatus::Refined
                     },
                     rotation_deg: 0.0,
                     translation_m: 0.0,
@@ -250,6 +250,8 @@ pub(super) fn refine_poses(
                 })
             })
             .collect();
+        left_as_given(&mut outcomes, given, &why);
+        return outcomes;
     }
     let planes: Vec<Plane> = assoc
         .planes
@@ -279,17 +281,7 @@ pub(super) fn refine_poses(
                 100.0 * after,
                 100.0 * own
             );
-            for (o, g) in outcomes.iter_mut().zip(given) {
-                if let Some(o) = o {
-                    o.camera = *g;
-                    o.rotation_deg = 0.0;
-                    o.translation_m = 0.0;
-                    o.residual_after_m = o.residual_before_m;
-                    if o.status != pose_refine::PoseStatus::Reference {
-                        o.status = pose_refine::PoseStatus::Kept(why.clone());
-                    }
-                }
-            }
+            left_as_given(&mut outcomes, given, &why);
             return outcomes;
         }
     }
@@ -304,14 +296,6 @@ pub(super) fn refine_poses(
         }
     }
     outcomes
-}
-
-fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    let mid = values.len() / 2;
-    *values.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// The median absolute deviation of the views' depth scales from the first association (over
@@ -359,4 +343,22 @@ pub(super) fn pixel_borders(stages: &mut [Result<ViewStage, String>], params: &I
         );
         s.fits = fit_regions(v, &s.input, &s.seg, params);
     });
+}
+
+/// Every view back at the pose the dataset gave, each but the reference kept for `why`.
+fn left_as_given(
+    outcomes: &mut [Option<PoseRefinement>],
+    given: &[crate::scene::Camera],
+    why: &str,
+) {
+    for (o, g) in outcomes.iter_mut().zip(given) {
+        let Some(o) = o else { continue };
+        o.camera = *g;
+        o.rotation_deg = 0.0;
+        o.translation_m = 0.0;
+        o.residual_after_m = o.residual_before_m;
+        if o.status != pose_refine::PoseStatus::Reference {
+            o.status = pose_refine::PoseStatus::Kept(why.to_string());
+        }
+    }
 }

@@ -85,6 +85,15 @@ pub struct InitProgress {
     pub total: usize,
 }
 
+/// The median (the upper one of an even count), 0 for no values; reorders `values`.
+pub(crate) fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mid = values.len() / 2;
+    *values.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
 /// The 4-neighbours of row-major pixel `p` in a `w` x `h` image: left, right, up, down.
 pub(crate) fn neighbours4(p: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
     let (x, y) = (p % w, p / w);

@@ -235,6 +235,24 @@ impl Dataset {
         Ok(())
     }
 
+    /// World points of every `step`-th pixel of each view's depth prior (where it has depth),
+    /// through the views' cameras: what the views see, sampled.
+    pub fn depth_points(&self, step: usize) -> impl Iterator<Item = glam::DVec3> + '_ {
+        self.views.iter().flat_map(move |v| {
+            let w = v.camera.intrinsics.width as usize;
+            v.depth.iter().flat_map(move |d| {
+                d.iter()
+                    .enumerate()
+                    .step_by(step.max(1))
+                    .filter(|(_, z)| z.is_finite() && **z > 0.0)
+                    .map(move |(i, z)| {
+                        let (o, dir) = v.camera.ray_world(pixel_centre_at(i, w));
+                        o + dir * *z as f64
+                    })
+            })
+        })
+    }
+
     /// Axis-aligned bounds of the camera centres and, when present, the ground-truth geometry.
     pub fn bounds(&self) -> (glam::DVec3, glam::DVec3) {
         let mut lo = glam::DVec3::splat(f64::INFINITY);
@@ -245,18 +263,9 @@ impl Dataset {
         };
         for v in &self.views {
             add(v.camera.center());
-            // Depth priors reach the surfaces the cameras see.
-            if let Some(d) = &v.depth {
-                let k = v.camera.intrinsics;
-                for (i, z) in d.iter().enumerate().step_by(97) {
-                    if *z > 0.0 {
-                        let px = pixel_centre_at(i, k.width as usize);
-                        let (o, dir) = v.camera.ray_world(px);
-                        add(o + dir * *z as f64);
-                    }
-                }
-            }
         }
+        // Depth priors reach the surfaces the cameras see.
+        self.depth_points(97).for_each(&mut add);
         if let Some(gt) = &self.gt {
             for v in &gt.model.vertices {
                 add(v.position.into());

@@ -290,11 +290,7 @@ fn median_residual(view: &ViewSamples, camera: &Camera, planes: &[Plane]) -> f64
                 .abs()
         })
         .collect();
-    if r.is_empty() {
-        return 0.0;
-    }
-    let mid = r.len() / 2;
-    *r.select_nth_unstable_by(mid, f64::total_cmp).1
+    crate::init::median(&mut r)
 }
 
 fn huber_weight(r: f64, sigma: f64, k: f64) -> f64 {

@@ -340,18 +340,11 @@ pub fn pose_errors(
         after.0.push(deg);
         after.1.push(m);
     }
-    let med = |v: &mut Vec<f64>| {
-        if v.is_empty() {
-            return 0.0;
-        }
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     PoseErrors {
         views: before.0.len(),
-        median_rotation_deg_before: med(&mut before.0),
-        median_translation_m_before: med(&mut before.1),
-        median_rotation_deg_after: med(&mut after.0),
-        median_translation_m_after: med(&mut after.1),
+        median_rotation_deg_before: median(&mut before.0),
+        median_translation_m_before: median(&mut before.1),
+        median_rotation_deg_after: median(&mut after.0),
+        median_translation_m_after: median(&mut after.1),
     }
 }

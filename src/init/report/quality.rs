@@ -72,13 +72,7 @@ impl std::fmt::Display for InitQuality {
     }
 }
 
-fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    let mid = values.len() / 2;
-    *values.select_nth_unstable_by(mid, f64::total_cmp).1
-}
+use crate::init::median;
 
 /// Measures `result` against the depth of `dataset`'s views (the same views, in order).
 pub fn measure(result: &InitResult, dataset: &Dataset) -> InitQuality {
