@@ -10,6 +10,7 @@
 pub mod geometry;
 pub mod nearest;
 pub mod planar;
+pub mod plane_errors;
 pub mod report;
 pub mod sampling;
 pub mod segmentation;
@@ -96,6 +97,9 @@ pub struct Metrics {
     /// Keyed by threshold in metres as written in the paper ("0.05", "0.1", "0.2", "0.5").
     pub topology: BTreeMap<String, TopologyScores>,
     pub planar_matches: Vec<PlanarMatch>,
+    /// The matched planes' angle and offset errors and the plane counts (Table 3).
+    #[serde(default)]
+    pub plane_errors: plane_errors::PlaneErrors,
     pub pred_points: usize,
     pub gt_points: usize,
     pub params: EvalParams,
@@ -238,6 +242,14 @@ pub fn evaluate_timed(
         &gt_planes,
         &planar_params,
     );
+    let bounded = |m: &StructuredModel| m.planes.iter().filter(|p| !p.polygons.is_empty()).count();
+    let plane_errors = plane_errors::plane_errors(
+        &planar.matches,
+        &gt_cloud,
+        &pred_planes,
+        &gt_planes,
+        (bounded(pred), bounded(gt_model)),
+    );
     t.planar = clock.lap();
 
     // Each GT point takes the plane id of its nearest predicted point (None: no prediction).
@@ -292,6 +304,7 @@ pub fn evaluate_timed(
                 accuracy_cm: cm(m.accuracy),
             })
             .collect(),
+        plane_errors,
         pred_points: pred_cloud.len(),
         gt_points: gt_cloud.len(),
         params: params.clone(),

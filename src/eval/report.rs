@@ -93,6 +93,24 @@ pub fn table1_row(label: &str, m: &Metrics) -> String {
     )
 }
 
+/// Header of Table 3, the ablation's plane errors.
+pub fn table3_header() -> String {
+    format!(
+        "{:<20} {:>7} {:>7} {:>8} {:>10}",
+        "Method", "planes", "truth", "angle", "offset"
+    )
+}
+
+/// One row of Table 3: plane counts of prediction and truth, the matched planes' mean angle
+/// (degrees) and offset where the plane is (cm).
+pub fn table3_row(label: &str, m: &Metrics) -> String {
+    let e = &m.plane_errors;
+    format!(
+        "{:<20} {:>7} {:>7} {:>8.2} {:>10.2}",
+        label, e.pred_planes, e.gt_planes, e.angle_deg, e.offset_cm
+    )
+}
+
 /// Header of Table 2: vertex, edge and plane F-scores at each threshold.
 pub fn table2_header(m: &Metrics) -> String {
     let mut s = format!("{:<20}", "Method");

@@ -29,6 +29,7 @@ pub struct Evaluation {
     /// Mean |D_pi - true depth| (m) on the same pixels.
     pub plane_depth_error_m: Option<f64>,
     pub plane_angle_error_deg: Option<f64>,
+    /// Mean distance (m) of the true polygon's points to the matched trained plane.
     pub plane_offset_error_m: Option<f64>,
     /// Mean mu_ij (px) over the adjacencies whose planes are a ground-truth edge.
     pub topo_mu_gt_edges_px: Option<f64>,
@@ -125,6 +126,19 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
         .iter()
         .map(|p| (p.id, (p.plane.normal, p.plane.d)))
         .collect();
+    // The offset is measured where the plane is: the mean distance of the true polygon's
+    // points to the trained plane, which a tilt seen from the world origin does not inflate.
+    let gt_points: HashMap<usize, Vec<DVec3>> = gt
+        .model
+        .planes
+        .iter()
+        .map(|p| {
+            (
+                p.id,
+                crate::eval::sampling::sample_plane(p, 200, p.id as u64),
+            )
+        })
+        .collect();
     let (mut ang, mut off) = (Vec::new(), Vec::new());
     for (p, s) in t.planes().iter().enumerate() {
         let (Some(&(g, _)), true) = (best.get(&p), s.active) else {
@@ -139,7 +153,12 @@ pub fn evaluate(t: &mut Trainer, ds: &Dataset) -> Result<Evaluation, TrainError>
             d = -d;
         }
         ang.push(n.dot(gn).clamp(-1.0, 1.0).acos().to_degrees());
-        off.push((d - gd).abs());
+        match gt_points.get(&(g as usize)).filter(|p| !p.is_empty()) {
+            Some(pts) => {
+                off.push(pts.iter().map(|x| (n.dot(*x) + d).abs()).sum::<f64>() / pts.len() as f64)
+            }
+            None => off.push((d - gd).abs()),
+        }
     }
     e.plane_angle_error_deg = mean(&ang);
     e.plane_offset_error_m = mean(&off);
