@@ -73,7 +73,7 @@ pub fn generate_full(spec: &SceneSpec) -> Result<Synthetic, SceneError> {
                 r,
                 cam,
                 &spec.priors,
-                &truth.plane_is_wall,
+                &truth.plane_kind,
                 spec.seed.wrapping_mul(1000) + i as u64,
             );
             let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);

@@ -13,6 +13,7 @@ use super::render::Render;
 use super::sensor;
 use super::spec::PriorSpec;
 use super::texture::value_noise;
+use super::truth::PlaneKind;
 use crate::scene::Camera;
 
 /// Standard normal samples by Box-Muller (kept local: one function does not justify a crate).
@@ -37,7 +38,7 @@ pub fn make(
     render: &Render,
     camera: &Camera,
     spec: &PriorSpec,
-    plane_is_wall: &[bool],
+    plane_kind: &[PlaneKind],
     seed: u64,
 ) -> Priors {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -59,7 +60,7 @@ pub fn make(
             .then(|| normal_prior(render, camera, spec, &mut rng)),
         mask: spec
             .masks
-            .then(|| mask_prior(render, w, h, spec, plane_is_wall, &mut rng)),
+            .then(|| mask_prior(render, w, h, spec, plane_kind, &mut rng)),
     }
 }
 
@@ -150,19 +151,32 @@ fn mask_prior(
     w: usize,
     h: usize,
     spec: &PriorSpec,
-    plane_is_wall: &[bool],
+    plane_kind: &[PlaneKind],
     rng: &mut ChaCha8Rng,
 ) -> Vec<u16> {
     let amp = spec.mask_boundary_jitter_px;
     let (sx, sy): (i64, i64) = (rng.random_range(0..1 << 30), rng.random_range(0..1 << 30));
-    let merged = |p: i32| -> i64 {
+    let kind = |p: i32| {
+        plane_kind
+            .get(p as usize)
+            .copied()
+            .unwrap_or(PlaneKind::Other)
+    };
+    let cuts = if spec.split_boxes_in_masks {
+        box_cuts(r, w, plane_kind, sx)
+    } else {
+        Vec::new()
+    };
+    let merged = |p: i32, x: f64, y: f64| -> i64 {
         if p < 0 {
             -1
-        } else if spec.merge_walls_in_masks
-            && plane_is_wall.get(p as usize).copied().unwrap_or(false)
-        {
+        } else if spec.merge_walls_in_masks && kind(p) == PlaneKind::Wall {
             // One shared label for every wall, kept apart from real plane ids.
             i64::MAX
+        } else if let Some(Some(cut)) = cuts.get(p as usize) {
+            // The far side of a box face's cut is a label of its own, kept apart from the
+            // plane ids and the walls' shared label.
+            p as i64 + if cut.far_side(x, y) { 1 << 40 } else { 0 }
         } else {
             p as i64
         }
@@ -180,7 +194,7 @@ fn mask_prior(
                 (x + dx).round().clamp(0.0, w as f64 - 1.0) as usize,
                 (y + dy).round().clamp(0.0, h as f64 - 1.0) as usize,
             );
-            let l = merged(r.plane[ys * w + xs]);
+            let l = merged(r.plane[ys * w + xs], xs as f64, ys as f64);
             if l < 0 {
                 return 0;
             }
@@ -191,6 +205,46 @@ fn mask_prior(
                 labels.len() - 1
             });
             (k + 1) as u16
+        })
+        .collect()
+}
+
+/// A straight cut through one box face's pixels in one view: a segmenter that splits an
+/// object along a texture or shading change.
+struct Cut {
+    origin: (f64, f64),
+    dir: (f64, f64),
+}
+
+impl Cut {
+    fn far_side(&self, x: f64, y: f64) -> bool {
+        (x - self.origin.0) * self.dir.0 + (y - self.origin.1) * self.dir.1 > 0.0
+    }
+}
+
+/// For each box plane seen in this view by more than a few pixels, a cut through the centroid
+/// of its pixels at an angle drawn from the view's mask seed (no draw from the priors' stream,
+/// so rooms without split boxes keep their bits).
+fn box_cuts(r: &Render, w: usize, plane_kind: &[PlaneKind], seed: i64) -> Vec<Option<Cut>> {
+    let mut sums = vec![(0.0f64, 0.0f64, 0usize); plane_kind.len()];
+    for (i, &p) in r.plane.iter().enumerate() {
+        if p >= 0 && plane_kind.get(p as usize) == Some(&PlaneKind::Box) {
+            let s = &mut sums[p as usize];
+            s.0 += (i % w) as f64;
+            s.1 += (i / w) as f64;
+            s.2 += 1;
+        }
+    }
+    sums.iter()
+        .enumerate()
+        .map(|(p, &(sx, sy, n))| {
+            (n >= 64).then(|| {
+                let a = std::f64::consts::PI * super::texture::hash2(p as i64, 7, seed);
+                Cut {
+                    origin: (sx / n as f64, sy / n as f64),
+                    dir: (a.cos(), a.sin()),
+                }
+            })
         })
         .collect()
 }

@@ -124,6 +124,9 @@ pub struct PriorSpec {
     pub mask_boundary_jitter_px: f64,
     /// Give all room walls of a view one mask label, as SAM often does.
     pub merge_walls_in_masks: bool,
+    /// Cut every box face of a view in two mask labels along a line through it, as a
+    /// segmenter splits an object along a shading or texture change.
+    pub split_boxes_in_masks: bool,
     /// The structured-light sensor's parameters (used when `depth_model` is `sensor`).
     pub sensor: SensorSpec,
     /// Tracking error of the poses the dataset gives (the images are rendered from the true
@@ -147,6 +150,7 @@ impl Default for PriorSpec {
             masks: true,
             mask_boundary_jitter_px: 1.0,
             merge_walls_in_masks: false,
+            split_boxes_in_masks: false,
             sensor: SensorSpec::default(),
             pose_noise_deg: 0.0,
             pose_noise_m: 0.0,
@@ -267,6 +271,10 @@ const BUILTIN: &[(&str, &str)] = &[
     (
         "tracked_room",
         include_str!("../../../assets/scenes/tracked_room.json"),
+    ),
+    (
+        "mono_room",
+        include_str!("../../../assets/scenes/mono_room.json"),
     ),
 ];
 

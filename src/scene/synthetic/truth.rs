@@ -19,8 +19,16 @@ pub struct Truth {
     pub model: StructuredModel,
     /// For each world face, the model planes its visible part became (usually one).
     pub planes_from_face: Vec<Vec<usize>>,
-    /// Whether each model plane is a room wall (used to merge walls in the masks).
-    pub plane_is_wall: Vec<bool>,
+    /// What each model plane is (masks merge walls and split boxes by it).
+    pub plane_kind: Vec<PlaneKind>,
+}
+
+/// What a model plane belongs to, for the segmenter-like mask errors of the priors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlaneKind {
+    Wall,
+    Box,
+    Other,
 }
 
 fn to_geo(ring: &[DVec2]) -> Polygon<f64> {
@@ -67,7 +75,7 @@ fn visible_regions(world: &World) -> Vec<MultiPolygon<f64>> {
 pub fn build(world: &World) -> Truth {
     let visible = visible_regions(world);
     let mut planes: Vec<ModelPlane> = Vec::new();
-    let mut plane_is_wall = Vec::new();
+    let mut plane_kind = Vec::new();
     let mut planes_from_face = vec![Vec::new(); world.faces.len()];
     let mut grouped = vec![false; world.faces.len()];
     for i in 0..world.faces.len() {
@@ -102,7 +110,11 @@ pub fn build(world: &World) -> Truth {
                 plane: frame.plane(),
                 polygons: vec![frame.from_geo(poly)],
             });
-            plane_is_wall.push(matches!(world.faces[i].surface, Surface::Wall(_)));
+            plane_kind.push(match world.faces[i].surface {
+                Surface::Wall(_) => PlaneKind::Wall,
+                Surface::BoxSide(..) | Surface::BoxTop(_) | Surface::BoxBottom(_) => PlaneKind::Box,
+                _ => PlaneKind::Other,
+            });
             for &j in &members {
                 planes_from_face[j].push(id);
             }
@@ -116,7 +128,7 @@ pub fn build(world: &World) -> Truth {
             vertices,
         },
         planes_from_face,
-        plane_is_wall,
+        plane_kind,
     }
 }
 
