@@ -31,13 +31,20 @@ use crate::model::{ModelEdge, ModelPlane, ModelVertex, StructuredModel};
 use crate::scene::Camera;
 
 /// Every threshold of assembly. Pixel values are in pixels of the views (tuned at 320x240),
+/// except verification's, which scale with each view's size and its boundaries' noise;
 /// lengths in metres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AssembleParams {
-    /// An adjacency is verified when the median over its views of mu_ij is under this. Exact
-    /// planes give about 0.6 px (B_ij holds pixels on both sides of the line, up to 2 px off).
-    pub max_mu_px: f64,
+    /// An adjacency is verified when the median over its views of mu_ij / limit_ij is under
+    /// 1, where a view's limit is this share of its image diagonal (4 px at 320x240, 8 px at
+    /// 640x480: the same angle of view)...
+    pub max_mu_frac: f64,
+    /// ... plus this many times the observation's own line residual (the RMS distance of
+    /// B_ij to its fitted 2D line): a ragged boundary gives a large mu to exact planes too.
+    /// Exact planes give about 0.6 px of mu on the built-in rooms (B_ij holds pixels on both
+    /// sides of the line, up to 2 px off), with a line residual of about as much.
+    pub max_mu_rms: f64,
     /// Planes closer to parallel than this (degrees) have no usable intersection line.
     pub min_angle_deg: f64,
     /// A three-plane point must project this close to an observed 2D corner to be a vertex.
@@ -85,7 +92,8 @@ pub struct AssembleParams {
 impl Default for AssembleParams {
     fn default() -> Self {
         AssembleParams {
-            max_mu_px: 4.0,
+            max_mu_frac: 0.01,
+            max_mu_rms: 1.0,
             min_angle_deg: 10.0,
             corner_tol_px: 6.0,
             vertex_merge_m: 0.005,

@@ -1,8 +1,10 @@
 //! Adjacency verification (paper 3.3, "Adjacency Verification"): for each global adjacency,
 //! mu_ij per view = the mean pixel distance of its boundary pixels B_ij to the projection of
 //! the 3D intersection line of the *current* planes, the median over views, and the keep
-//! decision (median under the threshold, planes not near-parallel), overridden by the user's
-//! decision.
+//! decision (the median of mu_ij over its limit under 1, planes not near-parallel), overridden
+//! by the user's decision. The limit scales with the view (`AssembleParams::max_mu_frac` of
+//! its diagonal) and the noise of the observation's own boundary (`max_mu_rms`), so that one
+//! setting holds from 320x240 synthetic rooms to 640x480 sensor captures.
 
 use serde::{Deserialize, Serialize};
 
@@ -31,7 +33,7 @@ pub enum Verdict {
     Verified,
     Accepted,
     Rejected,
-    /// Median mu at or over the threshold.
+    /// Median mu at or over its limit.
     HighResidual,
     /// The planes are closer to parallel than the minimum angle.
     NearParallel,
@@ -53,6 +55,9 @@ pub struct AdjacencyReport {
     pub planes: [usize; 2],
     /// Median over its observations of mu_ij (px); None if none could be measured.
     pub median_mu_px: Option<f64>,
+    /// Median over the same observations of their limits (px).
+    #[serde(default)]
+    pub limit_px: Option<f64>,
     /// Views it was observed in, ascending.
     pub views: Vec<usize>,
     pub angle_deg: f64,
@@ -74,20 +79,24 @@ pub fn verify(
             let [a, b] = adj.planes;
             let angle = plane_angle_deg(&planes[a], &planes[b]);
             let line = planes[a].meet(&planes[b]);
-            let mut mus: Vec<f64> = adj
+            let measured: Vec<(f64, f64)> = adj
                 .observations
                 .iter()
                 .filter_map(|&r| {
-                    observation_mu(
-                        &cameras[r.view],
-                        &planes[a],
-                        &planes[b],
-                        init.observation(r),
-                    )
+                    let obs = init.observation(r);
+                    let mu = observation_mu(&cameras[r.view], &planes[a], &planes[b], obs)?;
+                    Some((mu, observation_limit(&cameras[r.view], obs, params)))
                 })
                 .collect();
-            mus.sort_by(f64::total_cmp);
-            let median = median_sorted(&mus);
+            let sorted = |f: fn(&(f64, f64)) -> f64| {
+                let mut v: Vec<f64> = measured.iter().map(f).collect();
+                v.sort_by(f64::total_cmp);
+                median_sorted(&v)
+            };
+            let median = sorted(|m| m.0);
+            let limit = sorted(|m| m.1);
+            // Beyond its limit in more than half of its views (a limit of zero rejects all).
+            let ratio = sorted(|m| if m.1 > 0.0 { m.0 / m.1 } else { f64::INFINITY });
             let mut views: Vec<usize> = adj.observations.iter().map(|r| r.view).collect();
             views.dedup();
             let decision = decisions.get(a, b);
@@ -97,13 +106,14 @@ pub fn verify(
                 (Decision::Reject, _) => Verdict::Rejected,
                 (Decision::Accept, _) => Verdict::Accepted,
                 (Decision::Auto, None) => Verdict::Unmeasured,
-                (Decision::Auto, Some(m)) if m < params.max_mu_px => Verdict::Verified,
+                (Decision::Auto, Some(_)) if ratio.is_some_and(|r| r < 1.0) => Verdict::Verified,
                 (Decision::Auto, Some(_)) => Verdict::HighResidual,
             };
             AdjacencyReport {
                 adjacency: adj.id,
                 planes: adj.planes,
                 median_mu_px: median,
+                limit_px: limit,
                 views,
                 angle_deg: angle,
                 decision,
@@ -112,6 +122,19 @@ pub fn verify(
             }
         })
         .collect()
+}
+
+/// The largest mu (px) at which one observation verifies its pair.
+pub fn observation_limit(
+    camera: &Camera,
+    obs: &AdjacencyObservation,
+    params: &AssembleParams,
+) -> f64 {
+    let (w, h) = (
+        camera.intrinsics.width as f64,
+        camera.intrinsics.height as f64,
+    );
+    params.max_mu_frac * w.hypot(h) + params.max_mu_rms * obs.rms_px
 }
 
 fn median_sorted(v: &[f64]) -> Option<f64> {

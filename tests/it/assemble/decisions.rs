@@ -117,7 +117,8 @@ fn accepting_a_rejected_adjacency_brings_the_same_model_back() {
 fn accept_keeps_an_adjacency_that_verification_drops() {
     let ex = room();
     let strict = AssembleParams {
-        max_mu_px: 0.01,
+        max_mu_frac: 0.0,
+        max_mu_rms: 0.0,
         ..AssembleParams::default()
     };
     let run = |d: &Decisions| assemble(&ex.planes, &ex.init, &ex.cameras, d, &strict).unwrap();
