@@ -107,7 +107,32 @@ pub fn fused_region(
             }
         }
     }
-    geo::unary_union(pieces.iter())
+    robust_union(&pieces)
+}
+
+/// The union of `pieces`. geo's boolean operations can fail on many small, speckled pieces
+/// (a region of a few scattered pixels after the inset) and return less than one of the
+/// pieces, even nothing; a union never shrinks, so then the pieces are added one at a time,
+/// largest first, leaving out any piece that makes the union shrink.
+fn robust_union(pieces: &[Polygon<f64>]) -> MultiPolygon<f64> {
+    let all = geo::unary_union(pieces.iter());
+    let largest = pieces.iter().map(|p| p.unsigned_area()).fold(0.0, f64::max);
+    let area = all.unsigned_area();
+    if area >= largest * (1.0 - 1e-9) {
+        return all;
+    }
+    let mut order: Vec<&Polygon<f64>> = pieces.iter().collect();
+    order.sort_by(|a, b| b.unsigned_area().total_cmp(&a.unsigned_area()));
+    let mut acc = MultiPolygon::new(vec![]);
+    let mut acc_area = 0.0;
+    for p in order {
+        let next = acc.union(p);
+        let a = next.unsigned_area();
+        if a >= acc_area * (1.0 - 1e-9) {
+            (acc, acc_area) = (next, a);
+        }
+    }
+    acc
 }
 
 /// Bounded faces of the planar graph of a plane's edges (2D positions per vertex id), each as
