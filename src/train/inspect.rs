@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::image_loss::psnr_where;
-use super::planes::PlaneState;
+use super::planes::{resolve, PlaneState};
 use super::trainer::{AdjacencyStats, Snapshot, Trainer};
 use super::TrainError;
 use crate::model::geometry::Plane;
@@ -44,6 +44,39 @@ impl Trainer {
                 a
             })
             .collect()
+    }
+
+    /// Per view (dataset order), the plane each pixel shows in the current model: the plane
+    /// (after plane control) of the anchored Gaussian with the largest blending weight there,
+    /// -1 where a free Gaussian wins or the render is less than half opaque. The images
+    /// assembly re-observes the structure from (`observe`). Rendered on the CPU rasterizer
+    /// whatever the backend, as it needs each pixel's contributors.
+    pub fn plane_images(&self) -> Result<Vec<Vec<i32>>, TrainError> {
+        let mut raster = crate::splat::CpuRasterizer::new();
+        let opts = self.render_opts();
+        let mut out = Vec::with_capacity(self.views.len());
+        for view in &self.views {
+            let alpha: Vec<f32> = raster
+                .forward(&self.host, &view.camera, &opts)?
+                .image
+                .chunks_exact(crate::splat::IMAGE_CHANNELS)
+                .map(|px| px[7])
+                .collect();
+            let labels = raster
+                .dominant()
+                .iter()
+                .zip(&alpha)
+                .map(|(&g, &a)| {
+                    let p = self.plane_ids.get(g as usize).copied().unwrap_or(-1);
+                    if a < 0.5 || p < 0 {
+                        return -1;
+                    }
+                    resolve(&self.planes, p as usize).map_or(-1, |q| q as i32)
+                })
+                .collect();
+            out.push(labels);
+        }
+        Ok(out)
     }
 
     pub fn snapshot(&self) -> Snapshot {

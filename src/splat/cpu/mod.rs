@@ -34,7 +34,9 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use self::composite::{backward_tile, forward_tile, Contrib, PixelState, RowSpans, TileSplat};
-use self::project::{project, project_backward, Grad2d, ParamGrads, Params, Splat, View};
+use self::project::{
+    project, project_backward, Grad2d, ParamGrads, Params, Splat, View, ALPHA_MAX,
+};
 use super::{HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS};
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
@@ -155,6 +157,39 @@ impl CpuRasterizer {
     /// The last forward's image ([H*W][8]).
     pub fn image(&self) -> &[f32] {
         &self.image
+    }
+
+    /// Per pixel of the last forward (row-major), the Gaussian with the largest blending
+    /// weight alpha T there, or `u32::MAX` where none shaded it: which primitive a pixel
+    /// shows, for images of what the Gaussians render (a plane id per pixel).
+    pub fn dominant(&self) -> Vec<u32> {
+        let Some(view) = self.view else {
+            return Vec::new();
+        };
+        let (w, h) = (view.width as usize, view.height as usize);
+        let tile = TILE_SIZE as usize;
+        (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let st = self.state[i];
+                let t = (y / tile) * view.tiles_x as usize + x / tile;
+                let base = self.tile_start[t] as usize;
+                let run = &self.band_contribs[y / tile]
+                    [st.first as usize..(st.first + st.count) as usize];
+                let (mut trans, mut best, mut best_w) = (1.0f32, u32::MAX, 0.0f32);
+                for c in run {
+                    let id = self.isect[base + c.j as usize];
+                    let alpha = ALPHA_MAX.min(self.splats[id as usize].opacity * c.gauss);
+                    let wgt = alpha * trans;
+                    if wgt > best_w {
+                        (best, best_w) = (id, wgt);
+                    }
+                    trans *= 1.0 - alpha;
+                }
+                best
+            })
+            .collect()
     }
 
     fn project_all(&mut self, g: &HostGaussians, view: &View) {
@@ -414,5 +449,40 @@ impl CpuRasterizer {
                 *dn += g2.xy.length();
                 *dc += 1.0;
             });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Intrinsics;
+    use glam::DVec3;
+
+    /// An opaque Gaussian in front, another off to the side behind: each pixel names the one it
+    /// shows, and pixels that nothing shades name none.
+    #[test]
+    fn dominant_names_the_gaussian_each_pixel_shows() {
+        let k = Intrinsics::from_fov(64, 48, 60.0);
+        let cam = Camera::look_at(k, DVec3::new(0.0, -3.0, 0.0), DVec3::ZERO, DVec3::Z);
+        let (front, side) = (DVec3::new(0.0, -1.0, 0.0), DVec3::new(1.2, 0.0, 0.0));
+        let g = HostGaussians {
+            means: vec![side.as_vec3().to_array(), front.as_vec3().to_array()],
+            quats: vec![[1.0, 0.0, 0.0, 0.0]; 2],
+            log_scales: vec![[0.2f32.ln(); 3]; 2],
+            logit_opacities: vec![5.0; 2],
+            sh: vec![0.0; 6],
+            sh_degree: 0,
+        };
+        let mut r = CpuRasterizer::new();
+        r.forward(&g, &cam, &RenderOptions::default()).unwrap();
+        let ids = r.dominant();
+        assert_eq!(ids.len(), 64 * 48);
+        let at = |p: DVec3| {
+            let (px, _) = cam.project(p).unwrap();
+            ids[px.y as usize * 64 + px.x as usize]
+        };
+        assert_eq!(at(front), 1);
+        assert_eq!(at(side), 0);
+        assert_eq!(ids[0], u32::MAX);
     }
 }

@@ -400,3 +400,31 @@ fn auto_picks_the_cpu_backend_on_a_cpu_adapter_and_without_one() {
         .expect("no GPU for --device gpu");
     assert!(e.to_string().contains("--device gpu"), "{e}");
 }
+
+/// What the trained Gaussians render, as plane ids (`plane_images`), is what initialization
+/// labelled on most of its planar pixels, and names only planes that exist.
+#[test]
+fn plane_images_show_the_planes_initialization_labelled() {
+    let (ds, init) = scene(3);
+    let mut t = Trainer::new(None::<GpuContext>, &ds, &init, config(20)).unwrap();
+    while !t.done() {
+        t.step().unwrap();
+    }
+    let images = t.plane_images().unwrap();
+    assert_eq!(images.len(), ds.views.len());
+    for (v, img) in images.iter().enumerate() {
+        let want = t.resolved_labels(v);
+        assert_eq!(img.len(), want.len());
+        assert!(img
+            .iter()
+            .all(|&p| p == -1 || (p >= 0 && (p as usize) < init.planes.len())));
+        let planar: Vec<usize> = (0..want.len()).filter(|&i| want[i] >= 0).collect();
+        let same = planar.iter().filter(|&&i| img[i] == want[i]).count();
+        let share = same as f64 / planar.len() as f64;
+        println!(
+            "view {v}: {:.1}% of the planar pixels render their own plane",
+            100.0 * share
+        );
+        assert!(share > 0.85, "view {v}: {share}");
+    }
+}
