@@ -12,6 +12,7 @@ pub mod gpu;
 pub mod init;
 pub mod io;
 pub mod model;
+pub mod observe;
 pub mod progress;
 pub mod project;
 pub mod scene;

@@ -14,6 +14,7 @@ use crate::assemble::state::{AssembleState, STATE_FILE};
 use crate::assemble::{assemble, testing, AssembleParams, Assembly, Decisions};
 use crate::init::{self, InitParams};
 use crate::model::StructuredModel;
+use crate::observe::Observe;
 use crate::scene::Dataset;
 
 /// Assemble the connected planar model (vertices, edges, bounded planes) and export it.
@@ -45,6 +46,12 @@ pub struct AssembleArgs {
     /// "inferred" in model.json and listed with their evidence in assembly.json.
     #[arg(long)]
     pub no_gap_closing: bool,
+    /// The structure to assemble from: `trained` (the default where the state has one, as
+    /// `reconstruct` writes) takes the adjacencies, corners and extents from what the trained
+    /// Gaussians render, with duplicate planes merged; `init` from initialization's labels
+    /// with the trained planes.
+    #[arg(long, value_enum, default_value_t = Observe::Trained)]
+    pub observe: Observe,
 }
 
 struct Input {
@@ -91,6 +98,7 @@ fn load_input(args: &AssembleArgs) -> anyhow::Result<Input> {
             init,
             cameras,
             planes,
+            trained: None,
         },
         gt,
     })
@@ -106,9 +114,13 @@ pub fn run(args: AssembleArgs) -> anyhow::Result<()> {
     let t_load = t0.elapsed().as_secs_f64();
     let s = &input.state;
     let t1 = Instant::now();
+    let (structure, planes) = s.observed(args.observe);
+    if args.observe == Observe::Trained && s.trained.is_none() {
+        println!("no trained structure in this state: assembling from initialization's");
+    }
     let asm = assemble(
-        &s.planes(),
-        &s.init,
+        &planes,
+        structure,
         &s.cameras,
         &decisions,
         &AssembleParams {

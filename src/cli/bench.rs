@@ -48,6 +48,10 @@ pub struct BenchArgs {
     /// see what closing the unobserved corners changes.
     #[arg(long)]
     pub gap_closing_rows: bool,
+    /// The structure the trained rows are assembled from (as `reconstruct --observe`): what
+    /// the trained Gaussians render, or initialization's labels.
+    #[arg(long, value_enum, default_value_t = crate::observe::Observe::Trained)]
+    pub observe: crate::observe::Observe,
     /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
     /// whatever this says.
     #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
@@ -64,6 +68,7 @@ const TRUTHS: [Truth; 2] = [Truth::Observed, Truth::All];
 struct Tables {
     table1: Vec<String>,
     table2: Vec<String>,
+    table3: Vec<String>,
 }
 
 impl Tables {
@@ -71,9 +76,11 @@ impl Tables {
         if self.table1.is_empty() {
             self.table1.push(report::table1_header());
             self.table2.push(report::table2_header(m));
+            self.table3.push(report::table3_header());
         }
         self.table1.push(report::table1_row(label, m));
         self.table2.push(report::table2_row(label, m));
+        self.table3.push(report::table3_row(label, m));
     }
 
     fn print(&self, truth: Truth) {
@@ -89,6 +96,13 @@ impl Tables {
         }
         println!("\nTable 2, {which} (topology F-scores)");
         for l in &self.table2 {
+            println!("{l}");
+        }
+        println!(
+            "\nTable 3, {which} (plane counts; the matched planes' mean angle in degrees and \
+             offset where the plane is, in cm)"
+        );
+        for l in &self.table3 {
             println!("{l}");
         }
         println!();
@@ -123,6 +137,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut tables: [Tables; 2] = Default::default();
     let mut notes = Vec::new();
     let mut timings = Vec::new();
+    let mut merges = Vec::new();
     let mut all = serde_json::Map::new();
     for name in &names {
         let spec = SceneSpec::resolve(name)?;
@@ -191,15 +206,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             &assembly.model,
             format!("train        -          assemble {t_asm:>6.2} s"),
         )?;
-        let open = |planes: &[Plane]| {
+        let open = |planes: &[Plane], structure: &init::InitResult| {
             let params = assemble::AssembleParams {
                 gap_closing: false,
                 ..Default::default()
             };
-            assemble::assemble(planes, &init, &cameras, &Decisions::new(), &params)
+            assemble::assemble(planes, structure, &cameras, &Decisions::new(), &params)
         };
         if args.gap_closing_rows {
-            add_row("init no gc", &open(&planes)?.model, String::new())?;
+            add_row("init no gc", &open(&planes, &init)?.model, String::new())?;
         }
         for (row, topo, geo) in variants(&args) {
             let config = TrainConfig {
@@ -214,7 +229,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
             let run = super::reconstruct::train(t, &dataset, &label)?;
             let t = Instant::now();
-            let (asm, state) = super::reconstruct::assemble_trained(&run.trainer, &dataset, &init)?;
+            let (asm, state) =
+                super::reconstruct::assemble_trained(&run.trainer, &dataset, &init, args.observe)?;
+            if let Some(r) = &state.trained {
+                merges.push(format!("{label}: {} planes merged", r.merges.len()));
+                merges.extend(r.merges.iter().map(|m| format!("  {m}")));
+            }
             let t_asm = t.elapsed().as_secs_f64();
             add_row(
                 row,
@@ -229,7 +249,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             )?;
             if args.gap_closing_rows {
                 let label = format!("{row} no gc");
-                add_row(&label, &open(&state.planes())?.model, String::new())?;
+                let (structure, planes) = state.observed(args.observe);
+                add_row(&label, &open(&planes, structure)?.model, String::new())?;
             }
         }
         all.insert(spec.name.clone(), serde_json::Value::Object(rows));
@@ -240,6 +261,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     println!();
     for (truth, tables) in TRUTHS.iter().zip(&tables) {
         tables.print(*truth);
+    }
+    if !merges.is_empty() {
+        println!("Duplicate planes merged after training (the evidence of each merge)");
+        for l in &merges {
+            println!("{l}");
+        }
+        println!();
     }
     println!("Seconds per stage (\"init\" rows: the initial planes assembled, no training)");
     for l in &timings {

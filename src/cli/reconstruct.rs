@@ -14,6 +14,7 @@ use crate::assemble::{assemble, AssembleParams, Assembly, Decisions};
 use crate::gpu::{GpuContext, GpuOptions};
 use crate::init::{self, InitParams, InitResult};
 use crate::io;
+use crate::observe::Observe;
 use crate::scene::Dataset;
 use crate::train::memory::{self, mib};
 use crate::train::{
@@ -46,6 +47,11 @@ pub struct ReconstructArgs {
     /// Leave out the geometry loss (ablation "w/o Geom").
     #[arg(long)]
     pub no_geo: bool,
+    /// The structure the trained planes are assembled from: `trained` re-observes the
+    /// adjacencies, corners and extents from what the trained Gaussians render (duplicate
+    /// planes merged first, each merge printed); `init` keeps initialization's.
+    #[arg(long, value_enum, default_value_t = Observe::Trained)]
+    pub observe: Observe,
     /// Hold every K-th view out of training for evaluation (0: train on all).
     #[arg(long, default_value_t = 8)]
     pub holdout: usize,
@@ -200,19 +206,37 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
 
 /// The model from the trained planes and the initialization's observations, with no
 /// decisions (verification decides), and the state `topogs assemble` re-runs from.
+/// The trained planes assembled from the structure `observe` names (`Trained`: re-observed
+/// from what the trained Gaussians render), and the state `topogs assemble` can redo it from.
 pub(super) fn assemble_trained(
     t: &Trainer,
     ds: &Dataset,
     init: &InitResult,
+    observe: Observe,
 ) -> anyhow::Result<(Assembly, AssembleState)> {
+    let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
+    let planes = plane_params(t.planes());
+    let labels = t
+        .plane_images()
+        .context("rendering the trained planes' labels")?;
+    let trained = crate::observe::reobserve(
+        init,
+        &planes,
+        &labels,
+        &cameras,
+        &InitParams::default(),
+        &Default::default(),
+    );
     let state = AssembleState {
         init: init.clone(),
-        cameras: ds.views.iter().map(|v| v.camera).collect(),
-        planes: Some(plane_params(t.planes())),
+        cameras,
+        planes: Some(planes),
+        trained: Some(trained),
     };
+    let (structure, planes) = state.observed(observe);
     let asm = assemble(
-        &state.planes(),
-        &state.init,
+        &planes,
+        structure,
         &state.cameras,
         &Decisions::new(),
         &AssembleParams::default(),
@@ -277,7 +301,12 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
     let t2 = Instant::now();
-    let (asm, state) = assemble_trained(&t, &ds, &init)?;
+    let (asm, state) = assemble_trained(&t, &ds, &init, a.observe)?;
+    if let Some(r) = &state.trained {
+        for m in &r.merges {
+            println!("{m}");
+        }
+    }
     state.save(&a.out)?;
     io::write_json_atomic(&a.out.join("assembly.json"), &super::assemble::report(&asm))?;
     crate::export::export_all(&asm.model, &a.out)?;

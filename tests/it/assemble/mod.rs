@@ -4,3 +4,4 @@ mod decisions;
 mod exact;
 mod gaps;
 mod noisy;
+mod observe;

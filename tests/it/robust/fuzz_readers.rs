@@ -355,6 +355,7 @@ fn fuzz_init_full_json_then_assemble() {
         init: init.clone(),
         cameras: ds.views.iter().map(|v| v.camera).collect(),
         planes: Some(init.plane_params()),
+        trained: None,
     };
     state.save(dir.path()).unwrap();
     let path = dir.path().join(assemble::state::STATE_FILE);

@@ -332,6 +332,7 @@ pub fn cases() -> Vec<Case> {
                     init,
                     cameras: ds.views.iter().map(|v| v.camera).collect(),
                     planes: None,
+                    trained: None,
                 };
                 state.save(d).unwrap();
                 edit_json(&d.join("init_full.json"), |v| {

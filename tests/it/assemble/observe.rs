@@ -1,0 +1,135 @@
+//! The structure re-observed from rendered labels (`observe`), on exact inputs: the ground
+//! truth's plane id per pixel stands for what a perfectly trained model renders. Re-observed
+//! by initialization's own rules it must give most of the model exact initialization gives
+//! (whose extents come from the ground-truth edges, not from pixels), and a
+//! plane split in two ids with a centimetre between them must come back as one, with the
+//! merge's evidence.
+
+use crate::support::assemble as assemble_support;
+
+use assemble_support::*;
+use glam::DVec3;
+use topogs::assemble::{assemble, AssembleParams, Decisions};
+use topogs::init::{GlobalPlane, InitParams};
+use topogs::model::geometry::Plane;
+use topogs::observe::{reobserve, MergeParams};
+
+fn gt_labels(ex: &Exact) -> Vec<Vec<i32>> {
+    let gt = ex.dataset.gt.as_ref().unwrap();
+    gt.plane_ids.iter().map(|p| p.clone().unwrap()).collect()
+}
+
+fn with_polygons(m: &topogs::model::StructuredModel) -> usize {
+    m.planes.iter().filter(|p| !p.polygons.is_empty()).count()
+}
+
+#[test]
+fn exact_labels_reobserved_give_the_exact_model() {
+    let ex = exact("demo_room", 12);
+    let labels = gt_labels(&ex);
+    let r = reobserve(
+        &ex.init,
+        &ex.planes,
+        &labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+    );
+    assert!(r.merges.is_empty(), "exact planes merged: {:?}", r.merges);
+    let want = ex.assemble(&Decisions::new()).model;
+    let got = assemble(
+        &r.planes,
+        &r.init,
+        &ex.cameras,
+        &Decisions::new(),
+        &AssembleParams::default(),
+    )
+    .unwrap()
+    .model;
+    // Exact initialization takes its extents from the ground-truth edges; re-observation
+    // from the pixels' B_ij, which end a pixel footprint or two (1-2 cm) away.
+    for tol in [0.01, 0.02, 0.05] {
+        let found = match_edges(&want, &got, tol).iter().flatten().count();
+        let corners = match_vertices(&want, &got, tol).iter().flatten().count();
+        println!("within {tol} m: {found} edges, {corners} vertices of the exact model");
+    }
+    let found = match_edges(&want, &got, 0.05).iter().flatten().count();
+    let corners = match_vertices(&want, &got, 0.05).iter().flatten().count();
+    println!(
+        "exact: {} edges, {} vertices; re-observed {} edges, {} vertices",
+        want.edges.len(),
+        want.vertices.len(),
+        got.edges.len(),
+        got.vertices.len()
+    );
+    assert!(
+        found * 10 >= want.edges.len() * 8,
+        "{found} of {} edges",
+        want.edges.len()
+    );
+    assert!(
+        corners * 10 >= want.vertices.len() * 8,
+        "{corners} of {} vertices",
+        want.vertices.len()
+    );
+    assert_eq!(with_polygons(&got), with_polygons(&want));
+}
+
+#[test]
+fn a_plane_rendered_as_two_ids_a_centimetre_apart_is_merged_with_its_evidence() {
+    let ex = exact("demo_room", 12);
+    let mut labels = gt_labels(&ex);
+    // The floor: the plane whose normal is +z with the most pixels.
+    let floor = (0..ex.planes.len())
+        .filter(|&p| ex.planes[p].normal.dot(DVec3::Z) > 0.99)
+        .max_by_key(|&p| labels.iter().flatten().filter(|&&q| q == p as i32).count())
+        .unwrap();
+    let twin = ex.planes.len();
+    let mut planes = ex.planes.clone();
+    let f = ex.planes[floor];
+    planes.push(Plane::new(f.normal, f.d - 0.01));
+    let mut init = ex.init.clone();
+    init.planes.push(GlobalPlane {
+        id: twin,
+        plane: planes[twin],
+        ..Default::default()
+    });
+    // Left half of every view's floor shows the twin, as a view with a 1% scale error would.
+    for (l, cam) in labels.iter_mut().zip(&ex.cameras) {
+        let w = cam.intrinsics.width as usize;
+        for (i, q) in l.iter_mut().enumerate() {
+            if *q == floor as i32 && i % w < w / 2 {
+                *q = twin as i32;
+            }
+        }
+    }
+    let r = reobserve(
+        &init,
+        &planes,
+        &labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+    );
+    assert_eq!(r.merges.len(), 1, "{:?}", r.merges);
+    let m = &r.merges[0];
+    println!("{m}");
+    let mut pair = [m.kept, m.absorbed];
+    pair.sort_unstable();
+    assert_eq!(pair, [floor, twin]);
+    // 1 cm between the planes is more along the rays that meet the floor at a slant.
+    assert!(m.median_gap_m > 0.009 && m.median_gap_m < 0.03, "{m}");
+    assert!(m.views.len() >= 6, "{m}");
+    assert!(r.init.planes[m.absorbed].regions.is_empty());
+    let got = assemble(
+        &r.planes,
+        &r.init,
+        &ex.cameras,
+        &Decisions::new(),
+        &AssembleParams::default(),
+    )
+    .unwrap()
+    .model;
+    let want = ex.assemble(&Decisions::new()).model;
+    assert_eq!(with_polygons(&got), with_polygons(&want));
+}
