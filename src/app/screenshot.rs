@@ -18,6 +18,9 @@ pub struct ShotOptions {
     pub iters: Option<u32>,
     /// Press "Fit view" (after `view`): the whole of what the views see, about its middle.
     pub fit: bool,
+    /// Press "Assemble" (after training, if any) and wait for the model: the viewport then
+    /// draws its edges and vertices.
+    pub assemble: bool,
 }
 
 /// A harness on `source` that has finished loading (or failed to, with the error shown). Its
@@ -151,6 +154,13 @@ pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, Stri
     let mut h = prepare(source, opts)?;
     if let Some(n) = opts.iters {
         train(&mut h, n)?;
+    }
+    if opts.assemble {
+        h.state_mut().apply(UiAction::Assemble);
+        wait_idle(&mut h)?;
+        if let Some(e) = h.state().error() {
+            return Err(format!("assembling: {e}"));
+        }
     }
     for _ in 0..3 {
         h.step();

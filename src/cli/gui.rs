@@ -115,6 +115,10 @@ pub struct ScreenshotArgs {
     /// see, turning about its middle.
     #[arg(long)]
     pub fit: bool,
+    /// Press "Assemble" before the picture (after --iters): the viewport draws the model's
+    /// edges and vertices, the Gaps panel lists what assembly left open.
+    #[arg(long)]
+    pub assemble: bool,
 }
 
 fn parse_pair(s: &str) -> Result<(usize, usize), String> {
@@ -147,6 +151,7 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         select: args.select,
         iters: args.iters,
         fit: args.fit,
+        assemble: args.assemble,
     };
     let image = if let Some(secs) = args.measure_frames {
         anyhow::ensure!(
