@@ -57,6 +57,9 @@ pub struct Document {
     pub trained: Option<OptimizerOutput>,
     /// A saved project's trainer checkpoint: the trainer thread resumes from it.
     pub resume: Option<Arc<Vec<u8>>>,
+    /// The structure re-observed from the trained model at the last Assemble after training
+    /// (`observe`); what that assembly read, and what the inspector's "trained" shows.
+    pub observed: Option<crate::observe::Reobserved>,
     undo: Vec<Command>,
     redo: Vec<Command>,
 }
@@ -74,6 +77,7 @@ impl Document {
             model: None,
             trained: None,
             resume: None,
+            observed: None,
             undo: Vec::new(),
             redo: Vec::new(),
         }
@@ -95,7 +99,19 @@ impl Document {
 
     /// Replaces the optimizer's state (a new snapshot, or None after Reset).
     pub fn set_trained(&mut self, trained: Option<OptimizerOutput>) {
+        if trained.is_none() {
+            self.observed = None;
+        }
         self.trained = trained;
+    }
+
+    /// The structure the inspector and Assemble read: the re-observed one when asked for
+    /// and there is one, else initialization's.
+    pub fn structure(&self, trained: bool) -> &InitResult {
+        match (&self.observed, trained) {
+            (Some(r), true) => &r.init,
+            _ => &self.init,
+        }
     }
 
     pub fn decision(&self, p: PlanePair) -> Decision {

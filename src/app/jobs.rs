@@ -145,13 +145,30 @@ impl TopoApp {
         });
     }
 
+    /// Assemble: after training, from the structure re-observed from the trained model (the
+    /// trainer thread renders it, `TrainerCommand::Observe`, and the assembly starts when it
+    /// arrives), else from initialization's.
+    pub(super) fn assemble(&mut self) {
+        let trained = self.doc.as_ref().is_some_and(|d| d.trained.is_some());
+        if trained && self.training.has_thread() {
+            if !self.assembly_waits {
+                self.assembly_waits = true;
+                self.training.send(super::training::TrainerCommand::Observe);
+            }
+        } else {
+            self.start_assembly();
+        }
+    }
+
     pub(super) fn start_assembly(&mut self) {
         let Some(doc) = &self.doc else { return };
         if self.loading.is_some() {
             return;
         }
-        let planes = super::current_planes(doc);
-        let init = doc.init.clone();
+        let (init, planes) = match (&doc.observed, &doc.trained) {
+            (Some(r), Some(_)) => (std::sync::Arc::new(r.init.clone()), r.planes.clone()),
+            _ => (doc.init.clone(), super::current_planes(doc)),
+        };
         let cameras: Vec<crate::scene::Camera> =
             doc.dataset.views.iter().map(|v| v.camera).collect();
         let decisions = doc.decisions.clone();

@@ -125,7 +125,7 @@ impl TopoApp {
                 actions.push(UiAction::FitView);
             }
             ui.separator();
-            let busy = self.loading.is_some() || self.doc.is_none();
+            let busy = self.loading.is_some() || self.assembly_waits || self.doc.is_none();
             if ui
                 .add_enabled(!busy, egui::Button::new("Assemble"))
                 .on_hover_text(
@@ -140,7 +140,10 @@ impl TopoApp {
 
     pub(super) fn status(&self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
-            if let Some(l) = &self.loading {
+            if self.assembly_waits {
+                ui.spinner();
+                ui.label("Re-observing the trained model for Assemble");
+            } else if let Some(l) = &self.loading {
                 ui.spinner();
                 ui.label(format!(
                     "{} ({:.0} s)",

@@ -73,6 +73,9 @@ pub struct ViewState {
     pub show_regions: bool,
     /// Every adjacency's projected line in the inspector, not only the selected one's.
     pub all_lines: bool,
+    /// The inspector shows the structure re-observed from the trained model (after an
+    /// Assemble that followed training), not initialization's.
+    pub trained_structure: bool,
     pub table: adjacency_table::TableState,
     pub inspector: Option<view_inspector::InspectorTextures>,
     /// Frame time and iterations/s in the bars (off for snapshots that must not change).
@@ -95,6 +98,7 @@ impl Default for ViewState {
             overlays: Overlays::default(),
             show_regions: true,
             all_lines: false,
+            trained_structure: false,
             table: Default::default(),
             inspector: None,
             show_timings: true,
@@ -133,6 +137,8 @@ pub struct TopoApp {
     training: TrainingRun,
     /// A project save waiting for the trainer's checkpoint.
     pending_save: Option<std::path::PathBuf>,
+    /// An Assemble waiting for the trainer thread's re-observed structure.
+    assembly_waits: bool,
     /// A save or export running on its own thread (`jobs::Writing`).
     writing: Option<jobs::Writing>,
     /// Start training once the document is open (`topogs gui --train`).
@@ -183,6 +189,7 @@ impl TopoApp {
             gpu,
             training: TrainingRun::default(),
             pending_save: None,
+            assembly_waits: false,
             writing: None,
             start_when_loaded: false,
             orbit_each_frame: false,
@@ -203,7 +210,10 @@ impl TopoApp {
     /// Whether loading and saving have finished (successfully or not); the headless tests
     /// wait on it.
     pub fn is_idle(&self) -> bool {
-        self.loading.is_none() && self.pending_save.is_none() && self.writing.is_none()
+        self.loading.is_none()
+            && self.pending_save.is_none()
+            && self.writing.is_none()
+            && !self.assembly_waits
     }
 
     pub fn document(&self) -> Option<&Document> {
@@ -301,7 +311,7 @@ impl TopoApp {
                 }
             }
             UiAction::Open(path) => self.open(path),
-            UiAction::Assemble => self.start_assembly(),
+            UiAction::Assemble => self.assemble(),
             UiAction::SaveProject(dir) => self.save_project(&dir),
             UiAction::ExportModel(dir) => self.export_model(dir),
             UiAction::Optimize(a) => self.apply_optimize(a),

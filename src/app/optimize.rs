@@ -117,6 +117,8 @@ pub enum RunUpdate {
     Snapshot(Box<PreparedSnapshot>),
     /// The trainer's state for a project save that waits for it.
     Checkpoint(Result<Arc<Vec<u8>>, String>),
+    /// The structure re-observed from the trained model, for the assembly that waits for it.
+    Observed(Result<Box<crate::observe::Reobserved>, String>),
     Error(String),
 }
 
@@ -207,7 +209,10 @@ impl TrainingRun {
                 self.step_times.clear();
                 self.shown = None;
             }
-            TrainerCommand::Pause | TrainerCommand::Stop | TrainerCommand::Checkpoint => {}
+            TrainerCommand::Pause
+            | TrainerCommand::Stop
+            | TrainerCommand::Checkpoint
+            | TrainerCommand::Observe => {}
         }
         w.send(c);
     }
@@ -277,6 +282,7 @@ impl TrainingRun {
                     };
                 }
                 TrainerEvent::Checkpoint(bytes) => out.push(RunUpdate::Checkpoint(bytes)),
+                TrainerEvent::Observed(r) => out.push(RunUpdate::Observed(r)),
                 TrainerEvent::Step { stats, finished_at } => {
                     self.iteration = stats.iteration + 1;
                     self.stage = stats.stage;
@@ -365,6 +371,22 @@ impl TopoApp {
                         d.set_trained(Some(s.trained));
                     }
                 }
+                RunUpdate::Observed(r) => {
+                    let pending = std::mem::take(&mut self.assembly_waits);
+                    match r {
+                        Ok(r) => {
+                            if let Some(d) = &mut self.doc {
+                                d.observed = Some(*r);
+                            }
+                            if pending {
+                                self.start_assembly();
+                            }
+                        }
+                        Err(e) => {
+                            self.error = Some(format!("re-observing the trained model: {e}"));
+                        }
+                    }
+                }
                 RunUpdate::Checkpoint(bytes) => match bytes {
                     Ok(b) => self.finish_save(Some(b)),
                     Err(e) => {
@@ -377,6 +399,10 @@ impl TopoApp {
                 },
                 RunUpdate::Error(e) => {
                     self.error = Some(e);
+                    // A thread that ended cannot answer an Assemble: assemble what the UI has.
+                    if !self.training.has_thread() && std::mem::take(&mut self.assembly_waits) {
+                        self.start_assembly();
+                    }
                     // A thread that ended cannot answer a save; save what the UI has.
                     if !self.training.has_thread() && self.pending_save.is_some() {
                         self.finish_save(None);

@@ -1,6 +1,6 @@
 //! The trainer thread: one `train::Trainer` on the app's own wgpu device. `TrainerThread` is
 //! the UI's handle to it; `TrainerLoop` is what runs on it. The UI sends `TrainerCommand`s
-//! (Start, Pause, Step, Reset, Checkpoint, Stop) over a channel and the thread answers with
+//! (Start, Pause, Step, Reset, Checkpoint, Observe, Stop) over a channel and the thread answers with
 //! `TrainerEvent`s: every step's statistics (for the loss curves and iterations/s) and, now and
 //! then, a `PreparedSnapshot` (Gaussians, planes, per-adjacency statistics) already turned into
 //! what the UI shows, so that the UI thread only swaps pointers. The UI never blocks on this
@@ -35,6 +35,9 @@ pub enum TrainerCommand {
     Reset(Box<TrainConfig>),
     /// Send the trainer's resumable state (for a project save), after the step in flight.
     Checkpoint,
+    /// Re-observe the structure from what the trained Gaussians render (`observe`), for
+    /// Assemble; answered with `Observed`.
+    Observe,
     /// End the thread.
     Stop,
 }
@@ -62,6 +65,8 @@ pub enum TrainerEvent {
     },
     /// The answer to `Checkpoint`: the bytes `Trainer::save` would write.
     Checkpoint(Result<Arc<Vec<u8>>, String>),
+    /// The answer to `Observe`.
+    Observed(Result<Box<crate::observe::Reobserved>, String>),
     Step {
         stats: StepStats,
         finished_at: Instant,
@@ -258,6 +263,22 @@ impl TrainerLoop {
         }
     }
 
+    /// The structure re-observed from `t`'s renders, with the dataset's cameras.
+    fn observe(&self, t: &Trainer) -> Result<Box<crate::observe::Reobserved>, String> {
+        let labels = t
+            .plane_images()
+            .map_err(|e| format!("rendering the planes: {e}"))?;
+        let cameras: Vec<_> = self.dataset.views.iter().map(|v| v.camera).collect();
+        Ok(Box::new(crate::observe::reobserve(
+            &self.init,
+            &crate::train::plane_params(t.planes()),
+            &labels,
+            &cameras,
+            &crate::init::InitParams::default(),
+            &Default::default(),
+        )))
+    }
+
     fn snapshot(&self) {
         if let Some(t) = &self.trainer {
             self.emit(TrainerEvent::Snapshot(Box::new(prepare(t.snapshot()))));
@@ -302,6 +323,13 @@ impl TrainerLoop {
                         None => Err("no trainer (see the error before)".to_string()),
                     };
                     self.emit(TrainerEvent::Checkpoint(bytes));
+                }
+                Some(TrainerCommand::Observe) => {
+                    let r = match &self.trainer {
+                        Some(t) => self.observe(t),
+                        None => Err("no trainer (see the error before)".to_string()),
+                    };
+                    self.emit(TrainerEvent::Observed(r));
                 }
                 Some(TrainerCommand::Reset(config)) => {
                     running = false;

@@ -5,7 +5,10 @@
 //! "all lines" on, every adjacency's l_ij in the view is drawn too, as the stretch of it that
 //! its boundary pixels span (`boundary_segment`), coloured by w_ij with a legend; it reads the
 //! current planes each frame, so it moves while training runs. Hovering an edge shows mu,
-//! sigma2, w and the views that see it; clicking selects it.
+//! sigma2, w and the views that see it; clicking selects it. With "trained" (once an Assemble
+//! after training has re-observed the structure, `observe`) the regions, graph, corners and
+//! lines are those of what the trained Gaussians render, with the re-observed planes; a
+//! selection is the same plane pair in either.
 
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle, TextureOptions};
 use glam::DVec2;
@@ -19,6 +22,8 @@ use crate::scene::Camera;
 /// Image textures of the shown view, made once per view selection.
 pub struct InspectorTextures {
     pub view: usize,
+    /// Whether the regions are the re-observed structure's.
+    pub trained: bool,
     pub image: TextureHandle,
     pub regions: TextureHandle,
     /// The graph's edges as the last frame drew them (adjacency id, ends in screen points):
@@ -26,11 +31,11 @@ pub struct InspectorTextures {
     pub edges: Vec<(usize, Pos2, Pos2)>,
 }
 
-fn textures(ctx: &egui::Context, doc: &Document, view: usize) -> InspectorTextures {
+fn textures(ctx: &egui::Context, doc: &Document, view: usize, trained: bool) -> InspectorTextures {
     let v = &doc.dataset.views[view];
     let (w, h) = (v.image.width() as usize, v.image.height() as usize);
     let image = ColorImage::from_rgb([w, h], v.image.as_raw());
-    let vi = &doc.init.views[view];
+    let vi = &doc.structure(trained).views[view];
     let mut regions = ColorImage::new([w, h], vec![Color32::TRANSPARENT; w * h]);
     for (i, &r) in vi.labels.iter().enumerate() {
         if r >= 0 {
@@ -42,6 +47,7 @@ fn textures(ctx: &egui::Context, doc: &Document, view: usize) -> InspectorTextur
     }
     InspectorTextures {
         view,
+        trained,
         image: ctx.load_texture(format!("view-{view}"), image, TextureOptions::NEAREST),
         regions: ctx.load_texture(format!("regions-{view}"), regions, TextureOptions::NEAREST),
         edges: Vec::new(),
@@ -136,12 +142,40 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
         ui.checkbox(&mut view.show_regions, "regions");
         ui.checkbox(&mut view.all_lines, "all lines")
             .on_hover_text("Every adjacency's projected line l_ij, where its B_ij lies, by w");
+        let can = doc.observed.is_some() && doc.trained.is_some();
+        ui.add_enabled(
+            can,
+            egui::Checkbox::new(&mut view.trained_structure, "trained"),
+        )
+        .on_hover_text(
+            "The structure re-observed from what the trained Gaussians render (made by \
+                 Assemble after training), instead of initialization's",
+        );
     });
-    if view.inspector.as_ref().is_none_or(|t| t.view != view.view) {
-        view.inspector = Some(textures(ui.ctx(), doc, view.view));
+    let trained = view.trained_structure && doc.observed.is_some() && doc.trained.is_some();
+    if view
+        .inspector
+        .as_ref()
+        .is_none_or(|t| t.view != view.view || t.trained != trained)
+    {
+        view.inspector = Some(textures(ui.ctx(), doc, view.view, trained));
     }
     let tex = view.inspector.as_ref().expect("made above");
-    let vi = &doc.init.views[view.view];
+    let structure = doc.structure(trained);
+    let plane_of = |p: usize| match (&doc.observed, trained) {
+        (Some(r), true) => r.planes.get(p).copied().unwrap_or_else(|| doc.plane(p)),
+        _ => doc.plane(p),
+    };
+    // Selections are initialization's adjacency ids; the re-observed structure numbers its
+    // own, so the two are matched by plane pair.
+    let selected_pair = view
+        .selected
+        .and_then(|s| doc.init.adjacencies.get(s))
+        .map(|a| a.planes);
+    let is_selected = |planes: [usize; 2]| {
+        selected_pair == Some([planes[0].min(planes[1]), planes[0].max(planes[1])])
+    };
+    let vi = &structure.views[view.view];
     let cam = doc.dataset.views[view.view].camera;
     let (w, h) = (cam.intrinsics.width as f32, cam.intrinsics.height as f32);
     let avail = ui.available_size();
@@ -169,10 +203,10 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     for obs in &vi.observations {
         let (a, b) = (centroid(obs.regions[0]), centroid(obs.regions[1]));
         drawn.push((obs.adjacency, a, b));
-        let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+        let planes = (plane_of(obs.planes[0]), plane_of(obs.planes[1]));
         let stats = edge_stats(&cam, &planes.0, &planes.1, obs).unwrap_or_default();
         let decision = doc.decision(pair(obs.planes[0], obs.planes[1]));
-        let selected = view.selected == Some(obs.adjacency);
+        let selected = is_selected(obs.planes);
         let width = if selected { 4.0 } else { 2.0 };
         match decision {
             Decision::Accept => {
@@ -225,7 +259,7 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     if view.all_lines {
         let clipped = painter.with_clip_rect(rect);
         for obs in &vi.observations {
-            let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+            let planes = (plane_of(obs.planes[0]), plane_of(obs.planes[1]));
             let Some((a, b)) = boundary_segment(&cam, &planes.0, &planes.1, &obs.boundary) else {
                 continue;
             };
@@ -236,13 +270,13 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             );
         }
     }
-    if let Some(sel) = view.selected {
-        for obs in vi.observations.iter().filter(|o| o.adjacency == sel) {
+    if view.selected.is_some() {
+        for obs in vi.observations.iter().filter(|o| is_selected(o.planes)) {
             for q in &obs.boundary {
                 let p = to_screen(pixel_centre_of(*q));
                 painter.circle_filled(p, (scale * 0.5).max(1.0), Color32::from_rgb(255, 240, 80));
             }
-            let planes = (doc.plane(obs.planes[0]), doc.plane(obs.planes[1]));
+            let planes = (plane_of(obs.planes[0]), plane_of(obs.planes[1]));
             if let Some((p, d)) = projected_line(&cam, &planes.0, &planes.1) {
                 let far = (w + h) as f64 * 2.0;
                 let (a, b) = (to_screen(p - d * far), to_screen(p + d * far));
@@ -259,14 +293,14 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
         weight_legend(ui);
     }
     if let Some((adj, _)) = hovered {
-        let a = &doc.init.adjacencies[adj];
+        let a = &structure.adjacencies[adj];
         let lines: Vec<String> = a
             .observations
             .iter()
             .filter(|r| r.view == view.view)
             .map(|r| {
-                let obs = doc.init.observation(*r);
-                let s = edge_stats(&cam, &doc.plane(a.planes[0]), &doc.plane(a.planes[1]), obs)
+                let obs = structure.observation(*r);
+                let s = edge_stats(&cam, &plane_of(a.planes[0]), &plane_of(a.planes[1]), obs)
                     .unwrap_or_default();
                 format!("mu {:.2} px   sigma2 {:.2}   w {:.3}", s.mu, s.sigma2, s.w)
             })
@@ -280,7 +314,16 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
             ui.label(format!("seen in views {}", views.join(", ")));
         });
         if response.clicked() {
-            actions.push(UiAction::Select(Some(adj)));
+            let id = if trained {
+                doc.init
+                    .adjacencies
+                    .iter()
+                    .find(|x| x.planes == a.planes)
+                    .map(|x| x.id)
+            } else {
+                Some(adj)
+            };
+            actions.push(UiAction::Select(id));
         }
     } else if response.clicked() {
         actions.push(UiAction::Select(None));

@@ -529,3 +529,46 @@ fn reset_returns_to_iteration_zero_and_the_initial_state() {
     assert!(wait_training(&mut h, Duration::from_secs(600)));
     assert_eq!(h.state().training().iteration, 1);
 }
+
+#[test]
+fn assemble_after_training_reobserves_the_structure_and_the_inspector_shows_it() {
+    let mut h = harness("demo", SIZE);
+    h.get_by_label("Step").click();
+    assert!(wait_training(&mut h, Duration::from_secs(600)));
+    press_assemble(&mut h);
+    let doc = h.state().document().unwrap();
+    let r = doc
+        .observed
+        .as_ref()
+        .expect("Assemble after training re-observed the structure");
+    assert_eq!(r.init.views.len(), doc.init.views.len());
+    assert!(!r.init.adjacencies.is_empty());
+    // One step from the initial planes: what the Gaussians render is what was labelled, so
+    // the re-observed adjacencies are mostly initialization's plane pairs.
+    let pairs = |a: &[topogs::init::Adjacency]| {
+        a.iter()
+            .map(|x| x.planes)
+            .collect::<std::collections::BTreeSet<_>>()
+    };
+    let (init, trained) = (pairs(&doc.init.adjacencies), pairs(&r.init.adjacencies));
+    let shared = init.intersection(&trained).count();
+    assert!(
+        shared * 10 >= init.len() * 7,
+        "{shared} of {} pairs re-observed",
+        init.len()
+    );
+    assert!(!doc.model.as_ref().expect("a model").edges.is_empty());
+    // The inspector's "trained" shows the re-observed regions.
+    assert!(!h.state_mut().view_state().trained_structure);
+    h.get_by_label("trained").click();
+    h.run_steps(2);
+    assert!(h.state_mut().view_state().trained_structure);
+    let shown = h
+        .state_mut()
+        .view_state()
+        .inspector
+        .as_ref()
+        .map(|t| t.trained);
+    assert_eq!(shown, Some(true));
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+}
