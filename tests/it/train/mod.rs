@@ -1,5 +1,6 @@
 //! Integration tests of the train area.
 
 mod geo_gpu;
+mod mono_room;
 mod rgb_loss_gpu;
 mod trainer;
