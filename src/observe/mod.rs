@@ -142,9 +142,9 @@ fn majority_filter(labels: &mut [i32], w: usize, h: usize) {
 }
 
 /// A rendered plane pixel whose ray meets its plane more obliquely than this (cosine of the
-/// angle to the normal; 0.2 is 78 degrees) is left out: there a pixel covers metres of the
+/// angle to the normal; 0.1 is 84 degrees) is left out: there a pixel covers metres of the
 /// plane, so a few pixels of a wall seen edge-on would fuse into square metres of polygon.
-const MIN_INCIDENCE_COS: f64 = 0.2;
+const MIN_INCIDENCE_COS: f64 = 0.1;
 
 /// `labels` with every 4-connected piece of one label smaller than `min_pixels` set to -1: a
 /// plane's Gaussians winning a few scattered pixels far from its surface (through an opening,

@@ -13,7 +13,7 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
             .args(["--out", out.to_str().unwrap()]),
     );
     assert!(
-        stdout.contains("Table 1") && stdout.contains("Table 2"),
+        stdout.contains("Table 1") && stdout.contains("Table 2") && stdout.contains("Table 3"),
         "{stdout}"
     );
     for truth in ["observed truth", "all of the truth"] {
@@ -24,8 +24,9 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
     }
     for row in ["init", "ours", "w/o Topo", "w/o Geom"] {
         let label = format!("demo_room / {row}");
-        // Once in each table of each truth (observed, all) and once in the seconds.
-        assert_eq!(stdout.matches(&label).count(), 5, "{label}: {stdout}");
+        // Once in each of the three tables of each truth (observed, all) and once in the
+        // seconds.
+        assert_eq!(stdout.matches(&label).count(), 7, "{label}: {stdout}");
     }
     assert!(stdout.contains("it/s"), "{stdout}");
     let v: serde_json::Value =
