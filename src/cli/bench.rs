@@ -22,14 +22,14 @@ use crate::train::TrainConfig;
 /// against all of it, and the seconds each stage took.
 ///
 /// Examples:
-///   topogs bench                                  (demo_room, l_room, cluttered; 6000 iterations)
+///   topogs bench                                  (demo_room, l_room, cluttered, mono_room; 6000 iterations)
 ///   topogs bench demo_room --iters 1500 --ablate  (adds the "w/o Topo" and "w/o Geom" rows)
 ///   topogs bench assets/scenes/l_room.json --iters 0   (initial planes only, seconds)
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct BenchArgs {
-    /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered, sensor_room);
-    /// default: demo_room, l_room, cluttered.
+    /// Scene specs (.json) or built-in names (demo_room, l_room, cluttered, sensor_room,
+    /// tracked_room, mono_room); default: demo_room, l_room, cluttered, mono_room.
     pub scenes: Vec<String>,
     /// Write every scene's metrics here as JSON: {scene: {row: {"observed": metrics, "all":
     /// metrics}}}.

@@ -279,9 +279,10 @@ const BUILTIN: &[(&str, &str)] = &[
 ];
 
 /// The built-in scenes `topogs bench` runs when given none: the rooms with network-like
-/// priors the paper's tables describe. `sensor_room` (structured-light depth, 640x480) is left
+/// priors the paper's tables describe, `mono_room` with priors as wrong as a monocular
+/// network's. `sensor_room` (structured-light depth, 640x480) is left
 /// out, as it would multiply the default bench's time and is not what the tables measure.
-const BENCH_DEFAULT: &[&str] = &["demo_room", "l_room", "cluttered"];
+const BENCH_DEFAULT: &[&str] = &["demo_room", "l_room", "cluttered", "mono_room"];
 
 pub const MATERIALS: &[&str] = &[
     "plaster", "wood", "plain", "checker", "brick", "fabric", "dark", "random",
