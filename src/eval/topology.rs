@@ -59,6 +59,13 @@ pub struct TopologyParams<'a> {
     pub seed: u64,
 }
 
+/// Planes with a polygon. A plane without one (merged into another, or never bounded) keeps
+/// its id in a model but has no surface, so it is no predicted plane: counting it would make
+/// every merge of a duplicate a false positive.
+fn bounded(m: &StructuredModel) -> usize {
+    m.planes.iter().filter(|p| !p.polygons.is_empty()).count()
+}
+
 /// One scores entry per threshold, in the order given.
 pub fn topology_scores(
     pred: &StructuredModel,
@@ -80,7 +87,7 @@ pub fn topology_scores(
         .map(|&t| {
             let vertices = counts(&vertex_pairs, pred.vertices.len(), gt.vertices.len(), t);
             let edges = counts(&edge_pairs, pred.edges.len(), gt.edges.len(), t);
-            let planes = counts(&plane_pairs, pred.planes.len(), gt.planes.len(), t);
+            let planes = counts(&plane_pairs, bounded(pred), bounded(gt), t);
             TopologyScores {
                 vertex_f: vertices.fscore(),
                 edge_f: edges.fscore(),
