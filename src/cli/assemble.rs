@@ -115,8 +115,12 @@ pub fn run(args: AssembleArgs) -> anyhow::Result<()> {
     let s = &input.state;
     let t1 = Instant::now();
     let (structure, planes) = s.observed(args.observe);
-    if args.observe == Observe::Trained && s.trained.is_none() {
-        println!("no trained structure in this state: assembling from initialization's");
+    let from_state = Path::new(&args.state).join(STATE_FILE).is_file();
+    if args.observe == Observe::Trained && s.trained.is_none() && from_state {
+        println!(
+            "{STATE_FILE} holds no trained structure (written before training, or by an older \
+             version): assembling from initialization's observations"
+        );
     }
     let asm = assemble(
         &planes,
