@@ -25,8 +25,18 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
     for row in ["init", "ours", "w/o Topo", "w/o Geom"] {
         let label = format!("demo_room / {row}");
         // Once in each of the three tables of each truth (observed, all) and once in the
-        // seconds.
-        assert_eq!(stdout.matches(&label).count(), 7, "{label}: {stdout}");
+        // seconds; trained rows also head their list of merges.
+        let rows = stdout
+            .lines()
+            .filter(|l| l.contains(&label) && !l.contains("merged"))
+            .count();
+        assert_eq!(rows, 7, "{label}: {stdout}");
+        if row != "init" {
+            assert!(
+                stdout.contains(&format!("{label}: ")) && stdout.contains("planes merged"),
+                "{label}: the merges are listed: {stdout}"
+            );
+        }
     }
     assert!(stdout.contains("it/s"), "{stdout}");
     let v: serde_json::Value =
