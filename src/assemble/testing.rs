@@ -17,7 +17,7 @@ use glam::{DVec2, DVec3};
 
 use crate::init::topology::adjacency::{aggregate, boundary_pixels, find_corners, fit_line};
 use crate::init::{AdjacencyObservation, Line2};
-use crate::init::{GlobalPlane, InitParams, InitResult, Region, RegionRef, ViewInit};
+use crate::init::{GlobalPlane, InitParams, InitResult, Region, ViewInit};
 use crate::model::geometry::{pixel_centre_at, pixel_centre_of, LineImage, Plane};
 use crate::model::StructuredModel;
 use crate::scene::{Camera, Dataset};
@@ -116,32 +116,7 @@ pub fn exact_init(
     let global = planes
         .iter()
         .enumerate()
-        .map(|(id, p)| {
-            let regions: Vec<RegionRef> = views
-                .iter()
-                .flat_map(|v| {
-                    v.regions
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, r)| r.plane == Some(id))
-                        .map(|(region, _)| RegionRef {
-                            view: v.view,
-                            region,
-                        })
-                })
-                .collect();
-            GlobalPlane {
-                id,
-                plane: *p,
-                views: regions.iter().map(|r| r.view).collect(),
-                pixels: regions
-                    .iter()
-                    .map(|r| views[r.view].regions[r.region].pixels)
-                    .sum(),
-                rms_m: 0.0,
-                regions,
-            }
-        })
+        .map(|(id, p)| GlobalPlane::from_views(id, *p, 0.0, &views))
         .collect();
     Some(InitResult {
         views,

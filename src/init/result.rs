@@ -191,6 +191,39 @@ impl ViewInit {
     }
 }
 
+impl GlobalPlane {
+    /// Plane `id` with parameters `plane` and its regions, views and pixels gathered from
+    /// `views` (each region whose `plane` is `id`).
+    pub fn from_views(id: usize, plane: Plane, rms_m: f64, views: &[ViewInit]) -> GlobalPlane {
+        let regions: Vec<RegionRef> = views
+            .iter()
+            .flat_map(|v| {
+                v.regions
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, r)| r.plane == Some(id))
+                    .map(|(region, _)| RegionRef {
+                        view: v.view,
+                        region,
+                    })
+            })
+            .collect();
+        let mut seen: Vec<usize> = regions.iter().map(|r| r.view).collect();
+        seen.dedup();
+        GlobalPlane {
+            id,
+            plane,
+            views: seen,
+            pixels: regions
+                .iter()
+                .map(|r| views[r.view].regions[r.region].pixels)
+                .sum(),
+            rms_m,
+            regions,
+        }
+    }
+}
+
 impl InitResult {
     /// The initial global planes' parameters, indexed by global plane id.
     pub fn plane_params(&self) -> Vec<Plane> {

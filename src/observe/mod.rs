@@ -14,7 +14,7 @@ pub mod merge;
 use serde::{Deserialize, Serialize};
 
 use crate::init::topology::adjacency::{self, RegionPlane};
-use crate::init::{GlobalPlane, InitParams, InitResult, Region, RegionRef, ViewInit};
+use crate::init::{GlobalPlane, InitParams, InitResult, Region, ViewInit};
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 
@@ -71,34 +71,7 @@ pub fn reobserve(
     let global = init
         .planes
         .iter()
-        .map(|g| {
-            let regions: Vec<RegionRef> = views
-                .iter()
-                .flat_map(|v| {
-                    v.regions
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, r)| r.plane == Some(g.id))
-                        .map(|(region, _)| RegionRef {
-                            view: v.view,
-                            region,
-                        })
-                })
-                .collect();
-            let mut seen: Vec<usize> = regions.iter().map(|r| r.view).collect();
-            seen.dedup();
-            GlobalPlane {
-                id: g.id,
-                plane: planes[g.id],
-                views: seen,
-                pixels: regions
-                    .iter()
-                    .map(|r| views[r.view].regions[r.region].pixels)
-                    .sum(),
-                rms_m: g.rms_m,
-                regions,
-            }
-        })
+        .map(|g| GlobalPlane::from_views(g.id, planes[g.id], g.rms_m, &views))
         .collect();
     let mut warnings = init.warnings.clone();
     warnings.extend(merges.iter().map(|m| m.to_string()));

@@ -12,11 +12,24 @@ use glam::DVec3;
 use topogs::assemble::{assemble, AssembleParams, Decisions};
 use topogs::init::{GlobalPlane, InitParams};
 use topogs::model::geometry::Plane;
-use topogs::observe::{reobserve, MergeParams};
+use topogs::observe::{reobserve, MergeParams, Reobserved};
 
 fn gt_labels(ex: &Exact) -> Vec<Vec<i32>> {
     let gt = ex.dataset.gt.as_ref().unwrap();
     gt.plane_ids.iter().map(|p| p.clone().unwrap()).collect()
+}
+
+/// The model assembled from a re-observed structure, with the automatic decisions.
+fn assemble_reobserved(ex: &Exact, r: &Reobserved) -> topogs::model::StructuredModel {
+    assemble(
+        &r.planes,
+        &r.init,
+        &ex.cameras,
+        &Decisions::new(),
+        &AssembleParams::default(),
+    )
+    .unwrap()
+    .model
 }
 
 fn with_polygons(m: &topogs::model::StructuredModel) -> usize {
@@ -37,15 +50,7 @@ fn exact_labels_reobserved_give_the_exact_model() {
     );
     assert!(r.merges.is_empty(), "exact planes merged: {:?}", r.merges);
     let want = ex.assemble(&Decisions::new()).model;
-    let got = assemble(
-        &r.planes,
-        &r.init,
-        &ex.cameras,
-        &Decisions::new(),
-        &AssembleParams::default(),
-    )
-    .unwrap()
-    .model;
+    let got = assemble_reobserved(&ex, &r);
     // Exact initialization takes its extents from the ground-truth edges; re-observation
     // from the pixels' B_ij, which end a pixel footprint or two (1-2 cm) away.
     for tol in [0.01, 0.02, 0.05] {
@@ -121,15 +126,7 @@ fn a_plane_rendered_as_two_ids_a_centimetre_apart_is_merged_with_its_evidence() 
     assert!(m.median_gap_m > 0.009 && m.median_gap_m < 0.03, "{m}");
     assert!(m.views.len() >= 6, "{m}");
     assert!(r.init.planes[m.absorbed].regions.is_empty());
-    let got = assemble(
-        &r.planes,
-        &r.init,
-        &ex.cameras,
-        &Decisions::new(),
-        &AssembleParams::default(),
-    )
-    .unwrap()
-    .model;
+    let got = assemble_reobserved(&ex, &r);
     let want = ex.assemble(&Decisions::new()).model;
     assert_eq!(with_polygons(&got), with_polygons(&want));
 }
