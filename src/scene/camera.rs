@@ -74,6 +74,22 @@ impl Camera {
         )
     }
 
+    /// The camera turned by `rot` (axis times angle, in its own axes) and then shifted by
+    /// `trans` (its own axes): x_cam -> exp(rot) x_cam + trans. `splat::CameraGrad` is the
+    /// gradient against this perturbation.
+    pub fn perturbed(&self, rot: DVec3, trans: DVec3) -> Camera {
+        let turn = if rot.length_squared() > 0.0 {
+            DMat3::from_axis_angle(rot.normalize(), rot.length())
+        } else {
+            DMat3::IDENTITY
+        };
+        Camera {
+            intrinsics: self.intrinsics,
+            rotation: turn * self.rotation,
+            translation: turn * self.translation + trans,
+        }
+    }
+
     pub fn camera_to_world(&self) -> DMat4 {
         self.world_to_camera().inverse()
     }

@@ -99,6 +99,23 @@ impl Default for RenderOptions {
     }
 }
 
+/// The gradient of a loss with respect to a camera's pose, taken against the perturbation that
+/// turns the camera frame by `rot` (axis times angle) and then shifts it by `trans`:
+/// x_cam -> exp(rot) x_cam + trans, which is [`crate::scene::Camera::perturbed`]. Both are in
+/// the camera's own axes, so a step along them is the same whatever the world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CameraGrad {
+    pub trans: glam::DVec3,
+    pub rot: glam::DVec3,
+}
+
+impl std::ops::AddAssign for CameraGrad {
+    fn add_assign(&mut self, o: CameraGrad) {
+        self.trans += o.trans;
+        self.rot += o.rot;
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum RasterError {
     #[error(transparent)]

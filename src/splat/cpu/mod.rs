@@ -37,7 +37,9 @@ use self::composite::{backward_tile, forward_tile, Contrib, PixelState, RowSpans
 use self::project::{
     project, project_backward, Grad2d, ParamGrads, Params, Splat, View, ALPHA_MAX,
 };
-use super::{HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS};
+use super::{
+    CameraGrad, HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS,
+};
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
 
@@ -90,6 +92,8 @@ pub struct CpuRasterizer {
     band_contribs: Vec<Vec<Contrib>>,
     workers: Vec<Worker>,
     grad2d: Vec<Grad2d>,
+    /// The last backward's gradient with respect to the camera's pose.
+    camera_grad: CameraGrad,
 }
 
 impl CpuRasterizer {
@@ -318,8 +322,14 @@ impl CpuRasterizer {
         }
         self.tile_backward(&view, upstream);
         self.sum_workers();
-        self.project_backward_all(g, &view, grads);
+        self.camera_grad = self.project_backward_all(g, &view, grads);
         Ok(())
+    }
+
+    /// The last backward's gradient with respect to the camera's pose (what a camera
+    /// optimizer reads; the Gaussians' gradients are in the `HostGrads` it filled).
+    pub fn camera_grad(&self) -> CameraGrad {
+        self.camera_grad
     }
 
     /// The tile passes of the backward, each worker into its own sum.
@@ -385,7 +395,12 @@ impl CpuRasterizer {
             });
     }
 
-    fn project_backward_all(&self, g: &HostGaussians, view: &View, grads: &mut HostGrads) {
+    fn project_backward_all(
+        &self,
+        g: &HostGaussians,
+        view: &View,
+        grads: &mut HostGrads,
+    ) -> CameraGrad {
         let n = g.len();
         let k = 3 * g.coeffs();
         grads.means.resize(n, [0.0; 3]);
@@ -418,7 +433,7 @@ impl CpuRasterizer {
             .zip(densify_grad_norm.par_iter_mut())
             .zip(densify_count.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
+            .map(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
                 let sp = &self.splats[i];
                 if !sp.visible() {
                     // Culled: every gradient is zero.
@@ -428,10 +443,10 @@ impl CpuRasterizer {
                     *o = 0.0;
                     c.fill(0.0);
                     *nrm = [0.0; 3];
-                    return;
+                    return CameraGrad::default();
                 }
                 let g2 = &self.grad2d[i];
-                project_backward(
+                let pose = project_backward(
                     view,
                     &self.params(g, i),
                     sp,
@@ -448,7 +463,16 @@ impl CpuRasterizer {
                 // This view's screen-space mean-gradient norm, for densification.
                 *dn += g2.xy.length();
                 *dc += 1.0;
-            });
+                // Summed in f64: thousands of f32 shares of both signs would cancel.
+                CameraGrad {
+                    trans: pose.trans.as_dvec3(),
+                    rot: pose.rot.as_dvec3(),
+                }
+            })
+            .reduce(CameraGrad::default, |mut a, b| {
+                a += b;
+                a
+            })
     }
 }
 

@@ -351,9 +351,30 @@ pub(super) struct ParamGrads<'a> {
     pub normal: &'a mut [f32; 3],
 }
 
+/// One Gaussian's share of the gradient with respect to the camera's pose (see
+/// [`crate::splat::CameraGrad`] for the perturbation it is taken against).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct PoseShare {
+    pub trans: Vec3,
+    pub rot: Vec3,
+}
+
 /// The chain rule from `g` (summed over the view's pixels) to the parameters of a visible
-/// Gaussian, written (not added) into `out`.
-pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, out: ParamGrads) {
+/// Gaussian, written (not added) into `out`; returns its share of the pose gradient.
+///
+/// The pose share: a camera turned by w and shifted by v moves the camera-space mean t to
+/// t + w x t + v and the camera-space covariance S to S + [w]x S - S [w]x, so the mean gives
+/// (v_t, t x v_t) and the covariance 2 (M12 - M21, M20 - M02, M01 - M10) with M = S V_S; the
+/// shift also moves the centre the SH direction is taken from (by -R^T v). The normal's flip
+/// toward the camera is a sign and the plane-depth ratio is held constant, as in the
+/// Gaussians' own gradients.
+pub(super) fn project_backward(
+    view: &View,
+    p: &Params,
+    s2: &Splat,
+    g: &Grad2d,
+    out: ParamGrads,
+) -> PoseShare {
     let s = Vec3::new(
         p.log_scale.x.exp(),
         p.log_scale.y.exp(),
@@ -390,6 +411,7 @@ pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, 
         o.copy_from_slice(&vk.to_array());
     }
     let mut v_mean = (v_dir - dir * dir.dot(v_dir)) / dir_len;
+    let v_centre_trans = view.rot * v_mean;
 
     let o = s2.opacity;
     *out.logit_opacity = g.opacity * o * (1.0 - o);
@@ -445,6 +467,17 @@ pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, 
     }
     v_mean += view.rot.transpose() * v_t;
     *out.mean = v_mean.to_array();
+    let ms = sigma_c * v_sigma_c;
+    let cov_rot = 2.0
+        * Vec3::new(
+            ms.z_axis.y - ms.y_axis.z,
+            ms.x_axis.z - ms.z_axis.x,
+            ms.y_axis.x - ms.x_axis.y,
+        );
+    let pose = PoseShare {
+        trans: v_t + v_centre_trans,
+        rot: t.cross(v_t) + cov_rot,
+    };
 
     // World covariance R S S R^T.
     let v_sigma = view.rot.transpose() * v_sigma_c * view.rot;
@@ -496,4 +529,5 @@ pub(super) fn project_backward(view: &View, p: &Params, s2: &Splat, g: &Grad2d, 
             + 2.0 * y * (v12 + v21),
     );
     *out.quat = ((v_qn - qn * qn.dot(v_qn)) / qlen).to_array();
+    pose
 }

@@ -1,5 +1,6 @@
 //! Integration tests of the raster area.
 
+mod camera_grad;
 mod gpu;
 mod oracle;
 mod ply;
