@@ -13,7 +13,7 @@ use glam::DVec3;
 use super::topo::PlaneGrad;
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
-use crate::splat::{CameraGrad, IMAGE_CHANNELS};
+use crate::splat::IMAGE_CHANNELS;
 
 /// Plane depth of every pixel (0 where the pixel has no plane or the plane is behind).
 pub fn plane_depth(cam: &Camera, plane_of_pixel: &[i32], planes: &[Plane]) -> Vec<f32> {
@@ -68,11 +68,6 @@ pub struct GeoLoss {
     pub pixels: usize,
     /// Planar pixels left out of the planes' gradient as outliers.
     pub outliers: usize,
-    /// The loss's gradient with respect to the camera's pose through D_pi (the plane's depth
-    /// at a pixel moves with the camera); the rendered depth's share comes from the
-    /// rasterizer's backward. Every pixel counts, outliers too, so that the two shares
-    /// cancel where the Gaussians lie on their plane.
-    pub camera: CameraGrad,
 }
 
 /// `image` is the forward output ([H*W][8]); adds `scale` * dL/d(image) into `upstream` (same
@@ -134,7 +129,6 @@ pub fn geo_loss(
     let inv = 1.0 / px.len() as f64;
     let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
     let mut outliers = 0;
-    let mut camera = CameraGrad::default();
     for &(i, t, r, den) in &px {
         let p = plane_of_pixel[i] as usize;
         let keep = inlier(i, t);
@@ -148,11 +142,6 @@ pub fn geo_loss(
         upstream[base + 3] += scale * (dw * sdd * inv) as f32;
         // dL/dD_pi = -lambda_d sign / N.
         let g_dpi = -dw * sdd * inv * scale as f64;
-        // In camera axes, D_pi = -d_c / (n_c . r_c) with d_c = d + n . C; turning by w and
-        // shifting by v gives dD_pi = (n_c . v - D_pi (n_c x r_c) . w) / (n_c . r_c).
-        let (n_c, r_c) = (cam.rotation * pl.normal, cam.rotation * r);
-        camera.trans += g_dpi * n_c / den;
-        camera.rot += g_dpi * (-t / den) * n_c.cross(r_c);
         let x = c + r * t;
         let mut g = PlaneGrad {
             n: g_dpi * (-x / den),
@@ -189,7 +178,6 @@ pub fn geo_loss(
         normal,
         pixels: px.len(),
         outliers,
-        camera,
     }
 }
 
@@ -263,50 +251,6 @@ mod tests {
             (fd - g[0].d).abs() < 2e-2 * fd.abs().max(0.1),
             "dd: {} vs {fd}",
             g[0].d
-        );
-    }
-
-    /// With the rendered image held, the loss moves with the camera only through D_pi: its
-    /// gradient is `GeoLoss::camera`.
-    #[test]
-    fn geo_camera_gradient_matches_finite_differences() {
-        let (cam, labels, planes, image) = setup();
-        // Quadratic everywhere: the differences then see no L1 kink.
-        let params = GeoParams {
-            huber_depth: 10.0,
-            ..PARAMS
-        };
-        let run = |cam: &Camera| {
-            let mut up = vec![0.0; image.len()];
-            let mut g = vec![PlaneGrad::default()];
-            geo_loss(cam, &labels, &planes, &image, &params, 1.0, &mut up, &mut g)
-        };
-        let an = run(&cam).camera;
-        // The loss is f32: steps of a millimetre and a milliradian.
-        let eps = 1e-3;
-        for k in 0..3 {
-            let mut e = DVec3::ZERO;
-            e[k] = eps;
-            let fd = |rot: DVec3, trans: DVec3| {
-                (run(&cam.perturbed(rot, trans)).loss as f64
-                    - run(&cam.perturbed(-rot, -trans)).loss as f64)
-                    / (2.0 * eps)
-            };
-            let (ft, fr) = (fd(DVec3::ZERO, e), fd(e, DVec3::ZERO));
-            assert!(
-                (ft - an.trans[k]).abs() < 2e-2 * an.trans.length().max(0.1),
-                "shift {k}: {} vs {ft}",
-                an.trans[k]
-            );
-            assert!(
-                (fr - an.rot[k]).abs() < 2e-2 * an.rot.length().max(0.1),
-                "turn {k}: {} vs {fr}",
-                an.rot[k]
-            );
-        }
-        assert!(
-            an.trans.length() > 1e-2,
-            "the test must give the pose a gradient"
         );
     }
 

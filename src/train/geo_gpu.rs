@@ -319,8 +319,6 @@ impl GpuGeoLoss {
                 normal: (s[2] as f64 * inv) as f32,
                 pixels,
                 outliers: s[3].round() as usize,
-                // Not summed on the GPU: training's pose refinement runs on the CPU backend.
-                camera: Default::default(),
             }
         };
         Ok((loss, grads))
