@@ -78,6 +78,39 @@ pub struct ReconstructArgs {
     /// only adapter is a CPU one such as lavapipe, or where none opens).
     #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
     pub device: DeviceArg,
+    /// Also learn a 6-DoF correction of each training view's pose from L_rgb and L_geo
+    /// (after initialization's planar refinement; CPU backend). The corrected cameras are
+    /// what assembly, the metrics and `init_full.json` use; the dataset's files keep the
+    /// originals. Where `gt/cameras.json` exists the pose error before and after is printed.
+    #[arg(long)]
+    pub pose_refine: bool,
+    /// JSON file with TrainConfig fields to override after the flags above (rates, weights,
+    /// schedule; `report.json`'s "settings" lists them all). Unknown fields are an error.
+    #[arg(long)]
+    pub train_params: Option<PathBuf>,
+}
+
+/// `config` with the fields of the JSON object in `path` put over it.
+fn override_config(config: &TrainConfig, path: &std::path::Path) -> anyhow::Result<TrainConfig> {
+    let over: serde_json::Value = io::read_json(path)?;
+    let serde_json::Value::Object(over) = over else {
+        anyhow::bail!(
+            "{}: expected a JSON object of TrainConfig fields",
+            path.display()
+        );
+    };
+    let mut merged = serde_json::to_value(config)?;
+    let fields = merged.as_object_mut().expect("TrainConfig is a struct");
+    for (k, v) in over {
+        anyhow::ensure!(
+            fields.contains_key(&k),
+            "{}: {k:?} is not a training setting (report.json's \"settings\" lists them)",
+            path.display()
+        );
+        fields.insert(k, v);
+    }
+    serde_json::from_value(merged)
+        .with_context(|| format!("{}: a setting has the wrong type", path.display()))
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -245,6 +278,32 @@ pub(super) fn assemble_trained(
     Ok((asm, state))
 }
 
+/// The training views' pose error against `truth` before training (the cameras `ds` holds,
+/// initialization's refinement applied) and after it, as medians.
+fn training_pose_errors(ds: &Dataset, t: &Trainer, truth: &[crate::scene::Camera]) -> String {
+    use crate::init::planes::pose_refine::pose_difference;
+    let after = t.cameras();
+    let (mut b, mut a) = ((vec![], vec![]), (vec![], vec![]));
+    for &v in t.train_views() {
+        let (deg, m) = pose_difference(&ds.views[v].camera, &truth[v]);
+        b.0.push(deg);
+        b.1.push(m);
+        let (deg, m) = pose_difference(&after[v], &truth[v]);
+        a.0.push(deg);
+        a.1.push(m);
+    }
+    let med = |v: &mut Vec<f64>| crate::init::median(v);
+    format!(
+        "ground truth: pose error of the {} training views (median): {:.3} deg / {:.1} mm \
+         before training, {:.3} deg / {:.1} mm after",
+        b.0.len(),
+        med(&mut b.0),
+        1000.0 * med(&mut b.1),
+        med(&mut a.0),
+        1000.0 * med(&mut a.1)
+    )
+}
+
 pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let mut ds = Dataset::open(&a.dataset)?;
@@ -270,12 +329,16 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         plane_depth: a.depth == DepthArg::Plane,
         rgb_plane_pixels_only: a.rgb_planes_only,
         device: a.device.into(),
+        pose_refine: a.pose_refine,
         ..Default::default()
     };
     if let Some(stride) = a.free_stride {
         // Asked for: whatever the planes cover.
         config.anchor.free_stride_px = stride;
         config.anchor.free_below_coverage = 2.0;
+    }
+    if let Some(path) = &a.train_params {
+        config = override_config(&config, path)?;
     }
     let mut t = trainer(&ds, &init, config.clone())?;
     println!(
@@ -295,6 +358,17 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         seconds: t_train,
     } = train(t, &ds, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
+    let poses = t.pose_report();
+    if let Some(report) = &poses {
+        println!("{report}");
+        if let Some(truth) = ds.gt.as_ref().and_then(|g| g.cameras.as_ref()) {
+            println!("{}", training_pose_errors(&ds, &t, truth));
+        }
+    }
+    // Assembly and the saved state see the cameras training ended with.
+    for (view, camera) in ds.views.iter_mut().zip(t.cameras()) {
+        view.camera = camera;
+    }
     let motion = t.plane_motion(&planes_start);
     let free_end = t.plane_ids().iter().filter(|&&p| p < 0).count();
     ply_out::write_gaussians_ply(&a.out.join("gaussians.ply"), t.gaussians(), t.plane_ids())?;
@@ -334,6 +408,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
                    "vertices": asm.model.vertices.len() },
         "metrics": { "before": before, "after": after },
         "adjacencies": t.adjacency_stats(),
+        "poses": poses,
         "planes": t.planes(),
     });
     io::write_json_atomic(&a.out.join("report.json"), &report)?;

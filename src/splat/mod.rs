@@ -109,6 +109,13 @@ pub struct CameraGrad {
     pub rot: glam::DVec3,
 }
 
+impl std::ops::SubAssign for CameraGrad {
+    fn sub_assign(&mut self, o: CameraGrad) {
+        self.trans -= o.trans;
+        self.rot -= o.rot;
+    }
+}
+
 impl std::ops::AddAssign for CameraGrad {
     fn add_assign(&mut self, o: CameraGrad) {
         self.trans += o.trans;

@@ -21,8 +21,8 @@ use crate::gpu::{GpuContext, ReadBack};
 use crate::model::geometry::Plane;
 use crate::scene::Camera;
 use crate::splat::{
-    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Rasterizer,
-    RenderImages, RenderOptions, IMAGE_CHANNELS,
+    CameraGrad, CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads,
+    Rasterizer, RenderImages, RenderOptions, IMAGE_CHANNELS,
 };
 
 /// The wgpu path's state, kept between steps.
@@ -226,6 +226,21 @@ impl Backend {
                 let mut grads = std::mem::take(&mut c.grads);
                 c.raster.backward(host, &c.upstream, &mut grads)?;
                 Ok(grads)
+            }
+        }
+    }
+
+    /// The last backward's gradient with respect to the camera's pose, for training's pose
+    /// refinement: L_rgb's, and L_geo's through which splats cover a pixel and the normals
+    /// they composite, without L_geo's depth residual (see `train::poses` for why); None on
+    /// the GPU backend, whose kernels do not sum it.
+    pub fn camera_grad(&self) -> Option<CameraGrad> {
+        match self {
+            Backend::Gpu(_) => None,
+            Backend::Cpu(c) => {
+                let mut g = c.raster.camera_grad();
+                g -= c.raster.camera_grad_depth();
+                Some(g)
             }
         }
     }

@@ -1,5 +1,6 @@
 //! Resumable checkpoints: `TOPOGSCK`, a little-endian u64 header length, a JSON header
-//! (configuration, iteration, planes, plane ids, plane Adam state), then the Gaussians and
+//! (configuration, iteration, planes, plane ids, plane Adam state, training's pose corrections
+//! where it learns them), then the Gaussians and
 //! their Adam moments as raw little-endian f32 in a fixed order. Binary because a JSON array of
 //! a million Gaussians' SH would be ten times larger and slower to parse.
 
@@ -30,6 +31,9 @@ struct Header {
     planes: Vec<PlaneState>,
     plane_ids: Vec<i32>,
     plane_adam: Adam64,
+    /// Training's pose corrections (empty without pose refinement; absent in older files).
+    #[serde(default)]
+    poses: Vec<super::poses::ViewPose>,
 }
 
 fn bad(path: &Path, problem: impl Into<String>) -> TrainError {
@@ -217,6 +221,35 @@ pub fn validate_checkpoint(
     Ok(info_of(&h))
 }
 
+/// Training's pose corrections, where the checkpoint has them: one per view, finite.
+fn check_poses(
+    poses: &[super::poses::ViewPose],
+    views: usize,
+    path: &Path,
+) -> Result<(), TrainError> {
+    if poses.is_empty() {
+        return Ok(());
+    }
+    if poses.len() != views {
+        return Err(bad(
+            path,
+            format!(
+                "has pose corrections for {} views, the dataset has {views}",
+                poses.len()
+            ),
+        ));
+    }
+    for p in poses {
+        if !p.turn.iter().chain(&p.shift).all(|x| x.is_finite()) {
+            return Err(bad(
+                path,
+                format!("view {}'s pose correction is not finite", p.view),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Trainer {
     /// Writes a checkpoint atomically.
     pub fn save(&self, path: &Path) -> Result<(), TrainError> {
@@ -237,6 +270,7 @@ impl Trainer {
             planes: self.planes.clone(),
             plane_ids: self.plane_ids.clone(),
             plane_adam: self.plane_adam.clone(),
+            poses: self.poses.clone(),
         };
         let json = serde_json::to_vec(&h).map_err(|e| e.to_string())?;
         let mut out = Vec::new();
@@ -291,6 +325,7 @@ impl Trainer {
     ) -> Result<Trainer, TrainError> {
         let (h, blob) = header(bytes, path)?;
         check_header(&h, path, init.planes.len())?;
+        check_poses(&h.poses, dataset.views.len(), path)?;
         let k = 3 * sh_coeffs(h.sh_degree);
         let mut sections = body_sections(&h, blob, path)?.into_iter();
         let mut take = |_w: usize| sections.next().unwrap_or_default();
@@ -320,8 +355,35 @@ impl Trainer {
         t.plane_ids = h.plane_ids;
         t.planes = h.planes;
         t.plane_adam = h.plane_adam;
+        t.set_poses(h.poses);
         t.iteration = h.iteration;
         t.rebuild_buffers();
         Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::poses::ViewPose;
+
+    #[test]
+    fn pose_corrections_must_match_the_views_and_be_finite() {
+        let path = Path::new("ck.bin");
+        assert!(
+            check_poses(&[], 3, path).is_ok(),
+            "none: training learned no poses"
+        );
+        let poses: Vec<ViewPose> = (0..3).map(ViewPose::new).collect();
+        assert!(check_poses(&poses, 3, path).is_ok());
+        let e = check_poses(&poses, 4, path).unwrap_err().to_string();
+        assert!(
+            e.contains("ck.bin") && e.contains("3 views, the dataset has 4"),
+            "{e}"
+        );
+        let mut bad_pose = poses.clone();
+        bad_pose[1].shift[2] = f64::NAN;
+        let e = check_poses(&bad_pose, 3, path).unwrap_err().to_string();
+        assert!(e.contains("view 1's pose correction is not finite"), "{e}");
     }
 }

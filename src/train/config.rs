@@ -147,6 +147,25 @@ pub struct TrainConfig {
     pub merge_angle_deg: f64,
     pub merge_offset: f64,
     pub prune_min_gaussians: usize,
+    /// Per-view pose corrections learned from L_rgb and L_geo (`poses`, `--pose-refine`;
+    /// CPU backend only). Off by default: see `poses` and README for what it measured.
+    pub pose_refine: bool,
+    /// Adam rates of the corrections per visit of a view, radians and metres, decayed tenfold
+    /// over the run: a view visited 150 times can move about a degree and 3 cm, a few times
+    /// what initialization's refinement leaves.
+    pub lr_pose_rotation: f64,
+    pub lr_pose_translation: f64,
+    /// Shares of the run between which the poses learn. From half way by default: while the
+    /// anchored Gaussians still leave gaps, moving a camera toward the scene enlarges their
+    /// footprints and covers them, and the poses follow that: on tracked_room's scene with
+    /// its true poses and every Gaussian rate at zero, each camera moved 15-47 mm forward
+    /// along its axis (median 31 mm) in 300 steps at ten times the rates; from half way, on
+    /// the trained scene, the true poses moved 5 mm at those rates.
+    pub pose_refine_from: f64,
+    pub pose_refine_until: f64,
+    /// A view whose correction would pass these stops there and is reported.
+    pub pose_max_deg: f64,
+    pub pose_max_m: f64,
     pub anchor: AnchorParams,
 }
 
@@ -193,6 +212,13 @@ impl Default for TrainConfig {
             merge_angle_deg: 5.0,
             merge_offset: 0.02,
             prune_min_gaussians: 8,
+            pose_refine: false,
+            lr_pose_rotation: 2e-4,
+            lr_pose_translation: 4e-4,
+            pose_refine_from: 0.5,
+            pose_refine_until: 1.0,
+            pose_max_deg: 3.0,
+            pose_max_m: 0.15,
             anchor: AnchorParams::default(),
         }
     }

@@ -22,6 +22,7 @@ pub mod metrics;
 mod pixel_losses;
 pub mod planes;
 pub mod ply_out;
+pub mod poses;
 pub mod topo;
 pub mod trainer;
 mod update;
@@ -50,6 +51,11 @@ pub enum TrainError {
     Io(#[from] IoError),
     #[error("--device gpu needs a GPU adapter, and none opened (try --device cpu or auto)")]
     NoGpu,
+    #[error(
+        "pose refinement in training runs on the CPU backend only (the GPU kernels do not \
+         give the camera's gradient): use --device cpu, or leave --pose-refine off"
+    )]
+    PoseRefineNeedsCpu,
     #[error("{path}: not a usable checkpoint: {problem}")]
     Checkpoint { path: String, problem: String },
 }

@@ -18,6 +18,7 @@ use super::adam::{Adam, Adam64};
 use super::backend::{Backend, LossInput};
 use super::config::TrainConfig;
 use super::planes::{control, resolve, ControlReport, PlaneState};
+use super::poses::{PoseReport, ViewPose};
 use super::topo::{topo_term, PlaneGrad, TopoTerm};
 use super::{anchored_gaussians, TrainError};
 use crate::gpu::GpuContext;
@@ -158,6 +159,11 @@ pub struct Trainer {
     pub(super) profiling: bool,
     /// (tile, Gaussian) pairs of the last step's forward.
     pub(super) last_intersections: u32,
+    /// Each view's camera as the trainer was given it, and its learned correction
+    /// (`poses`; empty without `TrainConfig::pose_refine`). `views[v].camera` is the two
+    /// composed.
+    pub(super) base_cameras: Vec<Camera>,
+    pub(super) poses: Vec<ViewPose>,
 }
 
 fn split_views(n: usize, holdout: usize) -> (Vec<usize>, Vec<usize>) {
@@ -257,6 +263,15 @@ impl Trainer {
             .max()
             .unwrap_or(1);
         let backend = Backend::new(gpu.into(), &config, &anchored.gaussians, max_px)?;
+        if config.pose_refine && backend.kind() != "cpu" {
+            return Err(TrainError::PoseRefineNeedsCpu);
+        }
+        let base_cameras: Vec<Camera> = dataset.views.iter().map(|v| v.camera).collect();
+        let poses = if config.pose_refine {
+            (0..base_cameras.len()).map(ViewPose::new).collect()
+        } else {
+            Vec::new()
+        };
         let n = anchored.gaussians.len();
         let coeffs = anchored.gaussians.coeffs();
         Ok(Trainer {
@@ -275,7 +290,49 @@ impl Trainer {
             config,
             profiling: false,
             last_intersections: 0,
+            base_cameras,
+            poses,
         })
+    }
+
+    /// Every view's camera as training uses it now (with its learned correction where
+    /// `TrainConfig::pose_refine` is on; as given otherwise).
+    pub fn cameras(&self) -> Vec<Camera> {
+        self.views.iter().map(|v| v.camera).collect()
+    }
+
+    /// The learned pose corrections (None without `TrainConfig::pose_refine`).
+    pub fn pose_report(&self) -> Option<PoseReport> {
+        (!self.poses.is_empty()).then(|| PoseReport::new(&self.poses))
+    }
+
+    /// Puts `poses` (a checkpoint's) in place and the cameras they make.
+    pub(super) fn set_poses(&mut self, poses: Vec<ViewPose>) {
+        if poses.len() != self.base_cameras.len() {
+            return;
+        }
+        for (v, p) in poses.iter().enumerate() {
+            self.views[v].camera = p.apply(&self.base_cameras[v]);
+        }
+        self.poses = poses;
+    }
+
+    /// One step of view `v`'s pose correction from the last backward's camera gradient.
+    fn pose_update(&mut self, v: usize) {
+        let c = &self.config;
+        let from = (c.iters as f64 * c.pose_refine_from).round() as u32;
+        let until = (c.iters as f64 * c.pose_refine_until).round() as u32;
+        if self.poses.is_empty() || self.iteration < from || self.iteration >= until {
+            return;
+        }
+        let Some(g) = self.backend.camera_grad() else {
+            return;
+        };
+        let decay = c.decay(self.iteration, 0.1);
+        let (lr_rot, lr_trans) = (c.lr_pose_rotation * decay, c.lr_pose_translation * decay);
+        let bounds = (c.pose_max_deg, c.pose_max_m);
+        self.poses[v].step(g, lr_rot, lr_trans, bounds);
+        self.views[v].camera = self.poses[v].apply(&self.base_cameras[v]);
     }
 
     pub fn config(&self) -> &TrainConfig {
@@ -467,6 +524,7 @@ impl Trainer {
             lap(&mut timings.losses);
             host_grads = Some(self.backend.backward(&self.host)?);
             lap(&mut timings.backward);
+            self.pose_update(v);
         }
         if stage == 2 {
             losses.topo = self.topo_into(v, &mut plane_grads) as f32;

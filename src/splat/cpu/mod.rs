@@ -92,8 +92,10 @@ pub struct CpuRasterizer {
     band_contribs: Vec<Vec<Contrib>>,
     workers: Vec<Worker>,
     grad2d: Vec<Grad2d>,
-    /// The last backward's gradient with respect to the camera's pose.
+    /// The last backward's gradient with respect to the camera's pose, and the part of it
+    /// that came through the splats' own depths.
     camera_grad: CameraGrad,
+    camera_grad_depth: CameraGrad,
 }
 
 impl CpuRasterizer {
@@ -322,7 +324,7 @@ impl CpuRasterizer {
         }
         self.tile_backward(&view, upstream);
         self.sum_workers();
-        self.camera_grad = self.project_backward_all(g, &view, grads);
+        (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads);
         Ok(())
     }
 
@@ -330,6 +332,15 @@ impl CpuRasterizer {
     /// optimizer reads; the Gaussians' gradients are in the `HostGrads` it filled).
     pub fn camera_grad(&self) -> CameraGrad {
         self.camera_grad
+    }
+
+    /// The part of [`Self::camera_grad`] that came through each splat's own depth: the depth
+    /// image's upstream times d(camera z)/d(pose), with the plane-depth ratio held constant
+    /// as the Gaussians' gradients hold it. For Gaussians on a plane the exact share of a
+    /// loss on (rendered depth - plane depth) nearly cancels; held-constant it does not, so a
+    /// camera optimizer takes this part out (see `train::poses`).
+    pub fn camera_grad_depth(&self) -> CameraGrad {
+        self.camera_grad_depth
     }
 
     /// The tile passes of the backward, each worker into its own sum.
@@ -400,7 +411,7 @@ impl CpuRasterizer {
         g: &HostGaussians,
         view: &View,
         grads: &mut HostGrads,
-    ) -> CameraGrad {
+    ) -> (CameraGrad, CameraGrad) {
         let n = g.len();
         let k = 3 * g.coeffs();
         grads.means.resize(n, [0.0; 3]);
@@ -443,7 +454,7 @@ impl CpuRasterizer {
                     *o = 0.0;
                     c.fill(0.0);
                     *nrm = [0.0; 3];
-                    return CameraGrad::default();
+                    return Default::default();
                 }
                 let g2 = &self.grad2d[i];
                 let pose = project_backward(
@@ -464,13 +475,19 @@ impl CpuRasterizer {
                 *dn += g2.xy.length();
                 *dc += 1.0;
                 // Summed in f64: thousands of f32 shares of both signs would cancel.
-                CameraGrad {
+                let full = CameraGrad {
                     trans: pose.trans.as_dvec3(),
                     rot: pose.rot.as_dvec3(),
-                }
+                };
+                let depth = CameraGrad {
+                    trans: pose.depth_trans.as_dvec3(),
+                    rot: pose.depth_rot.as_dvec3(),
+                };
+                (full, depth)
             })
-            .reduce(CameraGrad::default, |mut a, b| {
-                a += b;
+            .reduce(Default::default, |mut a, b| {
+                a.0 += b.0;
+                a.1 += b.1;
                 a
             })
     }

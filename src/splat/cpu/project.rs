@@ -357,6 +357,10 @@ pub(super) struct ParamGrads<'a> {
 pub(super) struct PoseShare {
     pub trans: Vec3,
     pub rot: Vec3,
+    /// The part of `trans` and `rot` that comes through the splat's own depth (the depth
+    /// image's gradient on its camera z), which a camera optimizer may leave out.
+    pub depth_trans: Vec3,
+    pub depth_rot: Vec3,
 }
 
 /// The chain rule from `g` (summed over the view's pixels) to the parameters of a visible
@@ -474,9 +478,12 @@ pub(super) fn project_backward(
             ms.x_axis.z - ms.z_axis.x,
             ms.y_axis.x - ms.x_axis.y,
         );
+    let v_depth = Vec3::new(0.0, 0.0, g.depth);
     let pose = PoseShare {
         trans: v_t + v_centre_trans,
         rot: t.cross(v_t) + cov_rot,
+        depth_trans: v_depth,
+        depth_rot: t.cross(v_depth),
     };
 
     // World covariance R S S R^T.

@@ -168,3 +168,75 @@ fn a_run_into_a_log_prints_progress_lines_and_no_error_line() {
         .collect();
     assert!(errors.is_empty(), "{errors:?}");
 }
+
+/// `--pose-refine` on a room with known pose error prints what it corrected and the training
+/// views' error against `gt/cameras.json`, and reports the corrections; `--train-params` sets
+/// its schedule, and names a setting it does not know.
+#[test]
+fn pose_refine_prints_the_corrections_and_train_params_names_an_unknown_setting() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = support::small_spec("tracked_room", 4, 96, 72);
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, serde_json::to_string(&spec).unwrap()).unwrap();
+    let data = dir.path().join("data");
+    let d = data.to_str().unwrap();
+    topogs(&["synth", spec_path.to_str().unwrap(), "--out", d]);
+    let params = dir.path().join("train.json");
+    std::fs::write(&params, r#"{"pose_refine_from": 0.2}"#).unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let p = params.to_str().unwrap();
+    let run = topogs(&[
+        "reconstruct",
+        d,
+        "--out",
+        o,
+        "--iters",
+        "20",
+        "--holdout",
+        "0",
+        "--pose-refine",
+        "--train-params",
+        p,
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("poses refined in training: 4 views"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("ground truth: pose error of the 4 training views"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["settings"]["pose_refine_from"], 0.2);
+    let views = report["poses"]["views"]
+        .as_array()
+        .expect("poses in the report");
+    assert_eq!(views.len(), 4);
+    assert!(views
+        .iter()
+        .any(|v| v["translation_m"].as_f64().unwrap() > 0.0));
+
+    std::fs::write(&params, r#"{"pose_refine_form": 0.2}"#).unwrap();
+    let bad = support::topogs([
+        "reconstruct",
+        d,
+        "--out",
+        o,
+        "--iters",
+        "5",
+        "--train-params",
+        p,
+    ])
+    .output()
+    .unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("train.json")
+            && stderr.contains("\"pose_refine_form\" is not a training setting"),
+        "{stderr}"
+    );
+}

@@ -2,5 +2,6 @@
 
 mod geo_gpu;
 mod mono_room;
+mod poses;
 mod rgb_loss_gpu;
 mod trainer;
