@@ -52,6 +52,10 @@ pub struct BenchArgs {
     /// the trained Gaussians render, or initialization's labels.
     #[arg(long, value_enum, default_value_t = crate::observe::Observe::Trained)]
     pub observe: crate::observe::Observe,
+    /// The boundaries L_topo fits the planes' lines to in stage 2 (as `reconstruct
+    /// --topo-observe`).
+    #[arg(long, value_enum, default_value_t = super::reconstruct::TOPO_OBSERVE_DEFAULT)]
+    pub topo_observe: crate::observe::Observe,
     /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
     /// whatever this says.
     #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
@@ -227,7 +231,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             };
             let label = format!("{} / {row}", spec.name);
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
-            let run = super::reconstruct::train(t, &dataset, &label)?;
+            let run = super::reconstruct::train(t, &dataset, &init, args.topo_observe, &label)?;
             let t = Instant::now();
             let (asm, state) =
                 super::reconstruct::assemble_trained(&run.trainer, &dataset, &init, args.observe)?;

@@ -52,6 +52,11 @@ pub struct ReconstructArgs {
     /// planes merged first, each merge printed); `init` keeps initialization's.
     #[arg(long, value_enum, default_value_t = Observe::Trained)]
     pub observe: Observe,
+    /// The boundaries L_topo fits the planes' lines to in stage 2: `trained` re-observes the
+    /// adjacencies from what the model renders when stage 2 starts (as `--observe trained`
+    /// does for assembly), `init` keeps initialization's B_ij.
+    #[arg(long, value_enum, default_value_t = TOPO_OBSERVE_DEFAULT)]
+    pub topo_observe: Observe,
     /// Hold every K-th view out of training for evaluation (0: train on all).
     #[arg(long, default_value_t = 8)]
     pub holdout: usize,
@@ -150,6 +155,9 @@ pub enum DepthArg {
     Plane,
 }
 
+/// What L_topo fits to in stage 2 unless `--topo-observe` says otherwise.
+pub(super) const TOPO_OBSERVE_DEFAULT: Observe = Observe::Init;
+
 /// A finished training run with its clocks.
 pub(super) struct TrainRun {
     pub trainer: Trainer,
@@ -157,6 +165,21 @@ pub(super) struct TrainRun {
     pub parts: StepTimings,
     pub last: Option<StepStats>,
     pub seconds: f64,
+}
+
+/// The structure `t`'s model renders now, over `init`'s plane ids (duplicates merged).
+fn reobserve(t: &Trainer, init: &InitResult) -> anyhow::Result<crate::observe::Reobserved> {
+    let labels = t
+        .plane_images()
+        .context("rendering the trained planes' labels")?;
+    Ok(crate::observe::reobserve(
+        init,
+        &plane_params(t.planes()),
+        &labels,
+        &t.cameras(),
+        &InitParams::default(),
+        &Default::default(),
+    ))
 }
 
 /// A trainer on the backend `config.device` picks (see `gpu_for`).
@@ -169,8 +192,16 @@ pub(super) fn trainer(
     Ok(Trainer::new(gpu, ds, init, config)?)
 }
 
-/// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s).
-pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result<TrainRun> {
+/// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s);
+/// with `topo_observe` trained, stage 2's L_topo reads the adjacencies re-observed from the
+/// model when stage 2 starts.
+pub(super) fn train(
+    mut t: Trainer,
+    ds: &Dataset,
+    init: &InitResult,
+    topo_observe: Observe,
+    label: &str,
+) -> anyhow::Result<TrainRun> {
     let config = t.config().clone();
     let t1 = Instant::now();
     let progress = crate::progress::bar(config.iters as u64, label);
@@ -184,7 +215,14 @@ pub(super) fn train(mut t: Trainer, ds: &Dataset, label: &str) -> anyhow::Result
     let mut parts = StepTimings::default();
     let mut last = None;
     let log = crate::progress::LogLines::detect(config.iters as u64);
+    // Where the boundaries L_topo reads are taken again from the model's renders.
+    let restructure_at =
+        (config.topo && topo_observe == Observe::Trained).then(|| config.stage2_start());
     while !t.done() {
+        if Some(t.iteration()) == restructure_at {
+            let r = reobserve(&t, init)?;
+            t.set_observations(&r.init);
+        }
         let s0 = Instant::now();
         let s = t.step()?;
         stage_seconds[(s.stage - 1) as usize] += s0.elapsed().as_secs_f64();
@@ -249,17 +287,7 @@ pub(super) fn assemble_trained(
 ) -> anyhow::Result<(Assembly, AssembleState)> {
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
     let planes = plane_params(t.planes());
-    let labels = t
-        .plane_images()
-        .context("rendering the trained planes' labels")?;
-    let trained = crate::observe::reobserve(
-        init,
-        &planes,
-        &labels,
-        &cameras,
-        &InitParams::default(),
-        &Default::default(),
-    );
+    let trained = reobserve(t, init)?;
     let state = AssembleState {
         init: init.clone(),
         cameras,
@@ -356,7 +384,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         parts,
         last,
         seconds: t_train,
-    } = train(t, &ds, "training")?;
+    } = train(t, &ds, &init, a.topo_observe, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
     let poses = t.pose_report();
     if let Some(report) = &poses {

@@ -295,6 +295,31 @@ impl Trainer {
         })
     }
 
+    /// Replaces each view's adjacency observations (what L_topo fits the planes' lines to)
+    /// with `structure`'s, whose plane ids must be this trainer's (`observe::reobserve` keeps
+    /// them): stage 2 can then fit the planes to the boundaries the trained model renders
+    /// instead of initialization's. Views `structure` does not have keep theirs.
+    pub fn set_observations(&mut self, structure: &InitResult) {
+        for vi in &structure.views {
+            let Some(view) = self.views.get_mut(vi.view) else {
+                continue;
+            };
+            if vi.skipped.is_some() {
+                continue;
+            }
+            view.observations = vi
+                .observations
+                .iter()
+                .filter(|o| o.planes.iter().all(|&p| p < self.planes.len()))
+                .map(|o| Observation {
+                    planes: o.planes,
+                    adjacency: o.adjacency,
+                    boundary: o.boundary.clone(),
+                })
+                .collect();
+        }
+    }
+
     /// Every view's camera as training uses it now (with its learned correction where
     /// `TrainConfig::pose_refine` is on; as given otherwise).
     pub fn cameras(&self) -> Vec<Camera> {

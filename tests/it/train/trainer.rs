@@ -428,3 +428,28 @@ fn plane_images_show_the_planes_initialization_labelled() {
         assert!(share > 0.85, "view {v}: {share}");
     }
 }
+
+/// L_topo reads the observations `set_observations` puts in place (what `--topo-observe
+/// trained` hands it at the start of stage 2): none gives stage 2 no topology term, and
+/// initialization's give it one again.
+#[test]
+fn stage_2_fits_the_observations_it_is_given() {
+    let (ds, init) = scene(4);
+    let mut t = Trainer::new(None::<GpuContext>, &ds, &init, config(12)).unwrap();
+    while t.stage() == 1 {
+        t.step().unwrap();
+    }
+    let mut bare = init.clone();
+    for v in &mut bare.views {
+        v.observations.clear();
+    }
+    t.set_observations(&bare);
+    let without = t.step().unwrap().losses.topo;
+    t.set_observations(&init);
+    let with = t.step().unwrap().losses.topo;
+    assert_eq!(without, 0.0, "no observations, no L_topo");
+    assert!(
+        with > 0.0,
+        "initialization's observations give L_topo {with}"
+    );
+}
