@@ -83,10 +83,12 @@ pub struct ReconstructArgs {
     /// only adapter is a CPU one such as lavapipe, or where none opens).
     #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
     pub device: DeviceArg,
-    /// Also learn a 6-DoF correction of each training view's pose from L_rgb and L_geo
-    /// (after initialization's planar refinement; CPU backend). The corrected cameras are
-    /// what assembly, the metrics and `init_full.json` use; the dataset's files keep the
-    /// originals. Where `gt/cameras.json` exists the pose error before and after is printed.
+    /// Also learn a 6-DoF correction of each training view's pose from the photometric
+    /// gradient, from half way through the run (after initialization's planar refinement;
+    /// CPU backend). The corrected cameras are what assembly, the metrics and
+    /// `init_full.json` use; the dataset's files keep the originals. Where `gt/cameras.json`
+    /// exists the pose error before and after is printed. Off by default: on the test rooms
+    /// and SUN3D it moved the poses by millimetres and the held-out PSNR by 0.0-0.3 dB.
     #[arg(long)]
     pub pose_refine: bool,
     /// JSON file with TrainConfig fields to override after the flags above (rates, weights,
