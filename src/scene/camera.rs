@@ -42,6 +42,16 @@ pub struct Camera {
     pub translation: DVec3,
 }
 
+/// The rotation by `axis_angle` (axis times angle in radians; zero is the identity).
+pub fn rotation_from_axis_angle(axis_angle: DVec3) -> DMat3 {
+    let a = axis_angle.length();
+    if a > 0.0 {
+        DMat3::from_axis_angle(axis_angle / a, a)
+    } else {
+        DMat3::IDENTITY
+    }
+}
+
 impl Camera {
     pub fn new(intrinsics: Intrinsics, world_to_camera: DMat4) -> Self {
         Camera {
@@ -78,11 +88,7 @@ impl Camera {
     /// `trans` (its own axes): x_cam -> exp(rot) x_cam + trans. `splat::CameraGrad` is the
     /// gradient against this perturbation.
     pub fn perturbed(&self, rot: DVec3, trans: DVec3) -> Camera {
-        let turn = if rot.length_squared() > 0.0 {
-            DMat3::from_axis_angle(rot.normalize(), rot.length())
-        } else {
-            DMat3::IDENTITY
-        };
+        let turn = rotation_from_axis_angle(rot);
         Camera {
             intrinsics: self.intrinsics,
             rotation: turn * self.rotation,

@@ -21,6 +21,7 @@ use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
 use super::adam::Adam64;
+use crate::scene::camera::rotation_from_axis_angle as rotation;
 use crate::scene::Camera;
 use crate::splat::CameraGrad;
 
@@ -54,12 +55,7 @@ impl ViewPose {
 
     /// `base` with this correction.
     pub fn apply(&self, base: &Camera) -> Camera {
-        let q = self.turn_matrix();
-        Camera {
-            intrinsics: base.intrinsics,
-            rotation: q * base.rotation,
-            translation: q * base.translation + DVec3::from_array(self.shift),
-        }
+        base.perturbed(DVec3::from_array(self.turn), DVec3::from_array(self.shift))
     }
 
     pub fn degrees(&self) -> f64 {
@@ -108,15 +104,6 @@ impl ViewPose {
         }
         self.turn = turn.to_array();
         self.shift = u.to_array();
-    }
-}
-
-fn rotation(axis_angle: DVec3) -> DMat3 {
-    let a = axis_angle.length();
-    if a > 0.0 {
-        DMat3::from_axis_angle(axis_angle / a, a)
-    } else {
-        DMat3::IDENTITY
     }
 }
 
