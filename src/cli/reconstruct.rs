@@ -311,26 +311,21 @@ pub(super) fn assemble_trained(
 /// The training views' pose error against `truth` before training (the cameras `ds` holds,
 /// initialization's refinement applied) and after it, as medians.
 fn training_pose_errors(ds: &Dataset, t: &Trainer, truth: &[crate::scene::Camera]) -> String {
-    use crate::init::planes::pose_refine::pose_difference;
-    let after = t.cameras();
-    let (mut b, mut a) = ((vec![], vec![]), (vec![], vec![]));
-    for &v in t.train_views() {
-        let (deg, m) = pose_difference(&ds.views[v].camera, &truth[v]);
-        b.0.push(deg);
-        b.1.push(m);
-        let (deg, m) = pose_difference(&after[v], &truth[v]);
-        a.0.push(deg);
-        a.1.push(m);
-    }
-    let med = |v: &mut Vec<f64>| crate::init::median(v);
+    let before: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
+    let e = crate::init::report::gt_report::compare_poses(
+        &before,
+        &t.cameras(),
+        truth,
+        t.train_views().iter().copied(),
+    );
     format!(
         "ground truth: pose error of the {} training views (median): {:.3} deg / {:.1} mm \
          before training, {:.3} deg / {:.1} mm after",
-        b.0.len(),
-        med(&mut b.0),
-        1000.0 * med(&mut b.1),
-        med(&mut a.0),
-        1000.0 * med(&mut a.1)
+        e.views,
+        e.median_rotation_deg_before,
+        1000.0 * e.median_translation_m_before,
+        e.median_rotation_deg_after,
+        1000.0 * e.median_translation_m_after
     )
 }
 

@@ -329,17 +329,31 @@ pub fn pose_errors(
     given: &[crate::scene::Camera],
     truth: &[crate::scene::Camera],
 ) -> PoseErrors {
+    let refined: Vec<_> = (0..given.len())
+        .map(|v| result.camera(v, &given[v]))
+        .collect();
+    compare_poses(given, &refined, truth, 1..given.len().min(truth.len()))
+}
+
+/// The medians over `views` of how far `before` and `after` are from `truth`.
+pub fn compare_poses(
+    before: &[crate::scene::Camera],
+    after: &[crate::scene::Camera],
+    truth: &[crate::scene::Camera],
+    views: impl IntoIterator<Item = usize>,
+) -> PoseErrors {
     use crate::init::planes::pose_refine::pose_difference;
-    let mut before = (Vec::new(), Vec::new());
-    let mut after = (Vec::new(), Vec::new());
-    for (v, (g, t)) in given.iter().zip(truth).enumerate().skip(1) {
-        let (deg, m) = pose_difference(g, t);
-        before.0.push(deg);
-        before.1.push(m);
-        let (deg, m) = pose_difference(&result.camera(v, g), t);
-        after.0.push(deg);
-        after.1.push(m);
+    let mut b = (Vec::new(), Vec::new());
+    let mut a = (Vec::new(), Vec::new());
+    for v in views {
+        let (deg, m) = pose_difference(&before[v], &truth[v]);
+        b.0.push(deg);
+        b.1.push(m);
+        let (deg, m) = pose_difference(&after[v], &truth[v]);
+        a.0.push(deg);
+        a.1.push(m);
     }
+    let (mut before, mut after) = (b, a);
     PoseErrors {
         views: before.0.len(),
         median_rotation_deg_before: median(&mut before.0),
