@@ -42,8 +42,15 @@ pub struct BenchArgs {
     /// Also train without L_topo and without L_geo (the paper's ablation rows).
     #[arg(long)]
     pub ablate: bool,
+    /// The training seed (the view order and the densification draws).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Train every row once per seed, --seed, --seed + 1, ... (rows "ours s0", "ours s1",
+    /// ...), and print each score's mean and range over the seeds and "ours" against every
+    /// other row seed by seed: one training's scores move with its seed by as much as the
+    /// ablation rows differ, so a single run cannot rank them.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=50))]
+    pub seeds: u32,
     /// Also score every row's planes assembled without gap closing (rows "... no gc"), to
     /// see what closing the unobserved corners changes.
     #[arg(long)]
@@ -67,6 +74,14 @@ pub struct BenchArgs {
 /// The bench's two truths, in the order their tables print.
 const TRUTHS: [Truth; 2] = [Truth::Observed, Truth::All];
 
+/// How the tables name a truth.
+fn describe(truth: Truth) -> &'static str {
+    match truth {
+        Truth::Observed => "observed truth: what the views see",
+        Truth::All => "all of the truth",
+    }
+}
+
 /// Table 1 and Table 2 of one truth, a row per scene and variant.
 #[derive(Default)]
 struct Tables {
@@ -88,10 +103,7 @@ impl Tables {
     }
 
     fn print(&self, truth: Truth) {
-        let which = match truth {
-            Truth::Observed => "observed truth: what the views see",
-            Truth::All => "all of the truth",
-        };
+        let which = describe(truth);
         println!(
             "Table 1, {which} (CD, Acc, Comp in cm; F-score at 5 cm in %; planar top-20 in cm)"
         );
@@ -139,6 +151,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         args.scenes.clone()
     };
     let mut tables: [Tables; 2] = Default::default();
+    let mut by_seed: [super::bench_seeds::SeedTable; 2] = Default::default();
+    let seeds: Vec<u64> = (0..args.seeds as u64).map(|k| args.seed + k).collect();
     let mut notes = Vec::new();
     let mut timings = Vec::new();
     let mut merges = Vec::new();
@@ -185,14 +199,30 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .note
         ));
         let mut rows = serde_json::Map::new();
-        let mut add_row = |row: &str, model: &crate::model::StructuredModel, clock: String| {
+        // `seed`: the row's training seed, named in its label when the bench trains several.
+        let mut add_row = |variant: &str,
+                           seed: Option<u64>,
+                           model: &crate::model::StructuredModel,
+                           clock: String| {
+            let row = match seed {
+                Some(s) if seeds.len() > 1 => format!("{variant} s{s}"),
+                _ => variant.to_string(),
+            };
             let label = format!("{} / {row}", spec.name);
             let mut by_truth = serde_json::Map::new();
             let mut eval_seconds = 0.0;
-            for (truth, tables) in TRUTHS.iter().zip(tables.iter_mut()) {
+            for ((truth, tables), per_seed) in
+                TRUTHS.iter().zip(tables.iter_mut()).zip(by_seed.iter_mut())
+            {
                 let (m, et) =
                     eval::evaluate_ground_truth(model, gt, *truth, &EvalParams::default())?;
                 tables.push(&label, &m);
+                per_seed.push(
+                    &report::table2_header(&m),
+                    &spec.name,
+                    variant,
+                    report::table2_values(&m),
+                );
                 eval_seconds += et.total;
                 by_truth.insert(
                     truth.name().to_string(),
@@ -202,11 +232,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             timings.push(format!(
                 "{label:<24} synth {t_synth:>6.2} s   init {t_init:>6.2} s   {clock}   eval {eval_seconds:>6.2} s"
             ));
-            rows.insert(row.to_string(), serde_json::Value::Object(by_truth));
+            rows.insert(row, serde_json::Value::Object(by_truth));
             anyhow::Ok(())
         };
         add_row(
             "init",
+            None,
             &assembly.model,
             format!("train        -          assemble {t_asm:>6.2} s"),
         )?;
@@ -218,18 +249,29 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             assemble::assemble(planes, structure, &cameras, &Decisions::new(), &params)
         };
         if args.gap_closing_rows {
-            add_row("init no gc", &open(&planes, &init)?.model, String::new())?;
+            add_row(
+                "init no gc",
+                None,
+                &open(&planes, &init)?.model,
+                String::new(),
+            )?;
         }
-        for (row, topo, geo) in variants(&args) {
+        for (&seed, (row, topo, geo)) in seeds
+            .iter()
+            .flat_map(|s| variants(&args).into_iter().map(move |v| (s, v)))
+        {
             let config = TrainConfig {
                 iters: args.iters,
-                seed: args.seed,
+                seed,
                 topo,
                 geo,
                 device: args.device.into(),
                 ..Default::default()
             };
-            let label = format!("{} / {row}", spec.name);
+            let label = match seeds.len() {
+                1 => format!("{} / {row}", spec.name),
+                _ => format!("{} / {row} s{seed}", spec.name),
+            };
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
             let run = super::reconstruct::train(t, &dataset, &init, args.topo_observe, &label)?;
             let t = Instant::now();
@@ -242,6 +284,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let t_asm = t.elapsed().as_secs_f64();
             add_row(
                 row,
+                Some(seed),
                 &asm.model,
                 format!(
                     "train {:>7.1} s (stage 1 {:.1} s, stage 2 {:.1} s, {:.2} it/s)   assemble {t_asm:>6.2} s",
@@ -252,9 +295,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 ),
             )?;
             if args.gap_closing_rows {
-                let label = format!("{row} no gc");
+                let variant = format!("{row} no gc");
                 let (structure, planes) = state.observed(args.observe);
-                add_row(&label, &open(&planes, structure)?.model, String::new())?;
+                add_row(
+                    &variant,
+                    Some(seed),
+                    &open(&planes, structure)?.model,
+                    String::new(),
+                )?;
             }
         }
         all.insert(spec.name.clone(), serde_json::Value::Object(rows));
@@ -265,6 +313,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     println!();
     for (truth, tables) in TRUTHS.iter().zip(&tables) {
         tables.print(*truth);
+    }
+    if seeds.len() > 1 && args.iters > 0 {
+        for (truth, per_seed) in TRUTHS.iter().zip(&by_seed) {
+            println!("{}", per_seed.render(describe(*truth), &seeds));
+        }
     }
     if !merges.is_empty() {
         println!("Duplicate planes merged after training (the evidence of each merge)");

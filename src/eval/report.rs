@@ -124,12 +124,19 @@ pub fn table2_header(m: &Metrics) -> String {
 
 pub fn table2_row(label: &str, m: &Metrics) -> String {
     let mut s = format!("{label:<20}");
-    let picks: [fn(&super::TopologyScores) -> f64; 3] =
-        [|t| t.vertex_f, |t| t.edge_f, |t| t.plane_f];
-    for pick in picks {
-        for ts in m.topology.values() {
-            let _ = write!(s, " {:>8.3}", pick(ts));
-        }
+    for f in table2_values(m) {
+        let _ = write!(s, " {f:>8.3}");
     }
     s
+}
+
+/// Table 2's numbers of one row, in its columns' order: vertex, edge and plane F at each
+/// threshold.
+pub fn table2_values(m: &Metrics) -> Vec<f64> {
+    let picks: [fn(&super::TopologyScores) -> f64; 3] =
+        [|t| t.vertex_f, |t| t.edge_f, |t| t.plane_f];
+    picks
+        .iter()
+        .flat_map(|pick| m.topology.values().map(pick))
+        .collect()
 }

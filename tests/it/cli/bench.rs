@@ -97,3 +97,62 @@ fn bench_prints_both_tables_and_writes_the_metrics() {
         "chamfer {cd} -> {ours} cm after training"
     );
 }
+
+#[test]
+fn bench_over_seeds_prints_each_rows_mean_range_and_paired_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench.json");
+    let stdout = support::stdout_of(
+        support::topogs(["bench", "demo_room", "--iters", "2", "--seeds", "2"]).args([
+            "--seed",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let chamfer = |row: &str| v["demo_room"][row]["observed"]["chamfer_cm"].as_f64();
+    let (s4, s5) = (chamfer("ours s4").unwrap(), chamfer("ours s5").unwrap());
+    // Each seed is its own training (another view first), not one run printed twice.
+    assert_ne!(s4, s5, "{stdout}");
+    let section = &stdout[stdout
+        .find("Table 2 over seeds 4, 5, observed truth")
+        .unwrap_or_else(|| panic!("no table over seeds: {stdout}"))..];
+    let lines: Vec<&str> = section.lines().collect();
+    let columns: Vec<&str> = lines[1].split_whitespace().skip(1).collect();
+    let col = columns.iter().position(|c| *c == "V@0.1").unwrap();
+    let k = lines
+        .iter()
+        .position(|l| l.starts_with("demo_room / ours"))
+        .unwrap();
+    let cells: Vec<&str> = lines[k]["demo_room / ours".len()..]
+        .split_whitespace()
+        .collect();
+    let f = |row: &str| v["demo_room"][row]["observed"]["topology"]["0.1"]["vertex_f"].as_f64();
+    let (a, b) = (f("ours s4").unwrap(), f("ours s5").unwrap());
+    let mean: f64 = cells[col].parse().unwrap();
+    assert!((mean - (a + b) / 2.0).abs() < 6e-4, "{mean} vs {a}, {b}");
+    // Beneath the mean: the lowest and the highest seed.
+    let range = lines[k + 1].split_whitespace().nth(col).unwrap();
+    let (lo, hi) = range.split_once('-').unwrap();
+    let (lo, hi): (f64, f64) = (lo.parse().unwrap(), hi.parse().unwrap());
+    assert!(
+        (lo - a.min(b)).abs() < 6e-3 && (hi - a.max(b)).abs() < 6e-3,
+        "{range}"
+    );
+    // "ours" against the untrained init row, seed by seed.
+    let paired = section
+        .lines()
+        .skip_while(|l| !l.starts_with("ours minus"))
+        .find(|l| l.starts_with("demo_room / init"))
+        .unwrap_or_else(|| panic!("no paired row: {section}"));
+    let init = v["demo_room"]["init"]["observed"]["topology"]["0.1"]["vertex_f"]
+        .as_f64()
+        .unwrap();
+    let wins = [a, b].iter().filter(|&&x| x >= init - 1e-9).count();
+    let cell: Vec<&str> = paired["demo_room / init".len()..]
+        .split_whitespace()
+        .collect();
+    assert_eq!(cell[2 * col + 1], format!("{wins}/2"), "{paired}");
+}
