@@ -63,6 +63,8 @@ pub struct BenchArgs {
     /// --topo-observe`).
     #[arg(long, value_enum, default_value_t = super::reconstruct::TOPO_OBSERVE_DEFAULT)]
     pub topo_observe: crate::observe::Observe,
+    #[command(flatten)]
+    pub merge: super::reconstruct::MergeArgs,
     /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
     /// whatever this says.
     #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
@@ -150,6 +152,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         args.scenes.clone()
     };
+    let merge = args.merge.params()?;
     let mut tables: [Tables; 2] = Default::default();
     let mut by_seed: [super::bench_seeds::SeedTable; 2] = Default::default();
     let seeds: Vec<u64> = (0..args.seeds as u64).map(|k| args.seed + k).collect();
@@ -273,10 +276,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 _ => format!("{} / {row} s{seed}", spec.name),
             };
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
-            let run = super::reconstruct::train(t, &dataset, &init, args.topo_observe, &label)?;
+            let run =
+                super::reconstruct::train(t, &dataset, &init, (args.topo_observe, &merge), &label)?;
             let t = Instant::now();
-            let (asm, state) =
-                super::reconstruct::assemble_trained(&run.trainer, &dataset, &init, args.observe)?;
+            let (asm, state) = super::reconstruct::assemble_trained(
+                &run.trainer,
+                &dataset,
+                &init,
+                (args.observe, &merge),
+            )?;
             if let Some(r) = &state.trained {
                 merges.push(format!("{label}: {} planes merged", r.merges.len()));
                 merges.extend(r.merges.iter().map(|m| format!("  {m}")));

@@ -14,7 +14,7 @@ use crate::assemble::{assemble, AssembleParams, Assembly, Decisions};
 use crate::gpu::{GpuContext, GpuOptions};
 use crate::init::{self, InitParams, InitResult};
 use crate::io;
-use crate::observe::Observe;
+use crate::observe::{MergeParams, Observe};
 use crate::scene::Dataset;
 use crate::train::memory::{self, mib};
 use crate::train::{
@@ -57,6 +57,8 @@ pub struct ReconstructArgs {
     /// does for assembly), `init` keeps initialization's B_ij.
     #[arg(long, value_enum, default_value_t = TOPO_OBSERVE_DEFAULT)]
     pub topo_observe: Observe,
+    #[command(flatten)]
+    pub merge: MergeArgs,
     /// Hold every K-th view out of training for evaluation (0: train on all).
     #[arg(long, default_value_t = 8)]
     pub holdout: usize,
@@ -157,6 +159,48 @@ pub enum DepthArg {
     Plane,
 }
 
+/// How the re-observed structure merges duplicates of one surface (`observe::merge`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct MergeArgs {
+    /// Keep every trained plane: merge no duplicates when re-observing the structure.
+    #[arg(long)]
+    pub no_merge: bool,
+    /// Two planes further apart than this (degrees) are never one surface. Under 10 degrees
+    /// initialization and assembly do not call a meeting an edge, so no edge is lost.
+    #[arg(long, default_value_t = MergeParams::default().max_angle_deg, value_name = "DEG")]
+    pub merge_max_angle: f64,
+    /// The median depth step where two planes' renders meet, as a share of the depth, must be
+    /// under this for them to merge (0.015: 4.5 cm at 3 m, under a box's or a door frame's
+    /// step).
+    #[arg(long, default_value_t = MergeParams::default().max_gap_rel, value_name = "SHARE")]
+    pub merge_max_step: f64,
+    /// Shared boundary pixels (over all views) two planes' renders need before the depth
+    /// test is believed.
+    #[arg(long, default_value_t = MergeParams::default().min_boundary_px, value_name = "PX")]
+    pub merge_min_boundary: usize,
+}
+
+impl MergeArgs {
+    pub fn params(&self) -> anyhow::Result<MergeParams> {
+        anyhow::ensure!(
+            self.merge_max_angle.is_finite() && (0.0..=90.0).contains(&self.merge_max_angle),
+            "--merge-max-angle {} is not an angle from 0 to 90 degrees",
+            self.merge_max_angle
+        );
+        anyhow::ensure!(
+            self.merge_max_step.is_finite() && (0.0..1.0).contains(&self.merge_max_step),
+            "--merge-max-step {} is not a share of the depth from 0 to 1 (0.015 is 1.5%)",
+            self.merge_max_step
+        );
+        Ok(MergeParams {
+            enabled: !self.no_merge,
+            max_angle_deg: self.merge_max_angle,
+            max_gap_rel: self.merge_max_step,
+            min_boundary_px: self.merge_min_boundary,
+        })
+    }
+}
+
 /// What L_topo fits to in stage 2 unless `--topo-observe` says otherwise.
 pub(super) const TOPO_OBSERVE_DEFAULT: Observe = Observe::Init;
 
@@ -169,8 +213,13 @@ pub(super) struct TrainRun {
     pub seconds: f64,
 }
 
-/// The structure `t`'s model renders now, over `init`'s plane ids (duplicates merged).
-fn reobserve(t: &Trainer, init: &InitResult) -> anyhow::Result<crate::observe::Reobserved> {
+/// The structure `t`'s model renders now, over `init`'s plane ids (duplicates merged as
+/// `merge` says).
+fn reobserve(
+    t: &Trainer,
+    init: &InitResult,
+    merge: &MergeParams,
+) -> anyhow::Result<crate::observe::Reobserved> {
     let labels = t
         .plane_images()
         .context("rendering the trained planes' labels")?;
@@ -180,7 +229,7 @@ fn reobserve(t: &Trainer, init: &InitResult) -> anyhow::Result<crate::observe::R
         &labels,
         &t.cameras(),
         &InitParams::default(),
-        &Default::default(),
+        merge,
     ))
 }
 
@@ -196,12 +245,12 @@ pub(super) fn trainer(
 
 /// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s);
 /// with `topo_observe` trained, stage 2's L_topo reads the adjacencies re-observed from the
-/// model when stage 2 starts.
+/// model when stage 2 starts (duplicates merged as `merge` says).
 pub(super) fn train(
     mut t: Trainer,
     ds: &Dataset,
     init: &InitResult,
-    topo_observe: Observe,
+    (topo_observe, merge): (Observe, &MergeParams),
     label: &str,
 ) -> anyhow::Result<TrainRun> {
     let config = t.config().clone();
@@ -222,7 +271,7 @@ pub(super) fn train(
         (config.topo && topo_observe == Observe::Trained).then(|| config.stage2_start());
     while !t.done() {
         if Some(t.iteration()) == restructure_at {
-            let r = reobserve(&t, init)?;
+            let r = reobserve(&t, init, merge)?;
             t.set_observations(&r.init);
         }
         let s0 = Instant::now();
@@ -277,19 +326,17 @@ pub(super) fn train(
     })
 }
 
-/// The model from the trained planes and the initialization's observations, with no
-/// decisions (verification decides), and the state `topogs assemble` re-runs from.
 /// The trained planes assembled from the structure `observe` names (`Trained`: re-observed
 /// from what the trained Gaussians render), and the state `topogs assemble` can redo it from.
 pub(super) fn assemble_trained(
     t: &Trainer,
     ds: &Dataset,
     init: &InitResult,
-    observe: Observe,
+    (observe, merge): (Observe, &MergeParams),
 ) -> anyhow::Result<(Assembly, AssembleState)> {
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
     let planes = plane_params(t.planes());
-    let trained = reobserve(t, init)?;
+    let trained = reobserve(t, init, merge)?;
     let state = AssembleState {
         init: init.clone(),
         cameras,
@@ -330,6 +377,7 @@ fn training_pose_errors(ds: &Dataset, t: &Trainer, truth: &[crate::scene::Camera
 }
 
 pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
+    let merge = a.merge.params()?;
     let t0 = Instant::now();
     let mut ds = Dataset::open(&a.dataset)?;
     io::create_dir_all(&a.out)?;
@@ -381,7 +429,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         parts,
         last,
         seconds: t_train,
-    } = train(t, &ds, &init, a.topo_observe, "training")?;
+    } = train(t, &ds, &init, (a.topo_observe, &merge), "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
     let poses = t.pose_report();
     if let Some(report) = &poses {
@@ -400,7 +448,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
     let t2 = Instant::now();
-    let (asm, state) = assemble_trained(&t, &ds, &init, a.observe)?;
+    let (asm, state) = assemble_trained(&t, &ds, &init, (a.observe, &merge))?;
     if let Some(r) = &state.trained {
         for m in &r.merges {
             println!("{m}");

@@ -240,3 +240,47 @@ fn pose_refine_prints_the_corrections_and_train_params_names_an_unknown_setting(
         "{stderr}"
     );
 }
+
+/// The merge flags reach the re-observed structure: with tolerances that call every two
+/// touching planes one surface the run merges and prints each merge, with `--no-merge` it
+/// merges none, and a tolerance that is no angle is an error naming the flag.
+#[test]
+fn merge_flags_set_how_duplicates_are_merged() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path());
+    let merges = |extra: &[&str]| {
+        let out = dir.path().join("out");
+        let o = out.to_str().unwrap();
+        let mut args = vec!["reconstruct", &data, "--out", o, "--iters", "6"];
+        args.extend(["--holdout", "0", "--merge-max-angle", "90"]);
+        args.extend(["--merge-max-step", "0.9", "--merge-min-boundary", "1"]);
+        args.extend(extra);
+        let stdout = String::from_utf8_lossy(&topogs(&args).stdout).to_string();
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("init_full.json")).unwrap())
+                .unwrap();
+        let n = state["trained"]["merges"].as_array().unwrap().len();
+        let printed = stdout
+            .lines()
+            .filter(|l| l.starts_with("merged plane"))
+            .count();
+        (n, printed)
+    };
+    let (n, printed) = merges(&[]);
+    assert!(n > 0, "no merge with every tolerance open");
+    assert_eq!(printed, n);
+    assert_eq!(merges(&["--no-merge"]), (0, 0));
+    let bad = support::topogs([
+        "reconstruct",
+        &data,
+        "--out",
+        "x",
+        "--merge-max-angle",
+        "120",
+    ])
+    .output()
+    .unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("--merge-max-angle 120"), "{stderr}");
+}
