@@ -76,18 +76,28 @@ pub fn topology_scores(
     let vertex_pairs = vertex_pairs(pred, gt, max_threshold);
     let edge_pairs = edge_pairs(pred, gt, max_threshold);
     let plane_pairs = plane_pairs(pred, gt, max_threshold, params);
-    let counts = |pairs: &[Pair], n_pred: usize, n_gt: usize, t: f64| MatchCounts {
-        pred: n_pred,
-        gt: n_gt,
-        matched: max_matching(n_pred, n_gt, pairs, t),
+    // `ids`: the sizes of the index spaces the pairs refer to; `n`: the elements counted.
+    // They differ for planes, where an unbounded plane keeps its index but is not counted
+    // (it has no samples, so it is in no pair).
+    let counts = |pairs: &[Pair], ids: (usize, usize), n: (usize, usize), t: f64| MatchCounts {
+        pred: n.0,
+        gt: n.1,
+        matched: max_matching(ids.0, ids.1, pairs, t),
     };
     params
         .thresholds
         .iter()
         .map(|&t| {
-            let vertices = counts(&vertex_pairs, pred.vertices.len(), gt.vertices.len(), t);
-            let edges = counts(&edge_pairs, pred.edges.len(), gt.edges.len(), t);
-            let planes = counts(&plane_pairs, bounded(pred), bounded(gt), t);
+            let nv = (pred.vertices.len(), gt.vertices.len());
+            let vertices = counts(&vertex_pairs, nv, nv, t);
+            let ne = (pred.edges.len(), gt.edges.len());
+            let edges = counts(&edge_pairs, ne, ne, t);
+            let planes = counts(
+                &plane_pairs,
+                (pred.planes.len(), gt.planes.len()),
+                (bounded(pred), bounded(gt)),
+                t,
+            );
             TopologyScores {
                 vertex_f: vertices.fscore(),
                 edge_f: edges.fscore(),

@@ -176,3 +176,49 @@ fn an_empty_prediction_scores_the_clipped_maximum_and_zero_fscores() {
         .all(|s| s.vertex_f == 0.0 && s.edge_f == 0.0 && s.plane_f == 0.0));
     assert!(m.voi > 0.0 && m.sc < 1.0);
 }
+
+/// A model whose bounded planes come after many without a polygon (merged duplicates keep
+/// their ids) scores as the same model without them: the unbounded ones are no predicted
+/// planes, and the bounded ones still pair by their ids. (Evaluating such a model once
+/// indexed past the matching's table: 95 planes of which 27 bounded.)
+#[test]
+fn planes_without_polygons_ahead_of_the_bounded_ones_are_not_counted_and_do_not_break_matching() {
+    let gt = box_room();
+    let mut pred = gt.clone();
+    let ghosts = 3 * gt.planes.len();
+    let shift = |id: usize| id + ghosts;
+    let mut planes: Vec<_> = (0..ghosts)
+        .map(|k| {
+            let mut p = gt.planes[k % gt.planes.len()].clone();
+            p.id = k;
+            p.polygons.clear();
+            p
+        })
+        .collect();
+    planes.extend(gt.planes.iter().cloned().map(|mut p| {
+        p.id = shift(p.id);
+        p
+    }));
+    pred.planes = planes;
+    for e in &mut pred.edges {
+        e.planes = e.planes.map(shift);
+    }
+    for v in &mut pred.vertices {
+        for p in &mut v.planes {
+            *p = shift(*p);
+        }
+    }
+    let m = score(&pred, &gt);
+    for (t, s) in &m.topology {
+        assert_eq!(
+            (s.planes.matched, s.planes.pred, s.planes.gt),
+            (11, 11, 11),
+            "at {t} m"
+        );
+        assert_eq!(
+            (s.vertex_f, s.edge_f, s.plane_f),
+            (1.0, 1.0, 1.0),
+            "at {t} m"
+        );
+    }
+}
