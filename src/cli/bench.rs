@@ -65,6 +65,11 @@ pub struct BenchArgs {
     pub topo_observe: crate::observe::Observe,
     #[command(flatten)]
     pub merge: super::reconstruct::MergeArgs,
+    /// JSON file with TrainConfig fields for every trained row (as `reconstruct
+    /// --train-params`); each row still sets its own losses, and --iters, --seed and
+    /// --device win over the file.
+    #[arg(long)]
+    pub train_params: Option<PathBuf>,
     /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
     /// whatever this says.
     #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
@@ -153,6 +158,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         args.scenes.clone()
     };
     let merge = args.merge.params()?;
+    let base = match &args.train_params {
+        Some(path) => super::reconstruct::override_config(&TrainConfig::default(), path)?,
+        None => TrainConfig::default(),
+    };
     let mut tables: [Tables; 2] = Default::default();
     let mut by_seed: [super::bench_seeds::SeedTable; 2] = Default::default();
     let seeds: Vec<u64> = (0..args.seeds as u64).map(|k| args.seed + k).collect();
@@ -269,7 +278,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 topo,
                 geo,
                 device: args.device.into(),
-                ..Default::default()
+                ..base.clone()
             };
             let label = match seeds.len() {
                 1 => format!("{} / {row}", spec.name),

@@ -100,7 +100,10 @@ pub struct ReconstructArgs {
 }
 
 /// `config` with the fields of the JSON object in `path` put over it.
-fn override_config(config: &TrainConfig, path: &std::path::Path) -> anyhow::Result<TrainConfig> {
+pub(super) fn override_config(
+    config: &TrainConfig,
+    path: &std::path::Path,
+) -> anyhow::Result<TrainConfig> {
     let over: serde_json::Value = io::read_json(path)?;
     let serde_json::Value::Object(over) = over else {
         anyhow::bail!(

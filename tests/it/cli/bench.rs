@@ -156,3 +156,43 @@ fn bench_over_seeds_prints_each_rows_mean_range_and_paired_difference() {
         .collect();
     assert_eq!(cell[2 * col + 1], format!("{wins}/2"), "{paired}");
 }
+
+/// `--train-params` reaches every trained row: planes that learn from the first step at a
+/// large offset rate leave the two-step "ours" model elsewhere than the defaults do; a field
+/// that is no setting is an error naming the file and the field.
+#[test]
+fn bench_train_params_set_the_trained_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let chamfer = |params: Option<&str>| {
+        let out = dir.path().join("bench.json");
+        let mut cmd = support::topogs(["bench", "demo_room", "--iters", "2"]);
+        cmd.args(["--out", out.to_str().unwrap()]);
+        if let Some(p) = params {
+            let f = dir.path().join("train.json");
+            std::fs::write(&f, p).unwrap();
+            cmd.args(["--train-params", f.to_str().unwrap()]);
+        }
+        support::stdout_of(&mut cmd);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        v["demo_room"]["ours"]["observed"]["chamfer_cm"]
+            .as_f64()
+            .unwrap()
+    };
+    let moved = chamfer(Some(
+        r#"{"planes_in_stage1": true, "lr_plane_offset": 0.01}"#,
+    ));
+    assert_ne!(moved, chamfer(None));
+    let f = dir.path().join("bad.json");
+    std::fs::write(&f, r#"{"lr_plane_ofset": 0.01}"#).unwrap();
+    let bad = support::topogs(["bench", "demo_room", "--iters", "2"])
+        .args(["--train-params", f.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("bad.json") && stderr.contains("\"lr_plane_ofset\""),
+        "{stderr}"
+    );
+}
