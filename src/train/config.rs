@@ -58,12 +58,13 @@ pub struct TrainConfig {
     pub geo: bool,
     /// Share of the run in stage 1 (paper: 4k of 6k).
     pub stage1_fraction: f64,
-    /// Whether the planes learn in stage 1 too. Off by default: in stage 1 the Gaussians are
-    /// still fitting colour, and the depth they render on a slanted plane is biased toward the
-    /// camera by front-to-back compositing (a median of 1.6 cm on the demo room at the start),
-    /// which L_geo would carry into the planes: measured, their depth error rose from 0.83 to
-    /// 1.04 cm over 200 stage-1 steps. In stage 2 (or the same third of a run without L_topo)
-    /// the planes learn from L_geo and L_topo.
+    /// Whether the planes learn in stage 1 too (the paper's stage 1 optimizes L_geo, which
+    /// reaches them). On by default since rendered depth is plane depth (`plane_depth`): with
+    /// the splat centres' depth, biased toward the camera by front-to-back compositing on a
+    /// slanted plane, L_geo carried that bias into the planes in stage 1 (demo room: their
+    /// depth error rose from 0.83 to 1.04 cm over 200 steps), and planes learned in stage 2
+    /// only. With the rates below, learning over the whole run is what lets a plane move by
+    /// the degrees and centimetres a monocular prior leaves (see `lr_plane_normal`).
     pub planes_in_stage1: bool,
     /// Render depth as PGSR's unbiased depth (`splat::DepthMode::Plane`: each splat's depth at
     /// a pixel is where the pixel's ray meets the splat's plane) for L_geo and the metrics,
@@ -123,9 +124,13 @@ pub struct TrainConfig {
     pub lr_rotation: f32,
     /// Plane normal (per component, renormalised; radians a step at most) and offset (times
     /// extent), decayed tenfold. Adam moves a parameter by up to its rate every step whatever
-    /// the gradient's size, so these bound how far a plane can go: 5e-5 turns a normal at most
-    /// about 10 degrees over 6000 steps and the offset about half the extent, a few times the
-    /// init errors, while a random walk of sign noise stays near a tenth of a degree.
+    /// the gradient's size, so these bound how far a plane can go: the earlier 5e-5 and 2e-5,
+    /// from stage 2 on, let a 1500-step run turn a normal by 1.4 degrees at most, under the
+    /// 5-7 degrees a monocular prior leaves, and training moved the planes by millimetres
+    /// (mono_room: 0.18 degrees mean). 5e-4 and 1e-4 over the whole run turned them 3.6
+    /// degrees mean on mono_room, the planes' depth error fell from 6.8 to 5.2 cm (6.6 before),
+    /// and every row of `bench --ablate` at 1500 iterations rose on demo_room, l_room and
+    /// mono_room (README, "The paper's ablation").
     pub lr_plane_normal: f64,
     pub lr_plane_offset: f64,
     /// Densification window and period as shares of `iters` (3DGS: 500 to 15k every 100 of 30k).
@@ -179,7 +184,7 @@ impl Default for TrainConfig {
             topo: true,
             geo: true,
             stage1_fraction: 2.0 / 3.0,
-            planes_in_stage1: false,
+            planes_in_stage1: true,
             plane_depth: true,
             geo_device: LossDevice::Auto,
             ssim_weight: 0.2,
@@ -200,8 +205,8 @@ impl Default for TrainConfig {
             lr_opacity: 0.05,
             lr_scale: 5e-3,
             lr_rotation: 1e-3,
-            lr_plane_normal: 5e-5,
-            lr_plane_offset: 2e-5,
+            lr_plane_normal: 5e-4,
+            lr_plane_offset: 1e-4,
             densify_from: 0.05,
             densify_until: 0.5,
             densify_every: 1.0 / 60.0,
