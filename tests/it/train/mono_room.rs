@@ -84,3 +84,57 @@ fn mono_room_initializes_duplicates_and_the_trained_structure_has_fewer() {
         "{trained_planes} planes after training, {init_planes} before, {observed} observed"
     );
 }
+
+/// Training repairs planes a monocular prior got wrong, and the plane learning rates are
+/// what let it: at the default rates the planes turn by a good part of a degree in a short
+/// run and end nearer the true planes (angle) with their intersection lines nearer the
+/// boundaries of true edges (mu) than at the earlier rates (5e-5 and 2e-5 from stage 2 on),
+/// under which they turned by hundredths of a degree.
+#[test]
+fn training_turns_mono_rooms_planes_toward_the_truth_at_the_default_rates() {
+    let spec = support::small_spec("mono_room", 12, 160, 120);
+    let ds = synthetic::generate(&spec).expect("mono_room generates");
+    let init = init::run(&ds, &InitParams::default(), &|_| {}).expect("init");
+    let train = |config: TrainConfig| {
+        let mut t = Trainer::new(None::<topogs::gpu::GpuContext>, &ds, &init, config).unwrap();
+        let start = t.planes().to_vec();
+        let before = topogs::train::metrics::evaluate(&mut t, &ds).unwrap();
+        while !t.done() {
+            t.step().unwrap();
+        }
+        let after = topogs::train::metrics::evaluate(&mut t, &ds).unwrap();
+        (before, after, t.plane_motion(&start).mean_turn_deg)
+    };
+    let mut config = TrainConfig {
+        iters: 150,
+        holdout: 4,
+        ..Default::default()
+    };
+    config.anchor.sh_degree = 1;
+    let (start, now, turn) = train(config.clone());
+    let (_, earlier, earlier_turn) = train(TrainConfig {
+        lr_plane_normal: 5e-5,
+        lr_plane_offset: 2e-5,
+        planes_in_stage1: false,
+        ..config
+    });
+    let angle = |e: &topogs::train::metrics::Evaluation| e.plane_angle_error_deg.unwrap();
+    let mu = |e: &topogs::train::metrics::Evaluation| e.topo_mu_gt_edges_px.unwrap();
+    println!(
+        "mean turn {turn:.2} deg (earlier rates {earlier_turn:.2}); plane angle error {:.2} deg \
+         at the start, {:.2} after, {:.2} at the earlier rates; mu on true edges {:.3} px, \
+         {:.3}, {:.3}",
+        angle(&start),
+        angle(&now),
+        angle(&earlier),
+        mu(&start),
+        mu(&now),
+        mu(&earlier)
+    );
+    assert!(
+        turn > 5.0 * earlier_turn,
+        "{turn} deg vs {earlier_turn} deg"
+    );
+    assert!(angle(&now) < angle(&start) && angle(&now) < angle(&earlier));
+    assert!(mu(&now) < mu(&start) && mu(&now) < mu(&earlier));
+}
