@@ -129,8 +129,8 @@ pub struct TrainConfig {
     /// 5-7 degrees a monocular prior leaves, and training moved the planes by millimetres
     /// (mono_room: 0.18 degrees mean). 5e-4 and 1e-4 over the whole run turned them 3.6
     /// degrees mean on mono_room, the planes' depth error fell from 6.8 to 5.2 cm (6.6 before),
-    /// and every row of `bench --ablate` at 1500 iterations rose on demo_room, l_room and
-    /// mono_room (README, "The paper's ablation").
+    /// and the full row of `bench --ablate` at 1500 iterations rose on every vertex and edge
+    /// F-score of the four built-in rooms (README, "The paper's ablation").
     pub lr_plane_normal: f64,
     pub lr_plane_offset: f64,
     /// Densification window and period as shares of `iters` (3DGS: 500 to 15k every 100 of 30k).
