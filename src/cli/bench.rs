@@ -81,6 +81,14 @@ pub struct BenchArgs {
 /// The bench's two truths, in the order their tables print.
 const TRUTHS: [Truth; 2] = [Truth::Observed, Truth::All];
 
+/// A row's name: its variant, and its training seed where the bench trains several.
+fn row_name(variant: &str, seed: Option<u64>, seeds: usize) -> String {
+    match seed {
+        Some(s) if seeds > 1 => format!("{variant} s{s}"),
+        _ => variant.to_string(),
+    }
+}
+
 /// How the tables name a truth.
 fn describe(truth: Truth) -> &'static str {
     match truth {
@@ -211,15 +219,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .note
         ));
         let mut rows = serde_json::Map::new();
-        // `seed`: the row's training seed, named in its label when the bench trains several.
         let mut add_row = |variant: &str,
                            seed: Option<u64>,
                            model: &crate::model::StructuredModel,
                            clock: String| {
-            let row = match seed {
-                Some(s) if seeds.len() > 1 => format!("{variant} s{s}"),
-                _ => variant.to_string(),
-            };
+            let row = row_name(variant, seed, seeds.len());
             let label = format!("{} / {row}", spec.name);
             let mut by_truth = serde_json::Map::new();
             let mut eval_seconds = 0.0;
@@ -280,19 +284,17 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 device: args.device.into(),
                 ..base.clone()
             };
-            let label = match seeds.len() {
-                1 => format!("{} / {row}", spec.name),
-                _ => format!("{} / {row} s{seed}", spec.name),
-            };
+            let label = format!("{} / {}", spec.name, row_name(row, Some(seed), seeds.len()));
             let t = super::reconstruct::trainer(&dataset, &init, config)?;
             let run =
-                super::reconstruct::train(t, &dataset, &init, (args.topo_observe, &merge), &label)?;
+                super::reconstruct::train(t, &dataset, &init, args.topo_observe, &merge, &label)?;
             let t = Instant::now();
             let (asm, state) = super::reconstruct::assemble_trained(
                 &run.trainer,
                 &dataset,
                 &init,
-                (args.observe, &merge),
+                args.observe,
+                &merge,
             )?;
             if let Some(r) = &state.trained {
                 merges.push(format!("{label}: {} planes merged", r.merges.len()));

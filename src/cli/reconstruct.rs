@@ -253,7 +253,8 @@ pub(super) fn train(
     mut t: Trainer,
     ds: &Dataset,
     init: &InitResult,
-    (topo_observe, merge): (Observe, &MergeParams),
+    topo_observe: Observe,
+    merge: &MergeParams,
     label: &str,
 ) -> anyhow::Result<TrainRun> {
     let config = t.config().clone();
@@ -335,7 +336,8 @@ pub(super) fn assemble_trained(
     t: &Trainer,
     ds: &Dataset,
     init: &InitResult,
-    (observe, merge): (Observe, &MergeParams),
+    observe: Observe,
+    merge: &MergeParams,
 ) -> anyhow::Result<(Assembly, AssembleState)> {
     let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
     let planes = plane_params(t.planes());
@@ -432,7 +434,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         parts,
         last,
         seconds: t_train,
-    } = train(t, &ds, &init, (a.topo_observe, &merge), "training")?;
+    } = train(t, &ds, &init, a.topo_observe, &merge, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
     let poses = t.pose_report();
     if let Some(report) = &poses {
@@ -451,7 +453,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
     let t2 = Instant::now();
-    let (asm, state) = assemble_trained(&t, &ds, &init, (a.observe, &merge))?;
+    let (asm, state) = assemble_trained(&t, &ds, &init, a.observe, &merge)?;
     if let Some(r) = &state.trained {
         for m in &r.merges {
             println!("{m}");
