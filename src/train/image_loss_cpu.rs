@@ -15,6 +15,9 @@ pub struct CpuRgbLoss {
     /// x, y, xx, yy, xy, then their blurs, then the three gradient maps and their blurs.
     maps: Vec<Vec<f32>>,
     tmp: Vec<f32>,
+    /// Per row, its L1 and SSIM sums, added in row order so that the loss does not depend on
+    /// how rayon split the rows.
+    row_sums: Vec<(f64, f64)>,
 }
 
 const R: usize = WINDOW / 2;
@@ -133,8 +136,7 @@ impl CpuRgbLoss {
             }
             let (mx, my, exx, eyy, exy) = (&*mx, &*my, &*exx, &*eyy, &*exy);
             let (xs, ys) = (&*x, &*y);
-            let (cl1, cssim) = g_mu
-                .par_chunks_mut(w)
+            g_mu.par_chunks_mut(w)
                 .zip(g_xx.par_chunks_mut(w))
                 .zip(g_xy.par_chunks_mut(w))
                 .enumerate()
@@ -150,9 +152,11 @@ impl CpuRgbLoss {
                     }
                     (l, s_sum)
                 })
-                .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
-            l1 += cl1;
-            ssim_sum += cssim;
+                .collect_into_vec(&mut self.row_sums);
+            for &(cl1, cssim) in &self.row_sums {
+                l1 += cl1;
+                ssim_sum += cssim;
+            }
             for (src, out) in [
                 (&*g_mu, &mut **bm),
                 (&*g_xx, &mut **bxx),

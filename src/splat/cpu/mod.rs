@@ -3,16 +3,19 @@
 //! of GPU threads. Where the GPU path radix-sorts every (tile, Gaussian) key, this one sorts
 //! the visible Gaussians by depth once and bins them into tiles in that order; where the GPU
 //! sums gradients with float atomics, each worker here sums into its own buffer and the
-//! buffers are added once at the end.
+//! per-intersection gradients are added per Gaussian in tile order, so the sums come out the
+//! same, bit for bit, whatever the thread count and timing.
 //!
 //! A forward pass: projection per Gaussian in parallel (rayon), the depth sort, the binning,
 //! then compositing per band of tile rows in parallel, each tile's splats copied into a
 //! contiguous list first. It keeps, per pixel, the final transmittance and the length of the
-//! contributing run for the backward. A backward pass: each worker takes tiles from a shared
-//! counter and walks each pixel's run back to front into the tile's own gradient list, which
-//! it adds into the worker's buffer; then the buffers are summed and the projection's chain
-//! rule runs per Gaussian in parallel. Every buffer is kept between calls, so a trainer's
-//! steps allocate nothing once the sizes settle.
+//! contributing run for the backward. A backward pass: the tiles, in parallel, walk each
+//! pixel's run back to front into the tile's own stretch of a per-intersection gradient list;
+//! then each Gaussian, in parallel, adds its intersections' gradients in tile order (the
+//! binning records where they are) and the projection's chain rule runs on the sum. The
+//! camera gradient is summed over fixed chunks of Gaussians, the chunks added in order.
+//! Every buffer is kept between calls, so a trainer's steps allocate nothing once the sizes
+//! settle (one scratch tile per pool thread).
 //!
 //! ```no_run
 //! # use topogs::{splat::*, scene::Camera};
@@ -28,7 +31,7 @@
 mod composite;
 mod project;
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::RefCell;
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -60,13 +63,13 @@ impl CpuOutput<'_> {
     }
 }
 
-/// One worker's scratch for the backward: a tile's splats, their gradients, and the worker's
-/// sum over all its tiles (one entry per Gaussian).
-#[derive(Default)]
-struct Worker {
-    tile: Vec<TileSplat>,
-    tile_grads: Vec<Grad2d>,
-    sum: Vec<Grad2d>,
+/// Gaussians per chunk of the camera gradient's sum: a fixed partition, so that its rounding
+/// does not depend on how rayon split the work.
+const CAMERA_GRAD_CHUNK: usize = 1024;
+
+thread_local! {
+    /// The backward's copy of the tile a pool thread is working on.
+    static TILE_SCRATCH: RefCell<Vec<TileSplat>> = const { RefCell::new(Vec::new()) };
 }
 
 /// See the module documentation.
@@ -83,6 +86,12 @@ pub struct CpuRasterizer {
     isect: Vec<u32>,
     /// The binning's next free slot per tile.
     cursor: Vec<u32>,
+    /// Gaussian i's intersections are `isect` slots `isect_of[gauss_start[i]..gauss_start[i + 1]]`,
+    /// in tile order: the backward sums them in that order.
+    gauss_start: Vec<u32>,
+    isect_of: Vec<u32>,
+    /// The backward's gradient per intersection (the `isect` layout).
+    isect_grads: Vec<Grad2d>,
     image: Vec<f32>,
     state: Vec<PixelState>,
     /// A contiguous copy of the tile being composited and its row spans, one per band of
@@ -90,7 +99,6 @@ pub struct CpuRasterizer {
     band_scratch: Vec<(Vec<TileSplat>, RowSpans)>,
     /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`).
     band_contribs: Vec<Vec<Contrib>>,
-    workers: Vec<Worker>,
     grad2d: Vec<Grad2d>,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
     /// that came through the splats' own depths.
@@ -224,19 +232,27 @@ impl CpuRasterizer {
         self.depth_order.par_sort_unstable();
         self.tile_start.clear();
         self.tile_start.resize(num_tiles + 1, 0);
+        self.gauss_start.clear();
+        self.gauss_start.resize(self.splats.len() + 1, 0);
         for &key in &self.depth_order {
-            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[key as u32 as usize]);
+            let id = key as u32 as usize;
+            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[id]);
             for ty in y0..y1 {
                 for tx in x0..x1 {
                     self.tile_start[(ty * view.tiles_x + tx) as usize + 1] += 1;
                 }
             }
+            self.gauss_start[id + 1] = (x1 - x0) * (y1 - y0);
         }
         for t in 0..num_tiles {
             self.tile_start[t + 1] += self.tile_start[t];
         }
+        for i in 0..self.splats.len() {
+            self.gauss_start[i + 1] += self.gauss_start[i];
+        }
         let total = self.tile_start[num_tiles] as usize;
         self.isect.resize(total, 0);
+        self.isect_of.resize(total, 0);
         // The next free slot of each tile, walking the Gaussians front to back.
         let mut next = std::mem::take(&mut self.cursor);
         next.clear();
@@ -244,10 +260,14 @@ impl CpuRasterizer {
         for &key in &self.depth_order {
             let id = key as u32;
             let [x0, y0, x1, y1] = view.tile_rect(&self.splats[id as usize]);
+            // Rows outer, columns inner: the Gaussian's slots in increasing tile order.
+            let mut own = self.gauss_start[id as usize] as usize;
             for ty in y0..y1 {
                 for tx in x0..x1 {
                     let t = (ty * view.tiles_x + tx) as usize;
                     self.isect[next[t] as usize] = id;
+                    self.isect_of[own] = next[t];
+                    own += 1;
                     next[t] += 1;
                 }
             }
@@ -323,7 +343,7 @@ impl CpuRasterizer {
             });
         }
         self.tile_backward(&view, upstream);
-        self.sum_workers();
+        self.sum_intersections();
         (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads);
         Ok(())
     }
@@ -343,67 +363,67 @@ impl CpuRasterizer {
         self.camera_grad_depth
     }
 
-    /// The tile passes of the backward, each worker into its own sum.
+    /// The tile passes of the backward, each tile into its own stretch of `isect_grads`.
     fn tile_backward(&mut self, view: &View, upstream: &[f32]) {
-        let n = self.count;
         let num_tiles = (view.tiles_x * view.tiles_y) as usize;
-        let mut workers = std::mem::take(&mut self.workers);
-        workers.resize_with(rayon::current_num_threads().max(1), Worker::default);
-        // A shared counter hands out tiles, so a worker slowed by a dense tile takes fewer;
-        // the gradients themselves are never shared.
-        let next_tile = AtomicUsize::new(0);
+        let mut isect_grads = std::mem::take(&mut self.isect_grads);
+        isect_grads.clear();
+        isect_grads.resize(self.isect.len(), Grad2d::default());
+        let mut per_tile: Vec<&mut [Grad2d]> = Vec::with_capacity(num_tiles);
+        let mut rest = &mut isect_grads[..];
+        for t in 0..num_tiles {
+            let len = (self.tile_start[t + 1] - self.tile_start[t]) as usize;
+            let (head, tail) = rest.split_at_mut(len);
+            per_tile.push(head);
+            rest = tail;
+        }
         let this = &*self;
-        workers.par_iter_mut().with_max_len(1).for_each(|wk| {
-            wk.sum.clear();
-            wk.sum.resize(n, Grad2d::default());
-            loop {
-                let t = next_tile.fetch_add(1, Ordering::Relaxed);
-                if t >= num_tiles {
-                    break;
+        // One tile a task: rayon's stealing balances dense tiles against empty ones, and
+        // which thread ran a tile changes no bit of its gradients.
+        per_tile
+            .into_par_iter()
+            .enumerate()
+            .with_max_len(1)
+            .for_each(|(t, grads)| {
+                if grads.is_empty() {
+                    return;
                 }
-                this.gather(t, &mut wk.tile);
-                if wk.tile.is_empty() {
-                    continue;
-                }
-                wk.tile_grads.clear();
-                wk.tile_grads.resize(wk.tile.len(), Grad2d::default());
-                let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
-                backward_tile(
-                    view,
-                    &wk.tile,
-                    tx,
-                    ty,
-                    &this.image,
-                    &this.state,
-                    &this.band_contribs[ty as usize],
-                    upstream,
-                    &mut wk.tile_grads,
-                );
-                let ids = &this.isect[this.tile_start[t] as usize..this.tile_start[t + 1] as usize];
-                for (&id, tg) in ids.iter().zip(&wk.tile_grads) {
-                    wk.sum[id as usize] += *tg;
-                }
-            }
-        });
-        self.workers = workers;
+                TILE_SCRATCH.with_borrow_mut(|tile| {
+                    this.gather(t, tile);
+                    let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
+                    backward_tile(
+                        view,
+                        tile,
+                        tx,
+                        ty,
+                        &this.image,
+                        &this.state,
+                        &this.band_contribs[ty as usize],
+                        upstream,
+                        grads,
+                    );
+                });
+            });
+        self.isect_grads = isect_grads;
     }
 
-    fn sum_workers(&mut self) {
+    /// Each Gaussian's screen-space gradient: its intersections' gradients added in tile order.
+    fn sum_intersections(&mut self) {
         let n = self.count;
-        self.grad2d.clear();
-        self.grad2d.resize(n, Grad2d::default());
-        let workers = &self.workers;
-        self.grad2d
-            .par_chunks_mut(4096)
-            .enumerate()
-            .for_each(|(c, out)| {
-                let base = c * 4096;
-                for wk in workers {
-                    for (o, s) in out.iter_mut().zip(&wk.sum[base..]) {
-                        *o += *s;
-                    }
-                }
-            });
+        let mut grad2d = std::mem::take(&mut self.grad2d);
+        grad2d.clear();
+        grad2d.resize(n, Grad2d::default());
+        let this = &*self;
+        grad2d.par_iter_mut().enumerate().for_each(|(i, out)| {
+            let (a, b) = (
+                this.gauss_start[i] as usize,
+                this.gauss_start[i + 1] as usize,
+            );
+            for &slot in &this.isect_of[a..b] {
+                *out += this.isect_grads[slot as usize];
+            }
+        });
+        self.grad2d = grad2d;
     }
 
     fn project_backward_all(
@@ -485,7 +505,18 @@ impl CpuRasterizer {
                 };
                 (full, depth)
             })
-            .reduce(Default::default, |mut a, b| {
+            .fold_chunks(
+                CAMERA_GRAD_CHUNK,
+                <(CameraGrad, CameraGrad)>::default,
+                |mut a, b| {
+                    a.0 += b.0;
+                    a.1 += b.1;
+                    a
+                },
+            )
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold(Default::default(), |mut a, b| {
                 a.0 += b.0;
                 a.1 += b.1;
                 a

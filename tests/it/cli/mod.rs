@@ -7,3 +7,4 @@ mod init;
 mod raster;
 mod real_capture;
 mod reconstruct;
+mod reproducible;

@@ -185,41 +185,129 @@ fn one_view_and_a_view_without_planes_train_without_crashing() {
     assert!(t.all_finite());
 }
 
-#[test]
-fn the_same_seed_gives_the_same_run() {
-    let (ds, init) = scene(3);
-    let run = || {
-        let mut t = Trainer::new(ctx(), &ds, &init, config(12)).unwrap();
-        let mut views = Vec::new();
-        while !t.done() {
-            views.push(t.step().unwrap().view);
-        }
-        (views, t.gaussians().clone(), t.planes().to_vec())
-    };
-    let (va, ga, pa) = run();
-    let (vb, gb, pb) = run();
-    assert_eq!(va, vb, "the view order follows the seed");
-    assert_eq!(ga.len(), gb.len());
-    // Float atomics may add in another order: equal up to rounding, not bit for bit.
-    let close = |a: &[f32], b: &[f32]| {
-        a.iter()
-            .zip(b)
-            .all(|(x, y)| (x - y).abs() <= 1e-4 * (1.0 + x.abs()))
-    };
-    assert!(close(
-        bytemuck::cast_slice(&ga.means),
-        bytemuck::cast_slice(&gb.means)
-    ));
-    assert!(close(&ga.sh, &gb.sh));
-    assert!(close(&ga.logit_opacities, &gb.logit_opacities));
-    for (a, b) in pa.iter().zip(&pb) {
-        assert!(
-            (a.plane.d - b.plane.d).abs() < 1e-6,
-            "plane {} offset {} vs {}",
-            a.id,
-            a.plane.d,
-            b.plane.d
+/// One training run's every per-step loss and its end state, as bits.
+#[derive(Debug, PartialEq)]
+struct RunBits {
+    views: Vec<usize>,
+    losses: Vec<[u32; 9]>,
+    gaussians: Vec<Vec<u32>>,
+    planes: Vec<[u64; 4]>,
+}
+
+fn run_bits(ds: &Dataset, init: &InitResult, cfg: TrainConfig) -> RunBits {
+    let mut t = Trainer::new(ctx(), ds, init, cfg).unwrap();
+    let (mut views, mut losses) = (Vec::new(), Vec::new());
+    while !t.done() {
+        let s = t.step().unwrap();
+        views.push(s.view);
+        let l = s.losses;
+        losses.push(
+            [
+                l.rgb,
+                l.l1,
+                l.ssim,
+                l.scale,
+                l.geo,
+                l.geo_depth_m,
+                l.geo_normal,
+                l.topo,
+                l.total,
+            ]
+            .map(f32::to_bits),
         );
+    }
+    let g = t.gaussians();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let gaussians = vec![
+        bits(bytemuck::cast_slice(&g.means)),
+        bits(bytemuck::cast_slice(&g.quats)),
+        bits(bytemuck::cast_slice(&g.log_scales)),
+        bits(&g.logit_opacities),
+        bits(&g.sh),
+    ];
+    let planes = t
+        .planes()
+        .iter()
+        .map(|p| {
+            let n = p.plane.normal;
+            [n.x, n.y, n.z, p.plane.d].map(f64::to_bits)
+        })
+        .collect();
+    RunBits {
+        views,
+        losses,
+        gaussians,
+        planes,
+    }
+}
+
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+        .install(f)
+}
+
+/// The CPU backend sums every parallel reduction over a fixed partition in a fixed order, so a
+/// seed gives the same run bit for bit on one thread, on two, and with other work taking the
+/// cores: 40 steps, through two densifications, with L_topo, L_geo and pose refinement (the
+/// camera gradient) on.
+#[test]
+fn the_same_seed_gives_the_same_run_bit_for_bit_on_the_cpu_backend() {
+    let (ds, init) = scene(3);
+    let cfg = || TrainConfig {
+        device: Device::Cpu,
+        pose_refine: true,
+        pose_refine_from: 0.2,
+        ..config(40)
+    };
+    let one = on_threads(1, || run_bits(&ds, &init, cfg()));
+    let two = on_threads(2, || run_bits(&ds, &init, cfg()));
+    assert!(one.gaussians[0].len() > 0 && !one.planes.is_empty());
+    assert_eq!(one, two, "one thread against two");
+    // Busy threads beside it change which pool thread takes which tile and when.
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let loaded = std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| {
+                let mut x = 1.0f64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = (x * 1.000001).sin() + 1.0;
+                }
+                x
+            });
+        }
+        let r = on_threads(4, || run_bits(&ds, &init, cfg()));
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        r
+    });
+    assert_eq!(one, loaded, "four threads on a loaded machine");
+}
+
+/// The GPU backend's float atomics add in no fixed order: the same seed agrees up to rounding.
+#[test]
+fn the_same_seed_gives_the_same_run_up_to_rounding_on_the_gpu_backend() {
+    let (ds, init) = scene(3);
+    let cfg = || TrainConfig {
+        device: Device::Gpu,
+        ..config(12)
+    };
+    let (a, b) = (run_bits(&ds, &init, cfg()), run_bits(&ds, &init, cfg()));
+    assert_eq!(a.views, b.views, "the view order follows the seed");
+    assert_eq!(a.gaussians[0].len(), b.gaussians[0].len());
+    let close = |x: &[u32], y: &[u32]| {
+        x.iter().zip(y).all(|(&x, &y)| {
+            let (x, y) = (f32::from_bits(x), f32::from_bits(y));
+            (x - y).abs() <= 1e-4 * (1.0 + x.abs())
+        })
+    };
+    for (ga, gb) in a.gaussians.iter().zip(&b.gaussians) {
+        assert!(close(ga, gb));
+    }
+    for (pa, pb) in a.planes.iter().zip(&b.planes) {
+        let d = (f64::from_bits(pa[3]) - f64::from_bits(pb[3])).abs();
+        assert!(d < 1e-6, "plane offset {d}");
     }
 }
 
