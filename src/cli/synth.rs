@@ -6,17 +6,26 @@ use std::time::Instant;
 use crate::scene::synthetic::{self, SceneSpec};
 use anyhow::Context;
 
+/// The spec a dataset was generated from, beside its transforms.json.
+pub const SPEC_FILE: &str = "scene.json";
+
 /// Generate a synthetic room (images, depth/normal/mask priors, exact ground truth) from a
 /// scene spec, written as a dataset folder that every other command reads.
 ///
 /// Examples:
 ///   topogs synth assets/scenes/l_room.json --out data/l_room
 ///   topogs synth demo --out data/demo        (the built-in demo room)
+///   topogs synth random:7 --out data/r7      (generated room 7 of the population)
+///
+/// The spec is written beside the dataset as scene.json: `topogs synth DIR/scene.json` draws the
+/// same room again, whatever produced it.
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct SynthArgs {
     /// Scene spec JSON (format: DESIGN section 4 / README), or the name of a built-in scene:
-    /// demo, demo_room, l_room, cluttered, sensor_room (Kinect-like depth, no normals or masks).
+    /// demo, demo_room, l_room, cluttered, sensor_room (Kinect-like depth, no normals or masks),
+    /// or random:SEED (a generated room: footprint, boxes, camera path, size and priors drawn
+    /// from the seed).
     pub spec: String,
     /// Output dataset folder (created; files of the same name are replaced).
     #[arg(long)]
@@ -34,7 +43,13 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     dataset
         .save(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
+    let spec_path = args.out.join(SPEC_FILE);
+    crate::io::write_json_atomic(&spec_path, &spec)
+        .with_context(|| format!("writing {}", spec_path.display()))?;
     bar.finish_and_clear();
+    if let Some(summary) = synthetic::random_summary(&spec) {
+        println!("{}: {summary}", spec.name);
+    }
     let gt = dataset
         .gt
         .as_ref()

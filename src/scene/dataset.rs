@@ -132,8 +132,8 @@ const NOT_A_DATASET: &str = "not a dataset: expected transforms.json (nerfstudio
 pub const MAX_PIXELS: usize = 64 << 20;
 
 impl Dataset {
-    /// `demo` or another built-in scene name (generated in memory, unless a folder of that
-    /// name exists), a scene spec `.json` (generated in memory), or a dataset folder
+    /// `demo` or another built-in scene name or a generated room `random:SEED` (generated in
+    /// memory, unless a folder of that name exists), a scene spec `.json` (generated in memory), or a dataset folder
     /// (nerfstudio `transforms.json`, COLMAP `sparse/0`, or 3DMatch / 7-Scenes).
     pub fn open(arg: &str) -> Result<Dataset, SceneError> {
         if arg == "demo" {
@@ -142,6 +142,10 @@ impl Dataset {
         let path = Path::new(arg);
         if !path.exists() {
             if let Some(spec) = super::synthetic::SceneSpec::builtin(arg) {
+                return super::synthetic::generate(&spec);
+            }
+            if super::synthetic::parse_random(arg).is_some() {
+                let spec = super::synthetic::SceneSpec::resolve(arg)?;
                 return super::synthetic::generate(&spec);
             }
         }

@@ -7,6 +7,7 @@ pub mod cameras;
 pub mod noise;
 pub mod observed;
 pub mod observed_region;
+pub mod random;
 pub mod render;
 pub mod sensor;
 pub mod spec;
@@ -18,6 +19,7 @@ use glam::DVec3;
 use image::RgbImage;
 use rayon::prelude::*;
 
+pub use random::{parse_random, random_spec, random_summary};
 pub use render::Render;
 pub use spec::SceneSpec;
 

@@ -89,7 +89,9 @@ pub struct CameraSpec {
     pub fov_deg: f64,
     #[serde(default = "default_height_range")]
     pub height_range: [f64; 2],
-    /// `orbit` (a ring around the room looking across it) or `random`.
+    /// `orbit` (a ring around the room looking across it), `random`, `walk` (through the
+    /// room's middle, there and back, looking ahead and to the sides) or `handheld` (that walk
+    /// with a hand's unsteady height, heading and roll).
     #[serde(default = "default_layout")]
     pub layout: String,
 }
@@ -284,6 +286,9 @@ const BUILTIN: &[(&str, &str)] = &[
 /// out, as it would multiply the default bench's time and is not what the tables measure.
 const BENCH_DEFAULT: &[&str] = &["demo_room", "l_room", "cluttered", "mono_room"];
 
+/// The camera layouts `cameras::place` knows.
+pub const LAYOUTS: &[&str] = &["orbit", "random", "walk", "handheld"];
+
 pub const MATERIALS: &[&str] = &[
     "plaster", "wood", "plain", "checker", "brick", "fabric", "dark", "random",
 ];
@@ -305,13 +310,22 @@ impl SceneSpec {
         Some(serde_json::from_str(text).expect("built-in scene specs are valid"))
     }
 
-    /// A spec file when `arg` names one, else a built-in scene by that name: a folder called
-    /// `demo` in the working directory does not hide the built-in demo room.
+    /// A spec file when `arg` names one, else a built-in scene by that name or a generated
+    /// room `random:SEED` (`random::random_spec`): a folder called `demo` in the working
+    /// directory does not hide the built-in demo room.
     pub fn resolve(arg: &str) -> Result<SceneSpec, SceneError> {
         let path = Path::new(arg);
         if !path.is_file() {
             if let Some(s) = SceneSpec::builtin(arg) {
                 return Ok(s);
+            }
+            if let Some(seed) = super::random::parse_random(arg) {
+                return seed.map(super::random::random_spec).map_err(|problem| {
+                    SceneError::Invalid {
+                        path: format!("scene '{arg}'"),
+                        problem,
+                    }
+                });
             }
         }
         SceneSpec::load(path)
@@ -431,10 +445,11 @@ impl SceneSpec {
         if !(lo > 0.0 && lo <= hi && hi < self.room.height) {
             return Err("cameras.height_range must lie between the floor and the ceiling".into());
         }
-        if c.layout != "orbit" && c.layout != "random" {
+        if !LAYOUTS.contains(&c.layout.as_str()) {
             return Err(format!(
-                "cameras.layout '{}' is unknown (use orbit or random)",
-                c.layout
+                "cameras.layout '{}' is unknown (use {})",
+                c.layout,
+                LAYOUTS.join(", ")
             ));
         }
         let p = &self.priors;
