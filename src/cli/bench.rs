@@ -42,6 +42,10 @@ pub struct BenchArgs {
     /// Also train without L_topo and without L_geo (the paper's ablation rows).
     #[arg(long)]
     pub ablate: bool,
+    /// Also train without L_topo only (the "w/o Topo" row without "w/o Geom"): the
+    /// comparison the paper's order is about, at two thirds of --ablate's time.
+    #[arg(long, conflicts_with = "ablate")]
+    pub ablate_topo: bool,
     /// The training seed (the view order and the densification draws).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -145,8 +149,10 @@ fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
     let mut v = Vec::new();
     if args.iters > 0 {
         v.push(("ours", true, true));
-        if args.ablate {
+        if args.ablate || args.ablate_topo {
             v.push(("w/o Topo", false, true));
+        }
+        if args.ablate {
             v.push(("w/o Geom", true, false));
         }
     }
@@ -163,7 +169,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .map(String::from)
             .collect()
     } else {
-        args.scenes.clone()
+        super::bench_population::expand(&args.scenes)?
     };
     let merge = args.merge.params()?;
     let base = match &args.train_params {
@@ -172,6 +178,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     let mut tables: [Tables; 2] = Default::default();
     let mut by_seed: [super::bench_seeds::SeedTable; 2] = Default::default();
+    let mut population: [super::bench_population::PopulationTable; 2] = Default::default();
     let seeds: Vec<u64> = (0..args.seeds as u64).map(|k| args.seed + k).collect();
     let mut notes = Vec::new();
     let mut timings = Vec::new();
@@ -179,6 +186,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut all = serde_json::Map::new();
     for name in &names {
         let spec = SceneSpec::resolve(name)?;
+        if let Some(summary) = synthetic::random_summary(&spec) {
+            notes.push(format!("{}: {summary}", spec.name));
+        }
         let bar = crate::progress::spinner(&format!("{}: synthesizing", spec.name));
         let t = Instant::now();
         let mut dataset = synthetic::generate(&spec)?;
@@ -227,18 +237,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let label = format!("{} / {row}", spec.name);
             let mut by_truth = serde_json::Map::new();
             let mut eval_seconds = 0.0;
-            for ((truth, tables), per_seed) in
-                TRUTHS.iter().zip(tables.iter_mut()).zip(by_seed.iter_mut())
+            for (((truth, tables), per_seed), rooms) in TRUTHS
+                .iter()
+                .zip(tables.iter_mut())
+                .zip(by_seed.iter_mut())
+                .zip(population.iter_mut())
             {
                 let (m, et) =
                     eval::evaluate_ground_truth(model, gt, *truth, &EvalParams::default())?;
                 tables.push(&label, &m);
-                per_seed.push(
-                    &report::table2_header(&m),
-                    &spec.name,
-                    variant,
-                    report::table2_values(&m),
-                );
+                let header = report::table2_header(&m);
+                per_seed.push(&header, &spec.name, variant, report::table2_values(&m));
+                rooms.push(&header, &spec.name, &row, report::table2_values(&m));
                 eval_seconds += et.total;
                 by_truth.insert(
                     truth.name().to_string(),
@@ -297,7 +307,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 &merge,
             )?;
             if let Some(r) = &state.trained {
-                merges.push(format!("{label}: {} planes merged", r.merges.len()));
+                merges.push(format!(
+                    "{label}: {} planes merged; {}",
+                    r.merges.len(),
+                    crate::observe::fuse::summary(&r.evidence)
+                ));
                 merges.extend(r.merges.iter().map(|m| format!("  {m}")));
             }
             let t_asm = t.elapsed().as_secs_f64();
@@ -336,6 +350,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if seeds.len() > 1 && args.iters > 0 {
         for (truth, per_seed) in TRUTHS.iter().zip(&by_seed) {
             println!("{}", per_seed.render(describe(*truth), &seeds));
+        }
+    }
+    if names.len() > 1 {
+        for (truth, rooms) in TRUTHS.iter().zip(&population) {
+            println!("{}", rooms.render(describe(*truth)));
         }
     }
     if !merges.is_empty() {

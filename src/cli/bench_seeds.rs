@@ -113,11 +113,11 @@ impl Row {
     }
 }
 
-fn mean(v: Vec<f64>) -> f64 {
+pub(super) fn mean(v: Vec<f64>) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-fn range(v: Vec<f64>) -> (f64, f64) {
+pub(super) fn range(v: Vec<f64>) -> (f64, f64) {
     v.iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
             (lo.min(x), hi.max(x))
@@ -125,13 +125,13 @@ fn range(v: Vec<f64>) -> (f64, f64) {
 }
 
 /// A score in [0, 1] in three characters: ".70", or "1.0".
-fn short(x: f64) -> String {
+pub(super) fn short(x: f64) -> String {
     let t = format!("{x:.2}");
     t.strip_prefix('0').map_or(t.clone(), str::to_string)
 }
 
 /// A difference of scores in four characters and a sign: "+.050", "-.125".
-fn signed(x: f64) -> String {
+pub(super) fn signed(x: f64) -> String {
     let t = format!("{:.3}", x.abs());
     let sign = if x < 0.0 && t != "0.000" { '-' } else { '+' };
     format!("{sign}{}", t.strip_prefix('0').unwrap_or(&t))

@@ -4,6 +4,7 @@
 
 mod assemble;
 mod bench;
+mod bench_population;
 mod bench_seeds;
 mod bench_speed;
 mod eval;
