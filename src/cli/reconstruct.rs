@@ -181,6 +181,12 @@ pub struct MergeArgs {
     /// test is believed.
     #[arg(long, default_value_t = MergeParams::default().min_boundary_px, value_name = "PX")]
     pub merge_min_boundary: usize,
+    /// Two planes that one view segmented as two regions whose own planes (fitted to that
+    /// view's depth) lie further apart than this many times their fit residual, at both
+    /// regions' centres, are two surfaces and never merge (a door ajar, a shelf a few degrees
+    /// off a table); 0 lets the depth step decide alone.
+    #[arg(long, default_value_t = MergeParams::default().seen_apart_rms, value_name = "K")]
+    pub merge_seen_apart: f64,
 }
 
 impl MergeArgs {
@@ -195,11 +201,17 @@ impl MergeArgs {
             "--merge-max-step {} is not a share of the depth from 0 to 1 (0.015 is 1.5%)",
             self.merge_max_step
         );
+        anyhow::ensure!(
+            self.merge_seen_apart.is_finite() && self.merge_seen_apart >= 0.0,
+            "--merge-seen-apart {} is not a number of residuals (0 or more)",
+            self.merge_seen_apart
+        );
         Ok(MergeParams {
             enabled: !self.no_merge,
             max_angle_deg: self.merge_max_angle,
             max_gap_rel: self.merge_max_step,
             min_boundary_px: self.merge_min_boundary,
+            seen_apart_rms: self.merge_seen_apart,
         })
     }
 }
@@ -458,6 +470,10 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         for m in &r.merges {
             println!("{m}");
         }
+        println!(
+            "re-observed structure: {}",
+            crate::observe::fuse::summary(&r.evidence)
+        );
     }
     state.save(&a.out)?;
     io::write_json_atomic(&a.out.join("assembly.json"), &super::assemble::report(&asm))?;
@@ -483,7 +499,12 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         "heldout_plane_share": after.heldout_plane_share,
         "plane_motion": motion,
         "model": { "planes": asm.model.planes.len(), "edges": asm.model.edges.len(),
-                   "vertices": asm.model.vertices.len() },
+                   "vertices": asm.model.vertices.len(),
+                   "adjacencies_kept": asm.adjacencies.iter().filter(|r| r.kept).count() },
+        "reobserved": state.trained.as_ref().map(|r| json!({
+            "merges": r.merges.len(),
+            "init_evidence": crate::observe::fuse::counts(&r.evidence),
+        })),
         "metrics": { "before": before, "after": after },
         "adjacencies": t.adjacency_stats(),
         "poses": poses,

@@ -5,12 +5,24 @@
 //! initialization find one wall at offsets a few centimetres apart in different views; once
 //! training has brought them together their renders meet without a step. A real step (a box
 //! face in front of a wall, a recessed door deeper than the tolerance) keeps its two planes.
+//!
+//! Two surfaces that meet at a shallow crease (a cabinet door ajar from its wall, a table top
+//! and a shelf a few degrees apart) have no step at their shared boundary, so the step test
+//! alone merges them. What tells them apart is a view that segmented both: there each has its
+//! own plane fitted to that view's depth, so the view's depth scale and warp, which make the
+//! duplicates, are common to both. Where those two planes, evaluated at each region's centre,
+//! are further apart than the planes' own fit residual allows, the view saw two surfaces and
+//! the pair is not merged (`MergeParams::seen_apart_rms`).
 
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use glam::DVec2;
+
+use crate::init::params::DepthNoise;
 use crate::init::topology::adjacency::boundary_pixels;
+use crate::init::InitResult;
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 
@@ -28,6 +40,10 @@ pub struct MergeParams {
     pub max_gap_rel: f64,
     /// Shared boundary pixels needed over all views before the test is believed.
     pub min_boundary_px: usize,
+    /// A view whose two regions' own planes lie further apart, at both regions' centres, than
+    /// this many times the larger RMS residual of the two planes' fits (and than one sigma of
+    /// the depth noise there) saw two surfaces; 0 turns the test off.
+    pub seen_apart_rms: f64,
 }
 
 impl Default for MergeParams {
@@ -37,6 +53,7 @@ impl Default for MergeParams {
             max_angle_deg: 10.0,
             max_gap_rel: 0.015,
             min_boundary_px: 40,
+            seen_apart_rms: 3.0,
         }
     }
 }
@@ -96,6 +113,18 @@ pub fn merge_duplicates(
     cameras: &[Camera],
     params: &MergeParams,
 ) -> Vec<Merge> {
+    merge_duplicates_seen(planes, labels, cameras, None, params)
+}
+
+/// [`merge_duplicates`], refusing the pairs that one of `seen`'s views segmented as two
+/// surfaces (see the module documentation).
+pub fn merge_duplicates_seen(
+    planes: &mut [Plane],
+    labels: &mut [Vec<i32>],
+    cameras: &[Camera],
+    seen: Option<(&InitResult, &DepthNoise)>,
+    params: &MergeParams,
+) -> Vec<Merge> {
     if !params.enabled {
         return Vec::new();
     }
@@ -141,7 +170,10 @@ pub fn merge_duplicates(
         .filter(|(_, e)| e.gaps_rel.len() >= params.min_boundary_px.max(1))
         .filter_map(|((a, b), mut e)| {
             let rel = median(&mut e.gaps_rel);
-            (rel <= params.max_gap_rel).then(|| {
+            let apart = seen.is_some_and(|(init, noise)| {
+                seen_apart(init, cameras, noise, a, b, params.seen_apart_rms)
+            });
+            (rel <= params.max_gap_rel && !apart).then(|| {
                 let (kept, absorbed) = if (rendered[b], a) > (rendered[a], b) {
                     (b, a)
                 } else {
@@ -212,6 +244,47 @@ pub fn merge_duplicates(
         }
     }
     merges
+}
+
+/// Whether some view of `init` segmented planes `a` and `b` as two regions whose own planes
+/// lie apart, at both regions' centres, by more than `k` times the larger of the two global
+/// planes' RMS residuals and more than one sigma of the depth noise there.
+fn seen_apart(
+    init: &InitResult,
+    cameras: &[Camera],
+    noise: &DepthNoise,
+    a: usize,
+    b: usize,
+    k: f64,
+) -> bool {
+    if k <= 0.0 {
+        return false;
+    }
+    let rms = |p: usize| init.planes.get(p).map_or(0.0, |g| g.rms_m);
+    let tol_rms = k * rms(a).max(rms(b));
+    init.views.iter().any(|v| {
+        let Some(cam) = cameras.get(v.view) else {
+            return false;
+        };
+        let of = |p: usize| {
+            v.regions
+                .iter()
+                .filter(|r| r.plane == Some(p))
+                .max_by_key(|r| r.pixels)
+                .and_then(|r| r.local_plane.map(|l| (l, DVec2::from(r.centroid))))
+        };
+        let (Some((pa, ca)), Some((pb, cb))) = (of(a), of(b)) else {
+            return false;
+        };
+        let apart_at = |c: DVec2| match (pa.pixel_depth(cam, c), pb.pixel_depth(cam, c)) {
+            (Some(za), Some(zb)) => {
+                let z = za.min(zb);
+                (za - zb).abs() > tol_rms.max(noise.sigma(z))
+            }
+            _ => false,
+        };
+        apart_at(ca) && apart_at(cb)
+    })
 }
 
 #[cfg(test)]

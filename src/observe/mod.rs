@@ -2,13 +2,16 @@
 //! observations (B_ij, 2D corners, per-view extents, region contours) from the labels it
 //! segmented out of the priors, this stage takes them from what the trained Gaussians render,
 //! a plane id per pixel and view (`Trainer::plane_images`). Planes that render one continuous
-//! surface are merged first (`merge`), each merge with its evidence. The result is an
+//! surface are merged first (`merge`), each merge with its evidence; then each view keeps
+//! initialization's observations that the trained planes still explain (`fuse`), so that
+//! what the renders lose of the priors' evidence is not lost from the model. The result is an
 //! `InitResult` over the same plane ids, so that assembly and verification read it as they
 //! read initialization's; the initial one stays for `assemble --observe init`.
 //!
 //! Owns no rendering and no topology rule of its own: the renders come from `train`, the
 //! boundary, line and corner rules are `init::topology`'s, applied to the rendered labels.
 
+pub mod fuse;
 pub mod merge;
 
 use serde::{Deserialize, Serialize};
@@ -18,6 +21,7 @@ use crate::init::{GlobalPlane, InitParams, InitResult, Region, ViewInit};
 use crate::model::geometry::{pixel_centre_at, Plane};
 use crate::scene::Camera;
 
+pub use fuse::{FuseParams, InitEvidence, Outcome};
 pub use merge::{Merge, MergeParams};
 
 /// Which structure assembly reads.
@@ -38,6 +42,10 @@ pub struct Reobserved {
     /// The plane parameters it goes with (a merged plane takes those of the merge).
     pub planes: Vec<Plane>,
     pub merges: Vec<Merge>,
+    /// What became of initialization's observations that the renders did not make
+    /// themselves: restored, preferred over the render's, or dropped with the reason.
+    #[serde(default)]
+    pub evidence: Vec<InitEvidence>,
 }
 
 /// Re-observes the structure from `labels` (per dataset view, a plane id per pixel, -1 none)
@@ -50,9 +58,36 @@ pub fn reobserve(
     params: &InitParams,
     merge_params: &MergeParams,
 ) -> Reobserved {
+    reobserve_with(
+        init,
+        planes,
+        labels,
+        cameras,
+        params,
+        merge_params,
+        &FuseParams::default(),
+    )
+}
+
+/// [`reobserve`] with initialization's evidence kept as `fuse` says.
+pub fn reobserve_with(
+    init: &InitResult,
+    planes: &[Plane],
+    labels: &[Vec<i32>],
+    cameras: &[Camera],
+    params: &InitParams,
+    merge_params: &MergeParams,
+    fuse: &FuseParams,
+) -> Reobserved {
     let mut labels: Vec<Vec<i32>> = labels.to_vec();
     let mut planes = planes.to_vec();
-    let merges = merge::merge_duplicates(&mut planes, &mut labels, cameras, merge_params);
+    let merges = merge::merge_duplicates_seen(
+        &mut planes,
+        &mut labels,
+        cameras,
+        Some((init, &params.depth_noise)),
+        merge_params,
+    );
     for (l, cam) in labels.iter_mut().zip(cameras) {
         majority_filter(
             l,
@@ -67,6 +102,17 @@ pub fn reobserve(
         .zip(cameras)
         .map(|((v, l), cam)| observe_view(v, l, cam, &planes, params))
         .collect();
+    let plane_map = merged_ids(planes.len(), &merges);
+    let mut evidence = Vec::new();
+    for ((view, init_view), (l, cam)) in views
+        .iter_mut()
+        .zip(&init.views)
+        .zip(labels.iter().zip(cameras))
+    {
+        evidence.extend(fuse::fuse_view(
+            view, init_view, l, &plane_map, cam, &planes, params, fuse,
+        ));
+    }
     let adjacencies = adjacency::aggregate(&mut views);
     let global = init
         .planes
@@ -84,7 +130,30 @@ pub fn reobserve(
         },
         planes,
         merges,
+        evidence,
     }
+}
+
+/// Per plane id, the id of the plane it was merged into (itself where none).
+fn merged_ids(n: usize, merges: &[Merge]) -> Vec<usize> {
+    let mut root: Vec<usize> = (0..n).collect();
+    for m in merges {
+        if m.absorbed < n && m.kept < n {
+            root[m.absorbed] = m.kept;
+        }
+    }
+    (0..n)
+        .map(|mut p| {
+            // Each merge points at a group's root at the time, so a chain ends.
+            for _ in 0..n {
+                if root[p] == p {
+                    break;
+                }
+                p = root[p];
+            }
+            p
+        })
+        .collect()
 }
 
 /// Each pixel takes the label most of its 3x3 neighbourhood has (at least 5 of the 9) where

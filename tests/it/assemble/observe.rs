@@ -12,7 +12,7 @@ use glam::DVec3;
 use topogs::assemble::{assemble, AssembleParams, Decisions};
 use topogs::init::{GlobalPlane, InitParams};
 use topogs::model::geometry::Plane;
-use topogs::observe::{reobserve, MergeParams, Reobserved};
+use topogs::observe::{reobserve, reobserve_with, FuseParams, MergeParams, Outcome, Reobserved};
 
 fn gt_labels(ex: &Exact) -> Vec<Vec<i32>> {
     let gt = ex.dataset.gt.as_ref().unwrap();
@@ -129,4 +129,145 @@ fn a_plane_rendered_as_two_ids_a_centimetre_apart_is_merged_with_its_evidence() 
     let got = assemble_reobserved(&ex, &r);
     let want = ex.assemble(&Decisions::new()).model;
     assert_eq!(with_polygons(&got), with_polygons(&want));
+}
+
+/// The adjacency of exact initialization seen in the most views, as (a, b).
+fn best_seen_pair(ex: &Exact) -> (usize, usize) {
+    let a = ex
+        .init
+        .adjacencies
+        .iter()
+        .max_by_key(|a| (a.observations.len(), std::cmp::Reverse(a.planes)))
+        .unwrap();
+    (a.planes[0], a.planes[1])
+}
+
+fn has_pair(r: &Reobserved, a: usize, b: usize) -> bool {
+    r.init.adjacencies.iter().any(|x| x.planes == [a, b])
+}
+
+/// A plane the render lost (its pixels rendered by no plane, as where free Gaussians win
+/// them) keeps the adjacencies initialization observed, which the planes still explain; with
+/// the evidence not kept they are gone.
+#[test]
+fn an_adjacency_the_renders_lost_is_restored_from_initialization_and_reported() {
+    let ex = exact("demo_room", 12);
+    let (a, b) = best_seen_pair(&ex);
+    let mut labels = gt_labels(&ex);
+    for l in &mut labels {
+        for q in l.iter_mut().filter(|q| **q == b as i32) {
+            *q = -1;
+        }
+    }
+    let run = |fuse: &FuseParams| {
+        reobserve_with(
+            &ex.init,
+            &ex.planes,
+            &labels,
+            &ex.cameras,
+            &InitParams::default(),
+            &MergeParams::default(),
+            fuse,
+        )
+    };
+    let lost = run(&FuseParams {
+        enabled: false,
+        ..Default::default()
+    });
+    assert!(!has_pair(&lost, a, b), "the render alone still has {a}-{b}");
+    let r = run(&FuseParams::default());
+    assert!(has_pair(&r, a, b), "{a}-{b} not restored");
+    let restored: Vec<_> = r
+        .evidence
+        .iter()
+        .filter(|e| e.planes == [a, b] && e.outcome == Outcome::Restored)
+        .collect();
+    let seen = ex
+        .init
+        .adjacencies
+        .iter()
+        .find(|x| x.planes == [a, b])
+        .unwrap();
+    assert_eq!(restored.len(), seen.observations.len(), "{:?}", r.evidence);
+    println!("{}", restored[0]);
+    // Plane b has regions again (initialization's pixels), so assembly bounds it.
+    assert!(!r.init.planes[b].regions.is_empty());
+    let model = assemble_reobserved(&ex, &r);
+    let lost_model = assemble_reobserved(&ex, &lost);
+    assert!(
+        model.edges.len() > lost_model.edges.len(),
+        "{} edges restored vs {} lost",
+        model.edges.len(),
+        lost_model.edges.len()
+    );
+}
+
+/// An observation the trained planes no longer explain (one plane moved 30 cm) is not put
+/// back, and one whose boundary the render covers with a third plane is not either; both are
+/// reported with the reason.
+#[test]
+fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_stays_out() {
+    let ex = exact("demo_room", 12);
+    let (a, b) = best_seen_pair(&ex);
+    let mut labels = gt_labels(&ex);
+    for l in &mut labels {
+        for q in l.iter_mut().filter(|q| **q == b as i32) {
+            *q = -1;
+        }
+    }
+    let mut moved = ex.planes.clone();
+    moved[b] = Plane::new(moved[b].normal, moved[b].d + 0.3);
+    let r = reobserve(
+        &ex.init,
+        &moved,
+        &labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+    );
+    assert!(!has_pair(&r, a, b));
+    assert!(r
+        .evidence
+        .iter()
+        .any(|e| e.planes == [a, b] && e.outcome == Outcome::Unexplained));
+    // Plane b's pixels rendered as a third plane c, at the planes' true place.
+    let c = (0..ex.planes.len()).find(|&c| c != a && c != b).unwrap();
+    let mut labels = gt_labels(&ex);
+    for l in &mut labels {
+        for q in l.iter_mut().filter(|q| **q == b as i32) {
+            *q = c as i32;
+        }
+    }
+    let r = reobserve(
+        &ex.init,
+        &ex.planes,
+        &labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+    );
+    assert!(!has_pair(&r, a, b));
+    assert!(r
+        .evidence
+        .iter()
+        .any(|e| e.planes == [a, b] && e.outcome == Outcome::Contradicted));
+    // The user accepted the pair: kept against the renders, and counted as theirs.
+    let keep = FuseParams {
+        keep: vec![[a, b]],
+        ..FuseParams::default()
+    };
+    let r = reobserve_with(
+        &ex.init,
+        &ex.planes,
+        &labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+        &keep,
+    );
+    assert!(has_pair(&r, a, b));
+    assert!(r
+        .evidence
+        .iter()
+        .any(|e| e.init_planes == [a, b] && e.outcome == Outcome::Accepted));
 }
