@@ -64,6 +64,15 @@ impl Writing {
 
 /// The Gaussians the viewport shows for a document before training: one flat splat per
 /// pixel-grid sample of every planar region, and the same coloured by plane.
+/// The pairs the user accepted, which re-observation keeps whatever the renders show.
+fn accepted_pairs(doc: &Document) -> Vec<[usize; 2]> {
+    doc.decisions
+        .iter()
+        .filter(|(_, d)| *d == crate::assemble::Decision::Accept)
+        .map(|((a, b), _)| [a.min(b), a.max(b)])
+        .collect()
+}
+
 fn scene_for(doc: &Document, generation: u64) -> SplatScene {
     let anchored = crate::train::anchored_gaussians(&doc.dataset, &doc.init, &Default::default());
     SplatScene::new(anchored.gaussians, &anchored.plane_ids, generation)
@@ -153,7 +162,9 @@ impl TopoApp {
         if trained && self.training.has_thread() {
             if !self.assembly_waits {
                 self.assembly_waits = true;
-                self.training.send(super::training::TrainerCommand::Observe);
+                let keep = self.doc.as_ref().map(accepted_pairs).unwrap_or_default();
+                self.training
+                    .send(super::training::TrainerCommand::Observe(keep));
             }
         } else {
             self.start_assembly();

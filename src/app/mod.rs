@@ -220,6 +220,12 @@ impl TopoApp {
         self.doc.as_ref()
     }
 
+    /// The open document, for tests that set up a state the UI cannot reach quickly (a
+    /// re-observation that dropped an observation). Edits here bypass undo.
+    pub fn document_mut(&mut self) -> Option<&mut Document> {
+        self.doc.as_mut()
+    }
+
     /// The last assembly's gaps and gap-closing candidates (the Gaps panel's rows).
     pub fn assembly_report(&self) -> &gaps_panel::AssemblyReport {
         &self.assembly_report

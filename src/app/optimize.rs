@@ -212,7 +212,7 @@ impl TrainingRun {
             TrainerCommand::Pause
             | TrainerCommand::Stop
             | TrainerCommand::Checkpoint
-            | TrainerCommand::Observe => {}
+            | TrainerCommand::Observe(_) => {}
         }
         w.send(c);
     }

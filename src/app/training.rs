@@ -36,8 +36,9 @@ pub enum TrainerCommand {
     /// Send the trainer's resumable state (for a project save), after the step in flight.
     Checkpoint,
     /// Re-observe the structure from what the trained Gaussians render (`observe`), for
-    /// Assemble; answered with `Observed`.
-    Observe,
+    /// Assemble; answered with `Observed`. The pairs (initialization's plane ids) the user
+    /// accepted keep their observations whatever the renders show (`FuseParams::keep`).
+    Observe(Vec<[usize; 2]>),
     /// End the thread.
     Stop,
 }
@@ -264,18 +265,26 @@ impl TrainerLoop {
     }
 
     /// The structure re-observed from `t`'s renders, with the dataset's cameras.
-    fn observe(&self, t: &Trainer) -> Result<Box<crate::observe::Reobserved>, String> {
+    fn observe(
+        &self,
+        t: &Trainer,
+        keep: Vec<[usize; 2]>,
+    ) -> Result<Box<crate::observe::Reobserved>, String> {
         let labels = t
             .plane_images()
             .map_err(|e| format!("rendering the planes: {e}"))?;
         let cameras: Vec<_> = self.dataset.views.iter().map(|v| v.camera).collect();
-        Ok(Box::new(crate::observe::reobserve(
+        Ok(Box::new(crate::observe::reobserve_with(
             &self.init,
             &crate::train::plane_params(t.planes()),
             &labels,
             &cameras,
             &crate::init::InitParams::default(),
             &Default::default(),
+            &crate::observe::FuseParams {
+                keep,
+                ..Default::default()
+            },
         )))
     }
 
@@ -324,9 +333,9 @@ impl TrainerLoop {
                     };
                     self.emit(TrainerEvent::Checkpoint(bytes));
                 }
-                Some(TrainerCommand::Observe) => {
+                Some(TrainerCommand::Observe(keep)) => {
                     let r = match &self.trainer {
-                        Some(t) => self.observe(t),
+                        Some(t) => self.observe(t, keep),
                         None => Err("no trainer (see the error before)".to_string()),
                     };
                     self.emit(TrainerEvent::Observed(r));

@@ -8,12 +8,15 @@
 //! sigma2, w and the views that see it; clicking selects it. With "trained" (once an Assemble
 //! after training has re-observed the structure, `observe`) the regions, graph, corners and
 //! lines are those of what the trained Gaussians render, with the re-observed planes; a
-//! selection is the same plane pair in either.
+//! selection is the same plane pair in either. Above the image, "re-observation" lists the
+//! merges and what became of initialization's observations in this view that the renders did
+//! not make themselves (restored, or dropped and why); "Restore" on a dropped one accepts its
+//! pair and assembles again, and the next re-observation keeps it (`FuseParams::keep`).
 
 use egui::{Color32, ColorImage, Pos2, Rect, Sense, Shape, Stroke, TextureHandle, TextureOptions};
 use glam::DVec2;
 
-use super::document::{pair, Decision, Document};
+use super::document::{pair, Command, Decision, Document};
 use super::topology::{edge_stats, projected_line};
 use super::{plane_colour, UiAction, ViewState};
 use crate::model::geometry::{pixel_centre_of, LineImage, Plane};
@@ -175,6 +178,9 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     let is_selected = |planes: [usize; 2]| {
         selected_pair == Some([planes[0].min(planes[1]), planes[0].max(planes[1])])
     };
+    if trained {
+        reobservation(ui, doc, view.view, actions);
+    }
     let vi = &structure.views[view.view];
     let cam = doc.dataset.views[view.view].camera;
     let (w, h) = (cam.intrinsics.width as f32, cam.intrinsics.height as f32);
@@ -328,6 +334,55 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     } else if response.clicked() {
         actions.push(UiAction::Select(None));
     }
+}
+
+/// The merges and this view's fate of initialization's observations, with "Restore" on the
+/// dropped ones.
+fn reobservation(ui: &mut egui::Ui, doc: &Document, view: usize, actions: &mut Vec<UiAction>) {
+    let Some(r) = &doc.observed else { return };
+    // Dropped ones first: they are what a user may want to restore.
+    let mut here: Vec<_> = r.evidence.iter().filter(|e| e.view == view).collect();
+    here.sort_by_key(|e| e.outcome.kept());
+    let dropped = here.iter().filter(|e| !e.outcome.kept()).count();
+    let title = format!(
+        "re-observation: {} merge{}, {} of initialization's observations here restored, {dropped} \
+         dropped",
+        r.merges.len(),
+        if r.merges.len() == 1 { "" } else { "s" },
+        here.len() - dropped
+    );
+    egui::CollapsingHeader::new(title)
+        .id_salt("reobservation")
+        .show(ui, |ui| {
+            egui::ScrollArea::vertical()
+                .max_height(160.0)
+                .show(ui, |ui| {
+                    for e in &here {
+                        ui.horizontal(|ui| {
+                            let p = pair(e.init_planes[0], e.init_planes[1]);
+                            if !e.outcome.kept()
+                                && ui
+                                    .button("Restore")
+                                    .on_hover_text(
+                                        "Accept this adjacency and assemble again: the \
+                                         re-observation keeps it whatever the renders show",
+                                    )
+                                    .clicked()
+                            {
+                                actions.push(UiAction::Doc(Command::SetDecisions(vec![(
+                                    p,
+                                    Decision::Accept,
+                                )])));
+                                actions.push(UiAction::Assemble);
+                            }
+                            ui.label(e.to_string());
+                        });
+                    }
+                    for m in &r.merges {
+                        ui.label(m.to_string());
+                    }
+                });
+        });
 }
 
 #[cfg(test)]

@@ -571,4 +571,49 @@ fn assemble_after_training_reobserves_the_structure_and_the_inspector_shows_it()
         .map(|t| t.trained);
     assert_eq!(shown, Some(true));
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    // A dropped observation of this view, as a re-observation that lost one would list it:
+    // "Restore" accepts its pair and assembles again, keeping it.
+    let view = h.state_mut().view_state().view;
+    let planes = {
+        let doc = h.state().document().unwrap();
+        doc.init.views[view].observations[0].planes
+    };
+    let planes = [planes[0].min(planes[1]), planes[0].max(planes[1])];
+    let r = h
+        .state_mut()
+        .document_mut()
+        .unwrap()
+        .observed
+        .as_mut()
+        .unwrap();
+    r.evidence.push(topogs::observe::InitEvidence {
+        view,
+        planes,
+        init_planes: planes,
+        mu_px: Some(99.0),
+        limit_px: 4.0,
+        boundary_px: 30,
+        outcome: topogs::observe::Outcome::Unexplained,
+    });
+    h.run_steps(2);
+    h.get_by_label_contains("re-observation:").click();
+    h.run_steps(2);
+    h.get_by_label("Restore").click();
+    h.run_steps(2);
+    topogs::app::screenshot::wait_idle(&mut h).expect("the app settles");
+    let doc = h.state().document().unwrap();
+    assert_eq!(
+        doc.decision(planes),
+        topogs::assemble::Decision::Accept,
+        "Restore accepts the pair"
+    );
+    let r = doc.observed.as_ref().unwrap();
+    assert!(
+        !r.evidence
+            .iter()
+            .any(|e| e.init_planes == planes && !e.outcome.kept()),
+        "the next re-observation keeps it: {:?}",
+        r.evidence
+    );
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
 }
