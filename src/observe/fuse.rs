@@ -12,8 +12,17 @@
 //! intersection line is within the limit that assembly's verification applies (a share of
 //! the view's diagonal plus the observation's own line residual). "Contradicted": around most
 //! of its B_ij pixels (3x3) the render shows a third plane and not both of the pair, as when
-//! training found an occluder in front of what the priors took for an edge. Pixels the render
-//! leaves to no plane (free Gaussians, nothing) neither confirm nor contradict.
+//! training found an occluder in front of what the priors took for an edge; this counts only
+//! where the render shows both planes somewhere in the view. Pixels the render leaves to no
+//! plane (free Gaussians, nothing) neither confirm nor contradict.
+//!
+//! A plane the render lost in a view (measured on the five SUN3D frames after 1000
+//! iterations: about half the planes with polygons at initialization had no rendered region
+//! in some view, their pixels won by a neighbour's Gaussians) is one of two things. Where its
+//! pixels render mostly as one plane within the merge's angle and depth step, it is that
+//! plane's duplicate and stands for it in this view. Otherwise it is a surface the render
+//! lost: its initialization pixels become its region again, taken from whatever covered them,
+//! so that assembly bounds it where the views saw it.
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +45,10 @@ pub struct InitEvidence {
     pub mu_px: Option<f64>,
     pub limit_px: f64,
     pub boundary_px: usize,
+    /// Share of its B_ij pixels around which the render shows a third plane (see
+    /// `FuseParams::max_contradicted`).
+    #[serde(default)]
+    pub third_plane_share: f64,
     pub outcome: Outcome,
 }
 
@@ -75,8 +88,14 @@ impl std::fmt::Display for InitEvidence {
         };
         write!(
             f,
-            "view {} planes {}-{}: {what} (mu {mu} px, limit {:.2} px, {} B_ij px)",
-            self.view, self.planes[0], self.planes[1], self.limit_px, self.boundary_px
+            "view {} planes {}-{}: {what} (mu {mu} px, limit {:.2} px, {} B_ij px, {:.0}% beside \
+             a third plane)",
+            self.view,
+            self.planes[0],
+            self.planes[1],
+            self.limit_px,
+            self.boundary_px,
+            100.0 * self.third_plane_share
         )
     }
 }
@@ -90,6 +109,12 @@ pub struct FuseParams {
     pub max_mu_rms: f64,
     /// Share of B_ij pixels showing only a third plane past which the renders contradict.
     pub max_contradicted: f64,
+    /// A plane the render lost in a view (no region), whose initialization pixels render as
+    /// one other plane within this angle (degrees) and relative depth step at the region's
+    /// centre, is that plane's duplicate there (a merge the renders made by covering it);
+    /// otherwise it is a surface the render lost and its pixels are restored.
+    pub alias_max_angle_deg: f64,
+    pub alias_max_step: f64,
     /// Pairs of initialization's plane ids (ascending) the user accepted: their observations
     /// are kept even where the trained planes or the renders refuse them.
     pub keep: Vec<[usize; 2]>,
@@ -98,11 +123,14 @@ pub struct FuseParams {
 impl Default for FuseParams {
     fn default() -> Self {
         let a = crate::assemble::AssembleParams::default();
+        let m = super::MergeParams::default();
         FuseParams {
             enabled: true,
             max_mu_frac: a.max_mu_frac,
             max_mu_rms: a.max_mu_rms,
             max_contradicted: 0.5,
+            alias_max_angle_deg: m.max_angle_deg,
+            alias_max_step: m.max_gap_rel,
             keep: Vec::new(),
         }
     }
@@ -137,7 +165,10 @@ fn contradicted_share(boundary: &[[u32; 2]], rendered: &[i32], w: usize, a: i32,
 }
 
 /// The region index of `plane` in `view`, adding one made of initialization's pixels of that
-/// plane (where the render shows no other plane) when the render gave it none.
+/// plane when the render gave it none: where the render shows no other plane, or, for a plane
+/// the render lost in this view (`lost`), all of them (another plane's Gaussians covering
+/// them is the loss being undone, not evidence).
+#[allow(clippy::too_many_arguments)]
 fn region_for(
     view: &mut ViewInit,
     init_view: &ViewInit,
@@ -145,6 +176,8 @@ fn region_for(
     plane: usize,
     plane_map: &[usize],
     planes: &[Plane],
+    lost: bool,
+    rendered_regions: usize,
 ) -> usize {
     if let Some(r) = view.regions.iter().position(|r| r.plane == Some(plane)) {
         return r;
@@ -155,10 +188,16 @@ fn region_for(
     let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
     for (i, &p) in init_planes.iter().enumerate() {
         let here = p >= 0 && plane_map.get(p as usize) == Some(&plane);
-        let free = rendered
+        let free = lost
+            || rendered
+                .get(i)
+                .is_none_or(|&l| l < 0 || l as usize == plane);
+        // A lost plane takes its pixels from the render's regions, not from another restored one.
+        let unclaimed = view
+            .labels
             .get(i)
-            .is_none_or(|&l| l < 0 || l as usize == plane);
-        if here && free && view.labels.get(i) == Some(&-1) {
+            .is_some_and(|&r| r < 0 || (lost && (r as usize) < rendered_regions));
+        if here && free && unclaimed {
             view.labels[i] = index as i32;
             let c = pixel_centre_at(i, w);
             (n, sx, sy) = (n + 1, sx + c.x, sy + c.y);
@@ -174,6 +213,107 @@ fn region_for(
         inlier_ratio: 1.0,
     });
     index
+}
+
+/// Every region's pixel count and centroid from `view.labels`, after restored regions took
+/// pixels from the render's.
+fn recount(view: &mut ViewInit) {
+    let w = view.width as usize;
+    let mut sums = vec![(0usize, 0.0, 0.0); view.regions.len()];
+    for (i, &r) in view.labels.iter().enumerate() {
+        if let Some(s) = usize::try_from(r).ok().and_then(|r| sums.get_mut(r)) {
+            let c = pixel_centre_at(i, w);
+            *s = (s.0 + 1, s.1 + c.x, s.2 + c.y);
+        }
+    }
+    for (region, (n, sx, sy)) in view.regions.iter_mut().zip(sums) {
+        region.pixels = n;
+        if n > 0 {
+            region.centroid = [sx / n as f64, sy / n as f64];
+        }
+    }
+}
+
+/// Whether planes `p` and `c` are one surface where the ray through `pixel` meets them: within
+/// the angle and relative depth step `params` allows.
+fn same_surface(
+    p: &Plane,
+    c: &Plane,
+    camera: &Camera,
+    pixel: [f64; 2],
+    params: &FuseParams,
+) -> bool {
+    let cos = p
+        .normal
+        .normalize_or_zero()
+        .dot(c.normal.normalize_or_zero());
+    if cos < params.alias_max_angle_deg.to_radians().cos() {
+        return false;
+    }
+    let at = glam::DVec2::from(pixel);
+    match (p.pixel_depth(camera, at), c.pixel_depth(camera, at)) {
+        (Some(a), Some(b)) => (a - b).abs() <= params.alias_max_step * a.min(b),
+        _ => false,
+    }
+}
+
+/// Per initialization plane id, the re-observed plane it stands for in this view: `plane_map`,
+/// except that a plane the render lost here whose pixels render mostly as one similar plane is
+/// that plane (`same_surface`). Also the planes the render lost that no similar plane covers.
+fn view_map(
+    view: &ViewInit,
+    init_view: &ViewInit,
+    rendered: &[i32],
+    plane_map: &[usize],
+    camera: &Camera,
+    planes: &[Plane],
+    params: &FuseParams,
+) -> (Vec<usize>, Vec<usize>) {
+    let shown: std::collections::BTreeSet<usize> =
+        view.regions.iter().filter_map(|r| r.plane).collect();
+    let mut map = plane_map.to_vec();
+    let mut lost = Vec::new();
+    // Rendered labels over each initialization region's pixels.
+    let mut under: Vec<std::collections::BTreeMap<i32, usize>> =
+        vec![Default::default(); init_view.regions.len()];
+    for (&r, &l) in init_view.labels.iter().zip(rendered) {
+        if let (Some(h), true) = (
+            usize::try_from(r).ok().and_then(|r| under.get_mut(r)),
+            l >= 0,
+        ) {
+            *h.entry(l).or_default() += 1;
+        }
+    }
+    for (region, h) in init_view.regions.iter().zip(&under) {
+        let Some(p_init) = region.plane else { continue };
+        let Some(&p) = plane_map.get(p_init) else {
+            continue;
+        };
+        if shown.contains(&p) || p >= planes.len() {
+            continue;
+        }
+        let cover = h
+            .iter()
+            .filter(|(&l, _)| l as usize != p)
+            .max_by_key(|(_, &n)| n)
+            .map(|(&l, _)| l as usize);
+        match cover {
+            Some(c)
+                if c < planes.len()
+                    && same_surface(&planes[p], &planes[c], camera, region.centroid, params) =>
+            {
+                if let Some(m) = map.get_mut(p_init) {
+                    *m = c;
+                }
+            }
+            _ => {
+                if !lost.contains(&p) {
+                    lost.push(p);
+                }
+            }
+        }
+    }
+    (map, lost)
 }
 
 /// `view` (re-observed from `rendered`, the plane id per pixel after merges) with
@@ -197,6 +337,10 @@ pub fn fuse_view(
         return Vec::new();
     }
     let diag = (camera.intrinsics.width as f64).hypot(camera.intrinsics.height as f64);
+    let rendered_regions = view.regions.len();
+    let shown: Vec<usize> = view.regions.iter().filter_map(|r| r.plane).collect();
+    let (plane_map, lost) = view_map(view, init_view, rendered, plane_map, camera, planes, params);
+    let plane_map = plane_map.as_slice();
     let mut out = Vec::new();
     let mut from_init = vec![false; view.observations.len()];
     for o in &init_view.observations {
@@ -215,11 +359,16 @@ pub fn fuse_view(
             .observations
             .iter()
             .position(|q| [q.planes[0].min(q.planes[1]), q.planes[0].max(q.planes[1])] == pair);
+        // A third plane over the boundary speaks against it only where the render shows both
+        // planes in this view: over a plane it lost, the third plane is the loss itself.
+        let third = if shown.contains(&a) && shown.contains(&b) {
+            contradicted_share(&o.boundary, rendered, w, a as i32, b as i32)
+        } else {
+            0.0
+        };
         let outcome = if !mu.is_some_and(|m| m <= limit) {
             Outcome::Unexplained
-        } else if contradicted_share(&o.boundary, rendered, w, a as i32, b as i32)
-            > params.max_contradicted
-        {
+        } else if third > params.max_contradicted {
             Outcome::Contradicted
         } else if existing.is_some() {
             Outcome::Preferred
@@ -232,8 +381,26 @@ pub fn fuse_view(
             outcome
         };
         if outcome.kept() {
-            let ra = region_for(view, init_view, rendered, a, plane_map, planes);
-            let rb = region_for(view, init_view, rendered, b, plane_map, planes);
+            let ra = region_for(
+                view,
+                init_view,
+                rendered,
+                a,
+                plane_map,
+                planes,
+                lost.contains(&a),
+                rendered_regions,
+            );
+            let rb = region_for(
+                view,
+                init_view,
+                rendered,
+                b,
+                plane_map,
+                planes,
+                lost.contains(&b),
+                rendered_regions,
+            );
             let ((ra, a), (rb, b)) = if ra <= rb {
                 ((ra, a), (rb, b))
             } else {
@@ -273,10 +440,26 @@ pub fn fuse_view(
                 mu_px: mu,
                 limit_px: limit,
                 boundary_px: o.boundary.len(),
+                third_plane_share: third,
                 outcome,
             });
         }
     }
+    // The extent of a lost surface comes from where the views saw it, with or without an
+    // observation kept.
+    for &p in &lost {
+        region_for(
+            view,
+            init_view,
+            rendered,
+            p,
+            plane_map,
+            planes,
+            true,
+            rendered_regions,
+        );
+    }
+    recount(view);
     view.corners = crate::init::topology::adjacency::find_corners(
         &view.observations,
         init_params.corner_radius_px,
@@ -318,6 +501,35 @@ pub fn summary(evidence: &[InitEvidence]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec3;
+
+    #[test]
+    fn a_plane_covered_by_a_near_copy_is_the_same_surface_and_by_another_is_not() {
+        let cam = Camera {
+            intrinsics: crate::scene::Intrinsics {
+                width: 100,
+                height: 100,
+                fx: 100.0,
+                fy: 100.0,
+                cx: 50.0,
+                cy: 50.0,
+            },
+            rotation: glam::DMat3::IDENTITY,
+            translation: DVec3::ZERO,
+        };
+        let p = FuseParams::default();
+        // The wall z = 3 and a copy 2 cm nearer and 3 degrees turned: one surface.
+        let wall = Plane::new(DVec3::NEG_Z, 3.0);
+        let t = 3f64.to_radians();
+        let copy = Plane::new(DVec3::new(t.sin(), 0.0, -t.cos()), 2.98);
+        assert!(same_surface(&wall, &copy, &cam, [50.0, 50.0], &p));
+        // 20 cm in front of it (a cupboard door) is not; nor is a plane 30 degrees off.
+        let door = Plane::new(DVec3::NEG_Z, 2.8);
+        assert!(!same_surface(&wall, &door, &cam, [50.0, 50.0], &p));
+        let t = 30f64.to_radians();
+        let turned = Plane::new(DVec3::new(t.sin(), 0.0, -t.cos()), 3.0);
+        assert!(!same_surface(&wall, &turned, &cam, [50.0, 50.0], &p));
+    }
 
     #[test]
     fn a_third_plane_over_the_boundary_contradicts_it() {

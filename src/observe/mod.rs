@@ -48,6 +48,14 @@ pub struct Reobserved {
     pub evidence: Vec<InitEvidence>,
 }
 
+impl Reobserved {
+    /// Per initialization plane id, the plane it was merged into (itself where none): how
+    /// initialization's pairs read in the re-observed structure.
+    pub fn merged_into(&self) -> Vec<usize> {
+        merged_ids(self.planes.len(), &self.merges)
+    }
+}
+
 /// Re-observes the structure from `labels` (per dataset view, a plane id per pixel, -1 none)
 /// under `planes` (indexed by `init`'s plane ids), merging duplicates first.
 pub fn reobserve(

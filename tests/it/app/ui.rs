@@ -593,6 +593,7 @@ fn assemble_after_training_reobserves_the_structure_and_the_inspector_shows_it()
         mu_px: Some(99.0),
         limit_px: 4.0,
         boundary_px: 30,
+        third_plane_share: 0.0,
         outcome: topogs::observe::Outcome::Unexplained,
     });
     h.run_steps(2);

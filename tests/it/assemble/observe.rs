@@ -200,11 +200,32 @@ fn an_adjacency_the_renders_lost_is_restored_from_initialization_and_reported() 
         model.edges.len(),
         lost_model.edges.len()
     );
+    // b's pixels rendered as another, different plane c (another surface's Gaussians covering
+    // b): the render lost b, which is no evidence against a-b, so it is restored too.
+    let c = (0..ex.planes.len())
+        .find(|&c| c != a && c != b && ex.planes[c].normal.dot(ex.planes[b].normal) < 0.5)
+        .unwrap();
+    let mut covered = gt_labels(&ex);
+    for l in &mut covered {
+        for q in l.iter_mut().filter(|q| **q == b as i32) {
+            *q = c as i32;
+        }
+    }
+    let r = reobserve(
+        &ex.init,
+        &ex.planes,
+        &covered,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+    );
+    assert!(has_pair(&r, a, b), "{a}-{b} not restored under {c}");
+    assert!(!r.init.planes[b].regions.is_empty());
 }
 
 /// An observation the trained planes no longer explain (one plane moved 30 cm) is not put
-/// back, and one whose boundary the render covers with a third plane is not either; both are
-/// reported with the reason.
+/// back, and one whose boundary the render covers with a third plane while it shows both
+/// planes elsewhere is not either; both are reported with the reason.
 #[test]
 fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_stays_out() {
     let ex = exact("demo_room", 12);
@@ -230,12 +251,23 @@ fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_s
         .evidence
         .iter()
         .any(|e| e.planes == [a, b] && e.outcome == Outcome::Unexplained));
-    // Plane b's pixels rendered as a third plane c, at the planes' true place.
+    // A third plane c rendered over the band of b's pixels along a (an occluder in front
+    // of the crease), b still rendered beyond it: the renders contradict a-b there.
     let c = (0..ex.planes.len()).find(|&c| c != a && c != b).unwrap();
     let mut labels = gt_labels(&ex);
-    for l in &mut labels {
-        for q in l.iter_mut().filter(|q| **q == b as i32) {
-            *q = c as i32;
+    for (l, cam) in labels.iter_mut().zip(&ex.cameras) {
+        let w = cam.intrinsics.width as usize;
+        let h = l.len() / w;
+        let near_a = |l: &[i32], x: usize, y: usize| {
+            (y.saturating_sub(4)..(y + 5).min(h)).any(|yy| {
+                (x.saturating_sub(4)..(x + 5).min(w)).any(|xx| l[yy * w + xx] == a as i32)
+            })
+        };
+        let band: Vec<usize> = (0..l.len())
+            .filter(|&i| l[i] == b as i32 && near_a(l, i % w, i / w))
+            .collect();
+        for i in band {
+            l[i] = c as i32;
         }
     }
     let r = reobserve(

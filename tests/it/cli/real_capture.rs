@@ -2,10 +2,13 @@
 //! 3DMatch layout, no masks or normals; kept beside the repository in
 //! `../shared/data/sun3d_studyroom`). Initialization must explain most of the room with planes
 //! and find where they meet, and a short `topogs reconstruct` must report the init quality, the
-//! held-out PSNR on all pixels and on the plane pixels, and assemble a model with edges.
+//! held-out PSNR on all pixels and on the plane pixels, and assemble a model with edges: at
+//! least the adjacencies and edges that initialization's own planes assemble into, as the
+//! re-observed structure keeps the evidence the views gave initialization.
 
 use std::path::Path;
 
+use topogs::assemble::{self, Decisions};
 use topogs::init::{self, InitParams};
 use topogs::scene::Dataset;
 
@@ -47,8 +50,24 @@ fn init_on_the_sun3d_room_covers_most_pixels_with_planes_and_finds_adjacencies()
 }
 
 #[test]
-fn a_short_reconstruct_of_the_sun3d_room_reports_both_psnrs_and_assembles_edges() {
-    sun3d();
+fn a_short_reconstruct_of_the_sun3d_room_reports_both_psnrs_and_keeps_the_init_structure() {
+    // What initialization's planes assemble into, as `bench`'s init row does.
+    let mut ds = sun3d();
+    let init = init::run(&ds, &InitParams::default(), &|_| {}).unwrap();
+    init.apply_poses(&mut ds);
+    let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
+    let at_init = assemble::assemble(
+        &init.plane_params(),
+        &init,
+        &cameras,
+        &Decisions::new(),
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(
+        !at_init.model.edges.is_empty(),
+        "initialization's model has no edges"
+    );
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     // 20 iterations (70 s on two idle cores with lavapipe, 150 s on loaded ones): the held-out
@@ -85,6 +104,58 @@ fn a_short_reconstruct_of_the_sun3d_room_reports_both_psnrs_and_assembles_edges(
     let model: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
     let edges = model["edges"].as_array().unwrap().len();
-    assert!(edges > 0, "the assembled model has no edges");
     assert_eq!(report["model"]["edges"].as_u64().unwrap() as usize, edges);
+    // Initialization's kept adjacencies and edges, read through the merges (two duplicates of
+    // one wall made one plane have one edge with the floor, not two), against the trained
+    // model's: the trained structure must have at least as many of each.
+    let state = topogs::assemble::state::AssembleState::load(&out).unwrap();
+    let r = state
+        .trained
+        .as_ref()
+        .expect("reconstruct saves the re-observed structure");
+    let into = r.merged_into();
+    let through = |pairs: Vec<[usize; 2]>| {
+        pairs
+            .into_iter()
+            .map(|[a, b]| (into[a].min(into[b]), into[a].max(into[b])))
+            .filter(|(a, b)| a != b)
+            .collect::<std::collections::BTreeSet<_>>()
+    };
+    let init_kept = through(
+        at_init
+            .adjacencies
+            .iter()
+            .filter(|a| a.kept)
+            .map(|a| a.planes)
+            .collect(),
+    );
+    let init_edges = through(at_init.model.edges.iter().map(|e| e.planes).collect());
+    let asm: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("assembly.json")).unwrap()).unwrap();
+    let kept = report["model"]["adjacencies_kept"].as_u64().unwrap() as usize;
+    assert_eq!(
+        kept,
+        asm["adjacencies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|a| a["kept"] == true)
+            .count()
+    );
+    println!(
+        "trained: {kept} kept, {edges} edges; init through {} merges: {} kept, {} edges; {}",
+        r.merges.len(),
+        init_kept.len(),
+        init_edges.len(),
+        report["reobserved"]
+    );
+    assert!(
+        kept >= init_kept.len() && edges >= init_edges.len(),
+        "trained model: {kept} adjacencies kept, {edges} edges; initialization's, through {} \
+         merges: {} kept, {} edges ({})",
+        r.merges.len(),
+        init_kept.len(),
+        init_edges.len(),
+        report["reobserved"]
+    );
 }
