@@ -13,8 +13,11 @@ use super::bench_seeds::{mean, range, short, signed};
 pub struct PopulationTable {
     header: String,
     /// Rows in the order first seen, each with (room, Table 2's values) per room.
-    rows: Vec<(String, Vec<(String, Vec<f64>)>)>,
+    rows: Vec<(String, Vec<RoomScores>)>,
 }
+
+/// One room's name and Table 2's values for it.
+type RoomScores = (String, Vec<f64>);
 
 /// The row every trained row is compared with, and the one compared with every other row.
 const INIT: &str = "init";

@@ -264,7 +264,7 @@ fn the_same_seed_gives_the_same_run_bit_for_bit_on_the_cpu_backend() {
     };
     let one = on_threads(1, || run_bits(&ds, &init, cfg()));
     let two = on_threads(2, || run_bits(&ds, &init, cfg()));
-    assert!(one.gaussians[0].len() > 0 && !one.planes.is_empty());
+    assert!(!one.gaussians[0].is_empty() && !one.planes.is_empty());
     assert_eq!(one, two, "one thread against two");
     // Busy threads beside it change which pool thread takes which tile and when.
     let stop = std::sync::atomic::AtomicBool::new(false);
