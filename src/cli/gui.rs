@@ -17,7 +17,7 @@ use anyhow::Context;
 #[command(verbatim_doc_comment)]
 pub struct GuiArgs {
     /// Dataset folder of any layout (nerfstudio, COLMAP, 3DMatch / 7-Scenes), a saved project
-    /// folder, a scene spec .json, or `demo` (the default).
+    /// folder, a scene spec .json, a built-in scene (`demo`, the default), or `random:SEED`.
     pub path: Option<String>,
     /// Start optimizing as soon as the dataset is open (as if Start were pressed).
     #[arg(long)]
@@ -88,8 +88,8 @@ pub fn run(args: GuiArgs) -> anyhow::Result<()> {
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct ScreenshotArgs {
-    /// Dataset folder of any layout, a saved project folder, a scene spec .json, or `demo`
-    /// (the default).
+    /// Dataset folder of any layout, a saved project folder, a scene spec .json, a built-in
+    /// scene (`demo`, the default), or `random:SEED`.
     pub path: Option<String>,
     /// Output PNG.
     #[arg(long)]

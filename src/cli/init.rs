@@ -31,8 +31,8 @@ use crate::scene::Dataset;
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct InitArgs {
-    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes), a scene spec .json, or
-    /// `demo`.
+    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes), a scene spec .json,
+    /// `demo` or another built-in scene, or `random:SEED` (a generated room).
     pub dataset: String,
     /// Output folder (created; existing files are overwritten).
     #[arg(long)]

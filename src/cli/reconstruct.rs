@@ -30,8 +30,8 @@ use crate::train::{
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
 pub struct ReconstructArgs {
-    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes, with depth priors), or
-    /// `demo`.
+    /// Dataset folder (transforms.json, sparse/0 or 3DMatch / 7-Scenes, with depth priors),
+    /// `demo` or another built-in scene, or `random:SEED` (a generated room).
     pub dataset: String,
     /// Output folder (created).
     #[arg(long)]
