@@ -115,6 +115,11 @@ pub struct FuseParams {
     /// otherwise it is a surface the render lost and its pixels are restored.
     pub alias_max_angle_deg: f64,
     pub alias_max_step: f64,
+    /// Whether a lost plane that no similar plane covers gets its initialization pixels back
+    /// as its region (else only the pixels no other plane renders, as for any kept pair).
+    pub restore_lost: bool,
+    /// Whether initialization's B_ij replaces the render's where both observed the pair.
+    pub prefer_init: bool,
     /// Pairs of initialization's plane ids (ascending) the user accepted: their observations
     /// are kept even where the trained planes or the renders refuse them.
     pub keep: Vec<[usize; 2]>,
@@ -131,6 +136,8 @@ impl Default for FuseParams {
             max_contradicted: 0.5,
             alias_max_angle_deg: m.max_angle_deg,
             alias_max_step: m.max_gap_rel,
+            restore_lost: true,
+            prefer_init: true,
             keep: Vec::new(),
         }
     }
@@ -339,7 +346,11 @@ pub fn fuse_view(
     let diag = (camera.intrinsics.width as f64).hypot(camera.intrinsics.height as f64);
     let rendered_regions = view.regions.len();
     let shown: Vec<usize> = view.regions.iter().filter_map(|r| r.plane).collect();
-    let (plane_map, lost) = view_map(view, init_view, rendered, plane_map, camera, planes, params);
+    let (plane_map, mut lost) =
+        view_map(view, init_view, rendered, plane_map, camera, planes, params);
+    if !params.restore_lost {
+        lost.clear();
+    }
     let plane_map = plane_map.as_slice();
     let mut out = Vec::new();
     let mut from_init = vec![false; view.observations.len()];
@@ -421,7 +432,9 @@ pub fn fuse_view(
                     continue;
                 }
                 Some(i) => {
-                    view.observations[i] = kept;
+                    if params.prefer_init {
+                        view.observations[i] = kept;
+                    }
                     from_init[i] = true;
                 }
                 None => {
