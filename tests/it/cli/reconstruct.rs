@@ -242,8 +242,9 @@ fn pose_refine_prints_the_corrections_and_train_params_names_an_unknown_setting(
 }
 
 /// The merge flags reach the re-observed structure: with tolerances that call every two
-/// touching planes one surface the run merges and prints each merge, with `--no-merge` it
-/// merges none, and a tolerance that is no angle is an error naming the flag.
+/// touching planes one surface (and `--merge-seen-apart 0`: no view's evidence against it) the
+/// run merges and prints each merge, with `--no-merge` it merges none, and a tolerance that
+/// is no angle is an error naming the flag.
 #[test]
 fn merge_flags_set_how_duplicates_are_merged() {
     let dir = tempfile::tempdir().unwrap();
@@ -254,6 +255,7 @@ fn merge_flags_set_how_duplicates_are_merged() {
         let mut args = vec!["reconstruct", &data, "--out", o, "--iters", "6"];
         args.extend(["--holdout", "0", "--merge-max-angle", "90"]);
         args.extend(["--merge-max-step", "0.9", "--merge-min-boundary", "1"]);
+        args.extend(["--merge-seen-apart", "0"]);
         args.extend(extra);
         let stdout = String::from_utf8_lossy(&topogs(&args).stdout).to_string();
         let state: serde_json::Value =
