@@ -268,16 +268,14 @@ fn same_surface(
 /// except that a plane the render lost here whose pixels render mostly as one similar plane is
 /// that plane (`same_surface`). Also the planes the render lost that no similar plane covers.
 fn view_map(
-    view: &ViewInit,
     init_view: &ViewInit,
     rendered: &[i32],
     plane_map: &[usize],
     camera: &Camera,
     planes: &[Plane],
     params: &FuseParams,
+    shown: &[usize],
 ) -> (Vec<usize>, Vec<usize>) {
-    let shown: std::collections::BTreeSet<usize> =
-        view.regions.iter().filter_map(|r| r.plane).collect();
     let mut map = plane_map.to_vec();
     let mut lost = Vec::new();
     // Rendered labels over each initialization region's pixels.
@@ -346,8 +344,9 @@ pub fn fuse_view(
     let diag = (camera.intrinsics.width as f64).hypot(camera.intrinsics.height as f64);
     let rendered_regions = view.regions.len();
     let shown: Vec<usize> = view.regions.iter().filter_map(|r| r.plane).collect();
-    let (plane_map, mut lost) =
-        view_map(view, init_view, rendered, plane_map, camera, planes, params);
+    let (plane_map, mut lost) = view_map(
+        init_view, rendered, plane_map, camera, planes, params, &shown,
+    );
     if !params.restore_lost {
         lost.clear();
     }

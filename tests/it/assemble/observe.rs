@@ -146,6 +146,24 @@ fn has_pair(r: &Reobserved, a: usize, b: usize) -> bool {
     r.init.adjacencies.iter().any(|x| x.planes == [a, b])
 }
 
+/// `ex` re-observed from `labels` under `planes`, with the default init and merge parameters.
+fn reobserve_as(
+    ex: &Exact,
+    planes: &[Plane],
+    labels: &[Vec<i32>],
+    fuse: &FuseParams,
+) -> Reobserved {
+    reobserve_with(
+        &ex.init,
+        planes,
+        labels,
+        &ex.cameras,
+        &InitParams::default(),
+        &MergeParams::default(),
+        fuse,
+    )
+}
+
 /// A plane the render lost (its pixels rendered by no plane, as where free Gaussians win
 /// them) keeps the adjacencies initialization observed, which the planes still explain; with
 /// the evidence not kept they are gone.
@@ -159,17 +177,7 @@ fn an_adjacency_the_renders_lost_is_restored_from_initialization_and_reported() 
             *q = -1;
         }
     }
-    let run = |fuse: &FuseParams| {
-        reobserve_with(
-            &ex.init,
-            &ex.planes,
-            &labels,
-            &ex.cameras,
-            &InitParams::default(),
-            &MergeParams::default(),
-            fuse,
-        )
-    };
+    let run = |fuse: &FuseParams| reobserve_as(&ex, &ex.planes, &labels, fuse);
     let lost = run(&FuseParams {
         enabled: false,
         ..Default::default()
@@ -211,14 +219,7 @@ fn an_adjacency_the_renders_lost_is_restored_from_initialization_and_reported() 
             *q = c as i32;
         }
     }
-    let r = reobserve(
-        &ex.init,
-        &ex.planes,
-        &covered,
-        &ex.cameras,
-        &InitParams::default(),
-        &MergeParams::default(),
-    );
+    let r = reobserve_as(&ex, &ex.planes, &covered, &FuseParams::default());
     assert!(has_pair(&r, a, b), "{a}-{b} not restored under {c}");
     assert!(!r.init.planes[b].regions.is_empty());
 }
@@ -238,14 +239,7 @@ fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_s
     }
     let mut moved = ex.planes.clone();
     moved[b] = Plane::new(moved[b].normal, moved[b].d + 0.3);
-    let r = reobserve(
-        &ex.init,
-        &moved,
-        &labels,
-        &ex.cameras,
-        &InitParams::default(),
-        &MergeParams::default(),
-    );
+    let r = reobserve_as(&ex, &moved, &labels, &FuseParams::default());
     assert!(!has_pair(&r, a, b));
     assert!(r
         .evidence
@@ -270,14 +264,7 @@ fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_s
             l[i] = c as i32;
         }
     }
-    let r = reobserve(
-        &ex.init,
-        &ex.planes,
-        &labels,
-        &ex.cameras,
-        &InitParams::default(),
-        &MergeParams::default(),
-    );
+    let r = reobserve_as(&ex, &ex.planes, &labels, &FuseParams::default());
     assert!(!has_pair(&r, a, b));
     assert!(r
         .evidence
@@ -288,15 +275,7 @@ fn initialization_evidence_the_trained_planes_refuse_or_the_renders_contradict_s
         keep: vec![[a, b]],
         ..FuseParams::default()
     };
-    let r = reobserve_with(
-        &ex.init,
-        &ex.planes,
-        &labels,
-        &ex.cameras,
-        &InitParams::default(),
-        &MergeParams::default(),
-        &keep,
-    );
+    let r = reobserve_as(&ex, &ex.planes, &labels, &keep);
     assert!(has_pair(&r, a, b));
     assert!(r
         .evidence
