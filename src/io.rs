@@ -49,6 +49,12 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, IoError> {
     parse_json(path, &bytes)
 }
 
+/// A text file's contents; a file that is not UTF-8 is named as such.
+pub fn read_string(path: &Path) -> Result<String, IoError> {
+    let bytes = fs::read(path).map_err(os(path))?;
+    String::from_utf8(bytes).map_err(|e| format_err(path, format!("not UTF-8 text: {e}")))
+}
+
 /// Parses JSON already read from `path` (which names it in errors).
 pub fn parse_json<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, IoError> {
     let text = std::str::from_utf8(bytes).map_err(|e| IoError::Json {

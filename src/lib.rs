@@ -5,6 +5,7 @@
 
 pub mod app;
 pub mod assemble;
+pub mod batch;
 pub mod cli;
 pub mod eval;
 pub mod export;
@@ -13,6 +14,7 @@ pub mod init;
 pub mod io;
 pub mod model;
 pub mod observe;
+pub mod pipeline;
 pub mod progress;
 pub mod project;
 pub mod scene;

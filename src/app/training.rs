@@ -264,28 +264,23 @@ impl TrainerLoop {
         }
     }
 
-    /// The structure re-observed from `t`'s renders, with the dataset's cameras.
+    /// The structure re-observed from `t`'s renders (the library's `pipeline::reobserve`, as
+    /// `reconstruct` does it), keeping the pairs the user accepted.
     fn observe(
         &self,
         t: &Trainer,
         keep: Vec<[usize; 2]>,
     ) -> Result<Box<crate::observe::Reobserved>, String> {
-        let labels = t
-            .plane_images()
-            .map_err(|e| format!("rendering the planes: {e}"))?;
-        let cameras: Vec<_> = self.dataset.views.iter().map(|v| v.camera).collect();
-        Ok(Box::new(crate::observe::reobserve_with(
-            &self.init,
-            &crate::train::plane_params(t.planes()),
-            &labels,
-            &cameras,
-            &crate::init::InitParams::default(),
-            &Default::default(),
-            &crate::observe::FuseParams {
+        let structure = crate::pipeline::Structure {
+            fuse: crate::observe::FuseParams {
                 keep,
                 ..Default::default()
             },
-        )))
+            ..Default::default()
+        };
+        crate::pipeline::reobserve(t, &self.init, &structure)
+            .map(Box::new)
+            .map_err(|e| e.to_string())
     }
 
     fn snapshot(&self) {

@@ -171,7 +171,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         super::bench_population::expand(&args.scenes)?
     };
-    let merge = args.merge.params()?;
+    let structure =
+        super::reconstruct::structure(args.observe, args.topo_observe, args.merge.params()?);
     let base = match &args.train_params {
         Some(path) => super::reconstruct::override_config(&TrainConfig::default(), path)?,
         None => TrainConfig::default(),
@@ -195,8 +196,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let t_synth = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: initializing", spec.name));
         let t = Instant::now();
-        let init = init::run(&dataset, &InitParams::default(), &|_| {})?;
-        init.apply_poses(&mut dataset);
+        let init = crate::pipeline::initialize(&mut dataset, &InitParams::default(), &|_| {})?;
         let t_init = t.elapsed().as_secs_f64();
         bar.set_message(format!("{}: assembling", spec.name));
         let t = Instant::now();
@@ -295,17 +295,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 ..base.clone()
             };
             let label = format!("{} / {}", spec.name, row_name(row, Some(seed), seeds.len()));
-            let t = super::reconstruct::trainer(&dataset, &init, config)?;
-            let run =
-                super::reconstruct::train(t, &dataset, &init, args.topo_observe, &merge, &label)?;
+            let t = crate::pipeline::trainer(&dataset, &init, config)?;
+            let run = super::reconstruct::train(t, &dataset, &init, &structure, &label)?;
             let t = Instant::now();
-            let (asm, state) = super::reconstruct::assemble_trained(
-                &run.trainer,
-                &dataset,
-                &init,
-                args.observe,
-                &merge,
-            )?;
+            let (asm, state) =
+                crate::pipeline::assemble_trained(&run.trainer, &dataset, &init, &structure)?;
             if let Some(r) = &state.trained {
                 merges.push(format!(
                     "{label}: {} planes merged; {}",

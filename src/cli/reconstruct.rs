@@ -1,7 +1,9 @@
 //! `topogs reconstruct DATASET --out DIR`: initialization, joint optimization, structural
 //! assembly of the trained planes and export: gaussians.ply, checkpoint.bin, init.json,
-//! report.json, model.json/.glb/.obj, assembly.json and init_full.json (for `topogs assemble`).
-//! `bench` reuses `train` and `assemble_trained`.
+//! report.json, model.json/.glb/.obj, assembly.json, init_full.json (for `topogs assemble`) and,
+//! where the dataset has ground truth, scores.json.
+//! The sequence itself is the library's `pipeline`; this file is its flags and its printing
+//! (`bench` shares the progress bar of `train`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -9,17 +11,13 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 
-use crate::assemble::state::AssembleState;
-use crate::assemble::{assemble, AssembleParams, Assembly, Decisions};
-use crate::gpu::{GpuContext, GpuOptions};
-use crate::init::{self, InitParams, InitResult};
+use crate::init::{InitParams, InitResult};
 use crate::io;
 use crate::observe::{MergeParams, Observe};
+use crate::pipeline::{self, Structure, TrainRun};
 use crate::scene::Dataset;
 use crate::train::memory::{self, mib};
-use crate::train::{
-    metrics, plane_params, ply_out, Device, StepStats, StepTimings, TrainConfig, Trainer,
-};
+use crate::train::{metrics, ply_out, Device, TrainConfig, Trainer};
 
 /// Reconstruct a dataset: planar initialization, then plane-anchored Gaussians optimized with
 /// L_rgb, L_scale, L_geo and (stage 2) L_topo.
@@ -142,20 +140,6 @@ impl From<DeviceArg> for Device {
     }
 }
 
-/// The GPU a trainer on `device` may use: none for `cpu` (no adapter is even opened), the
-/// headless adapter for `gpu` (its error if none opens), and for `auto` the adapter if one
-/// opens, else none (the CPU backend).
-pub(super) fn gpu_for(device: Device) -> anyhow::Result<Option<GpuContext>> {
-    Ok(match device {
-        Device::Cpu => None,
-        Device::Gpu => Some(
-            GpuContext::headless(GpuOptions::default())
-                .context("--device gpu: no GPU adapter opened")?,
-        ),
-        Device::Auto => GpuContext::headless(GpuOptions::default()).ok(),
-    })
-}
-
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DepthArg {
     Centre,
@@ -217,88 +201,39 @@ impl MergeArgs {
 }
 
 /// What L_topo fits to in stage 2 unless `--topo-observe` says otherwise.
-pub(super) const TOPO_OBSERVE_DEFAULT: Observe = Observe::Init;
+pub(super) const TOPO_OBSERVE_DEFAULT: Observe = pipeline::TOPO_OBSERVE_DEFAULT;
 
-/// A finished training run with its clocks.
-pub(super) struct TrainRun {
-    pub trainer: Trainer,
-    pub stage_seconds: [f64; 2],
-    pub parts: StepTimings,
-    pub last: Option<StepStats>,
-    pub seconds: f64,
-}
-
-/// The structure `t`'s model renders now, over `init`'s plane ids (duplicates merged as
-/// `merge` says).
-fn reobserve(
-    t: &Trainer,
-    init: &InitResult,
-    merge: &MergeParams,
-) -> anyhow::Result<crate::observe::Reobserved> {
-    let labels = t
-        .plane_images()
-        .context("rendering the trained planes' labels")?;
-    Ok(crate::observe::reobserve(
-        init,
-        &plane_params(t.planes()),
-        &labels,
-        &t.cameras(),
-        &InitParams::default(),
+/// The structure settings of a run: the flags' observation modes and merging, the default
+/// fuse rule.
+pub(super) fn structure(observe: Observe, topo_observe: Observe, merge: MergeParams) -> Structure {
+    Structure {
+        observe,
+        topo_observe,
         merge,
-    ))
+        ..Default::default()
+    }
 }
 
-/// A trainer on the backend `config.device` picks (see `gpu_for`).
-pub(super) fn trainer(
-    ds: &Dataset,
-    init: &InitResult,
-    config: TrainConfig,
-) -> anyhow::Result<Trainer> {
-    let gpu = gpu_for(config.device)?;
-    Ok(Trainer::new(gpu, ds, init, config)?)
-}
-
-/// Trains `t` to the end of its schedule with a progress bar (stage, losses, Gaussians, it/s);
-/// with `topo_observe` trained, stage 2's L_topo reads the adjacencies re-observed from the
-/// model when stage 2 starts (duplicates merged as `merge` says).
+/// Trains `t` to the end of its schedule (`pipeline::train`) with a progress bar (stage,
+/// losses, Gaussians, it/s) on a terminal and plain log lines off one.
 pub(super) fn train(
-    mut t: Trainer,
+    t: Trainer,
     ds: &Dataset,
     init: &InitResult,
-    topo_observe: Observe,
-    merge: &MergeParams,
+    structure: &Structure,
     label: &str,
 ) -> anyhow::Result<TrainRun> {
-    let config = t.config().clone();
-    let t1 = Instant::now();
-    let progress = crate::progress::bar(config.iters as u64, label);
+    let iters = t.config().iters as u64;
+    let progress = crate::progress::bar(iters, label);
     let bar = progress.bar();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
             .expect("static template")
             .progress_chars("=> "),
     );
-    let mut stage_seconds = [0.0; 2];
-    let mut parts = StepTimings::default();
-    let mut last = None;
-    let log = crate::progress::LogLines::detect(config.iters as u64);
-    // Where the boundaries L_topo reads are taken again from the model's renders.
-    let restructure_at =
-        (config.topo && topo_observe == Observe::Trained).then(|| config.stage2_start());
-    while !t.done() {
-        if Some(t.iteration()) == restructure_at {
-            let r = reobserve(&t, init, merge)?;
-            t.set_observations(&r.init);
-        }
-        let s0 = Instant::now();
-        let s = t.step()?;
-        stage_seconds[(s.stage - 1) as usize] += s0.elapsed().as_secs_f64();
-        let p = &mut parts;
-        p.render += s.timings.render;
-        p.losses += s.timings.losses;
-        p.backward += s.timings.backward;
-        p.update += s.timings.update;
-        p.structure += s.timings.structure;
+    let log = crate::progress::LogLines::detect(iters);
+    let mut on_step = |_: &Trainer, p: pipeline::TrainProgress| {
+        let s = p.step;
         bar.set_position(s.iteration as u64 + 1);
         bar.set_prefix(format!("{label} stage {}", s.stage));
         bar.set_message(format!(
@@ -308,7 +243,7 @@ pub(super) fn train(
             s.losses.topo,
             s.losses.scale,
             s.gaussians,
-            (s.iteration + 1) as f64 / t1.elapsed().as_secs_f64()
+            (s.iteration + 1) as f64 / p.elapsed.max(1e-9)
         ));
         // The bar is hidden off a terminal; a log still hears where the run is, with the
         // resident memory (step 500 too: the leak check compares it with the end).
@@ -325,51 +260,10 @@ pub(super) fn train(
                 log.counts(done, " it/s"),
             ));
         }
-        last = Some(s);
-    }
-    bar.finish_and_clear();
-    anyhow::ensure!(
-        t.all_finite(),
-        "training {} produced a NaN or infinite parameter",
-        ds.name
-    );
-    Ok(TrainRun {
-        trainer: t,
-        stage_seconds,
-        parts,
-        last,
-        seconds: t1.elapsed().as_secs_f64(),
-    })
-}
-
-/// The trained planes assembled from the structure `observe` names (`Trained`: re-observed
-/// from what the trained Gaussians render), and the state `topogs assemble` can redo it from.
-pub(super) fn assemble_trained(
-    t: &Trainer,
-    ds: &Dataset,
-    init: &InitResult,
-    observe: Observe,
-    merge: &MergeParams,
-) -> anyhow::Result<(Assembly, AssembleState)> {
-    let cameras: Vec<_> = ds.views.iter().map(|v| v.camera).collect();
-    let planes = plane_params(t.planes());
-    let trained = reobserve(t, init, merge)?;
-    let state = AssembleState {
-        init: init.clone(),
-        cameras,
-        planes: Some(planes),
-        trained: Some(trained),
     };
-    let (structure, planes) = state.observed(observe);
-    let asm = assemble(
-        &planes,
-        structure,
-        &state.cameras,
-        &Decisions::new(),
-        &AssembleParams::default(),
-    )
-    .context("assembling the trained planes")?;
-    Ok((asm, state))
+    let run = pipeline::train(t, ds, init, structure, &mut on_step);
+    bar.finish_and_clear();
+    Ok(run?)
 }
 
 /// The training views' pose error against `truth` before training (the cameras `ds` holds,
@@ -393,18 +287,46 @@ fn training_pose_errors(ds: &Dataset, t: &Trainer, truth: &[crate::scene::Camera
     )
 }
 
+/// The file `write_scores` writes: the model's metrics against the ground truth.
+pub(super) const SCORES_FILE: &str = "scores.json";
+
+/// `model` scored against `gt` (the observed part and all of it, as `bench`'s tables) into
+/// scores.json, for `batch-report` to gather, and Table 2's row against the observed truth
+/// printed.
+fn write_scores(
+    model: &crate::model::StructuredModel,
+    gt: &crate::scene::GroundTruth,
+    out: &std::path::Path,
+) -> anyhow::Result<()> {
+    use crate::eval::{self, report, EvalParams, Truth};
+    let mut scores = serde_json::Map::new();
+    for truth in [Truth::Observed, Truth::All] {
+        let (m, _) = eval::evaluate_ground_truth(model, gt, truth, &EvalParams::default())
+            .context("scoring the model against the ground truth")?;
+        if truth == Truth::Observed {
+            println!(
+                "ground truth, observed part:\n{}\n{}",
+                report::table2_header(&m),
+                report::table2_row("model", &m)
+            );
+        }
+        scores.insert(truth.name().to_string(), serde_json::to_value(&m)?);
+    }
+    io::write_json_atomic(&out.join(SCORES_FILE), &serde_json::Value::Object(scores))?;
+    Ok(())
+}
+
 pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let merge = a.merge.params()?;
     let t0 = Instant::now();
     let mut ds = Dataset::open(&a.dataset)?;
     io::create_dir_all(&a.out)?;
     let bar = crate::progress::spinner(&format!("initializing {}", ds.name));
-    let init = init::run(&ds, &InitParams::default(), &|_| {})?;
-    init.apply_poses(&mut ds);
+    let init = pipeline::initialize(&mut ds, &InitParams::default(), &|_| {})?;
     bar.finish_and_clear();
     io::write_json_atomic(&a.out.join("init.json"), &init.summary())?;
     let t_init = t0.elapsed().as_secs_f64();
-    let quality = init::report::quality::measure(&init, &ds);
+    let quality = crate::init::report::quality::measure(&init, &ds);
     println!(
         "init: {} planes, {} adjacencies; {quality}",
         init.planes.len(),
@@ -430,7 +352,8 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.train_params {
         config = override_config(&config, path)?;
     }
-    let mut t = trainer(&ds, &init, config.clone())?;
+    let structure = structure(a.observe, a.topo_observe, merge);
+    let mut t = pipeline::trainer(&ds, &init, config.clone())?;
     println!(
         "training on {} (--device {})",
         t.backend_description(),
@@ -446,7 +369,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
         parts,
         last,
         seconds: t_train,
-    } = train(t, &ds, &init, a.topo_observe, &merge, "training")?;
+    } = train(t, &ds, &init, &structure, "training")?;
     let after = metrics::evaluate(&mut t, &ds)?;
     let poses = t.pose_report();
     if let Some(report) = &poses {
@@ -465,7 +388,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     t.save(&a.out.join("checkpoint.bin"))
         .context("writing the checkpoint")?;
     let t2 = Instant::now();
-    let (asm, state) = assemble_trained(&t, &ds, &init, a.observe, &merge)?;
+    let (asm, state) = pipeline::assemble_trained(&t, &ds, &init, &structure)?;
     if let Some(r) = &state.trained {
         for m in &r.merges {
             println!("{m}");
@@ -479,6 +402,9 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     io::write_json_atomic(&a.out.join("assembly.json"), &super::assemble::report(&asm))?;
     crate::export::export_all(&asm.model, &a.out)?;
     let t_asm = t2.elapsed().as_secs_f64();
+    if let Some(gt) = &ds.gt {
+        write_scores(&asm.model, gt, &a.out)?;
+    }
     let losses = last.map(|s| s.losses).unwrap_or_default();
     let report = json!({
         "dataset": ds.name,
