@@ -3,6 +3,8 @@
 //! edge); no pipeline logic lives in this module.
 
 mod assemble;
+mod batch;
+mod batch_report;
 mod bench;
 mod bench_population;
 mod bench_seeds;
@@ -35,11 +37,15 @@ use clap::{Parser, Subcommand};
 ///   topogs reconstruct data/demo --out out   (init, optimization, assembly, export; long)
 ///   topogs eval out/model.json data/demo/gt  (scores against the ground truth)
 ///   topogs gui data/demo                     (the app: optimize live, accept / reject, export)
+///   topogs batch rooms.txt --out runs        (many scenes, as one shard of a cluster's job)
 #[derive(Parser, Debug)]
 #[command(
     name = "topogs",
     version,
     propagate_version = true,
+    // A later flag wins over an earlier one: `batch` puts a manifest line's options after the
+    // batch's own.
+    args_override_self = true,
     verbatim_doc_comment
 )]
 pub struct Cli {
@@ -60,6 +66,8 @@ pub enum Command {
     Render(render::RenderArgs),
     Eval(eval::EvalArgs),
     Bench(bench::BenchArgs),
+    Batch(batch::BatchArgs),
+    BatchReport(batch_report::BatchReportArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -76,6 +84,8 @@ pub fn main() -> ExitCode {
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Batch(a)) => batch::run(a),
+        Some(Command::BatchReport(a)) => batch_report::run(a),
         Some(Command::Assemble(a)) => assemble::run(a),
         Some(Command::Reconstruct(a)) => reconstruct::run(a),
     };

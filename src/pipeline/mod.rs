@@ -13,7 +13,9 @@ use crate::gpu::{GpuContext, GpuError, GpuOptions};
 use crate::init::{self, InitError, InitParams, InitProgress, InitResult};
 use crate::observe::{FuseParams, MergeParams, Observe, Reobserved};
 use crate::scene::Dataset;
-use crate::train::{plane_params, Device, StepStats, StepTimings, TrainConfig, TrainError, Trainer};
+use crate::train::{
+    plane_params, Device, StepStats, StepTimings, TrainConfig, TrainError, Trainer,
+};
 
 /// What a stage of the sequence failed with, naming the stage.
 #[derive(Debug, thiserror::Error)]
@@ -81,7 +83,9 @@ pub fn initialize(
 pub fn gpu_for(device: Device) -> Result<Option<GpuContext>, PipelineError> {
     Ok(match device {
         Device::Cpu => None,
-        Device::Gpu => Some(GpuContext::headless(GpuOptions::default()).map_err(PipelineError::NoGpu)?),
+        Device::Gpu => {
+            Some(GpuContext::headless(GpuOptions::default()).map_err(PipelineError::NoGpu)?)
+        }
         Device::Auto => GpuContext::headless(GpuOptions::default()).ok(),
     })
 }

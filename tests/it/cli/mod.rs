@@ -1,5 +1,6 @@
 //! Integration tests of the cli area.
 
+mod batch;
 mod bench;
 mod eval;
 mod import;
