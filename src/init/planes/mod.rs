@@ -6,3 +6,4 @@ pub mod associate;
 pub mod depth_field;
 pub mod plane_fit;
 pub mod pose_refine;
+pub mod pose_solve;

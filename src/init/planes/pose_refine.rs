@@ -17,6 +17,7 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
+use super::pose_solve::NormalEquations;
 use crate::model::geometry::Plane;
 use crate::scene::Camera;
 
@@ -321,33 +322,33 @@ fn joint_step(
     moving: &[bool],
     params: &PoseRefineParams,
 ) -> Option<JointStep> {
-    // Unknowns: six per moving view, then three per plane that has samples.
+    // Unknowns: six per moving view, three per plane that has samples.
     let mut view_offset = vec![None; views.len()];
-    let mut n = 0;
+    let mut moving_views = 0;
     for (v, &m) in moving.iter().enumerate() {
         if m {
-            view_offset[v] = Some(n);
-            n += 6;
+            view_offset[v] = Some(moving_views);
+            moving_views += 1;
         }
     }
     let mut plane_offset = vec![None; planes.len()];
+    let mut plane_slots = 0;
     for view in views.iter().flatten() {
         for s in &view.samples {
             if plane_offset[s.plane].is_none() {
-                plane_offset[s.plane] = Some(n);
-                n += 3;
+                plane_offset[s.plane] = Some(plane_slots);
+                plane_slots += 1;
             }
         }
     }
-    if n == 0 || n > MAX_UNKNOWNS {
+    if moving_views + plane_slots == 0 || 3 * plane_slots > MAX_PLANE_UNKNOWNS {
         return None;
     }
     let tangents: Vec<(DVec3, DVec3)> = planes
         .iter()
         .map(|p| p.normal.any_orthonormal_pair())
         .collect();
-    let mut h = vec![0.0f64; n * n];
-    let mut g = vec![0.0f64; n];
+    let mut eq = NormalEquations::new(moving_views, plane_slots);
     let mut frames = vec![(DVec3::ZERO, 1.0f64); views.len()];
     let mut priors = Vec::new();
     for (v, (view, camera)) in views.iter().zip(cameras).enumerate() {
@@ -377,50 +378,22 @@ fn joint_step(
             let plane = &planes[s.plane];
             let r = plane.signed_distance(x);
             let w = huber_weight(r, s.sigma, params.huber_sigmas);
-            let mut idx = [0usize; 9];
-            let mut jac = [0.0f64; 9];
-            let mut k = 0;
-            if let Some(o) = view_offset[v] {
-                let a = (x - c).cross(plane.normal) / lever;
-                for (i, j) in [
-                    a.x,
-                    a.y,
-                    a.z,
-                    plane.normal.x,
-                    plane.normal.y,
-                    plane.normal.z,
-                ]
-                .into_iter()
-                .enumerate()
-                {
-                    idx[k] = o + i;
-                    jac[k] = j;
-                    k += 1;
-                }
-            }
             let Some(o) = plane_offset[s.plane] else {
                 continue;
             };
+            let jv = view_offset[v].map(|slot| {
+                let a = (x - c).cross(plane.normal) / lever;
+                let n = plane.normal;
+                (slot, [a.x, a.y, a.z, n.x, n.y, n.z])
+            });
             let (tu, tv) = tangents[s.plane];
-            for (i, j) in [tu.dot(x), tv.dot(x), 1.0].into_iter().enumerate() {
-                idx[k] = o + i;
-                jac[k] = j;
-                k += 1;
-            }
-            for a in 0..k {
-                g[idx[a]] += w * jac[a] * r;
-                for b in 0..k {
-                    h[idx[a] * n + idx[b]] += w * jac[a] * jac[b];
-                }
-            }
+            eq.add(jv, (o, [tu.dot(x), tv.dot(x), 1.0]), w, r);
         }
     }
     let mut constrained = vec![0usize; views.len()];
     for (v, o) in view_offset.iter().enumerate() {
         let Some(o) = *o else { continue };
-        let block: [[f64; 6]; 6] =
-            std::array::from_fn(|i| std::array::from_fn(|k| h[(o + i) * n + o + k]));
-        let (values, _) = symmetric_eigen6(block);
+        let (values, _) = symmetric_eigen6(eq.view_block(o));
         let top = values.iter().copied().fold(0.0f64, f64::max);
         constrained[v] = values.iter().filter(|&&x| x > 1e-6 * top).count();
     }
@@ -444,25 +417,21 @@ fn joint_step(
         .into_iter()
         .enumerate()
         {
-            g[o + i] += x / (s * s);
-            h[(o + i) * n + o + i] += 1.0 / (s * s);
+            eq.add_view_prior(o, i, x, s);
         }
     }
     // Levenberg damping: directions the data do not fix (a view's position along the only
     // edge it sees; a plane and the views that alone see it, shifted together) stay put.
-    let top = (0..n).map(|i| h[i * n + i]).fold(0.0f64, f64::max);
-    for i in 0..n {
-        h[i * n + i] += 1e-6 * h[i * n + i] + 1e-9 * top + 1e-12;
-    }
-    let delta = cholesky_solve(&mut h, &g, n)?;
+    eq.damp(1e-6, 1e-9, 1e-12);
+    let delta = eq.solve()?;
     let motions = view_offset
         .iter()
         .enumerate()
         .map(|(v, o)| {
-            let o = (*o)?;
+            let d = delta.views[(*o)?];
             let (c, lever) = frames[v];
-            let w = -DVec3::new(delta[o], delta[o + 1], delta[o + 2]) / lever;
-            let t = -DVec3::new(delta[o + 3], delta[o + 4], delta[o + 5]);
+            let w = -DVec3::new(d[0], d[1], d[2]) / lever;
+            let t = -DVec3::new(d[3], d[4], d[5]);
             let rotation = DMat3::from_quat(DQuat::from_scaled_axis(w));
             Some(Motion {
                 rotation,
@@ -477,11 +446,12 @@ fn joint_step(
             let Some(o) = plane_offset[p] else {
                 return *plane;
             };
+            let d = delta.planes[o];
             let (tu, tv) = tangents[p];
-            let normal = (plane.normal - tu * delta[o] - tv * delta[o + 1]).normalize();
+            let normal = (plane.normal - tu * d[0] - tv * d[1]).normalize();
             // The step is -delta, as for the views: the tilt along the tangents and the offset
             // are the linearization the Jacobian used (dr/da = u . X, dr/de = 1).
-            Plane::new(normal, plane.d - delta[o + 2])
+            Plane::new(normal, plane.d - d[2])
         })
         .collect();
     Some(JointStep {
@@ -491,46 +461,10 @@ fn joint_step(
     })
 }
 
-/// The dense solve's size limit: 3000 unknowns is some 400 views and 200 planes, a few
-/// seconds; beyond it refinement is skipped (and every view reported as kept).
-const MAX_UNKNOWNS: usize = 3000;
-
-/// Solves H x = g for symmetric positive definite H (row-major n x n, overwritten by its
-/// Cholesky factor); None if H is not positive definite.
-fn cholesky_solve(h: &mut [f64], g: &[f64], n: usize) -> Option<Vec<f64>> {
-    for j in 0..n {
-        let mut d = h[j * n + j];
-        for k in 0..j {
-            d -= h[j * n + k] * h[j * n + k];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        let d = d.sqrt();
-        h[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = h[i * n + j];
-            for k in 0..j {
-                s -= h[i * n + k] * h[j * n + k];
-            }
-            h[i * n + j] = s / d;
-        }
-    }
-    let mut y = g.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= h[i * n + k] * y[k];
-        }
-        y[i] /= h[i * n + i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= h[k * n + i] * y[k];
-        }
-        y[i] /= h[i * n + i];
-    }
-    Some(y)
-}
+/// The reduced system's size limit (three unknowns per plane, solved densely): 1000 planes,
+/// a few seconds a step; beyond it refinement is skipped (and every view reported as kept).
+/// The views add nothing to it: they are eliminated block by block (`pose_solve`).
+const MAX_PLANE_UNKNOWNS: usize = 3000;
 
 /// Eigen decomposition of a symmetric 6x6 matrix by cyclic Jacobi rotations: the values, and
 /// the vectors as columns (`vectors[i][e]` is component i of vector e).
