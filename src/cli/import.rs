@@ -48,6 +48,10 @@ pub struct OutArgs {
     /// At most N frames (after --stride).
     #[arg(long)]
     pub max_frames: Option<usize>,
+    /// Keyframes of what --stride and --max-frames leave, by camera motion and view overlap
+    /// (from the poses alone, the views' depth taken as 2.5 m).
+    #[command(flatten)]
+    pub keyframes: super::keyframe_args::KeyframeArgs,
 }
 
 impl OutArgs {
@@ -135,6 +139,16 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
             scannet::read(&a.src, &a.out.selection())?,
         ),
     };
+    let mut source = source;
+    let cameras: Vec<_> = source.frames.iter().map(|f| f.camera).collect();
+    if let Some(sel) = out.keyframes.select_cameras(&cameras)? {
+        println!("{}", sel.describe());
+        let mut k = 0;
+        source.frames.retain(|_| {
+            k += 1;
+            sel.view_from_keyframe.binary_search(&(k - 1)).is_ok()
+        });
+    }
     write(what, src, &out.out, &source)
 }
 

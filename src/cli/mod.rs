@@ -14,6 +14,7 @@ mod gui;
 mod import;
 mod info;
 mod init;
+mod keyframe_args;
 mod reconstruct;
 mod render;
 mod synth;

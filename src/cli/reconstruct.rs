@@ -57,6 +57,8 @@ pub struct ReconstructArgs {
     pub topo_observe: Observe,
     #[command(flatten)]
     pub merge: MergeArgs,
+    #[command(flatten)]
+    pub keyframes: super::keyframe_args::KeyframeArgs,
     /// Hold every K-th view out of training for evaluation (0: train on all).
     #[arg(long, default_value_t = 8)]
     pub holdout: usize,
@@ -320,6 +322,7 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let merge = a.merge.params()?;
     let t0 = Instant::now();
     let mut ds = Dataset::open(&a.dataset)?;
+    let keyframes = a.keyframes.apply(&mut ds)?;
     io::create_dir_all(&a.out)?;
     let bar = crate::progress::spinner(&format!("initializing {}", ds.name));
     let init = pipeline::initialize(&mut ds, &InitParams::default(), &|_| {})?;
@@ -408,6 +411,8 @@ pub fn run(a: ReconstructArgs) -> anyhow::Result<()> {
     let losses = last.map(|s| s.losses).unwrap_or_default();
     let report = json!({
         "dataset": ds.name,
+        "keyframes": keyframes,
+        "views": ds.views.len(),
         "iterations": a.iters,
         "settings": config,
         "seconds": { "init": t_init, "train": t_train, "stage1": stage_seconds[0],

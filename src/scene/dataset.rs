@@ -239,6 +239,45 @@ impl Dataset {
         Ok(())
     }
 
+    /// The keyframes `rule` picks of the views (`scene::keyframes`), and the dataset reduced
+    /// to them: views, their ground-truth plane ids and true cameras. The observed truth stays
+    /// the whole sequence's, so scores with and without selection are against one truth.
+    pub fn select_keyframes(
+        &mut self,
+        rule: super::keyframes::KeyframeRule,
+    ) -> super::keyframes::KeyframeSelection {
+        let views: Vec<super::keyframes::KeyframeView> = self
+            .views
+            .iter()
+            .map(|v| super::keyframes::KeyframeView {
+                camera: v.camera,
+                depth: v.depth.as_deref(),
+            })
+            .collect();
+        let sel = super::keyframes::select(&views, rule);
+        fn pick<T>(v: &mut Vec<T>, kept: &[usize]) {
+            let mut n = 0;
+            v.retain(|_| {
+                n += 1;
+                kept.binary_search(&(n - 1)).is_ok()
+            });
+        }
+        let kept = &sel.view_from_keyframe;
+        pick(&mut self.views, kept);
+        if let Some(gt) = &mut self.gt {
+            if gt.plane_ids.len() == sel.views {
+                pick(&mut gt.plane_ids, kept);
+            }
+            if let Some(c) = &mut gt.cameras {
+                if c.len() == sel.views {
+                    pick(c, kept);
+                }
+            }
+        }
+        self.notes.push(sel.describe());
+        sel
+    }
+
     /// World points of every `step`-th pixel of each view's depth prior (where it has depth),
     /// through the views' cameras: what the views see, sampled.
     pub fn depth_points(&self, step: usize) -> impl Iterator<Item = glam::DVec3> + '_ {

@@ -7,6 +7,7 @@ pub mod camera;
 pub mod colmap;
 pub mod dataset;
 pub mod import;
+pub mod keyframes;
 pub mod nerfstudio;
 pub mod observed;
 pub mod pose;

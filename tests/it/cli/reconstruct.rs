@@ -54,8 +54,19 @@ fn reconstruct_writes_gaussians_checkpoint_report_and_model_that_other_commands_
         "model.glb",
         "model.obj",
         "init_full.json",
+        "scores.json",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // The synthetic room has ground truth: the model is scored against both truths.
+    let scores: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scores.json")).unwrap()).unwrap();
+    for truth in ["observed", "all"] {
+        let f = scores[truth]["topology"]["0.1"]["edge_f"].as_f64();
+        assert!(
+            f.is_some_and(|f| (0.0..=1.0).contains(&f)),
+            "{truth}: {scores}"
+        );
     }
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
@@ -285,4 +296,44 @@ fn merge_flags_set_how_duplicates_are_merged() {
     assert!(!bad.status.success());
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert!(stderr.contains("--merge-max-angle 120"), "{stderr}");
+}
+
+/// A long orbit reduced to keyframes: the report says which views were kept, training and
+/// assembly run on those, and a share outside 0-1 is refused by name.
+#[test]
+fn keyframes_reduce_a_long_sequence_and_the_report_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = support::small_spec("demo_room", 24, 64, 48);
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, serde_json::to_string(&spec).unwrap()).unwrap();
+    let out = dir.path().join("out");
+    let run = topogs(&[
+        "reconstruct",
+        spec_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--iters",
+        "3",
+        "--keyframes",
+        "8",
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("keyframes: "), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let kept = report["keyframes"]["view_from_keyframe"]
+        .as_array()
+        .unwrap();
+    assert!((2..=8).contains(&kept.len()), "{report}");
+    assert_eq!(report["keyframes"]["views"], 24);
+    assert_eq!(report["views"].as_u64().unwrap() as usize, kept.len());
+    let err = support::stderr_of_failure(&mut support::topogs([
+        "reconstruct",
+        spec_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--keyframe-overlap",
+        "1.5",
+    ]));
+    assert!(err.contains("--keyframe-overlap 1.5"), "{err}");
 }
