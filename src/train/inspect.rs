@@ -107,7 +107,7 @@ impl Trainer {
         let mut out = Vec::new();
         for v in self.eval_views.clone() {
             let img = self.render(v)?;
-            let (target, labels) = (&self.views[v].target, &self.views[v].plane_of_pixel);
+            let (target, labels) = (&self.views[v].target(), &self.views[v].plane_of_pixel);
             let planar = labels.iter().filter(|&&p| p >= 0).count();
             out.push(HeldoutPsnr {
                 view: v,

@@ -104,10 +104,26 @@ pub(super) struct Observation {
 
 pub(super) struct ViewData {
     pub camera: Camera,
-    pub target: Vec<f32>,
+    /// The photo as 8-bit RGB: a quarter of the f32 image the losses read, which is made
+    /// for one view at a time (`target_into`); hundreds of views at 640x480 were a GB of f32.
+    pub rgb: Vec<u8>,
     /// Init global plane per pixel (-1 none); resolved through plane control when used.
     pub plane_of_pixel: Vec<i32>,
     pub observations: Vec<Observation>,
+}
+
+impl ViewData {
+    /// The photo as the losses read it, RGB in 0-1, into `out` (its buffer kept).
+    pub fn target_into(&self, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend(self.rgb.iter().map(|&c| c as f32 / 255.0));
+    }
+
+    pub fn target(&self) -> Vec<f32> {
+        let mut t = Vec::new();
+        self.target_into(&mut t);
+        t
+    }
 }
 
 pub(super) struct GaussAdam {
@@ -164,6 +180,8 @@ pub struct Trainer {
     /// composed.
     pub(super) base_cameras: Vec<Camera>,
     pub(super) poses: Vec<ViewPose>,
+    /// The f32 photo of the view the step trains on, kept between steps.
+    pub(super) target: Vec<f32>,
 }
 
 fn split_views(n: usize, holdout: usize) -> (Vec<usize>, Vec<usize>) {
@@ -240,7 +258,7 @@ impl Trainer {
                     .unwrap_or_default();
                 ViewData {
                     camera: v.camera,
-                    target: v.image.as_raw().iter().map(|&c| c as f32 / 255.0).collect(),
+                    rgb: v.image.as_raw().clone(),
                     plane_of_pixel,
                     observations,
                 }
@@ -289,6 +307,7 @@ impl Trainer {
             last: StepStats::default(),
             config,
             profiling: false,
+            target: Vec::new(),
             last_intersections: 0,
             base_cameras,
             poses,
@@ -617,6 +636,8 @@ impl Trainer {
         };
         let planes = self.current_planes();
         let view = &self.views[v];
+        let mut target = std::mem::take(&mut self.target);
+        view.target_into(&mut target);
         let weights: Option<Vec<f32>> = self.config.rgb_plane_pixels_only.then(|| {
             view.plane_of_pixel
                 .iter()
@@ -625,14 +646,16 @@ impl Trainer {
         });
         let input = LossInput {
             camera: &view.camera,
-            target: &view.target,
+            target: &target,
             labels: &labels,
             planes: &planes,
             geo: self.config.geo.then(|| self.geo_params()),
             weights: weights.as_deref(),
             ssim_weight: self.config.ssim_weight,
         };
-        self.backend.pixel_losses(&input, losses, plane_grads)
+        let r = self.backend.pixel_losses(&input, losses, plane_grads);
+        self.target = target;
+        r
     }
 
     /// The topology term of each observation of view `v` whose two planes still exist and are

@@ -46,6 +46,7 @@ pub fn place(spec: &SceneSpec, world: &World) -> Vec<Camera> {
     match spec.cameras.layout.as_str() {
         "walk" => walk(spec, world, false),
         "handheld" => walk(spec, world, true),
+        "video" => video(spec, world),
         _ => orbit(spec, world),
     }
 }
@@ -195,6 +196,56 @@ fn walk(spec: &SceneSpec, world: &World, handheld: bool) -> Vec<Camera> {
         let far = world.wall_hit(p, dir).unwrap_or(1.0);
         let hit = p + dir * far;
         let target = DVec3::new(hit.x, hit.y, rng.random_range(0.2..0.9));
+        cams.push(Camera::look_at(k, eye, target, DVec3::Z));
+    }
+    cams
+}
+
+/// The `video` layout: a continuous capture, as an RGB-D camera's frames are, along the walk's
+/// path out and back, the view panning smoothly from side to side (some 50 degrees either way
+/// over 3 m of path) and up and down, so that consecutive frames overlap as a sequence's do
+/// and keyframe selection has something to choose from.
+fn video(spec: &SceneSpec, world: &World) -> Vec<Camera> {
+    let c = &spec.cameras;
+    let k = Intrinsics::from_fov(c.width, c.height, c.fov_deg);
+    let [z_lo, z_hi] = c.height_range;
+    let path = walk_path(world);
+    let length = path.length();
+    let n = c.count.max(1);
+    let mut cams = Vec::with_capacity(n);
+    let mut last_dir: Option<DVec2> = None;
+    for i in 0..n {
+        // Along the path and back: u runs 0..2 over the sequence.
+        let u = 2.0 * (i as f64 + 0.5) / n as f64;
+        let (s, ahead) = if u < 1.0 {
+            (length * u, 1.0)
+        } else {
+            (length * (2.0 - u), -1.0)
+        };
+        let travelled = length * u;
+        let phase = std::f64::consts::TAU * travelled / 3.0;
+        let yaw = 0.9 * phase.sin();
+        let z = 0.5 * (z_lo + z_hi) + 0.5 * (z_hi - z_lo) * (0.5 * phase).sin();
+        let target_z = 0.5 * world.height + 0.3 * world.height * (0.7 * phase).cos();
+        let (p, t) = path.at(s.clamp(0.0, length));
+        let eye = DVec3::new(p.x, p.y, z);
+        if !usable(world, eye) {
+            continue;
+        }
+        let want = (t * ahead).rotate(DVec2::from_angle(yaw));
+        // Near a wall or a box the view turns away, but no more than a hand would between two
+        // frames: from the last frame's heading towards the one that sees ahead.
+        let Some(mut dir) = look_direction(world, eye, want) else {
+            continue;
+        };
+        if let Some(prev) = last_dir {
+            let turn = prev.angle_to(dir).clamp(-0.25, 0.25);
+            dir = prev.rotate(DVec2::from_angle(turn));
+        }
+        last_dir = Some(dir);
+        let far = world.wall_hit(eye.truncate(), dir).unwrap_or(1.0);
+        let hit = eye.truncate() + dir * far;
+        let target = DVec3::new(hit.x, hit.y, target_z);
         cams.push(Camera::look_at(k, eye, target, DVec3::Z));
     }
     cams

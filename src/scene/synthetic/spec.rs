@@ -287,7 +287,7 @@ const BUILTIN: &[(&str, &str)] = &[
 const BENCH_DEFAULT: &[&str] = &["demo_room", "l_room", "cluttered", "mono_room"];
 
 /// The camera layouts `cameras::place` knows.
-pub const LAYOUTS: &[&str] = &["orbit", "random", "walk", "handheld"];
+pub const LAYOUTS: &[&str] = &["orbit", "random", "walk", "handheld", "video"];
 
 pub const MATERIALS: &[&str] = &[
     "plaster", "wood", "plain", "checker", "brick", "fabric", "dark", "random",

@@ -2,6 +2,7 @@
 
 mod export;
 mod ground_truth;
+mod keyframes;
 mod random_rooms;
 mod realdata;
 mod roundtrip;
