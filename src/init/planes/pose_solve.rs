@@ -5,6 +5,9 @@
 //! products per view and plane it sees) instead of with the cube of all unknowns, which at
 //! 300 views took minutes and past some 450 views was skipped.
 
+// Small dense blocks are written with their row and column indices, as the algebra is.
+#![allow(clippy::needless_range_loop)]
+
 use std::collections::BTreeMap;
 
 /// H x = g with H = [A B; B^T C]: A block diagonal over the moving views (6 unknowns
