@@ -357,6 +357,22 @@ impl TrainerLoop {
                 self.pause_report(&mut last_snapshot);
                 continue;
             }
+            // What happens between steps is the library pipeline's (stage 2's re-observation
+            // where L_topo reads the trained structure), as on the command line.
+            let structure = crate::pipeline::Structure::default();
+            let between = crate::pipeline::Training::new(t.config(), &structure)
+                .before_step(t, &self.init, &structure);
+            if let Err(e) = between {
+                running = false;
+                self.emit(TrainerEvent::Error(format!(
+                    "re-observing the structure: {e}"
+                )));
+                self.pause_report(&mut last_snapshot);
+                continue;
+            }
+            let Some(t) = &mut self.trainer else {
+                continue;
+            };
             match t.step() {
                 Ok(stats) => self.emit(TrainerEvent::Step {
                     stats,

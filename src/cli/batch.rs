@@ -34,7 +34,7 @@ use crate::io;
 ///
 /// Examples:
 ///   topogs batch rooms.txt --out runs                 (every scene, one after another)
-///   topogs batch rooms.txt --out runs --shard 1/4     (scenes 1, 5, 9, ...)
+///   topogs batch rooms.txt --out runs --shard 1/4     (scenes 1, 5, 9, ... counting from 0)
 ///   topogs batch rooms.txt --out runs -- --iters 2000 (options for every scene; a line's win)
 ///   topogs batch-report runs                          (the table of every scene, and failures)
 ///

@@ -233,12 +233,15 @@ impl Trainer {
             }
         }
         let anchored = anchored_gaussians(dataset, &anchor_init, &config.anchor);
+        // By view index, so that thousands of views are not searched once per view.
+        let init_of_view: std::collections::HashMap<usize, &crate::init::ViewInit> =
+            init.views.iter().rev().map(|x| (x.view, x)).collect();
         let views = dataset
             .views
             .iter()
             .enumerate()
             .map(|(i, v)| {
-                let vi = init.views.iter().find(|x| x.view == i);
+                let vi = init_of_view.get(&i).copied();
                 let n = (v.image.width() * v.image.height()) as usize;
                 let plane_of_pixel = match vi {
                     Some(vi) if vi.skipped.is_none() && vi.labels.len() == n => vi.plane_labels(),
