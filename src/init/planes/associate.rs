@@ -9,6 +9,7 @@
 //! still disagree are split off, and each global plane is refit on all its members' inliers.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::init::params::InitParams;
 use crate::init::planes::plane_fit::Moments;
@@ -139,33 +140,38 @@ fn candidate_pairs(
     params: &InitParams,
 ) -> Vec<(f64, usize, usize)> {
     let cos_max = params.assoc_angle_deg.to_radians().cos();
-    let mut pairs = Vec::new();
-    for i in 0..locals.len() {
-        for j in i + 1..locals.len() {
-            let (a, b) = (&locals[i], &locals[j]);
-            if a.view == b.view {
-                continue;
-            }
-            let cos = a.plane.normal.dot(b.plane.normal);
-            if cos < cos_max {
-                continue;
-            }
-            let tol = offset_tolerance(
-                params,
-                camera_distance(a, views).max(camera_distance(b, views)),
-            );
-            let offset = offset_between(&a.plane, &a.moments, &b.plane, &b.moments);
-            if offset > tol {
-                continue;
-            }
-            let overlap = overlap(a, b, views).max(overlap(b, a, views));
-            if overlap < params.assoc_min_overlap {
-                continue;
-            }
-            let angle = cos.clamp(-1.0, 1.0).acos() / params.assoc_angle_deg.to_radians();
-            pairs.push((angle + offset / tol + (1.0 - overlap), i, j));
-        }
-    }
+    // Every pair of regions of different views: the rows in parallel (with hundreds of views
+    // this is thousands of regions squared); the sort below fixes the order whatever the
+    // threads did.
+    let mut pairs: Vec<(f64, usize, usize)> = (0..locals.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            (i + 1..locals.len()).filter_map(move |j| {
+                let (a, b) = (&locals[i], &locals[j]);
+                if a.view == b.view {
+                    return None;
+                }
+                let cos = a.plane.normal.dot(b.plane.normal);
+                if cos < cos_max {
+                    return None;
+                }
+                let tol = offset_tolerance(
+                    params,
+                    camera_distance(a, views).max(camera_distance(b, views)),
+                );
+                let offset = offset_between(&a.plane, &a.moments, &b.plane, &b.moments);
+                if offset > tol {
+                    return None;
+                }
+                let overlap = overlap(a, b, views).max(overlap(b, a, views));
+                if overlap < params.assoc_min_overlap {
+                    return None;
+                }
+                let angle = cos.clamp(-1.0, 1.0).acos() / params.assoc_angle_deg.to_radians();
+                Some((angle + offset / tol + (1.0 - overlap), i, j))
+            })
+        })
+        .collect();
     pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
     pairs
 }
