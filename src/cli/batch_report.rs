@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use super::batch::Plan;
-use super::bench_seeds::mean;
+use super::bench_seeds::{mean, sd};
 use crate::batch::{SceneState, LOG_FILE, PLAN_FILE};
 use crate::eval::{report, Metrics, Truth};
 use crate::io;
@@ -88,52 +88,17 @@ fn load(dir: &Path) -> anyhow::Result<Vec<Scene>> {
     Ok(scenes)
 }
 
-/// A table's mean and standard deviation rows, each column `(width, decimals)` as the table
-/// prints it.
-fn summary_rows(s: &mut String, rows: &[Vec<f64>], format: &[(usize, usize)]) {
-    if rows.is_empty() {
+/// A table's mean and standard deviation over its rows, each printed by `row` as the
+/// table prints a row.
+fn summary_rows(s: &mut String, rows: &[Vec<f64>], row: fn(&str, &[f64]) -> String) {
+    let Some(columns) = rows.first().map(|r| r.len()) else {
         return;
-    }
+    };
     let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
-    let _ = write!(s, "{:<20}", format!("mean ({})", rows.len()));
-    for (c, &(w, d)) in format.iter().enumerate() {
-        let _ = write!(s, " {:>w$.d$}", mean(col(c)));
-    }
-    s.push('\n');
-    let _ = write!(s, "{:<20}", "sd");
-    for (c, &(w, d)) in format.iter().enumerate() {
-        let v = col(c);
-        let m = mean(v.clone());
-        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
-        let _ = write!(s, " {sd:>w$.d$}");
-    }
-    s.push('\n');
-}
-
-/// Table 1's columns as `report::table1_row` prints them: (width, decimals).
-const TABLE1_FORMAT: [(usize, usize); 8] = [
-    (7, 2),
-    (8, 2),
-    (9, 2),
-    (7, 2),
-    (7, 2),
-    (7, 3),
-    (7, 3),
-    (7, 3),
-];
-
-/// Table 1's numbers of one row, in its columns' order.
-fn table1_values(m: &Metrics) -> Vec<f64> {
-    vec![
-        m.chamfer_cm,
-        m.fscore_pct,
-        m.planar_fidelity_cm,
-        m.planar_accuracy_cm,
-        m.planar_chamfer_cm,
-        m.voi,
-        m.ri,
-        m.sc,
-    ]
+    let means: Vec<f64> = (0..columns).map(|c| mean(col(c))).collect();
+    let spreads: Vec<f64> = (0..columns).map(|c| sd(&col(c))).collect();
+    let _ = writeln!(s, "{}", row(&format!("mean ({})", rows.len()), &means));
+    let _ = writeln!(s, "{}", row("sd", &spreads));
 }
 
 /// The part of the report two runs of one batch agree on.
@@ -169,8 +134,7 @@ fn scores_text(scenes: &[Scene]) -> String {
             .iter()
             .map(|(_, m)| report::table2_values(&m[t]))
             .collect();
-        let format = vec![(8, 3); rows.first().map_or(0, |r| r.len())];
-        summary_rows(&mut s, &rows, &format);
+        summary_rows(&mut s, &rows, report::table2_row_of);
         let _ = writeln!(
             s,
             "\nTable 1, {which} (CD, Acc, Comp in cm; F-score at 5 cm in %)"
@@ -179,8 +143,11 @@ fn scores_text(scenes: &[Scene]) -> String {
         for (name, m) in &scored {
             let _ = writeln!(s, "{}", report::table1_row(name, &m[t]));
         }
-        let rows: Vec<Vec<f64>> = scored.iter().map(|(_, m)| table1_values(&m[t])).collect();
-        summary_rows(&mut s, &rows, &TABLE1_FORMAT);
+        let rows: Vec<Vec<f64>> = scored
+            .iter()
+            .map(|(_, m)| report::table1_values(&m[t]))
+            .collect();
+        summary_rows(&mut s, &rows, report::table1_row_of);
         s.push('\n');
     }
     let _ = writeln!(s, "Models (every scene done)");

@@ -6,7 +6,7 @@
 
 use std::fmt::Write;
 
-use super::bench_seeds::{mean, range, short, signed};
+use super::bench_seeds::{mean, range, sd, short, signed};
 
 /// Table 2 of every row over the rooms, for one truth.
 #[derive(Default)]
@@ -84,13 +84,12 @@ impl PopulationTable {
             let _ = write!(s, "{:<20}", "  sd, range");
             for c in 0..columns {
                 let v = column(c);
-                let m = mean(v.clone());
-                let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+                let spread = sd(&v);
                 let (lo, hi) = range(v);
                 let _ = write!(
                     s,
                     " {:>8}",
-                    format!("{} {}-{}", short(sd), short(lo), short(hi))
+                    format!("{} {}-{}", short(spread), short(lo), short(hi))
                 );
             }
             s.push('\n');

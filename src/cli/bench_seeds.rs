@@ -117,6 +117,12 @@ pub(super) fn mean(v: Vec<f64>) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
+/// The standard deviation of `v` about its mean (over all of them, not a sample's).
+pub(super) fn sd(v: &[f64]) -> f64 {
+    let m = mean(v.to_vec());
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
 pub(super) fn range(v: Vec<f64>) -> (f64, f64) {
     v.iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {

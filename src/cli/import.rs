@@ -143,11 +143,7 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     let cameras: Vec<_> = source.frames.iter().map(|f| f.camera).collect();
     if let Some(sel) = out.keyframes.select_cameras(&cameras)? {
         println!("{}", sel.describe());
-        let mut k = 0;
-        source.frames.retain(|_| {
-            k += 1;
-            sel.view_from_keyframe.binary_search(&(k - 1)).is_ok()
-        });
+        sel.retain(&mut source.frames);
     }
     write(what, src, &out.out, &source)
 }

@@ -79,9 +79,12 @@ pub fn table1_header() -> String {
 /// One row of Table 1: geometry CD (cm) and F-score (%), planar fidelity, accuracy and CD
 /// (cm), segmentation VOI, RI, SC.
 pub fn table1_row(label: &str, m: &Metrics) -> String {
-    format!(
-        "{:<20} {:>7.2} {:>8.2} {:>9.2} {:>7.2} {:>7.2} {:>7.3} {:>7.3} {:>7.3}",
-        label,
+    table1_row_of(label, &table1_values(m))
+}
+
+/// Table 1's numbers of one row, in its columns' order.
+pub fn table1_values(m: &Metrics) -> Vec<f64> {
+    vec![
         m.chamfer_cm,
         m.fscore_pct,
         m.planar_fidelity_cm,
@@ -89,8 +92,28 @@ pub fn table1_row(label: &str, m: &Metrics) -> String {
         m.planar_chamfer_cm,
         m.voi,
         m.ri,
-        m.sc
-    )
+        m.sc,
+    ]
+}
+
+/// A Table 1 row of any eight numbers in its columns' order (a mean over scenes, say).
+pub fn table1_row_of(label: &str, v: &[f64]) -> String {
+    // Width and decimals of each column, as the header spaces them.
+    const FORMAT: [(usize, usize); 8] = [
+        (7, 2),
+        (8, 2),
+        (9, 2),
+        (7, 2),
+        (7, 2),
+        (7, 3),
+        (7, 3),
+        (7, 3),
+    ];
+    let mut s = format!("{label:<20}");
+    for (x, &(w, d)) in v.iter().zip(&FORMAT) {
+        let _ = write!(s, " {x:>w$.d$}");
+    }
+    s
 }
 
 /// Header of Table 3, the ablation's plane errors.
@@ -123,8 +146,13 @@ pub fn table2_header(m: &Metrics) -> String {
 }
 
 pub fn table2_row(label: &str, m: &Metrics) -> String {
+    table2_row_of(label, &table2_values(m))
+}
+
+/// A Table 2 row of numbers in its columns' order (a mean over scenes, say).
+pub fn table2_row_of(label: &str, v: &[f64]) -> String {
     let mut s = format!("{label:<20}");
-    for f in table2_values(m) {
+    for f in v {
         let _ = write!(s, " {f:>8.3}");
     }
     s

@@ -255,22 +255,14 @@ impl Dataset {
             })
             .collect();
         let sel = super::keyframes::select(&views, rule);
-        fn pick<T>(v: &mut Vec<T>, kept: &[usize]) {
-            let mut n = 0;
-            v.retain(|_| {
-                n += 1;
-                kept.binary_search(&(n - 1)).is_ok()
-            });
-        }
-        let kept = &sel.view_from_keyframe;
-        pick(&mut self.views, kept);
+        sel.retain(&mut self.views);
         if let Some(gt) = &mut self.gt {
             if gt.plane_ids.len() == sel.views {
-                pick(&mut gt.plane_ids, kept);
+                sel.retain(&mut gt.plane_ids);
             }
             if let Some(c) = &mut gt.cameras {
                 if c.len() == sel.views {
-                    pick(c, kept);
+                    sel.retain(c);
                 }
             }
         }

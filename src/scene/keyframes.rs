@@ -42,6 +42,16 @@ pub struct KeyframeSelection {
 }
 
 impl KeyframeSelection {
+    /// Keeps the items at the kept views' indices, in order (views, their ground truth, an
+    /// import's frames).
+    pub fn retain<T>(&self, items: &mut Vec<T>) {
+        let mut n = 0;
+        items.retain(|_| {
+            n += 1;
+            self.view_from_keyframe.binary_search(&(n - 1)).is_ok()
+        });
+    }
+
     /// One line for a log: how many of how many, and at what overlap.
     pub fn describe(&self) -> String {
         format!(
