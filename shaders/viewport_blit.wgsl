@@ -1,6 +1,7 @@
 // Presents the rasterizer's forward image ([H*W][8] f32: r g b depth nx ny nz alpha) inside the
-// app's viewport rect, in one of the render modes, over a background. Reads the storage buffer
-// directly so that no texture is uploaded per frame.
+// app's viewport rect, in one of the render modes, over a background; or (mode 3) an image the
+// CPU path already shaded and sized, one packed RGBA8 word a pixel. Reads the storage buffer directly so that no texture is
+// uploaded per frame.
 
 struct Blit {
     width: u32,
@@ -43,6 +44,13 @@ fn turbo(t: f32) -> vec3<f32> {
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let x = min(u32(in.uv.x * f32(u.width)), u.width - 1u);
     let y = min(u32(in.uv.y * f32(u.height)), u.height - 1u);
+    if (u.mode == 3u) {
+        var rgb = unpack4x8unorm(bitcast<u32>(img[y * u.width + x])).rgb;
+        if (u.srgb_target == 1u) {
+            rgb = pow(rgb, vec3<f32>(2.2));
+        }
+        return vec4<f32>(rgb, 1.0);
+    }
     let base = (y * u.width + x) * 8u;
     let a = clamp(img[base + 7u], 0.0, 1.0);
     var c = vec3<f32>(img[base], img[base + 1u], img[base + 2u]);

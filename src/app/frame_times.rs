@@ -5,6 +5,8 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use super::splat_view::ImageShown;
+
 /// Frame durations of the last `window`, newest last.
 pub struct FrameTimes {
     window: Duration,
@@ -51,6 +53,13 @@ pub struct FrameLog {
     /// Time from one frame's start to the next: what a user dragging the view waits.
     intervals: Vec<Duration>,
     last_frame: Option<Instant>,
+    /// Time from one new viewport image to the next: what a user watching the splats sees.
+    image_intervals: Vec<Duration>,
+    last_image: Option<Instant>,
+    /// Render time and pixel count of each image.
+    renders: Vec<Duration>,
+    pixels: Vec<f64>,
+    reduced: usize,
     iteration: u32,
 }
 
@@ -63,6 +72,11 @@ impl FrameLog {
             ui: Vec::new(),
             intervals: Vec::new(),
             last_frame: None,
+            image_intervals: Vec::new(),
+            last_image: None,
+            renders: Vec::new(),
+            pixels: Vec::new(),
+            reduced: 0,
             iteration: 0,
         }
     }
@@ -74,10 +88,20 @@ impl FrameLog {
         &mut self,
         whole: Option<Duration>,
         ui: Option<Duration>,
+        images: &[ImageShown],
         iteration: u32,
     ) -> Option<String> {
         self.whole.extend(whole);
         self.ui.extend(ui);
+        for im in images {
+            if let Some(t) = self.last_image.replace(im.at) {
+                self.image_intervals
+                    .push(im.at.saturating_duration_since(t));
+            }
+            self.renders.push(im.took);
+            self.pixels.push(im.size.0 as f64 * im.size.1 as f64);
+            self.reduced += im.reduced as usize;
+        }
         let now = Instant::now();
         if let Some(t) = self.last_frame.replace(now) {
             self.intervals.push(now - t);
@@ -90,18 +114,30 @@ impl FrameLog {
             format!("mean {mean:.1} / p95 {p95:.1} / max {max:.1} ms")
         };
         let its = iteration.saturating_sub(self.iteration) as f64 / dt.as_secs_f64();
+        let mean_pixels = self.pixels.iter().sum::<f64>() / self.pixels.len().max(1) as f64;
         let line = format!(
-            "frames: {} in {:.1} s; frame to frame {}; whole frame (eframe CPU time, without vsync) {}; UI build {}; iteration {iteration}, {its:.2} it/s",
+            "frames: {} in {:.1} s; frame to frame {}; whole frame (eframe CPU time, without vsync) {}; UI build {}; \
+             viewport images: {}, image to image {}, render {}, {:.0} kpixels on average, {} reduced; \
+             iteration {iteration}, {its:.2} it/s",
             self.ui.len(),
             dt.as_secs_f64(),
             f(summary_ms(&self.intervals)),
             f(summary_ms(&self.whole)),
             f(summary_ms(&self.ui)),
+            self.renders.len(),
+            f(summary_ms(&self.image_intervals)),
+            f(summary_ms(&self.renders)),
+            mean_pixels / 1e3,
+            self.reduced,
         );
         self.since = Instant::now();
         self.whole.clear();
         self.ui.clear();
         self.intervals.clear();
+        self.image_intervals.clear();
+        self.renders.clear();
+        self.pixels.clear();
+        self.reduced = 0;
         self.iteration = iteration;
         Some(line)
     }

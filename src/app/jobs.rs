@@ -380,6 +380,9 @@ impl TopoApp {
                 self.view = ViewState {
                     orbit: OrbitCamera::framing_up(lo, hi, loaded.up),
                     show_timings: self.view.show_timings,
+                    max_render_pixels: self.view.max_render_pixels,
+                    render_budget: self.view.render_budget,
+                    interaction: self.view.interaction.clone(),
                     ..ViewState::default()
                 };
                 // A world that is not z-up is a capture in its first camera's frame, taken

@@ -86,6 +86,20 @@ pub struct ViewState {
     /// Where the last frame drew the splats (the viewport less its help strip), for the UI
     /// tests.
     pub viewport_rect: Option<egui::Rect>,
+    /// The most pixels a viewport render has (`viewport::MAX_RENDER_PIXELS` headless).
+    pub max_render_pixels: f32,
+    /// Time a threaded CPU render may take before its resolution drops.
+    pub render_budget: std::time::Duration,
+    /// When the user last moved the view, shared with the trainer thread, which yields to
+    /// the viewport for a while after it (`SharingPolicy::train_share`).
+    pub interaction: training::Interaction,
+}
+
+impl ViewState {
+    /// The user moved the view this frame.
+    pub fn interacted(&self) {
+        self.interaction.mark();
+    }
 }
 
 impl Default for ViewState {
@@ -105,6 +119,9 @@ impl Default for ViewState {
             dollhouse: false,
             dollhouse_cache: None,
             viewport_rect: None,
+            max_render_pixels: viewport::MAX_RENDER_PIXELS,
+            render_budget: viewport_render::DEFAULT_RENDER_BUDGET,
+            interaction: Default::default(),
         }
     }
 }
@@ -157,6 +174,11 @@ pub struct TopoApp {
     native_dialogs: bool,
     /// What the last save or export wrote, for the status bar (an error replaces it).
     notice: Option<String>,
+    /// The window clears to the panels' colour and the panels paint no fill of their own:
+    /// on a CPU adapter (lavapipe) filling the whole window costs about 50 ns a pixel, 60 ms
+    /// a frame at 1400x860, where clearing it costs a sixth of that. Off headless, where
+    /// kittest clears to transparent.
+    clear_is_panel_fill: bool,
 }
 
 /// The current planes of a document in assembly's terms: the optimizer's once it ran.
@@ -199,7 +221,10 @@ impl TopoApp {
             path_entry: None,
             native_dialogs: true,
             notice: None,
+            clear_is_panel_fill: false,
         };
+        // The viewport marks moves where the trainer thread looks for them.
+        app.view.interaction = app.training.policy.interaction.clone();
         if app.gpu.is_none() {
             app.error = Some("no wgpu device: the viewport needs the wgpu renderer".into());
         }
@@ -273,6 +298,15 @@ impl TopoApp {
     /// The backend of trainer threads started from now on (`TrainConfig::device`).
     pub fn set_training_device(&mut self, device: crate::train::Device) {
         self.training.device = device;
+    }
+
+    /// A panel's frame as the window paints it (see `clear_is_panel_fill`).
+    fn panel_frame(&self, frame: egui::Frame) -> egui::Frame {
+        if self.clear_is_panel_fill {
+            frame.fill(Color32::TRANSPARENT)
+        } else {
+            frame
+        }
     }
 
     /// UI-thread time of the recent frames.
@@ -364,8 +398,13 @@ impl TopoApp {
                 actions.push(UiAction::Open(f.path().display().to_string()));
             }
         });
-        egui::Panel::top("menu").show(ui, |ui| self.menu(ui, &mut actions));
-        egui::Panel::top("optimize").show(ui, |ui| {
+        let style = ctx.global_style();
+        let bar = self.panel_frame(egui::Frame::side_top_panel(&style));
+        let central = self.panel_frame(egui::Frame::central_panel(&style));
+        egui::Panel::top("menu")
+            .frame(bar)
+            .show(ui, |ui| self.menu(ui, &mut actions));
+        egui::Panel::top("optimize").frame(bar).show(ui, |ui| {
             optimize::toolbar(
                 ui,
                 &self.training,
@@ -374,15 +413,19 @@ impl TopoApp {
                 &mut actions,
             )
         });
-        egui::Panel::bottom("status").show(ui, |ui| self.status(ui));
+        egui::Panel::bottom("status")
+            .frame(bar)
+            .show(ui, |ui| self.status(ui));
         if self.training.has_thread() {
             egui::Panel::bottom("losses")
+                .frame(bar)
                 .default_size(150.0)
                 .resizable(true)
                 .show(ui, |ui| loss_plot::show(ui, &self.training));
         }
         if let Some(doc) = &self.doc {
             egui::Panel::right("inspector")
+                .frame(bar)
                 .default_size(430.0)
                 .resizable(true)
                 .show(ui, |ui| {
@@ -398,11 +441,11 @@ impl TopoApp {
                     ui.heading("Adjacencies");
                     adjacency_table::show(ui, doc, &mut self.view, &mut actions);
                 });
-            egui::CentralPanel::default().show(ui, |ui| {
+            egui::CentralPanel::default().frame(central).show(ui, |ui| {
                 viewport::show(ui, doc, self.scene.as_ref(), &mut self.view);
             });
         } else {
-            egui::CentralPanel::default().show(ui, |ui| {
+            egui::CentralPanel::default().frame(central).show(ui, |ui| {
                 ui.centered_and_justified(|ui| {
                     if self.loading.is_some() {
                         ui.spinner();
@@ -421,6 +464,7 @@ impl TopoApp {
         }
         if self.orbit_each_frame {
             self.view.orbit.yaw += 0.01;
+            self.view.interacted();
             ctx.request_repaint();
         }
         if self.loading.is_some()
@@ -435,6 +479,15 @@ impl TopoApp {
 }
 
 impl eframe::App for TopoApp {
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        if self.clear_is_panel_fill {
+            visuals.panel_fill.to_normalized_gamma_f32()
+        } else {
+            // eframe's own default.
+            Color32::from_rgba_unmultiplied(12, 12, 12, 180).to_normalized_gamma_f32()
+        }
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         // The window's whole previous frame (UI, tessellation, painting), where eframe knows it.
         let whole = frame
@@ -447,11 +500,20 @@ impl eframe::App for TopoApp {
         self.frame(ui);
         let it = self.training.iteration;
         let ui_time = self.frames.last();
-        if let Some(line) = self
-            .frame_log
-            .as_mut()
-            .and_then(|l| l.push(whole, ui_time, it))
-        {
+        let Some(log) = self.frame_log.as_mut() else {
+            return;
+        };
+        let images = frame
+            .wgpu_render_state()
+            .and_then(|rs| {
+                rs.renderer
+                    .write()
+                    .callback_resources
+                    .get_mut::<ViewportGpu>()
+                    .map(|v| v.take_image_log())
+            })
+            .unwrap_or_default();
+        if let Some(line) = log.push(whole, ui_time, &images, it) {
             eprintln!("{line}");
         }
     }

@@ -175,7 +175,7 @@ impl TrainingRun {
                     dataset.clone(),
                     init.clone(),
                     config,
-                    self.policy,
+                    self.policy.clone(),
                     repaint,
                     resume,
                 ));
@@ -224,7 +224,7 @@ impl TrainingRun {
         }
         *self = TrainingRun {
             iters: self.iters,
-            policy: self.policy,
+            policy: self.policy.clone(),
             ..Default::default()
         };
     }

@@ -118,20 +118,39 @@ pub struct ViewportGpu {
     layout: wgpu::BindGroupLayout,
     uniform: wgpu::Buffer,
     srgb_target: bool,
-    /// The image presented: what it shows, its size and the blit's bind group.
-    last: Option<(RenderKey, (u32, u32), wgpu::BindGroup)>,
-    /// Set for the window: renders run there, and `in_flight` is what it is rendering.
+    /// The image presented: what it shows, its size, whether it is packed RGBA8 (the CPU
+    /// path) and the blit's bind group.
+    last: Option<(RenderKey, (u32, u32), bool, wgpu::BindGroup)>,
+    /// Set for the window: renders run there, and `requested` is the newest thing asked of
+    /// it. A frame asks for its own camera even while an earlier render runs: the thread
+    /// takes the newest request as soon as it is free, so that rendering and the frame's own
+    /// drawing overlap instead of taking turns.
     thread: Option<super::viewport_render::RenderThread>,
-    in_flight: Option<RenderKey>,
+    requested: Option<RenderKey>,
     failed: Option<RenderKey>,
     pub last_error: Option<String>,
     pub frames_rendered: u64,
+    /// When each image since the last `take_image_log` was first presented, with its size
+    /// and render time (`topogs gui --frame-stats`).
+    image_log: Vec<ImageShown>,
+    /// Time a threaded CPU render may take before its resolution drops.
+    pub render_budget: std::time::Duration,
+}
+
+/// One image the viewport presented.
+#[derive(Clone, Copy, Debug)]
+pub struct ImageShown {
+    pub at: std::time::Instant,
+    pub size: (u32, u32),
+    pub reduced: bool,
+    pub took: std::time::Duration,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct RenderKey {
     generation: u64,
-    by_plane: bool,
+    mode: RenderMode,
+    depth_range: (f32, f32),
     view: [f32; 16],
     size: (u32, u32),
     fx: f32,
@@ -216,10 +235,12 @@ impl ViewportGpu {
             ctx,
             last: None,
             thread: None,
-            in_flight: None,
+            requested: None,
             failed: None,
             last_error: None,
             frames_rendered: 0,
+            image_log: Vec::new(),
+            render_budget: super::viewport_render::DEFAULT_RENDER_BUDGET,
         }
     }
 
@@ -233,18 +254,24 @@ impl ViewportGpu {
         ));
     }
 
-    fn key(scene: &SplatScene, camera: &Camera, by_plane: bool) -> RenderKey {
+    fn key(scene: &SplatScene, camera: &Camera, mode: RenderMode, depth: (f32, f32)) -> RenderKey {
         let k = camera.intrinsics;
         RenderKey {
             generation: scene.generation,
-            by_plane,
+            mode,
+            depth_range: depth,
             view: camera.world_to_camera().as_mat4().to_cols_array(),
             size: (k.width, k.height),
             fx: k.fx as f32,
         }
     }
 
-    fn show(&mut self, key: RenderKey, size: (u32, u32), image: &wgpu::Buffer) {
+    /// The images presented since the last call (and the log restarted).
+    pub fn take_image_log(&mut self) -> Vec<ImageShown> {
+        std::mem::take(&mut self.image_log)
+    }
+
+    fn show(&mut self, key: RenderKey, image: super::viewport_render::Image, shown: ImageShown) {
         let bind = self
             .ctx
             .device
@@ -258,24 +285,41 @@ impl ViewportGpu {
                     },
                     wgpu::BindGroupEntry {
                         binding: blit::IMAGE.index,
-                        resource: image.as_entire_binding(),
+                        resource: image.buffer.as_entire_binding(),
                     },
                 ],
             });
-        self.last = Some((key, size, bind));
+        self.last = Some((key, image.size, image.packed, bind));
         self.last_error = None;
         self.frames_rendered += 1;
+        // Bounded: nothing may read it in a window without --frame-stats.
+        if self.image_log.len() < 10_000 {
+            self.image_log.push(shown);
+        }
     }
 
     /// Makes the newest image of `scene` from `camera` the one presented: rendered now
     /// (headless), or asked of the render thread, presenting the last finished one meanwhile.
-    fn render(&mut self, scene: &Arc<SplatScene>, camera: &Camera, by_plane: bool) {
-        let key = Self::key(scene, camera, by_plane);
+    fn render(
+        &mut self,
+        scene: &Arc<SplatScene>,
+        camera: &Camera,
+        mode: RenderMode,
+        depth_range: (f32, f32),
+    ) {
+        let key = Self::key(scene, camera, mode, depth_range);
         if self.thread.is_some() {
             if let Some(done) = self.thread.as_ref().and_then(|t| t.take()) {
-                self.in_flight = None;
                 match done.image {
-                    Ok((image, size)) => self.show(done.key, size, &image),
+                    Ok(image) => {
+                        let shown = ImageShown {
+                            at: std::time::Instant::now(),
+                            size: image.rendered,
+                            reduced: done.reduced,
+                            took: done.took,
+                        };
+                        self.show(done.key, image, shown)
+                    }
                     Err(e) => {
                         self.last_error = Some(e);
                         self.failed = Some(done.key);
@@ -283,30 +327,43 @@ impl ViewportGpu {
                 }
             }
             // A render that failed is not asked for again until something changes.
-            let shown =
-                self.last.as_ref().is_some_and(|(k, _, _)| *k == key) || self.failed == Some(key);
-            if let (false, None, Some(t)) = (shown, self.in_flight, &self.thread) {
+            let shown = self.last.as_ref().is_some_and(|l| l.0 == key) || self.failed == Some(key);
+            let asked = self.requested == Some(key);
+            if let (false, false, Some(t)) = (shown, asked, &self.thread) {
                 t.request(super::viewport_render::Request {
                     key,
                     scene: scene.clone(),
                     camera: *camera,
-                    by_plane,
+                    mode,
+                    depth_range,
+                    budget: self.render_budget,
                 });
-                self.in_flight = Some(key);
+                self.requested = Some(key);
             }
             return;
         }
-        if self.last.as_ref().is_some_and(|(k, _, _)| *k == key) {
+        if self.last.as_ref().is_some_and(|l| l.0 == key) {
             return;
         }
+        let started = std::time::Instant::now();
         match super::viewport_render::upload_and_render(
             &self.ctx,
             &mut self.raster,
             scene,
             camera,
-            by_plane,
+            mode,
+            depth_range,
+            None,
         ) {
-            Ok(out) => self.show(key, (out.width, out.height), &out.image),
+            Ok(image) => {
+                let shown = ImageShown {
+                    at: std::time::Instant::now(),
+                    size: image.size,
+                    reduced: false,
+                    took: started.elapsed(),
+                };
+                self.show(key, image, shown)
+            }
             Err(e) => self.last_error = Some(e),
         }
     }
@@ -320,6 +377,7 @@ pub struct SplatCallback {
     pub camera: Camera,
     pub mode: RenderMode,
     pub depth_range: (f32, f32),
+    pub render_budget: std::time::Duration,
 }
 
 impl egui_wgpu::CallbackTrait for SplatCallback {
@@ -334,12 +392,14 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
         let Some(gpu) = resources.get_mut::<ViewportGpu>() else {
             return Vec::new();
         };
-        gpu.render(&self.scene, &self.camera, self.mode == RenderMode::PlaneId);
+        gpu.render_budget = self.render_budget;
+        gpu.render(&self.scene, &self.camera, self.mode, self.depth_range);
         // The presented image may be an earlier, differently sized one (threaded renders).
-        let Some((_, (width, height), _)) = gpu.last else {
+        let Some((_, (width, height), packed, _)) = gpu.last else {
             return Vec::new();
         };
         let mode = match self.mode {
+            _ if packed => 3,
             RenderMode::Colour | RenderMode::PlaneId => 0,
             RenderMode::Depth => 1,
             RenderMode::Normal => 2,
@@ -367,7 +427,7 @@ impl egui_wgpu::CallbackTrait for SplatCallback {
         let Some(gpu) = resources.get::<ViewportGpu>() else {
             return;
         };
-        let Some((_, _, bind)) = &gpu.last else {
+        let Some((_, _, _, bind)) = &gpu.last else {
             return;
         };
         render_pass.set_pipeline(&gpu.pipeline);

@@ -86,12 +86,84 @@ pub enum TrainerEvent {
 /// Gaussians never dominates training, and the viewport still moves. With `time_slice`, the
 /// rasterizer's tile passes run in chunks of about that much GPU time
 /// (`Trainer::set_time_slice`), so that a frame waits behind one chunk on the shared queue,
-/// not behind a whole pass.
-#[derive(Clone, Copy, Debug)]
+/// not behind a whole pass. While the user moves the view, training takes the share of the
+/// time that `interaction` says (see `Interaction`).
+#[derive(Clone, Debug)]
 pub struct SharingPolicy {
     pub every_iters: u32,
     pub min_interval: Duration,
     pub time_slice: Option<Duration>,
+    pub interaction: Interaction,
+}
+
+/// What the UI and the trainer thread share about the user's interaction: when the view
+/// last moved, and the share of the time training takes while it moves (1: all of it).
+/// After each step that took `d` within `RECENT` of a move, the trainer sleeps
+/// `d (1 - share) / share`, so that the viewport's renders find the cores free.
+#[derive(Clone, Debug)]
+pub struct Interaction(Arc<InteractionState>);
+
+#[derive(Debug)]
+struct InteractionState {
+    epoch: Instant,
+    /// Milliseconds after `epoch` of the last move, plus one (0: never).
+    last_move_ms: AtomicU64,
+    share_bits: std::sync::atomic::AtomicU32,
+}
+
+/// The default share of training while the user moves the view.
+pub const DEFAULT_TRAIN_SHARE: f32 = 0.8;
+
+impl Default for Interaction {
+    fn default() -> Self {
+        Interaction(Arc::new(InteractionState {
+            epoch: Instant::now(),
+            last_move_ms: AtomicU64::new(0),
+            share_bits: DEFAULT_TRAIN_SHARE.to_bits().into(),
+        }))
+    }
+}
+
+impl Interaction {
+    /// How long after a move training still yields.
+    pub const RECENT: Duration = Duration::from_millis(400);
+
+    pub fn mark(&self) {
+        let ms = self.0.epoch.elapsed().as_millis() as u64 + 1;
+        self.0.last_move_ms.store(ms, Ordering::Relaxed);
+    }
+
+    pub fn share(&self) -> f32 {
+        f32::from_bits(self.0.share_bits.load(Ordering::Relaxed))
+    }
+
+    /// Sets the share, clamped to [0.1, 1].
+    pub fn set_share(&self, share: f32) {
+        let s = if share.is_finite() { share } else { 1.0 };
+        self.0
+            .share_bits
+            .store(s.clamp(0.1, 1.0).to_bits(), Ordering::Relaxed);
+    }
+
+    fn moving(&self) -> bool {
+        match self.0.last_move_ms.load(Ordering::Relaxed) {
+            0 => false,
+            ms => {
+                let since = self.0.epoch.elapsed().as_millis() as u64 + 1 - ms;
+                since < Self::RECENT.as_millis() as u64
+            }
+        }
+    }
+
+    /// How long the trainer waits after a step that took `step`.
+    pub fn pause_after(&self, step: Duration) -> Duration {
+        let share = self.share();
+        if share >= 1.0 || !self.moving() {
+            return Duration::ZERO;
+        }
+        step.mul_f32((1.0 - share) / share)
+            .min(Duration::from_millis(200))
+    }
 }
 
 /// The default GPU time slice: a frame that waits behind one chunk still stays well under
@@ -104,6 +176,7 @@ impl Default for SharingPolicy {
             every_iters: 5,
             min_interval: Duration::from_millis(200),
             time_slice: Some(DEFAULT_TIME_SLICE),
+            interaction: Interaction::default(),
         }
     }
 }
@@ -373,11 +446,18 @@ impl TrainerLoop {
             let Some(t) = &mut self.trainer else {
                 continue;
             };
+            let started = Instant::now();
             match t.step() {
-                Ok(stats) => self.emit(TrainerEvent::Step {
-                    stats,
-                    finished_at: Instant::now(),
-                }),
+                Ok(stats) => {
+                    self.emit(TrainerEvent::Step {
+                        stats,
+                        finished_at: Instant::now(),
+                    });
+                    let pause = self.policy.interaction.pause_after(started.elapsed());
+                    if !pause.is_zero() {
+                        std::thread::sleep(pause);
+                    }
+                }
                 Err(e) => {
                     running = false;
                     self.emit(TrainerEvent::Error(format!("training step failed: {e}")));

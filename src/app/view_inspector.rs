@@ -28,7 +28,9 @@ pub struct InspectorTextures {
     /// Whether the regions are the re-observed structure's.
     pub trained: bool,
     pub image: TextureHandle,
-    pub regions: TextureHandle,
+    /// The image with the regions blended over it: one textured rectangle instead of two,
+    /// which on a CPU adapter is a few milliseconds a frame.
+    pub with_regions: TextureHandle,
     /// The graph's edges as the last frame drew them (adjacency id, ends in screen points):
     /// where a pointer finds an edge, for the UI tests that hover and click one.
     pub edges: Vec<(usize, Pos2, Pos2)>,
@@ -39,12 +41,18 @@ fn textures(ctx: &egui::Context, doc: &Document, view: usize, trained: bool) -> 
     let (w, h) = (v.image.width() as usize, v.image.height() as usize);
     let image = ColorImage::from_rgb([w, h], v.image.as_raw());
     let vi = &doc.structure(trained).views[view];
-    let mut regions = ColorImage::new([w, h], vec![Color32::TRANSPARENT; w * h]);
+    let mut with_regions = image.clone();
     for (i, &r) in vi.labels.iter().enumerate() {
         if r >= 0 {
-            if let Some(p) = vi.regions[r as usize].plane {
+            if let (Some(p), Some(px)) =
+                (vi.regions[r as usize].plane, with_regions.pixels.get_mut(i))
+            {
+                // The overlay egui drew before: the plane's colour at alpha 110/255, over.
                 let c = plane_colour(p);
-                regions.pixels[i] = Color32::from_rgba_unmultiplied(c.r(), c.g(), c.b(), 110);
+                let mix = |over: u8, under: u8| {
+                    ((over as u32 * 110 + under as u32 * 145 + 127) / 255) as u8
+                };
+                *px = Color32::from_rgb(mix(c.r(), px.r()), mix(c.g(), px.g()), mix(c.b(), px.b()));
             }
         }
     }
@@ -52,7 +60,11 @@ fn textures(ctx: &egui::Context, doc: &Document, view: usize, trained: bool) -> 
         view,
         trained,
         image: ctx.load_texture(format!("view-{view}"), image, TextureOptions::NEAREST),
-        regions: ctx.load_texture(format!("regions-{view}"), regions, TextureOptions::NEAREST),
+        with_regions: ctx.load_texture(
+            format!("regions-{view}"),
+            with_regions,
+            TextureOptions::NEAREST,
+        ),
         edges: Vec::new(),
     }
 }
@@ -196,10 +208,12 @@ pub fn show(ui: &mut egui::Ui, doc: &Document, view: &mut ViewState, actions: &m
     let (response, painter) = ui.allocate_painter(egui::vec2(w * scale, h * scale), Sense::click());
     let rect = response.rect;
     let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-    painter.image(tex.image.id(), rect, uv, Color32::WHITE);
-    if view.show_regions {
-        painter.image(tex.regions.id(), rect, uv, Color32::WHITE);
-    }
+    let shown = if view.show_regions {
+        &tex.with_regions
+    } else {
+        &tex.image
+    };
+    painter.image(shown.id(), rect, uv, Color32::WHITE);
     let to_screen = |p: DVec2| rect.min + egui::vec2(p.x as f32 * scale, p.y as f32 * scale);
     let centroid = |r: usize| to_screen(DVec2::from(vi.regions[r].centroid));
     // Graph edges first, nodes on top.

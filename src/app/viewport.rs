@@ -15,8 +15,12 @@ pub use super::orbit::{world_up, OrbitCamera};
 use super::splat_view::{SplatCallback, SplatScene};
 use super::ViewState;
 
-/// Renders are capped at this many pixels so lavapipe keeps up; the blit scales to the rect.
-const MAX_RENDER_PIXELS: f32 = 480.0 * 360.0;
+/// Renders are capped at this many pixels (`ViewState::max_render_pixels`) unless the app
+/// sets another cap; the blit scales to the rect. The window's threaded CPU path renders up
+/// to `WINDOW_RENDER_PIXELS` and drops below it by itself while the view moves
+/// (`viewport_render`); headless renders stay small for the tests' sake.
+pub const MAX_RENDER_PIXELS: f32 = 480.0 * 360.0;
+pub const WINDOW_RENDER_PIXELS: f32 = 1280.0 * 800.0;
 
 /// Which overlays the toolbar has switched on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -36,12 +40,12 @@ impl Default for Overlays {
     }
 }
 
-pub fn render_size(rect: Rect, pixels_per_point: f32) -> (u32, u32) {
+pub fn render_size(rect: Rect, pixels_per_point: f32, max_pixels: f32) -> (u32, u32) {
     let (w, h) = (
         rect.width() * pixels_per_point,
         rect.height() * pixels_per_point,
     );
-    let s = (MAX_RENDER_PIXELS / (w * h).max(1.0)).sqrt().min(1.0);
+    let s = (max_pixels / (w * h).max(1.0)).sqrt().min(1.0);
     (
         ((w * s).round() as u32).max(16),
         ((h * s).round() as u32).max(16),
@@ -60,12 +64,18 @@ pub fn show(
     let strip = Rect::from_min_max(egui::pos2(full.min.x, rect.max.y), full.max);
     view.viewport_rect = Some(rect);
     let response = ui.allocate_rect(rect, Sense::click_and_drag());
-    view.orbit.handle_input(&response, ui);
+    if view.orbit.handle_input(&response, ui) {
+        view.interacted();
+    }
     let ppp = ui.ctx().pixels_per_point();
-    let (w, h) = render_size(rect, ppp);
+    let (w, h) = render_size(rect, ppp, view.max_render_pixels);
     let camera = view.orbit.camera(w, h);
     let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 0.0, Color32::from_rgb(18, 19, 23));
+    if scene.is_none() {
+        // With a scene the blit paints every pixel of the rect (over its own background):
+        // a fill under it would be shaded for nothing, which on a CPU adapter costs a frame.
+        painter.rect_filled(rect, 0.0, Color32::from_rgb(18, 19, 23));
+    }
     if let Some(scene) = scene {
         let scene = if view.dollhouse {
             let hidden = super::dollhouse::hidden_planes(doc, camera.center());
@@ -80,6 +90,7 @@ pub fn show(
             camera,
             mode: view.mode,
             depth_range: (0.2, far.max(1.0)),
+            render_budget: view.render_budget,
         };
         painter.add(egui_wgpu::Callback::new_paint_callback(rect, cb));
     }

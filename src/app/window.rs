@@ -43,7 +43,7 @@ pub fn render_viewport_on_thread(cc: &eframe::CreationContext<'_>) {
 }
 
 /// What the window starts with.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct WindowOptions {
     /// Start optimizing as soon as the dataset is open.
     pub train: bool,
@@ -58,6 +58,25 @@ pub struct WindowOptions {
     pub time_slice: Option<std::time::Duration>,
     /// Where the trainer runs (`topogs gui --device`).
     pub device: crate::train::Device,
+    /// Share of the time training takes while the view moves (`Interaction`).
+    pub train_share: f32,
+    /// Time a viewport render may take before its resolution drops.
+    pub render_budget: std::time::Duration,
+}
+
+impl Default for WindowOptions {
+    fn default() -> Self {
+        WindowOptions {
+            train: false,
+            iters: None,
+            frame_stats: false,
+            orbit: false,
+            time_slice: None,
+            device: Default::default(),
+            train_share: super::training::DEFAULT_TRAIN_SHARE,
+            render_budget: super::viewport_render::DEFAULT_RENDER_BUDGET,
+        }
+    }
 }
 
 /// Opens the window on `source` (a dataset folder, a scene spec, a project or `demo`).
@@ -76,7 +95,12 @@ pub fn run_window(source: String, opts: WindowOptions) -> Result<(), String> {
     eframe::run_native(
         "TopoGS Studio",
         options,
-        Box::new(move |cc| Ok(Box::new(build_app(cc, &source, &opts)))),
+        Box::new(move |cc| {
+            let mut app = build_app(cc, &source, &opts);
+            app.clear_is_panel_fill = true;
+            app.view.max_render_pixels = super::viewport::WINDOW_RENDER_PIXELS;
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| e.to_string())
 }
@@ -99,6 +123,8 @@ pub fn build_app(cc: &eframe::CreationContext<'_>, source: &str, opts: &WindowOp
         app.set_time_slice((!t.is_zero()).then_some(t));
     }
     app.set_training_device(opts.device);
+    app.training.policy.interaction.set_share(opts.train_share);
+    app.view.render_budget = opts.render_budget;
     if opts.frame_stats {
         app.frame_log = Some(super::frame_times::FrameLog::new(
             std::time::Duration::from_secs(5),

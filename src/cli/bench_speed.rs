@@ -297,6 +297,26 @@ fn viewport_frame(
         cpu.forward(&g, &cam, &opts)?;
         Ok(())
     })?;
+    // What the app's viewport renders on the CPU: the colour channel only, at full size and
+    // at the quarter scale it drops to while the view moves under load.
+    let quarter = Camera::new(
+        Intrinsics {
+            width: k.width / 4,
+            height: k.height / 4,
+            fx: k.fx / 4.0,
+            fy: k.fy / 4.0,
+            cx: k.cx / 4.0,
+            cy: k.cy / 4.0,
+        },
+        cam0.world_to_camera(),
+    );
+    let mut display_ms = [0.0; 2];
+    for (ms, c) in display_ms.iter_mut().zip([&cam, &quarter]) {
+        *ms = best(&mut || {
+            cpu.forward_display(&g, c, &opts, crate::splat::DisplayChannel::Colour)?;
+            Ok(())
+        })?;
+    }
     let gpu_ms = match ctx {
         Some(ctx) => {
             let buffers = GaussianBuffers::upload(ctx, &g);
@@ -312,10 +332,15 @@ fn viewport_frame(
     };
     lines.push(format!(
         "  {scene}: a viewport frame of {} Gaussians at {}x{} (forward only, best of 5): \
-         {cpu_ms:.1} ms on the CPU rasterizer, {gpu_ms}",
+         {cpu_ms:.1} ms on the CPU rasterizer, {gpu_ms}; the viewport's display render (colour \
+         only) {:.1} ms, at {}x{} {:.1} ms",
         g.len(),
         k.width,
-        k.height
+        k.height,
+        display_ms[0],
+        quarter.intrinsics.width,
+        quarter.intrinsics.height,
+        display_ms[1],
     ));
     Ok(())
 }

@@ -37,6 +37,14 @@ pub struct GuiArgs {
     /// behind a whole pass on the shared device (0: whole passes, fastest training).
     #[arg(long, value_name = "MS", default_value_t = 25)]
     pub gpu_slice_ms: u64,
+    /// Share of the time training takes while the view moves (0.1-1; 1: it never yields to
+    /// the viewport). Also in the Optimize panel's settings.
+    #[arg(long, value_name = "SHARE", default_value_t = crate::app::training::DEFAULT_TRAIN_SHARE)]
+    pub train_share: f32,
+    /// Time a viewport render may take, in ms, before its resolution drops while the view
+    /// moves or training runs (the CPU rasterizer; the image sharpens once the view settles).
+    #[arg(long, value_name = "MS", default_value_t = 22)]
+    pub render_budget_ms: u64,
     /// Where the optimization runs: `auto` (the native CPU rasterizer where the only adapter
     /// is a CPU one such as lavapipe, else the GPU), `cpu` or `gpu`. The viewport always
     /// draws with wgpu.
@@ -67,6 +75,8 @@ impl GuiArgs {
             frame_stats: self.frame_stats,
             orbit: self.orbit,
             time_slice: Some(std::time::Duration::from_millis(self.gpu_slice_ms)),
+            train_share: self.train_share,
+            render_budget: std::time::Duration::from_millis(self.render_budget_ms),
             device: self.device.into(),
         };
         (self.path.clone().unwrap_or_else(|| "demo".into()), opts)

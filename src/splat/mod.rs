@@ -76,6 +76,16 @@ pub enum DepthMode {
     Plane,
 }
 
+/// What a display render composites besides alpha (`CpuRasterizer::forward_display`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum DisplayChannel {
+    #[default]
+    Colour,
+    /// Expected depth, in all three components.
+    Depth,
+    Normal,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
     /// Active SH degree (at most the stored one): training raises it over time.

@@ -14,6 +14,7 @@ use super::project::{
 };
 use crate::gpu::TILE_SIZE;
 use crate::model::geometry::pixel_centre_f32;
+use crate::splat::DisplayChannel;
 
 /// A splat as a tile's pixel loops read it.
 #[derive(Clone, Copy, Debug, Default)]
@@ -221,6 +222,68 @@ pub(super) fn forward_tile(
             first,
             count: contribs.len() as u32 - first,
         };
+    }
+}
+
+/// Composites one channel of tile `(tx, ty)` for display: the same rules as `forward_tile`,
+/// but only the channel shown and alpha, and nothing kept for a backward. `image` is the
+/// band's rows, `[W]` pixels a row of (channel, alpha); depth is the expected depth.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn display_tile(
+    view: &View,
+    splats: &[TileSplat],
+    tx: u32,
+    ty: u32,
+    band_y0: u32,
+    channel: DisplayChannel,
+    image: &mut [[f32; 4]],
+    rows: &mut RowSpans,
+) {
+    let w = view.width as usize;
+    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
+    let x1 = (x0 + TILE_SIZE).min(view.width);
+    let y1 = (y0 + TILE_SIZE).min(view.height);
+    rows.build(splats, x0, y0, y1, x1 - x0);
+    for (px, py) in tile_pixels(view, tx, ty) {
+        let pixel = pixel_centre_f32(px, py);
+        let lx = (px - x0) as u16;
+        let mut t = 1.0f32;
+        let mut acc = Vec3::ZERO;
+        for span in rows.row((py - y0) as usize) {
+            if lx < span.x0 || lx > span.x1 {
+                continue;
+            }
+            let s = &splats[span.j as usize];
+            let (sigma, _) = s.sigma(pixel);
+            if sigma > s.sigma_cut {
+                continue;
+            }
+            let alpha = ALPHA_MAX.min(s.opacity * (-sigma).exp());
+            if sigma < 0.0 || alpha < ALPHA_MIN {
+                continue;
+            }
+            let next_t = t * (1.0 - alpha);
+            if next_t <= T_MIN {
+                break;
+            }
+            let wgt = alpha * t;
+            acc += wgt
+                * match channel {
+                    DisplayChannel::Colour => s.color,
+                    DisplayChannel::Normal => s.normal,
+                    DisplayChannel::Depth => {
+                        let ratio =
+                            plane_depth_ratio(view, s.plane_num, s.n_cam, pixel_ray(view, pixel));
+                        Vec3::splat(s.depth * ratio)
+                    }
+                };
+            t = next_t;
+        }
+        let a = 1.0 - t;
+        if channel == DisplayChannel::Depth {
+            acc /= a.max(1e-10);
+        }
+        image[(py - band_y0) as usize * w + px as usize] = [acc.x, acc.y, acc.z, a];
     }
 }
 

@@ -36,12 +36,15 @@ use std::cell::RefCell;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use self::composite::{backward_tile, forward_tile, Contrib, PixelState, RowSpans, TileSplat};
+use self::composite::{
+    backward_tile, display_tile, forward_tile, Contrib, PixelState, RowSpans, TileSplat,
+};
 use self::project::{
     project, project_backward, Grad2d, ParamGrads, Params, Splat, View, ALPHA_MAX,
 };
 use super::{
-    CameraGrad, HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions, IMAGE_CHANNELS,
+    CameraGrad, DisplayChannel, HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions,
+    IMAGE_CHANNELS,
 };
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
@@ -93,6 +96,8 @@ pub struct CpuRasterizer {
     /// The backward's gradient per intersection (the `isect` layout).
     isect_grads: Vec<Grad2d>,
     image: Vec<f32>,
+    /// The last display render's (channel, alpha) per pixel.
+    display: Vec<[f32; 4]>,
     state: Vec<PixelState>,
     /// A contiguous copy of the tile being composited and its row spans, one per band of
     /// tile rows.
@@ -139,15 +144,7 @@ impl CpuRasterizer {
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<CpuOutput<'_>, RasterError> {
-        super::rasterizer::check_camera(camera)?;
-        if g.sh.len() != g.len() * 3 * g.coeffs() {
-            return Err(RasterError::Camera(format!(
-                "{} SH values for {} Gaussians of degree {}",
-                g.sh.len(),
-                g.len(),
-                g.sh_degree
-            )));
-        }
+        self.check(g, camera)?;
         let view = View::new(camera, opts, g.sh_degree);
         self.view = Some(view);
         self.count = g.len();
@@ -160,6 +157,57 @@ impl CpuRasterizer {
             image: &self.image,
             num_intersections: self.isect.len() as u32,
         })
+    }
+
+    /// One channel of `g` seen from `camera`, and alpha, `[H*W]` row-major, for display:
+    /// what the viewport shows, without the other channels or what a backward would need
+    /// (a backward after it is refused until the next `forward`).
+    pub fn forward_display(
+        &mut self,
+        g: &HostGaussians,
+        camera: &Camera,
+        opts: &RenderOptions,
+        channel: DisplayChannel,
+    ) -> Result<&[[f32; 4]], RasterError> {
+        self.check(g, camera)?;
+        let view = View::new(camera, opts, g.sh_degree);
+        self.view = None;
+        self.count = g.len();
+        self.project_all(g, &view);
+        self.sort_and_bin(&view);
+        let (w, h) = (view.width as usize, view.height as usize);
+        let mut image = std::mem::take(&mut self.display);
+        let mut scratch = std::mem::take(&mut self.band_scratch);
+        image.resize(w * h, [0.0; 4]);
+        scratch.resize_with(view.tiles_y as usize, Default::default);
+        let this = &*self;
+        image
+            .par_chunks_mut(w * TILE_SIZE as usize)
+            .zip(scratch.par_iter_mut())
+            .enumerate()
+            .for_each(|(ty, (img, (tile, rows)))| {
+                let ty = ty as u32;
+                for tx in 0..view.tiles_x {
+                    this.gather((ty * view.tiles_x + tx) as usize, tile);
+                    display_tile(&view, tile, tx, ty, ty * TILE_SIZE, channel, img, rows);
+                }
+            });
+        self.display = image;
+        self.band_scratch = scratch;
+        Ok(&self.display)
+    }
+
+    fn check(&self, g: &HostGaussians, camera: &Camera) -> Result<(), RasterError> {
+        super::rasterizer::check_camera(camera)?;
+        if g.sh.len() != g.len() * 3 * g.coeffs() {
+            return Err(RasterError::Camera(format!(
+                "{} SH values for {} Gaussians of degree {}",
+                g.sh.len(),
+                g.len(),
+                g.sh_degree
+            )));
+        }
+        Ok(())
     }
 
     /// (pixel, Gaussian) pairs the last forward walked: each pixel's run up to its last

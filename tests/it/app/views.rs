@@ -146,7 +146,7 @@ fn the_dollhouse_opens_the_room_from_the_default_camera() {
         let ppp = h.ctx.pixels_per_point();
         let v = h.state_mut().view_state();
         let rect = v.viewport_rect.unwrap();
-        let (w, hh) = viewport::render_size(rect, ppp);
+        let (w, hh) = viewport::render_size(rect, ppp, viewport::MAX_RENDER_PIXELS);
         let (q, _) = v
             .orbit
             .camera(w, hh)

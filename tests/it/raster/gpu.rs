@@ -412,3 +412,56 @@ fn plane_depth_follows_a_slanted_surface_that_centre_depth_misses() {
         "mean depth error: centre {centre:.5} m, plane {plane:.5} m"
     );
 }
+
+/// The viewport's display render composites each channel exactly as the full forward does
+/// (same rules, same order), and a backward after it is refused rather than reading stale
+/// per-pixel state.
+#[test]
+fn cpu_display_render_matches_the_full_forward_channel_by_channel() {
+    use topogs::splat::{DepthMode, DisplayChannel};
+    let (g, cam) = random_scene(2500, 121, 89, 3, 11);
+    let opts = RenderOptions {
+        depth: DepthMode::Plane,
+        ..Default::default()
+    };
+    let mut r = CpuRasterizer::new();
+    let full = r.forward(&g, &cam, &opts).unwrap().image.to_vec();
+    for (channel, first) in [
+        (DisplayChannel::Colour, 0),
+        (DisplayChannel::Depth, 3),
+        (DisplayChannel::Normal, 4),
+    ] {
+        let shown = r
+            .forward_display(&g, &cam, &opts, channel)
+            .unwrap()
+            .to_vec();
+        assert_eq!(shown.len(), 121 * 89);
+        let mut covered = 0;
+        for (i, px) in shown.iter().enumerate() {
+            let f = &full[8 * i..8 * i + 8];
+            assert_eq!(px[3].to_bits(), f[7].to_bits(), "alpha of pixel {i}");
+            let want: [f32; 3] = if channel == DisplayChannel::Depth {
+                [f[3]; 3]
+            } else {
+                [f[first], f[first + 1], f[first + 2]]
+            };
+            for c in 0..3 {
+                assert!(
+                    (px[c] - want[c]).abs() <= 1e-5 * want[c].abs().max(1.0),
+                    "{channel:?} pixel {i} component {c}: {} against {}",
+                    px[c],
+                    want[c]
+                );
+            }
+            covered += (f[7] > 0.5) as usize;
+        }
+        assert!(
+            covered > 1000,
+            "the scene covers the image ({covered} pixels)"
+        );
+    }
+    let upstream = vec![0.0f32; 8 * 121 * 89];
+    assert!(r
+        .backward(&g, &upstream, &mut HostGrads::default())
+        .is_err());
+}
