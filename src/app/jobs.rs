@@ -159,7 +159,14 @@ impl TopoApp {
     /// arrives), else from initialization's.
     pub(super) fn assemble(&mut self) {
         let trained = self.doc.as_ref().is_some_and(|d| d.trained.is_some());
-        if trained && self.training.has_thread() {
+        if self.training.structure.observe == crate::observe::Observe::Init {
+            // The Optimize settings ask for initialization's structure with the current
+            // planes, as `reconstruct --observe init` assembles.
+            if let Some(d) = &mut self.doc {
+                d.observed = None;
+            }
+            self.start_assembly();
+        } else if trained && self.training.has_thread() {
             if !self.assembly_waits {
                 self.assembly_waits = true;
                 let keep = self.doc.as_ref().map(accepted_pairs).unwrap_or_default();
@@ -382,6 +389,7 @@ impl TopoApp {
                     show_timings: self.view.show_timings,
                     max_render_pixels: self.view.max_render_pixels,
                     render_budget: self.view.render_budget,
+                    optimize_settings: self.view.optimize_settings,
                     interaction: self.view.interaction.clone(),
                     ..ViewState::default()
                 };

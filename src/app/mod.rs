@@ -17,6 +17,7 @@ mod lines3d;
 pub mod loss_plot;
 mod menu;
 pub mod optimize;
+pub mod optimize_settings;
 pub mod orbit;
 pub mod path_entry;
 pub mod screenshot;
@@ -61,6 +62,10 @@ pub enum UiAction {
     Optimize(OptimizeAction),
     /// Put the orbit's pivot at the middle of what the views see and frame it.
     FitView,
+    /// Open or close the Optimize settings window.
+    ShowOptimizeSettings(bool),
+    /// The time a viewport render may take before its resolution drops.
+    SetRenderBudget(std::time::Duration),
 }
 
 /// The state of the view, not of the document: selection, camera, panels.
@@ -90,6 +95,8 @@ pub struct ViewState {
     pub max_render_pixels: f32,
     /// Time a threaded CPU render may take before its resolution drops.
     pub render_budget: std::time::Duration,
+    /// The Optimize settings window is open.
+    pub optimize_settings: bool,
     /// When the user last moved the view, shared with the trainer thread, which yields to
     /// the viewport for a while after it (`SharingPolicy::train_share`).
     pub interaction: training::Interaction,
@@ -121,6 +128,7 @@ impl Default for ViewState {
             viewport_rect: None,
             max_render_pixels: viewport::MAX_RENDER_PIXELS,
             render_budget: viewport_render::DEFAULT_RENDER_BUDGET,
+            optimize_settings: false,
             interaction: Default::default(),
         }
     }
@@ -356,6 +364,13 @@ impl TopoApp {
             UiAction::ExportModel(dir) => self.export_model(dir),
             UiAction::Optimize(a) => self.apply_optimize(a),
             UiAction::ExportPly(path) => self.export_ply(path),
+            UiAction::ShowOptimizeSettings(on) => self.view.optimize_settings = on,
+            UiAction::SetRenderBudget(d) => {
+                self.view.render_budget = d.clamp(
+                    std::time::Duration::from_millis(1),
+                    std::time::Duration::from_secs(1),
+                )
+            }
         }
     }
 
@@ -409,7 +424,7 @@ impl TopoApp {
                 ui,
                 &self.training,
                 self.doc.is_some(),
-                self.view.show_timings,
+                &self.view,
                 &mut actions,
             )
         });
@@ -459,6 +474,7 @@ impl TopoApp {
             });
         }
         path_entry::show(&ctx, &mut self.path_entry, &mut actions);
+        optimize_settings::show(&ctx, &self.training, &self.view, &mut actions);
         for a in actions {
             self.apply(a);
         }

@@ -28,6 +28,12 @@ pub enum OptimizeAction {
     /// Back to iteration 0: the document's own planes and Gaussians, the trainer rebuilt.
     Reset,
     SetIterations(u32),
+    /// Learn per-view pose corrections in training (`TrainConfig::pose_refine`; CPU backend).
+    SetPoseRefine(bool),
+    /// What L_topo and Assemble read and how duplicates merge (`pipeline::Structure`).
+    SetStructure(Box<crate::pipeline::Structure>),
+    /// Share of the time training takes while the view moves (`training::Interaction`).
+    SetTrainShare(f32),
 }
 
 /// Where a run is, as the toolbar shows it. One value instead of flags, so that states that
@@ -89,6 +95,12 @@ pub struct TrainingRun {
     pub policy: SharingPolicy,
     /// Where the next trainer runs (auto: the CPU backend on a CPU adapter).
     pub device: crate::train::Device,
+    /// Pose refinement for the next trainer (a setting of the Optimize panel).
+    pub pose_refine: bool,
+    /// The structure settings the trainer thread is asked to use.
+    pub structure: crate::pipeline::Structure,
+    /// The structure settings the trainer thread reported using (None before it did).
+    pub applied_structure: Option<crate::pipeline::Structure>,
 }
 
 impl Default for TrainingRun {
@@ -108,6 +120,9 @@ impl Default for TrainingRun {
             shown: None,
             policy: SharingPolicy::default(),
             device: crate::train::Device::Auto,
+            pose_refine: false,
+            structure: Default::default(),
+            applied_structure: None,
         }
     }
 }
@@ -152,8 +167,16 @@ impl TrainingRun {
         TrainConfig {
             iters: self.iters.max(1),
             device: self.device,
+            pose_refine: self.pose_refine,
             ..Default::default()
         }
+    }
+
+    /// Whether the built trainer was made for other settings than the panel's now.
+    fn built_for_other(&self, config: &TrainConfig) -> bool {
+        self.built
+            .as_ref()
+            .is_some_and(|b| b.iters != config.iters || b.pose_refine != config.pose_refine)
     }
 
     /// Starts the thread (building a trainer, or resuming one from a project's checkpoint)
@@ -178,10 +201,11 @@ impl TrainingRun {
                     self.policy.clone(),
                     repaint,
                     resume,
+                    self.structure.clone(),
                 ));
                 self.state = RunState::Building { then_run: false };
             }
-            Some(w) if self.iteration == 0 && !building && self.total() != config.iters => {
+            Some(w) if self.iteration == 0 && !building && self.built_for_other(&config) => {
                 self.run += 1;
                 w.send(TrainerCommand::Reset(Box::new(config)));
                 self.state = RunState::Building { then_run: false };
@@ -212,7 +236,8 @@ impl TrainingRun {
             TrainerCommand::Pause
             | TrainerCommand::Stop
             | TrainerCommand::Checkpoint
-            | TrainerCommand::Observe(_) => {}
+            | TrainerCommand::Observe(_)
+            | TrainerCommand::SetStructure(_) => {}
         }
         w.send(c);
     }
@@ -225,6 +250,9 @@ impl TrainingRun {
         *self = TrainingRun {
             iters: self.iters,
             policy: self.policy.clone(),
+            device: self.device,
+            pose_refine: self.pose_refine,
+            structure: self.structure.clone(),
             ..Default::default()
         };
     }
@@ -293,6 +321,7 @@ impl TrainingRun {
                         self.step_times.pop_front();
                     }
                 }
+                TrainerEvent::Structure(s) => self.applied_structure = Some(*s),
                 TrainerEvent::Snapshot(s) => {
                     self.shown = Some(s.iteration);
                     out.push(RunUpdate::Snapshot(s));
@@ -326,6 +355,19 @@ impl TopoApp {
                 if self.training.can_set_iters() {
                     self.training.iters = n.max(1);
                 }
+            }
+            OptimizeAction::SetPoseRefine(on) => {
+                // Like the length, a setting of the trainer to build: fixed once it ran.
+                if self.training.can_set_iters() {
+                    self.training.pose_refine = on;
+                }
+            }
+            OptimizeAction::SetStructure(s) => {
+                self.training.structure = (*s).clone();
+                self.training.send(TrainerCommand::SetStructure(s));
+            }
+            OptimizeAction::SetTrainShare(share) => {
+                self.training.policy.interaction.set_share(share);
             }
             OptimizeAction::Start | OptimizeAction::Step => {
                 let Some(gpu) = &self.gpu else {
@@ -417,11 +459,21 @@ pub fn toolbar(
     ui: &mut egui::Ui,
     t: &TrainingRun,
     has_doc: bool,
-    show_timings: bool,
+    view: &super::ViewState,
     actions: &mut Vec<UiAction>,
 ) {
+    let show_timings = view.show_timings;
     ui.horizontal(|ui| {
         ui.strong("Optimize");
+        if ui
+            .selectable_label(view.optimize_settings, "Settings")
+            .on_hover_text(
+                "Pose refinement, what L_topo and Assemble read, merging tolerances, and how                  training shares the machine with the viewport",
+            )
+            .clicked()
+        {
+            actions.push(UiAction::ShowOptimizeSettings(!view.optimize_settings));
+        }
         let can_run = has_doc && !t.state.is_running() && t.state != RunState::Finished;
         if ui
             .add_enabled(can_run, egui::Button::new("Start"))

@@ -1,6 +1,6 @@
 //! The trainer thread: one `train::Trainer` on the app's own wgpu device. `TrainerThread` is
 //! the UI's handle to it; `TrainerLoop` is what runs on it. The UI sends `TrainerCommand`s
-//! (Start, Pause, Step, Reset, Checkpoint, Observe, Stop) over a channel and the thread answers with
+//! (Start, Pause, Step, Reset, Checkpoint, Observe, SetStructure, Stop) over a channel and the thread answers with
 //! `TrainerEvent`s: every step's statistics (for the loss curves and iterations/s) and, now and
 //! then, a `PreparedSnapshot` (Gaussians, planes, per-adjacency statistics) already turned into
 //! what the UI shows, so that the UI thread only swaps pointers. The UI never blocks on this
@@ -39,6 +39,9 @@ pub enum TrainerCommand {
     /// Assemble; answered with `Observed`. The pairs (initialization's plane ids) the user
     /// accepted keep their observations whatever the renders show (`FuseParams::keep`).
     Observe(Vec<[usize; 2]>),
+    /// How the structure is taken from the model from now on: what L_topo reads in stage 2
+    /// and how the re-observation for Assemble merges duplicates; answered with `Structure`.
+    SetStructure(Box<crate::pipeline::Structure>),
     /// End the thread.
     Stop,
 }
@@ -73,6 +76,8 @@ pub enum TrainerEvent {
         finished_at: Instant,
     },
     Snapshot(Box<PreparedSnapshot>),
+    /// The structure settings the thread now uses (after a build or a `SetStructure`).
+    Structure(Box<crate::pipeline::Structure>),
     /// Not running any more, at this iteration: after a Pause or a Step, or the schedule ended.
     Paused {
         iteration: u32,
@@ -209,6 +214,7 @@ impl TrainerThread {
         policy: SharingPolicy,
         repaint: Option<egui::Context>,
         resume: Option<Arc<Vec<u8>>>,
+        structure: crate::pipeline::Structure,
     ) -> Self {
         let (commands, rx) = mpsc::channel();
         let (tx, events) = mpsc::channel();
@@ -227,6 +233,7 @@ impl TrainerThread {
                     sent: counter,
                     run: 0,
                     trainer: None,
+                    structure,
                 };
                 match resume {
                     Some(bytes) => w.resume(&bytes),
@@ -295,6 +302,8 @@ struct TrainerLoop {
     sent: Arc<AtomicU64>,
     run: u64,
     trainer: Option<Trainer>,
+    /// What L_topo reads and how Observe merges (the Optimize settings).
+    structure: crate::pipeline::Structure,
 }
 
 impl TrainerLoop {
@@ -311,6 +320,7 @@ impl TrainerLoop {
         self.trainer = None;
         let t = Trainer::new(self.ctx.clone(), &self.dataset, &self.init, config);
         self.take(t, "could not start training");
+        self.emit(TrainerEvent::Structure(Box::new(self.structure.clone())));
     }
 
     /// Builds the trainer from a project's checkpoint, and shows its state at once.
@@ -344,13 +354,8 @@ impl TrainerLoop {
         t: &Trainer,
         keep: Vec<[usize; 2]>,
     ) -> Result<Box<crate::observe::Reobserved>, String> {
-        let structure = crate::pipeline::Structure {
-            fuse: crate::observe::FuseParams {
-                keep,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+        let mut structure = self.structure.clone();
+        structure.fuse.keep = keep;
         crate::pipeline::reobserve(t, &self.init, &structure)
             .map(Box::new)
             .map_err(|e| e.to_string())
@@ -408,6 +413,10 @@ impl TrainerLoop {
                     };
                     self.emit(TrainerEvent::Observed(r));
                 }
+                Some(TrainerCommand::SetStructure(s)) => {
+                    self.structure = *s;
+                    self.emit(TrainerEvent::Structure(Box::new(self.structure.clone())));
+                }
                 Some(TrainerCommand::Reset(config)) => {
                     running = false;
                     self.run += 1;
@@ -432,9 +441,9 @@ impl TrainerLoop {
             }
             // What happens between steps is the library pipeline's (stage 2's re-observation
             // where L_topo reads the trained structure), as on the command line.
-            let structure = crate::pipeline::Structure::default();
-            let between = crate::pipeline::Training::new(t.config(), &structure)
-                .before_step(t, &self.init, &structure);
+            let structure = &self.structure;
+            let between = crate::pipeline::Training::new(t.config(), structure)
+                .before_step(t, &self.init, structure);
             if let Err(e) = between {
                 running = false;
                 self.emit(TrainerEvent::Error(format!(
@@ -582,6 +591,7 @@ mod tests {
             SharingPolicy::default(),
             None,
             None,
+            Default::default(),
         );
         match next_event(&w) {
             TrainerEvent::Error(e) => assert!(e.contains("empty"), "{e}"),

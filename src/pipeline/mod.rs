@@ -40,7 +40,7 @@ pub enum PipelineError {
 
 /// How the trained structure is taken from the model: what assembly reads, what L_topo reads
 /// in stage 2, how duplicates merge and what of initialization's evidence is kept.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Structure {
     pub observe: Observe,
     pub topo_observe: Observe,
