@@ -92,6 +92,8 @@ pub struct Project {
     /// The trainer's checkpoint bytes, checked against `init` when read; shared because it
     /// is tens of megabytes and goes on to the trainer thread as it is.
     pub checkpoint: Option<Arc<Vec<u8>>>,
+    /// The measurements the user recorded on the model (`model::measure`).
+    pub measurements: Vec<crate::model::measure::Measurement>,
 }
 
 const INIT_FILE: &str = "init.json";
@@ -99,12 +101,14 @@ const DECISIONS_FILE: &str = "decisions.json";
 const MODEL_FILE: &str = "model.json";
 const TRAINED_FILE: &str = "trained_planes.json";
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
-const ALL_FILES: [&str; 5] = [
+const MEASUREMENTS_FILE: &str = "measurements.json";
+const ALL_FILES: [&str; 6] = [
     INIT_FILE,
     DECISIONS_FILE,
     MODEL_FILE,
     TRAINED_FILE,
     CHECKPOINT_FILE,
+    MEASUREMENTS_FILE,
 ];
 
 pub fn is_project(dir: &Path) -> bool {
@@ -141,6 +145,9 @@ impl Project {
         }
         if let Some(c) = &self.checkpoint {
             out.push((CHECKPOINT_FILE, c.clone()));
+        }
+        if !self.measurements.is_empty() {
+            out.push((MEASUREMENTS_FILE, Arc::new(json_bytes(&self.measurements))));
         }
         out
     }
@@ -311,6 +318,10 @@ impl Project {
             }
             None => None,
         };
+        let measurements = match read(MEASUREMENTS_FILE)? {
+            Some((p, b)) => io::parse_json(&p, &b)?,
+            None => Vec::new(),
+        };
         Ok(Project {
             dataset: pf.dataset,
             init,
@@ -318,6 +329,7 @@ impl Project {
             model,
             trained,
             checkpoint,
+            measurements,
         })
     }
 }
@@ -397,6 +409,7 @@ mod tests {
                     })
                     .collect(),
             }),
+            measurements: Vec::new(),
             checkpoint: None,
         }
     }

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use super::topology::EdgeStats;
 use crate::init::InitResult;
 use crate::model::geometry::Plane;
+use crate::model::measure::Measurement;
 use crate::model::StructuredModel;
 use crate::scene::Dataset;
 
@@ -31,6 +32,8 @@ pub enum Command {
     /// three planes).
     SetCornerDecision([usize; 3], Decision),
     SetModel(Option<Box<StructuredModel>>),
+    /// Replace the recorded measurements (adding, removing or clearing them is one of these).
+    SetMeasurements(Vec<Measurement>),
 }
 
 /// What the joint optimization has produced so far, as the panels and assembly need it.
@@ -60,6 +63,9 @@ pub struct Document {
     /// The structure re-observed from the trained model at the last Assemble after training
     /// (`observe`); what that assembly read, and what the inspector's "trained" shows.
     pub observed: Option<crate::observe::Reobserved>,
+    /// What the user measured on the model (the Measure panel), kept in the project and
+    /// written as measurements.csv beside an exported model.
+    pub measurements: Vec<Measurement>,
     undo: Vec<Command>,
     redo: Vec<Command>,
 }
@@ -78,6 +84,7 @@ impl Document {
             trained: None,
             resume: None,
             observed: None,
+            measurements: Vec::new(),
             undo: Vec::new(),
             redo: Vec::new(),
         }
@@ -137,6 +144,9 @@ impl Document {
                 let old = self.model.take().map(Box::new);
                 self.model = m.map(|b| *b);
                 Command::SetModel(old)
+            }
+            Command::SetMeasurements(m) => {
+                Command::SetMeasurements(std::mem::replace(&mut self.measurements, m))
             }
         }
     }

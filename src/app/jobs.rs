@@ -104,6 +104,7 @@ fn load(arg: String, generation: u64) -> Result<Loaded, String> {
         let mut doc = Document::new(dataset, p.init);
         doc.decisions = p.decisions;
         doc.model = p.model;
+        doc.measurements = p.measurements;
         // The table and Assemble use these planes; the per-adjacency statistics are
         // recomputed from them until a new run reports its own.
         doc.set_trained(p.trained.map(|t| super::document::OptimizerOutput {
@@ -252,6 +253,7 @@ impl TopoApp {
                 planes: t.planes.clone(),
             }),
             checkpoint,
+            measurements: doc.measurements.clone(),
         };
         let what = format!("Saving the project into {}", dir.display());
         let succeeded = format!("Saved the project into {}", dir.display());
@@ -307,16 +309,33 @@ impl TopoApp {
             self.error = Some("no model to export yet: Assemble first".into());
             return;
         };
+        let measurements = self
+            .doc
+            .as_ref()
+            .map(|d| d.measurements.clone())
+            .unwrap_or_default();
         let what = format!("Exporting the model into {}", dir.display());
         let succeeded = format!(
-            "Exported model.json, model.glb, model.obj into {}",
+            "Exported model.json, model.glb, model.obj{} into {}",
+            if measurements.is_empty() {
+                ""
+            } else {
+                ", measurements.csv"
+            },
             dir.display()
         );
         self.write_in_background(what, succeeded, move |_| {
             crate::io::create_dir_all(&dir)
                 .map_err(|e| e.to_string())
                 .and_then(|_| crate::export::export_all(&m, &dir).map_err(|e| e.to_string()))
-                .map(|_| ())
+                .and_then(|_| {
+                    if measurements.is_empty() {
+                        return Ok(());
+                    }
+                    let csv = crate::model::measure::to_csv(&measurements);
+                    crate::io::write_atomic(&dir.join("measurements.csv"), csv.as_bytes())
+                        .map_err(|e| e.to_string())
+                })
                 .map_err(|e| format!("could not export the model into {}: {e}", dir.display()))
         });
     }
@@ -390,6 +409,7 @@ impl TopoApp {
                     max_render_pixels: self.view.max_render_pixels,
                     render_budget: self.view.render_budget,
                     optimize_settings: self.view.optimize_settings,
+                    up: loaded.up,
                     interaction: self.view.interaction.clone(),
                     ..ViewState::default()
                 };

@@ -15,6 +15,7 @@ pub mod gaps_panel;
 mod jobs;
 mod lines3d;
 pub mod loss_plot;
+pub mod measure;
 mod menu;
 pub mod optimize;
 pub mod optimize_settings;
@@ -64,6 +65,10 @@ pub enum UiAction {
     FitView,
     /// Open or close the Optimize settings window.
     ShowOptimizeSettings(bool),
+    /// Turn the measure tool on or off (off forgets a half-made distance).
+    MeasureTool(bool),
+    /// A click of the measure tool landed on this point of the model.
+    MeasurePick(crate::model::measure::Pick),
     /// The time a viewport render may take before its resolution drops.
     SetRenderBudget(std::time::Duration),
 }
@@ -97,6 +102,9 @@ pub struct ViewState {
     pub render_budget: std::time::Duration,
     /// The Optimize settings window is open.
     pub optimize_settings: bool,
+    pub measure: measure::MeasureTool,
+    /// The world's up (for wall lengths and the room summary).
+    pub up: glam::DVec3,
     /// When the user last moved the view, shared with the trainer thread, which yields to
     /// the viewport for a while after it (`SharingPolicy::train_share`).
     pub interaction: training::Interaction,
@@ -129,6 +137,8 @@ impl Default for ViewState {
             max_render_pixels: viewport::MAX_RENDER_PIXELS,
             render_budget: viewport_render::DEFAULT_RENDER_BUDGET,
             optimize_settings: false,
+            measure: Default::default(),
+            up: glam::DVec3::Z,
             interaction: Default::default(),
         }
     }
@@ -365,6 +375,19 @@ impl TopoApp {
             UiAction::Optimize(a) => self.apply_optimize(a),
             UiAction::ExportPly(path) => self.export_ply(path),
             UiAction::ShowOptimizeSettings(on) => self.view.optimize_settings = on,
+            UiAction::MeasureTool(on) => {
+                self.view.measure = measure::MeasureTool {
+                    active: on,
+                    ..Default::default()
+                }
+            }
+            UiAction::MeasurePick(p) => {
+                if let (Some(m), Some(d)) = (self.view.measure.pick(p), &mut self.doc) {
+                    let mut all = d.measurements.clone();
+                    all.push(m);
+                    d.apply(Command::SetMeasurements(all));
+                }
+            }
             UiAction::SetRenderBudget(d) => {
                 self.view.render_budget = d.clamp(
                     std::time::Duration::from_millis(1),
@@ -453,11 +476,15 @@ impl TopoApp {
                     if doc.model.is_some() {
                         gaps_panel::show(ui, doc, &self.assembly_report, &mut actions);
                     }
+                    egui::CollapsingHeader::new("Measure")
+                        .default_open(false)
+                        .open(self.view.measure.active.then_some(true))
+                        .show(ui, |ui| measure::panel(ui, doc, &self.view, &mut actions));
                     ui.heading("Adjacencies");
                     adjacency_table::show(ui, doc, &mut self.view, &mut actions);
                 });
             egui::CentralPanel::default().frame(central).show(ui, |ui| {
-                viewport::show(ui, doc, self.scene.as_ref(), &mut self.view);
+                viewport::show(ui, doc, self.scene.as_ref(), &mut self.view, &mut actions);
             });
         } else {
             egui::CentralPanel::default().frame(central).show(ui, |ui| {

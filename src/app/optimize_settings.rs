@@ -14,7 +14,11 @@ pub fn show(ctx: &egui::Context, t: &TrainingRun, view: &ViewState, actions: &mu
         return;
     }
     let mut open = true;
+    // Below the toolbars, so that it never covers the buttons that open and run it.
+    let top = egui::pos2(ctx.content_rect().center().x, 90.0);
     egui::Window::new("Optimize settings")
+        .pivot(egui::Align2::CENTER_TOP)
+        .default_pos(top)
         .open(&mut open)
         .resizable(false)
         .default_width(360.0)

@@ -21,6 +21,10 @@ pub struct ShotOptions {
     /// Press "Assemble" (after training, if any) and wait for the model: the viewport then
     /// draws its edges and vertices.
     pub assemble: bool,
+    /// After assembling: turn the measure tool on, record the room summary (where the model
+    /// has one) and measure the model's longest edge between its two vertices, as clicks
+    /// would, so that the picture shows the Measure panel and the distance drawn.
+    pub measure: bool,
 }
 
 /// A harness on `source` that has finished loading (or failed to, with the error shown). Its
@@ -162,10 +166,56 @@ pub fn render(source: &str, opts: &ShotOptions) -> Result<image::RgbaImage, Stri
             return Err(format!("assembling: {e}"));
         }
     }
+    if opts.measure {
+        measure(&mut h);
+    }
     for _ in 0..3 {
         h.step();
     }
     h.render()
+}
+
+/// The measure tool's rows on the assembled model: the room summary and the longest edge.
+fn measure(h: &mut Harness<'static, TopoApp>) {
+    use crate::model::measure::{room_summary, summary_rows, Pick};
+    h.state_mut().apply(UiAction::MeasureTool(true));
+    let Some(doc) = h.state().document() else {
+        return;
+    };
+    let Some(model) = doc.model.clone() else {
+        return;
+    };
+    let up = h.state_mut().view_state().up;
+    if let Some(room) = room_summary(&model, up) {
+        let mut rows = h
+            .state()
+            .document()
+            .map(|d| d.measurements.clone())
+            .unwrap_or_default();
+        rows.extend(summary_rows(&room));
+        h.state_mut()
+            .apply(UiAction::Doc(super::document::Command::SetMeasurements(
+                rows,
+            )));
+    }
+    let ends = |e: &crate::model::ModelEdge| {
+        let v = |id| model.vertex_index(id).map(|i| &model.vertices[i]);
+        Some((v(e.vertices[0])?, v(e.vertices[1])?))
+    };
+    let longest = model.edges.iter().filter_map(ends).max_by(|a, b| {
+        let len = |(p, q): &(&crate::model::ModelVertex, &crate::model::ModelVertex)| {
+            glam::DVec3::from(p.position).distance(q.position.into())
+        };
+        len(a).total_cmp(&len(b))
+    });
+    if let Some((a, b)) = longest {
+        for v in [a, b] {
+            h.state_mut().apply(UiAction::MeasurePick(Pick::Vertex {
+                id: v.id,
+                position: v.position,
+            }));
+        }
+    }
 }
 
 /// UI frame times measured headless while the trainer runs.

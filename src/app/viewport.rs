@@ -57,6 +57,7 @@ pub fn show(
     doc: &Document,
     scene: Option<&Arc<SplatScene>>,
     view: &mut ViewState,
+    actions: &mut Vec<super::UiAction>,
 ) {
     let full = ui.available_rect_before_wrap();
     let strip_height = ui.text_style_height(&egui::TextStyle::Body) + 6.0;
@@ -108,6 +109,20 @@ pub fn show(
             painter.line_segment([p, q], stroke);
         }
     };
+    if view.measure.active && response.clicked() {
+        let ray = |p: Pos2| {
+            let px = DVec2::new(
+                ((p.x - rect.min.x) / rect.width() * w as f32) as f64,
+                ((p.y - rect.min.y) / rect.height() * h as f32) as f64,
+            );
+            camera.ray_world(px)
+        };
+        if let Some(p) = response.interact_pointer_pos() {
+            if let Some(pick) = super::measure::pick_at(doc, p, to_screen, ray) {
+                actions.push(super::UiAction::MeasurePick(pick));
+            }
+        }
+    }
     if view.overlays.frusta {
         for (i, v) in doc.dataset.views.iter().enumerate() {
             let c = v.camera;
@@ -180,6 +195,7 @@ pub fn show(
             }
         }
     }
+    super::measure::draw(&painter, doc, &view.measure, to_screen);
     ui.painter()
         .rect_filled(strip, 0.0, ui.visuals().panel_fill);
     ui.scope_builder(
@@ -187,9 +203,13 @@ pub fn show(
         |ui| {
             ui.horizontal_centered(|ui| {
                 ui.label(
-                    egui::RichText::new("drag: orbit   right-drag: pan   scroll: zoom")
-                        .small()
-                        .color(Color32::from_gray(170)),
+                    egui::RichText::new(if view.measure.active {
+                        "click: measure   drag: orbit   right-drag: pan   scroll: zoom"
+                    } else {
+                        "drag: orbit   right-drag: pan   scroll: zoom"
+                    })
+                    .small()
+                    .color(Color32::from_gray(170)),
                 );
             });
         },

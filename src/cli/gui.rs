@@ -129,6 +129,11 @@ pub struct ScreenshotArgs {
     /// edges and vertices, the Gaps panel lists what assembly left open.
     #[arg(long)]
     pub assemble: bool,
+    /// With --assemble: turn the measure tool on, record the room summary (floor area,
+    /// ceiling height, wall lengths and areas) and measure the model's longest edge, so that
+    /// the picture shows the Measure panel and the distance drawn in the viewport.
+    #[arg(long, requires = "assemble")]
+    pub measure: bool,
 }
 
 fn parse_pair(s: &str) -> Result<(usize, usize), String> {
@@ -162,6 +167,7 @@ pub fn screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         iters: args.iters,
         fit: args.fit,
         assemble: args.assemble,
+        measure: args.measure,
     };
     let image = if let Some(secs) = args.measure_frames {
         anyhow::ensure!(

@@ -150,6 +150,7 @@ pub fn run(args: InitArgs) -> anyhow::Result<()> {
             model: None,
             trained: None,
             checkpoint: None,
+            measurements: Vec::new(),
         };
         project
             .save(dir)

@@ -5,6 +5,7 @@
 //! area, triangulation) live in submodules; the pipeline stages that build a model do not.
 
 pub mod geometry;
+pub mod measure;
 pub mod mesh;
 pub mod residual;
 

@@ -3,7 +3,9 @@
 
 mod clicks;
 mod gaps;
+mod measure;
 mod real_capture;
+mod settings;
 mod ui;
 mod views;
 

@@ -480,6 +480,12 @@ fn fuzz_checkpoint_and_project() {
             planes: init.plane_params(),
         }),
         checkpoint: Some(ck),
+        measurements: vec![topogs::model::measure::Measurement {
+            what: "ceiling height".into(),
+            value: 2.6,
+            unit: "m".into(),
+            points: Vec::new(),
+        }],
     };
     let pdir = dir.path().join("project");
     project.save(&pdir).unwrap();

@@ -3,6 +3,7 @@
 mod export;
 mod ground_truth;
 mod keyframes;
+mod measure;
 mod random_rooms;
 mod realdata;
 mod roundtrip;
