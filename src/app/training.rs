@@ -117,7 +117,7 @@ struct InteractionState {
 }
 
 /// The default share of training while the user moves the view.
-pub const DEFAULT_TRAIN_SHARE: f32 = 0.8;
+pub const DEFAULT_TRAIN_SHARE: f32 = 1.0;
 
 impl Default for Interaction {
     fn default() -> Self {

@@ -214,7 +214,8 @@ pub struct RoomSummary {
 }
 
 /// The floor (the lowest large plane facing up), the ceiling (the highest facing down, at
-/// least 1.5 m above it) and the walls (vertical within 10 degrees, over 0.5 m²) of `model`,
+/// least 1.5 m above it) and the walls (vertical within 10 degrees, over 0.5 m², rising over
+/// half the room's height) of `model`,
 /// `up` being the world's up; None where one of them is missing.
 pub fn room_summary(model: &StructuredModel, up: DVec3) -> Option<RoomSummary> {
     let up = up.try_normalize()?;
@@ -243,9 +244,13 @@ pub fn room_summary(model: &StructuredModel, up: DVec3) -> Option<RoomSummary> {
         .iter()
         .filter(|(h, s)| horizontal(s) && *h > floor.0 + 1.5)
         .max_by(|a, b| a.0.total_cmp(&b.0))?;
+    let ceiling_height = ceiling.0 - floor.0;
+    // A wall rises over at least half the room's height: the sides of furniture do not.
     let walls: Vec<PlaneSize> = sizes
         .iter()
-        .filter(|(_, s)| s.normal.dot(up).abs() < 10f64.to_radians().sin())
+        .filter(|(_, s)| {
+            s.normal.dot(up).abs() < 10f64.to_radians().sin() && s.size.y >= 0.5 * ceiling_height
+        })
         .map(|(_, s)| *s)
         .collect();
     if walls.is_empty() {
@@ -254,7 +259,7 @@ pub fn room_summary(model: &StructuredModel, up: DVec3) -> Option<RoomSummary> {
     Some(RoomSummary {
         floor: floor.1,
         ceiling: ceiling.1,
-        ceiling_height: ceiling.0 - floor.0,
+        ceiling_height,
         walls,
     })
 }

@@ -24,12 +24,8 @@ fn the_demo_rooms_truth_measures_five_by_four_by_two_point_six() {
         "{}",
         s.floor.area
     );
-    let mut lengths: Vec<f64> = s
-        .walls
-        .iter()
-        .filter(|w| w.size.y > 2.0)
-        .map(|w| w.size.x)
-        .collect();
+    // The boxes' sides are not walls.
+    let mut lengths: Vec<f64> = s.walls.iter().map(|w| w.size.x).collect();
     lengths.sort_by(f64::total_cmp);
     assert_eq!(lengths.len(), 4, "{lengths:?}");
     for (got, want) in lengths.iter().zip([4.0, 4.0, 5.0, 5.0]) {
