@@ -10,7 +10,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::training::{
-    PreparedSnapshot, SharingPolicy, ThreadEnded, TrainerCommand, TrainerEvent, TrainerThread,
+    PreparedSnapshot, RunSetup, SharingPolicy, ThreadEnded, TrainerCommand, TrainerEvent,
+    TrainerThread,
 };
 use super::{TopoApp, UiAction};
 use crate::gpu::GpuContext;
@@ -197,11 +198,13 @@ impl TrainingRun {
                     ctx.clone(),
                     dataset.clone(),
                     init.clone(),
-                    config,
+                    RunSetup {
+                        config,
+                        resume,
+                        structure: self.structure.clone(),
+                    },
                     self.policy.clone(),
                     repaint,
-                    resume,
-                    self.structure.clone(),
                 ));
                 self.state = RunState::Building { then_run: false };
             }

@@ -202,20 +202,32 @@ pub struct TrainerThread {
     taken: AtomicU64,
 }
 
+/// What a trainer thread starts with: the configuration of its trainer (or a checkpoint to
+/// resume, which brings its own) and the structure settings of its pipeline.
+#[derive(Clone, Debug, Default)]
+pub struct RunSetup {
+    pub config: TrainConfig,
+    pub resume: Option<Arc<Vec<u8>>>,
+    pub structure: crate::pipeline::Structure,
+}
+
 impl TrainerThread {
-    /// Starts the thread, which builds a trainer (run 0: from `resume`, a checkpoint, when
-    /// given, else from `config`) and waits for commands. `repaint` wakes the UI when an event
-    /// arrives.
+    /// Starts the thread, which builds a trainer (run 0: from `setup.resume`, a checkpoint,
+    /// when given, else from `setup.config`) and waits for commands. `repaint` wakes the UI
+    /// when an event arrives.
     pub fn spawn(
         ctx: GpuContext,
         dataset: Arc<Dataset>,
         init: Arc<InitResult>,
-        config: TrainConfig,
+        setup: RunSetup,
         policy: SharingPolicy,
         repaint: Option<egui::Context>,
-        resume: Option<Arc<Vec<u8>>>,
-        structure: crate::pipeline::Structure,
     ) -> Self {
+        let RunSetup {
+            config,
+            resume,
+            structure,
+        } = setup;
         let (commands, rx) = mpsc::channel();
         let (tx, events) = mpsc::channel();
         let sent = Arc::new(AtomicU64::new(0));
@@ -587,11 +599,9 @@ mod tests {
             ctx,
             Arc::new(empty),
             Arc::new(InitResult::default()),
-            TrainConfig::default(),
+            RunSetup::default(),
             SharingPolicy::default(),
             None,
-            None,
-            Default::default(),
         );
         match next_event(&w) {
             TrainerEvent::Error(e) => assert!(e.contains("empty"), "{e}"),

@@ -68,11 +68,11 @@ fn clicking_two_vertices_measures_their_distance_and_a_plane_its_size() {
                 .iter()
                 .all(|(o, _, t)| o == id || s.distance(*t) > 3.0 * measure_radius())
         })
-        .cloned()
+        .copied()
         .collect();
     let (a, b) = alone
         .iter()
-        .flat_map(|a| alone.iter().map(move |b| (a.clone(), b.clone())))
+        .flat_map(|a| alone.iter().map(move |b| (*a, *b)))
         .find(|(a, b)| a.2.distance(b.2) > 60.0)
         .expect("two vertices apart on screen");
     click(&mut h, a.2 + egui::vec2(3.0, -2.0));
