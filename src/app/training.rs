@@ -607,6 +607,8 @@ mod tests {
             TrainerEvent::Error(e) => assert!(e.contains("empty"), "{e}"),
             _ => panic!("expected the build error first"),
         }
+        // The structure settings it runs with follow the build, whether or not it failed.
+        assert!(matches!(next_event(&w), TrainerEvent::Structure(_)));
         w.send(TrainerCommand::Start);
         assert!(matches!(next_event(&w), TrainerEvent::Error(_)));
         // Dropping joins the thread: this returns.
