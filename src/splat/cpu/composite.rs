@@ -79,11 +79,7 @@ pub(super) struct Contrib {
 
 /// The pixels (x, y) of tile `(tx, ty)` that lie inside the image, row by row.
 fn tile_pixels(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (u32, u32)> {
-    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
-    let (x1, y1) = (
-        (x0 + TILE_SIZE).min(view.width),
-        (y0 + TILE_SIZE).min(view.height),
-    );
+    let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     (y0..y1).flat_map(move |y| (x0..x1).map(move |x| (x, y)))
 }
 
@@ -147,6 +143,56 @@ impl RowSpans {
     }
 }
 
+/// The tile's pixel rectangle within the image: x0, y0, x1, y1 (exclusive).
+fn tile_rect(view: &View, tx: u32, ty: u32) -> (u32, u32, u32, u32) {
+    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
+    (
+        x0,
+        y0,
+        (x0 + TILE_SIZE).min(view.width),
+        (y0 + TILE_SIZE).min(view.height),
+    )
+}
+
+/// Walks the splats of row `r`'s spans that shade `pixel` (tile-local column `lx`) front to
+/// back with gsplat's rules, handing `shade` each one's index, splat, alpha, exp(-sigma) and
+/// the transmittance in front of it; returns the final transmittance. One walk for the
+/// forward and the display render, so that both composite the same splats in the same order.
+#[inline(always)]
+fn composite_pixel(
+    splats: &[TileSplat],
+    rows: &RowSpans,
+    r: usize,
+    lx: u16,
+    pixel: Vec2,
+    mut shade: impl FnMut(usize, &TileSplat, f32, f32, f32),
+) -> f32 {
+    let mut t = 1.0f32;
+    for span in rows.row(r) {
+        if lx < span.x0 || lx > span.x1 {
+            continue;
+        }
+        let j = span.j as usize;
+        let s = &splats[j];
+        let (sigma, _) = s.sigma(pixel);
+        if sigma > s.sigma_cut {
+            continue;
+        }
+        let gauss = (-sigma).exp();
+        let alpha = ALPHA_MAX.min(s.opacity * gauss);
+        if sigma < 0.0 || alpha < ALPHA_MIN {
+            continue;
+        }
+        let next_t = t * (1.0 - alpha);
+        if next_t <= T_MIN {
+            break;
+        }
+        shade(j, s, alpha, gauss, t);
+        t = next_t;
+    }
+    t
+}
+
 /// Composites tile `(tx, ty)` of a band of whole tile rows: `image` and `state` are the
 /// band's rows (row-major, `[W][8]` floats and `[W]` states a row), `band_y0` its first row;
 /// each pixel's contributors are appended to the band's `contribs`.
@@ -163,47 +209,32 @@ pub(super) fn forward_tile(
     rows: &mut RowSpans,
 ) {
     let w = view.width as usize;
-    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
-    let x1 = (x0 + TILE_SIZE).min(view.width);
-    let y1 = (y0 + TILE_SIZE).min(view.height);
+    let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build(splats, x0, y0, y1, x1 - x0);
     for (px, py) in tile_pixels(view, tx, ty) {
         let pixel = pixel_centre_f32(px, py);
         let ray = pixel_ray(view, pixel);
-        let lx = (px - x0) as u16;
-        let mut t = 1.0f32;
         let mut rgb = Vec3::ZERO;
         let mut depth = 0.0f32;
         let mut normal = Vec3::ZERO;
         let mut end = 0u32;
         let first = contribs.len() as u32;
-        for span in rows.row((py - y0) as usize) {
-            if lx < span.x0 || lx > span.x1 {
-                continue;
-            }
-            let j = span.j as usize;
-            let s = &splats[j];
-            let (sigma, _) = s.sigma(pixel);
-            if sigma > s.sigma_cut {
-                continue;
-            }
-            let gauss = (-sigma).exp();
-            let alpha = ALPHA_MAX.min(s.opacity * gauss);
-            if sigma < 0.0 || alpha < ALPHA_MIN {
-                continue;
-            }
-            let next_t = t * (1.0 - alpha);
-            if next_t <= T_MIN {
-                break;
-            }
-            let wgt = alpha * t;
-            rgb += wgt * s.color;
-            depth += wgt * s.depth * plane_depth_ratio(view, s.plane_num, s.n_cam, ray);
-            normal += wgt * s.normal;
-            t = next_t;
-            end = j as u32 + 1;
-            contribs.push(Contrib { j: j as u32, gauss });
-        }
+        let r = (py - y0) as usize;
+        let t = composite_pixel(
+            splats,
+            rows,
+            r,
+            (px - x0) as u16,
+            pixel,
+            |j, s, alpha, gauss, t| {
+                let wgt = alpha * t;
+                rgb += wgt * s.color;
+                depth += wgt * s.depth * plane_depth_ratio(view, s.plane_num, s.n_cam, ray);
+                normal += wgt * s.normal;
+                end = j as u32 + 1;
+                contribs.push(Contrib { j: j as u32, gauss });
+            },
+        );
         let i = (py - band_y0) as usize * w + px as usize;
         let a = 1.0 - t;
         image[8 * i..8 * i + 8].copy_from_slice(&[
@@ -240,45 +271,36 @@ pub(super) fn display_tile(
     rows: &mut RowSpans,
 ) {
     let w = view.width as usize;
-    let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
-    let x1 = (x0 + TILE_SIZE).min(view.width);
-    let y1 = (y0 + TILE_SIZE).min(view.height);
+    let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build(splats, x0, y0, y1, x1 - x0);
     for (px, py) in tile_pixels(view, tx, ty) {
         let pixel = pixel_centre_f32(px, py);
-        let lx = (px - x0) as u16;
-        let mut t = 1.0f32;
         let mut acc = Vec3::ZERO;
-        for span in rows.row((py - y0) as usize) {
-            if lx < span.x0 || lx > span.x1 {
-                continue;
-            }
-            let s = &splats[span.j as usize];
-            let (sigma, _) = s.sigma(pixel);
-            if sigma > s.sigma_cut {
-                continue;
-            }
-            let alpha = ALPHA_MAX.min(s.opacity * (-sigma).exp());
-            if sigma < 0.0 || alpha < ALPHA_MIN {
-                continue;
-            }
-            let next_t = t * (1.0 - alpha);
-            if next_t <= T_MIN {
-                break;
-            }
-            let wgt = alpha * t;
-            acc += wgt
-                * match channel {
-                    DisplayChannel::Colour => s.color,
-                    DisplayChannel::Normal => s.normal,
-                    DisplayChannel::Depth => {
-                        let ratio =
-                            plane_depth_ratio(view, s.plane_num, s.n_cam, pixel_ray(view, pixel));
-                        Vec3::splat(s.depth * ratio)
-                    }
-                };
-            t = next_t;
-        }
+        let r = (py - y0) as usize;
+        let t = composite_pixel(
+            splats,
+            rows,
+            r,
+            (px - x0) as u16,
+            pixel,
+            |_, s, alpha, _, t| {
+                acc += alpha
+                    * t
+                    * match channel {
+                        DisplayChannel::Colour => s.color,
+                        DisplayChannel::Normal => s.normal,
+                        DisplayChannel::Depth => {
+                            let ratio = plane_depth_ratio(
+                                view,
+                                s.plane_num,
+                                s.n_cam,
+                                pixel_ray(view, pixel),
+                            );
+                            Vec3::splat(s.depth * ratio)
+                        }
+                    };
+            },
+        );
         let a = 1.0 - t;
         if channel == DisplayChannel::Depth {
             acc /= a.max(1e-10);

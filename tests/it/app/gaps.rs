@@ -2,17 +2,11 @@
 //! ends and the corners gap closing inferred; "Leave open" on an inferred corner (a Reject)
 //! and Assemble again leaves that corner open, and undo brings the decision back.
 
+use super::press_assemble;
 use egui_kittest::kittest::Queryable;
 use topogs::app::document::Decision;
-use topogs::app::screenshot::{harness, wait_idle};
+use topogs::app::screenshot::harness;
 use topogs::assemble::ClosingVerdict;
-
-fn press_assemble(h: &mut egui_kittest::Harness<'static, topogs::app::TopoApp>) {
-    h.get_by_label("Assemble").click();
-    h.run_steps(2);
-    wait_idle(h).expect("the app settles");
-    assert!(h.state().error().is_none(), "{:?}", h.state().error());
-}
 
 #[test]
 fn an_inferred_corner_can_be_left_open_and_the_decision_undone() {

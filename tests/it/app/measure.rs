@@ -37,9 +37,7 @@ fn click(h: &mut Harness<'static, TopoApp>, p: egui::Pos2) {
 #[test]
 fn clicking_two_vertices_measures_their_distance_and_a_plane_its_size() {
     let mut h = harness("demo", SIZE);
-    h.get_by_label("Assemble").click();
-    h.run_steps(2);
-    wait_idle(&mut h).unwrap();
+    super::press_assemble(&mut h);
     let model = h
         .state()
         .document()
@@ -138,9 +136,7 @@ fn measure_radius() -> f32 {
 #[test]
 fn the_room_summary_of_the_demo_is_recorded_and_kept_by_a_project_save() {
     let mut h = harness("demo", SIZE);
-    h.get_by_label("Assemble").click();
-    h.run_steps(2);
-    wait_idle(&mut h).unwrap();
+    super::press_assemble(&mut h);
     h.get_by_label("Measure").click();
     h.run_steps(2);
     h.get_by_label("Record room summary").click();

@@ -9,8 +9,17 @@ mod settings;
 mod ui;
 mod views;
 
+use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use topogs::app::TopoApp;
+
+/// Clicks Assemble and waits for the model, which must come without an error.
+fn press_assemble(h: &mut Harness<'static, TopoApp>) {
+    h.get_by_label("Assemble").click();
+    h.run_steps(2);
+    topogs::app::screenshot::wait_idle(h).expect("the app settles");
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+}
 
 /// A point on a graph edge of the inspector's view (an adjacency `keep` accepts) that no
 /// other edge comes within 8 points of, so that hovering or clicking it reaches that edge.

@@ -7,7 +7,7 @@
 use egui::accesskit::Role;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use topogs::app::screenshot::{harness, wait_idle};
+use topogs::app::screenshot::harness;
 use topogs::app::TopoApp;
 use topogs::observe::Observe;
 
@@ -102,9 +102,7 @@ fn every_optimize_setting_reaches_what_it_sets() {
         a.training().state == topogs::app::RunState::Finished
     });
     // Assemble from initialization's structure: no re-observation of the trained model.
-    h.get_by_label("Assemble").click();
-    h.run_steps(2);
-    wait_idle(&mut h).unwrap();
+    super::press_assemble(&mut h);
     let doc = h.state().document().unwrap();
     assert!(doc.model.is_some(), "{:?}", h.state().error());
     assert!(

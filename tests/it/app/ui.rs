@@ -4,6 +4,7 @@
 
 use std::time::{Duration, Instant};
 
+use super::press_assemble;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use topogs::app::document::Decision;
@@ -185,13 +186,6 @@ fn a_dataset_that_fails_to_load_shows_the_error_and_keeps_the_scene() {
 }
 
 /// Assembles through the UI's Assemble button and waits for the worker.
-fn press_assemble(h: &mut egui_kittest::Harness<'static, topogs::app::TopoApp>) {
-    h.get_by_label("Assemble").click();
-    h.run_steps(2);
-    topogs::app::screenshot::wait_idle(h).expect("the app settles");
-    assert!(h.state().error().is_none(), "{:?}", h.state().error());
-}
-
 fn has_edge(m: &topogs::model::StructuredModel, planes: [usize; 2]) -> bool {
     m.edges
         .iter()
