@@ -18,5 +18,6 @@ pub mod pipeline;
 pub mod progress;
 pub mod project;
 pub mod scene;
+pub mod simd;
 pub mod splat;
 pub mod train;

@@ -87,9 +87,9 @@ fn tile_pixels(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (u32, u32)
 /// columns [x0, x1] where its exponent can be under `sigma_cut`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct RowSpan {
-    j: u32,
-    x0: u16,
-    x1: u16,
+    pub j: u32,
+    pub x0: u16,
+    pub x1: u16,
 }
 
 /// Each pixel row's spans of a tile, front to back (scratch kept by the caller).
@@ -97,6 +97,25 @@ pub(super) struct RowSpan {
 pub(super) struct RowSpans {
     spans: Vec<RowSpan>,
     start: [usize; TILE_SIZE as usize + 1],
+    /// `build_boxes`' scratch: each splat's (index, columns, rows) box in the tile.
+    boxes: Vec<(u32, [u16; 4])>,
+}
+
+/// The smallest whole number >= `v`, clamped to [0, `hi`] (no libm call: `ceilf` is a call
+/// on x86-64 without SSE4.1).
+#[inline(always)]
+fn ceil_in(v: f32, hi: u32) -> u16 {
+    if v <= 0.0 {
+        return 0;
+    }
+    let t = v as u32;
+    (if (t as f32) < v { t + 1 } else { t }).min(hi) as u16
+}
+
+/// The largest whole number <= `v` (>= 0), clamped to `hi`.
+#[inline(always)]
+fn floor_in(v: f32, hi: u32) -> u16 {
+    (v.max(0.0) as u32).min(hi) as u16
 }
 
 impl RowSpans {
@@ -105,7 +124,7 @@ impl RowSpans {
     /// is a parabola in dx, so the columns where it is under the cut form one interval; it is
     /// widened by a hundredth of a pixel, so that the exact test in the pixel loop, not this
     /// one, decides at its edges.
-    fn build(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
+    pub fn build(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
         self.spans.clear();
         for (r, y) in (y0..y1).enumerate() {
             self.start[r] = self.spans.len();
@@ -138,13 +157,69 @@ impl RowSpans {
         self.start[(y1 - y0) as usize] = self.spans.len();
     }
 
-    fn row(&self, r: usize) -> &[RowSpan] {
+    /// Coarser spans for the lane kernels, built in one pass over the splats: each splat's
+    /// bounding box of the ellipse where its exponent is under `sigma_cut` (half-widths
+    /// sqrt(2 cut C^-1) of the conic C, widened by a hundredth of a pixel), the same columns
+    /// on every row it reaches. The lanes test each pixel exactly; what the box costs over
+    /// the parabola of `build` is a few exponents tested and not taken.
+    pub fn build_boxes(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
+        let rows = y1 - y0;
+        self.boxes.clear();
+        let mut count = [0usize; TILE_SIZE as usize + 1];
+        for (j, s) in splats.iter().enumerate() {
+            let (a, b, c) = (s.conic.x, s.conic.y, s.conic.z);
+            let det = a * c - b * b;
+            let k = 2.0 * s.sigma_cut;
+            if !(det > 0.0 && a > 0.0 && k >= 0.0) {
+                continue;
+            }
+            let hx = (k * c / det).sqrt() + 0.01;
+            let hy = (k * a / det).sqrt() + 0.01;
+            // Tile-local column i has its centre at x0 + i + 0.5.
+            let cx = s.xy.x - 0.5 - x0 as f32;
+            let cy = s.xy.y - 0.5 - y0 as f32;
+            let (lx, hx_) = (cx - hx, cx + hx);
+            let (ly, hy_) = (cy - hy, cy + hy);
+            if !(hx_ >= 0.0 && lx <= (cols - 1) as f32 && hy_ >= 0.0 && ly <= (rows - 1) as f32) {
+                continue;
+            }
+            let b = [
+                ceil_in(lx, cols - 1),
+                floor_in(hx_, cols - 1),
+                ceil_in(ly, rows - 1),
+                floor_in(hy_, rows - 1),
+            ];
+            if b[0] > b[1] || b[2] > b[3] {
+                continue;
+            }
+            for n in &mut count[b[2] as usize..=b[3] as usize] {
+                *n += 1;
+            }
+            self.boxes.push((j as u32, b));
+        }
+        self.start[0] = 0;
+        for r in 0..rows as usize {
+            self.start[r + 1] = self.start[r] + count[r];
+        }
+        let mut next = self.start;
+        self.spans.clear();
+        self.spans
+            .resize(self.start[rows as usize], RowSpan { j: 0, x0: 0, x1: 0 });
+        for &(j, [x0, x1, r0, r1]) in &self.boxes {
+            for r in r0 as usize..=r1 as usize {
+                self.spans[next[r]] = RowSpan { j, x0, x1 };
+                next[r] += 1;
+            }
+        }
+    }
+
+    pub fn row(&self, r: usize) -> &[RowSpan] {
         &self.spans[self.start[r]..self.start[r + 1]]
     }
 }
 
 /// The tile's pixel rectangle within the image: x0, y0, x1, y1 (exclusive).
-fn tile_rect(view: &View, tx: u32, ty: u32) -> (u32, u32, u32, u32) {
+pub(super) fn tile_rect(view: &View, tx: u32, ty: u32) -> (u32, u32, u32, u32) {
     let (x0, y0) = (tx * TILE_SIZE, ty * TILE_SIZE);
     (
         x0,

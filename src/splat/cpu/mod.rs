@@ -8,14 +8,19 @@
 //!
 //! A forward pass: projection per Gaussian in parallel (rayon), the depth sort, the binning,
 //! then compositing per band of tile rows in parallel, each tile's splats copied into a
-//! contiguous list first. It keeps, per pixel, the final transmittance and the length of the
-//! contributing run for the backward. A backward pass: the tiles, in parallel, walk each
-//! pixel's run back to front into the tile's own stretch of a per-intersection gradient list;
+//! contiguous list first (kept: the backward reads the same lists). It keeps, per pixel, the
+//! final transmittance and the length of the contributing run for the backward. A backward
+//! pass: the tiles, in parallel, walk each pixel's run back to front into the tile's own
+//! stretch of a per-intersection gradient list;
 //! then each Gaussian, in parallel, adds its intersections' gradients in tile order (the
 //! binning records where they are) and the projection's chain rule runs on the sum. The
-//! camera gradient is summed over fixed chunks of Gaussians, the chunks added in order.
+//! camera gradient is summed over fixed chunks of Gaussians, the chunks added in order, and
+//! only when asked for (`set_camera_grad`: a trainer whose poses do not learn skips it).
 //! Every buffer is kept between calls, so a trainer's steps allocate nothing once the sizes
-//! settle (one scratch tile per pool thread).
+//! settle (one scratch of row spans per pool thread).
+//!
+//! The pixel loops come in two kernels (`Kernel`): eight pixel lanes at once (`lanes`, the
+//! default) and one pixel at a time (`composite`, the reference the tests hold the lanes to).
 //!
 //! ```no_run
 //! # use topogs::{splat::*, scene::Camera};
@@ -29,6 +34,7 @@
 //! ```
 
 mod composite;
+mod lanes;
 mod project;
 
 use std::cell::RefCell;
@@ -36,12 +42,8 @@ use std::cell::RefCell;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use self::composite::{
-    backward_tile, display_tile, forward_tile, Contrib, PixelState, RowSpans, TileSplat,
-};
-use self::project::{
-    project, project_backward, Grad2d, ParamGrads, Params, Splat, View, ALPHA_MAX,
-};
+use self::composite::{Contrib, PixelState, RowSpans, TileSplat};
+use self::project::{project, project_backward, Grad2d, ParamGrads, Params, Splat, View};
 use super::{
     CameraGrad, DisplayChannel, HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions,
     IMAGE_CHANNELS,
@@ -71,13 +73,25 @@ impl CpuOutput<'_> {
 const CAMERA_GRAD_CHUNK: usize = 1024;
 
 thread_local! {
-    /// The backward's copy of the tile a pool thread is working on.
-    static TILE_SCRATCH: RefCell<Vec<TileSplat>> = const { RefCell::new(Vec::new()) };
+    /// The backward's row spans of the tile a pool thread is working on.
+    static SPAN_SCRATCH: RefCell<RowSpans> = RefCell::new(RowSpans::default());
+}
+
+/// How the pixel loops run: eight lanes at once (the default), or one pixel at a time, the
+/// reference the lanes are tested against (it keeps each pixel's contributors for the
+/// backward instead of recomputing them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    #[default]
+    Lanes,
+    Scalar,
 }
 
 /// See the module documentation.
-#[derive(Default)]
 pub struct CpuRasterizer {
+    kernel: Kernel,
+    /// Whether a backward sums the camera's pose gradient.
+    camera_grads: bool,
     view: Option<View>,
     count: usize,
     feature_normals: Vec<[f32; 3]>,
@@ -93,16 +107,19 @@ pub struct CpuRasterizer {
     /// in tile order: the backward sums them in that order.
     gauss_start: Vec<u32>,
     isect_of: Vec<u32>,
+    /// Each intersection's splat as the pixel loops read it (the `isect` layout): written by
+    /// the forward, read again by the backward.
+    tile_splats: Vec<TileSplat>,
     /// The backward's gradient per intersection (the `isect` layout).
     isect_grads: Vec<Grad2d>,
     image: Vec<f32>,
     /// The last display render's (channel, alpha) per pixel.
     display: Vec<[f32; 4]>,
     state: Vec<PixelState>,
-    /// A contiguous copy of the tile being composited and its row spans, one per band of
-    /// tile rows.
-    band_scratch: Vec<(Vec<TileSplat>, RowSpans)>,
-    /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`).
+    /// The row spans of the tile being composited, one per band of tile rows.
+    band_scratch: Vec<RowSpans>,
+    /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`;
+    /// the scalar kernel only).
     band_contribs: Vec<Vec<Contrib>>,
     grad2d: Vec<Grad2d>,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
@@ -111,9 +128,68 @@ pub struct CpuRasterizer {
     camera_grad_depth: CameraGrad,
 }
 
+/// The tile lists of one band of tile rows (see `CpuRasterizer::for_each_band`).
+struct BandTiles<'a> {
+    ty: u32,
+    /// Where the band's first tile starts in the `isect` layout.
+    base: usize,
+    /// `tile_start` of the band's tiles and the next band's first.
+    starts: &'a [u32],
+    splats: &'a [TileSplat],
+}
+
+impl BandTiles<'_> {
+    /// Each tile's column and splats, front to back.
+    fn tiles(&self) -> impl Iterator<Item = (u32, &[TileSplat])> {
+        self.starts.windows(2).enumerate().map(|(tx, s)| {
+            let (a, b) = (s[0] as usize - self.base, s[1] as usize - self.base);
+            (tx as u32, &self.splats[a..b])
+        })
+    }
+}
+
+impl Default for CpuRasterizer {
+    fn default() -> Self {
+        Self::with_kernel(Kernel::default())
+    }
+}
+
 impl CpuRasterizer {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    pub fn with_kernel(kernel: Kernel) -> Self {
+        CpuRasterizer {
+            kernel,
+            camera_grads: true,
+            view: None,
+            count: 0,
+            feature_normals: Vec::new(),
+            splats: Vec::new(),
+            depth_order: Vec::new(),
+            tile_start: Vec::new(),
+            isect: Vec::new(),
+            cursor: Vec::new(),
+            gauss_start: Vec::new(),
+            isect_of: Vec::new(),
+            tile_splats: Vec::new(),
+            isect_grads: Vec::new(),
+            image: Vec::new(),
+            display: Vec::new(),
+            state: Vec::new(),
+            band_scratch: Vec::new(),
+            band_contribs: Vec::new(),
+            grad2d: Vec::new(),
+            camera_grad: CameraGrad::default(),
+            camera_grad_depth: CameraGrad::default(),
+        }
+    }
+
+    /// Whether backwards sum the gradient with respect to the camera's pose (on by default;
+    /// off, `camera_grad` reads zero).
+    pub fn set_camera_grad(&mut self, on: bool) {
+        self.camera_grads = on;
     }
 
     /// Sets the per-Gaussian normals that [`super::NormalMode::Feature`] composites.
@@ -177,23 +253,23 @@ impl CpuRasterizer {
         self.sort_and_bin(&view);
         let (w, h) = (view.width as usize, view.height as usize);
         let mut image = std::mem::take(&mut self.display);
-        let mut scratch = std::mem::take(&mut self.band_scratch);
         image.resize(w * h, [0.0; 4]);
-        scratch.resize_with(view.tiles_y as usize, Default::default);
-        let this = &*self;
-        image
-            .par_chunks_mut(w * TILE_SIZE as usize)
-            .zip(scratch.par_iter_mut())
-            .enumerate()
-            .for_each(|(ty, (img, (tile, rows)))| {
-                let ty = ty as u32;
-                for tx in 0..view.tiles_x {
-                    this.gather((ty * view.tiles_x + tx) as usize, tile);
-                    display_tile(&view, tile, tx, ty, ty * TILE_SIZE, channel, img, rows);
+        let kernel = self.kernel;
+        let bands = image.par_chunks_mut(w * TILE_SIZE as usize);
+        self.for_each_band(&view, bands, |band, rows, img| {
+            let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
+            for (tx, tile) in band.tiles() {
+                match kernel {
+                    Kernel::Lanes => {
+                        lanes::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
+                    }
+                    Kernel::Scalar => {
+                        composite::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
+                    }
                 }
-            });
+            }
+        });
         self.display = image;
-        self.band_scratch = scratch;
         Ok(&self.display)
     }
 
@@ -229,29 +305,22 @@ impl CpuRasterizer {
             return Vec::new();
         };
         let (w, h) = (view.width as usize, view.height as usize);
-        let tile = TILE_SIZE as usize;
-        (0..w * h)
-            .into_par_iter()
-            .map(|i| {
-                let (x, y) = (i % w, i / w);
-                let st = self.state[i];
-                let t = (y / tile) * view.tiles_x as usize + x / tile;
-                let base = self.tile_start[t] as usize;
-                let run = &self.band_contribs[y / tile]
-                    [st.first as usize..(st.first + st.count) as usize];
-                let (mut trans, mut best, mut best_w) = (1.0f32, u32::MAX, 0.0f32);
-                for c in run {
-                    let id = self.isect[base + c.j as usize];
-                    let alpha = ALPHA_MAX.min(self.splats[id as usize].opacity * c.gauss);
-                    let wgt = alpha * trans;
-                    if wgt > best_w {
-                        (best, best_w) = (id, wgt);
+        let band = w * TILE_SIZE as usize;
+        let mut ids = vec![u32::MAX; w * h];
+        ids.par_chunks_mut(band).enumerate().for_each(|(ty, out)| {
+            let mut rows = RowSpans::default();
+            for tx in 0..view.tiles_x {
+                let t = ty * view.tiles_x as usize + tx as usize;
+                let (a, b) = (self.tile_start[t] as usize, self.tile_start[t + 1] as usize);
+                let tile = &self.tile_splats[a..b];
+                lanes::dominant_tile(&view, tile, tx, ty as u32, &mut rows, |i, j| {
+                    if j != u32::MAX {
+                        out[i - ty * band] = self.isect[a + j as usize];
                     }
-                    trans *= 1.0 - alpha;
-                }
-                best
-            })
-            .collect()
+                });
+            }
+        });
+        ids
     }
 
     fn project_all(&mut self, g: &HostGaussians, view: &View) {
@@ -323,18 +392,53 @@ impl CpuRasterizer {
         self.cursor = next;
     }
 
-    /// The tiles' splats in `isect` order, copied into `out`.
-    fn gather(&self, tile: usize, out: &mut Vec<TileSplat>) {
-        let (a, b) = (
-            self.tile_start[tile] as usize,
-            self.tile_start[tile + 1] as usize,
-        );
-        out.clear();
-        out.extend(
-            self.isect[a..b]
-                .iter()
-                .map(|&id| TileSplat::of(&self.splats[id as usize])),
-        );
+    /// Runs `f` on every band of tile rows in parallel, with the band's tile lists (copied
+    /// into `tile_splats` first, where the backward finds them), its scratch of row spans
+    /// and its item of `bands` (one per band).
+    fn for_each_band<B: Send>(
+        &mut self,
+        view: &View,
+        bands: impl IndexedParallelIterator<Item = B>,
+        f: impl Fn(&BandTiles, &mut RowSpans, B) + Sync + Send,
+    ) {
+        let tiles_x = view.tiles_x as usize;
+        let num_bands = view.tiles_y as usize;
+        let mut lists = std::mem::take(&mut self.tile_splats);
+        if lists.len() < self.isect.len() {
+            lists.resize(self.isect.len(), TileSplat::default());
+        }
+        let mut scratch = std::mem::take(&mut self.band_scratch);
+        scratch.resize_with(num_bands, Default::default);
+        let mut chunks = Vec::with_capacity(num_bands);
+        let mut rest = &mut lists[..self.isect.len()];
+        for ty in 0..num_bands {
+            let len =
+                (self.tile_start[(ty + 1) * tiles_x] - self.tile_start[ty * tiles_x]) as usize;
+            let (head, tail) = rest.split_at_mut(len);
+            chunks.push(head);
+            rest = tail;
+        }
+        let this = &*self;
+        chunks
+            .into_par_iter()
+            .zip(scratch.par_iter_mut())
+            .zip(bands)
+            .enumerate()
+            .for_each(|(ty, ((chunk, rows), item))| {
+                let base = this.tile_start[ty * tiles_x] as usize;
+                for (slot, &id) in chunk.iter_mut().zip(&this.isect[base..]) {
+                    *slot = TileSplat::of(&this.splats[id as usize]);
+                }
+                let band = BandTiles {
+                    ty: ty as u32,
+                    base,
+                    starts: &this.tile_start[ty * tiles_x..=(ty + 1) * tiles_x],
+                    splats: chunk,
+                };
+                f(&band, rows, item);
+            });
+        self.tile_splats = lists;
+        self.band_scratch = scratch;
     }
 
     fn composite(&mut self, view: &View) {
@@ -342,30 +446,29 @@ impl CpuRasterizer {
         let band_rows = TILE_SIZE as usize;
         let mut image = std::mem::take(&mut self.image);
         let mut state = std::mem::take(&mut self.state);
-        let mut scratch = std::mem::take(&mut self.band_scratch);
         let mut contribs = std::mem::take(&mut self.band_contribs);
         image.resize(IMAGE_CHANNELS * w * h, 0.0);
         state.resize(w * h, PixelState::default());
-        scratch.resize_with(view.tiles_y as usize, Default::default);
         contribs.resize_with(view.tiles_y as usize, Vec::new);
-        let this = &*self;
-        image
+        let kernel = self.kernel;
+        let bands = image
             .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
             .zip(state.par_chunks_mut(w * band_rows))
-            .zip(scratch.par_iter_mut())
-            .zip(contribs.par_iter_mut())
-            .enumerate()
-            .for_each(|(ty, (((img, st), (tile, rows)), list))| {
-                let ty = ty as u32;
-                list.clear();
-                for tx in 0..view.tiles_x {
-                    this.gather((ty * view.tiles_x + tx) as usize, tile);
-                    forward_tile(view, tile, tx, ty, ty * TILE_SIZE, img, st, list, rows);
+            .zip(contribs.par_iter_mut());
+        self.for_each_band(view, bands, |band, rows, ((img, st), list)| {
+            list.clear();
+            let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
+            for (tx, tile) in band.tiles() {
+                match kernel {
+                    Kernel::Lanes => lanes::forward_tile(view, tile, tx, ty, y0, img, st, rows),
+                    Kernel::Scalar => {
+                        composite::forward_tile(view, tile, tx, ty, y0, img, st, list, rows)
+                    }
                 }
-            });
+            }
+        });
         self.image = image;
         self.state = state;
-        self.band_scratch = scratch;
         self.band_contribs = contribs;
     }
 
@@ -436,21 +539,28 @@ impl CpuRasterizer {
                 if grads.is_empty() {
                     return;
                 }
-                TILE_SCRATCH.with_borrow_mut(|tile| {
-                    this.gather(t, tile);
-                    let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
-                    backward_tile(
+                let (a, b) = (this.tile_start[t] as usize, this.tile_start[t + 1] as usize);
+                let tile = &this.tile_splats[a..b];
+                let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
+                let (image, state) = (&this.image[..], &this.state[..]);
+                match this.kernel {
+                    Kernel::Lanes => SPAN_SCRATCH.with_borrow_mut(|rows| {
+                        lanes::backward_tile(
+                            view, tile, tx, ty, image, state, upstream, grads, rows,
+                        )
+                    }),
+                    Kernel::Scalar => composite::backward_tile(
                         view,
                         tile,
                         tx,
                         ty,
-                        &this.image,
-                        &this.state,
+                        image,
+                        state,
                         &this.band_contribs[ty as usize],
                         upstream,
                         grads,
-                    );
-                });
+                    ),
+                }
             });
         self.isect_grads = isect_grads;
     }
@@ -502,7 +612,7 @@ impl CpuRasterizer {
             densify_grad_norm,
             densify_count,
         } = grads;
-        means
+        let per_gaussian = means
             .par_iter_mut()
             .zip(quats.par_iter_mut())
             .zip(log_scales.par_iter_mut())
@@ -522,7 +632,7 @@ impl CpuRasterizer {
                     *o = 0.0;
                     c.fill(0.0);
                     *nrm = [0.0; 3];
-                    return Default::default();
+                    return None;
                 }
                 let g2 = &self.grad2d[i];
                 let pose = project_backward(
@@ -542,6 +652,17 @@ impl CpuRasterizer {
                 // This view's screen-space mean-gradient norm, for densification.
                 *dn += g2.xy.length();
                 *dc += 1.0;
+                Some(pose)
+            });
+        if !self.camera_grads {
+            per_gaussian.for_each(drop);
+            return Default::default();
+        }
+        per_gaussian
+            .map(|pose| {
+                let Some(pose) = pose else {
+                    return Default::default();
+                };
                 // Summed in f64: thousands of f32 shares of both signs would cancel.
                 let full = CameraGrad {
                     trans: pose.trans.as_dvec3(),

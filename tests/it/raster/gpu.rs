@@ -17,7 +17,7 @@ use raster_common::reference::{ambiguous_pixels, backward, render, Params};
 use raster_common::*;
 use topogs::gpu::{GpuContext, GpuOptions};
 use topogs::splat::{
-    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Rasterizer,
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGaussians, HostGrads, Kernel, Rasterizer,
     RenderImages, RenderOptions,
 };
 
@@ -25,7 +25,7 @@ use topogs::splat::{
 enum Raster<'a> {
     /// The wgpu one, with its tile passes optionally time-sliced (`set_time_slice`).
     Gpu(&'a GpuContext, Option<std::time::Duration>),
-    Cpu,
+    Cpu(Kernel),
 }
 
 impl Raster<'_> {
@@ -49,8 +49,8 @@ impl Raster<'_> {
                     .unwrap();
                 (img, out.num_intersections, grads.read(ctx).unwrap())
             }
-            Raster::Cpu => {
-                let mut r = CpuRasterizer::new();
+            Raster::Cpu(kernel) => {
+                let mut r = CpuRasterizer::with_kernel(*kernel);
                 let out = r.forward(g, cam, opts).unwrap();
                 let (img, n) = (out.images(), out.num_intersections);
                 let u: Vec<f32> = upstream.iter().map(|&v| v as f32).collect();
@@ -245,7 +245,9 @@ fn time_sliced_tile_passes_match_reference() {
 fn cpu_matches_reference_on_random_scenes_with_sh_degree_3() {
     for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
         let (g, cam) = random_scene(3000, w, h, 3, seed);
-        compare_on(&Raster::Cpu, &g, &cam, &RenderOptions::default(), seed);
+        for k in [Kernel::Lanes, Kernel::Scalar] {
+            compare_on(&Raster::Cpu(k), &g, &cam, &RenderOptions::default(), seed);
+        }
     }
 }
 
@@ -256,13 +258,81 @@ fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
         sh_degree: 1,
         ..Default::default()
     };
-    compare_on(&Raster::Cpu, &g, &cam, &opts, 3);
+    compare_on(&Raster::Cpu(Kernel::Lanes), &g, &cam, &opts, 3);
     let (g, cam) = random_scene(2500, 121, 89, 1, 6);
     let opts = RenderOptions {
         depth: topogs::splat::DepthMode::Plane,
         ..Default::default()
     };
-    compare_on(&Raster::Cpu, &g, &cam, &opts, 6);
+    compare_on(&Raster::Cpu(Kernel::Lanes), &g, &cam, &opts, 6);
+}
+
+/// The CPU rasterizer's two kernels, lanes and scalar, give the same images, gradients and
+/// dominant Gaussians to f32 noise (their exponentials differ by an ulp or two, their sums
+/// are added in other orders), with plane depth and SH degree 3, away from the cutoffs.
+#[test]
+fn cpu_lanes_and_scalar_kernels_agree() {
+    let (g, cam) = random_scene(3000, 133, 91, 3, 21);
+    let opts = RenderOptions {
+        depth: topogs::splat::DepthMode::Plane,
+        ..Default::default()
+    };
+    let skip = ambiguous_pixels(&Params::from_host(&g), &cam, &opts, 2e-4);
+    let mut u = random_upstream(cam.intrinsics.pixel_count(), 21);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    let (li, ln, lg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
+    let (si, sn, sg) = Raster::Cpu(Kernel::Scalar).run(&g, &cam, &opts, &u);
+    assert_eq!(ln, sn, "(tile, Gaussian) pairs");
+    let keep = |v: &[f32], c: usize| -> Vec<f64> {
+        v.chunks_exact(c)
+            .zip(&skip)
+            .filter(|(_, s)| !**s)
+            .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
+            .collect()
+    };
+    assert_close("rgb", &keep(&li.rgb, 3), &keep(&si.rgb, 3), 0.0, 2e-5);
+    assert_close("alpha", &keep(&li.alpha, 1), &keep(&si.alpha, 1), 0.0, 2e-5);
+    assert_close("depth", &keep(&li.depth, 1), &keep(&si.depth, 1), 2e-5, 0.0);
+    assert_close(
+        "normal",
+        &keep(&li.normal, 3),
+        &keep(&si.normal, 3),
+        0.0,
+        2e-5,
+    );
+    let flat = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+    assert_close("grad means", &flat(&lg.means), &flat(&sg.means), 1e-3, 1e-6);
+    assert_close(
+        "grad log scales",
+        &flat(&lg.log_scales),
+        &flat(&sg.log_scales),
+        1e-3,
+        1e-6,
+    );
+    assert_close(
+        "grad opacities",
+        &f64s(&lg.logit_opacities),
+        &f64s(&sg.logit_opacities),
+        1e-3,
+        1e-6,
+    );
+    assert_close("grad sh", &f64s(&lg.sh), &f64s(&sg.sh), 1e-3, 1e-6);
+    let mut lanes = CpuRasterizer::with_kernel(Kernel::Lanes);
+    let mut scalar = CpuRasterizer::with_kernel(Kernel::Scalar);
+    lanes.forward(&g, &cam, &opts).unwrap();
+    scalar.forward(&g, &cam, &opts).unwrap();
+    let (a, b) = (lanes.dominant(), scalar.dominant());
+    let same = a.iter().zip(&b).filter(|(x, y)| x == y).count();
+    assert!(
+        same as f64 >= 0.999 * a.len() as f64,
+        "dominant Gaussians agree at {same} of {} pixels",
+        a.len()
+    );
+    assert!(a.iter().any(|&id| id != u32::MAX), "something is dominant");
 }
 
 /// Both rasterizers on the same scene give the same images and gradients, to f32 noise, away
@@ -280,7 +350,7 @@ fn cpu_and_gpu_rasterizers_agree() {
         }
     }
     let (gi, gn, gg) = Raster::Gpu(&ctx, None).run(&g, &cam, &opts, &u);
-    let (ci, cn, cg) = Raster::Cpu.run(&g, &cam, &opts, &u);
+    let (ci, cn, cg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
     assert_eq!(gn, cn, "(tile, Gaussian) pairs");
     let keep = |v: &[f32], c: usize| -> Vec<f64> {
         v.chunks_exact(c)

@@ -8,8 +8,8 @@ use crate::support::raster as raster_common;
 
 use raster_common::*;
 use topogs::splat::{
-    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGrads, NormalMode, Rasterizer, RenderImages,
-    RenderOptions, SH_C0,
+    CpuRasterizer, GaussianBuffers, GaussianGrads, HostGrads, Kernel, NormalMode, Rasterizer,
+    RenderImages, RenderOptions, SH_C0,
 };
 
 fn opts() -> RenderOptions {
@@ -20,10 +20,11 @@ fn opts() -> RenderOptions {
     }
 }
 
-/// The oracle scene's images and gradients on the GPU (`cpu` false) or CPU rasterizer.
-fn run(o: &Oracle, cpu: bool) -> (RenderImages, HostGrads) {
-    if cpu {
-        let mut r = CpuRasterizer::new();
+/// The oracle scene's images and gradients on the GPU (`cpu` None) or the CPU rasterizer
+/// with that kernel.
+fn run(o: &Oracle, cpu: Option<Kernel>) -> (RenderImages, HostGrads) {
+    if let Some(kernel) = cpu {
+        let mut r = CpuRasterizer::with_kernel(kernel);
         r.set_feature_normals(&o.feature_normals());
         let g = o.gaussians();
         let img = r.forward(&g, &o.camera(), &opts()).unwrap().images();
@@ -47,7 +48,7 @@ fn run(o: &Oracle, cpu: bool) -> (RenderImages, HostGrads) {
     (img, grads.read(&ctx).unwrap())
 }
 
-fn check_forward(name: &str, cpu: bool) {
+fn check_forward(name: &str, cpu: Option<Kernel>) {
     let o = oracle(name);
     let (img, _) = run(&o, cpu);
     assert_close(&format!("{name} rgb"), &f64s(&img.rgb), &o.rgb(), 0.0, 1e-4);
@@ -87,7 +88,7 @@ fn check_forward(name: &str, cpu: bool) {
     );
 }
 
-fn check_backward(name: &str, cpu: bool) {
+fn check_backward(name: &str, cpu: Option<Kernel>) {
     let o = oracle(name);
     let (_, got) = run(&o, cpu);
     let (rel, abs) = (1e-3, 1e-6);
@@ -145,32 +146,37 @@ fn check_backward(name: &str, cpu: bool) {
 
 #[test]
 fn forward_matches_gsplat_on_random_splats() {
-    check_forward("random_100.json", false);
+    check_forward("random_100.json", None);
 }
 
 #[test]
 fn forward_matches_gsplat_on_opaque_splats() {
-    check_forward("opaque_100.json", false);
+    check_forward("opaque_100.json", None);
 }
 
 #[test]
 fn gradients_match_gsplat_on_random_splats() {
-    check_backward("random_100.json", false);
+    check_backward("random_100.json", None);
 }
 
 #[test]
 fn gradients_match_gsplat_on_opaque_splats() {
-    check_backward("opaque_100.json", false);
+    check_backward("opaque_100.json", None);
 }
 
+/// Both CPU kernels: the lanes the trainer runs and the scalar reference.
 #[test]
 fn cpu_forward_matches_gsplat_on_random_and_opaque_splats() {
-    check_forward("random_100.json", true);
-    check_forward("opaque_100.json", true);
+    for k in [Kernel::Lanes, Kernel::Scalar] {
+        check_forward("random_100.json", Some(k));
+        check_forward("opaque_100.json", Some(k));
+    }
 }
 
 #[test]
 fn cpu_gradients_match_gsplat_on_random_and_opaque_splats() {
-    check_backward("random_100.json", true);
-    check_backward("opaque_100.json", true);
+    for k in [Kernel::Lanes, Kernel::Scalar] {
+        check_backward("random_100.json", Some(k));
+        check_backward("opaque_100.json", Some(k));
+    }
 }
