@@ -7,13 +7,51 @@ pub struct Adam {
     pub width: usize,
     pub m: Vec<f32>,
     pub v: Vec<f32>,
+    /// The leading elements of each item that any step has updated (see `step_columns`);
+    /// state read from elsewhere (a checkpoint) sets it to `width`.
+    pub touched: usize,
 }
 
 use rayon::prelude::*;
 
+use crate::simd::{load, store, Lane, LANES};
+
 const B1: f32 = 0.9;
 const B2: f32 = 0.999;
 const EPS: f32 = 1e-15;
+/// Floats per task of a step.
+const CHUNK: usize = 1 << 14;
+
+/// Adam on one element (a non-finite gradient counts as zero).
+#[inline(always)]
+fn update_one(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, c1: f32, c2: f32) {
+    let g = if g.is_finite() { g } else { 0.0 };
+    *m = B1 * *m + (1.0 - B1) * g;
+    *v = B2 * *v + (1.0 - B2) * g * g;
+    *p -= lr * (*m / c1) / ((*v / c2).sqrt() + EPS);
+}
+
+/// `update_one` over slices at one rate, `LANES` elements at a time.
+fn update_flat(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], lr: f32, c1: f32, c2: f32) {
+    let n = p.len();
+    let lanes = LANES as usize;
+    let sp = Lane::splat;
+    let mut i = 0;
+    while i + lanes <= n {
+        let gi = load(g, i);
+        let gi = gi.is_finite().select(gi, Lane::ZERO);
+        let mi = sp(B1) * load(m, i) + sp(1.0 - B1) * gi;
+        let vi = sp(B2) * load(v, i) + sp(1.0 - B2) * gi * gi;
+        let step = sp(lr) * (mi / sp(c1)) / ((vi / sp(c2)).sqrt() + sp(EPS));
+        store(p, i, load(p, i) - step);
+        store(m, i, mi);
+        store(v, i, vi);
+        i += lanes;
+    }
+    for k in i..n {
+        update_one(&mut p[k], &mut m[k], &mut v[k], g[k], lr, c1, c2);
+    }
+}
 
 impl Adam {
     pub fn new(width: usize, count: usize) -> Self {
@@ -21,34 +59,59 @@ impl Adam {
             width,
             m: vec![0.0; width * count],
             v: vec![0.0; width * count],
+            touched: 0,
         }
     }
 
-    /// One update at step `t` (1-based); `lr(i)` gives the rate of element i.
-    pub fn step(
+    /// One update at step `t` (1-based) of every element at rate `lr`.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32], t: u32, lr: f32) {
+        let w = self.width.max(1);
+        self.step_columns(params, grads, t, &vec![lr; w], w);
+    }
+
+    /// One update at step `t` of the first `active` elements of each item (of `width`), and
+    /// of any that an earlier step updated; element c of an item at rate `lr[c]`. The others
+    /// are left as they are: they have had no gradient and their moments are zero, so a step
+    /// would leave them unchanged anyway (SH bands not yet active).
+    ///
+    /// Whole items `LANES` floats at a time when every element is stepped; the arithmetic is
+    /// the scalar update's, in its order, so lanes change no bit.
+    pub fn step_columns(
         &mut self,
         params: &mut [f32],
         grads: &[f32],
         t: u32,
-        lr: impl Fn(usize) -> f32 + Sync,
+        lr: &[f32],
+        active: usize,
     ) {
         let c1 = 1.0 - B1.powi(t as i32);
         let c2 = 1.0 - B2.powi(t as i32);
-        let len = params.len().min(grads.len());
-        // In chunks on the rayon pool: a step updates a few million floats.
-        const CHUNK: usize = 1 << 14;
+        let w = self.width.max(1);
+        let cols = active.max(self.touched).min(w).min(lr.len());
+        self.touched = cols;
+        let len = params.len().min(grads.len()) / w * w;
+        // Whole items per chunk (about 16k floats), on the rayon pool.
+        let chunk = w * (CHUNK / w).max(1);
+        let full = cols == w;
         params[..len]
-            .par_chunks_mut(CHUNK)
-            .zip(self.m[..len].par_chunks_mut(CHUNK))
-            .zip(self.v[..len].par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, ((p, m), v))| {
-                for (k, ((p, m), v)) in p.iter_mut().zip(m).zip(v).enumerate() {
-                    let i = c * CHUNK + k;
-                    let g = if grads[i].is_finite() { grads[i] } else { 0.0 };
-                    *m = B1 * *m + (1.0 - B1) * g;
-                    *v = B2 * *v + (1.0 - B2) * g * g;
-                    *p -= lr(i) * (*m / c1) / ((*v / c2).sqrt() + EPS);
+            .par_chunks_mut(chunk)
+            .zip(self.m[..len].par_chunks_mut(chunk))
+            .zip(self.v[..len].par_chunks_mut(chunk))
+            .zip(grads[..len].par_chunks(chunk))
+            .for_each(|(((p, m), v), g)| {
+                if full && lr.iter().all(|&r| r == lr[0]) {
+                    update_flat(p, m, v, g, lr[0], c1, c2);
+                    return;
+                }
+                for (((p, m), v), g) in p
+                    .chunks_exact_mut(w)
+                    .zip(m.chunks_exact_mut(w))
+                    .zip(v.chunks_exact_mut(w))
+                    .zip(g.chunks_exact(w))
+                {
+                    for c in 0..cols {
+                        update_one(&mut p[c], &mut m[c], &mut v[c], g[c], lr[c], c1, c2);
+                    }
                 }
             });
     }
@@ -66,6 +129,7 @@ impl Adam {
             width: w,
             m: pick(&self.m),
             v: pick(&self.v),
+            touched: self.touched,
         }
     }
 }
@@ -107,9 +171,51 @@ mod tests {
         let mut a = Adam::new(2, 1);
         for t in 1..=2000 {
             let g: Vec<f32> = p.iter().map(|x| 2.0 * x).collect();
-            a.step(&mut p, &g, t, |_| 0.01);
+            a.step(&mut p, &g, t, 0.01);
         }
         assert!(p.iter().all(|x| x.abs() < 0.05), "{p:?}");
+    }
+
+    /// The lanes' update is the scalar one, bit for bit, and a step of the first columns
+    /// leaves the others as they are.
+    #[test]
+    fn lanes_and_columns_match_the_scalar_update() {
+        let n = 1003;
+        let g: Vec<f32> = (0..n)
+            .map(|i| {
+                if i == 17 {
+                    f32::NAN
+                } else {
+                    ((i as f32) * 0.37).sin()
+                }
+            })
+            .collect();
+        let mut p: Vec<f32> = (0..n).map(|i| (i as f32 * 0.11).cos()).collect();
+        let (mut want_p, mut want_m, mut want_v) = (p.clone(), vec![0.0; n], vec![0.0; n]);
+        let mut a = Adam::new(1, n);
+        for t in 1..=3 {
+            a.step(&mut p, &g, t, 0.01);
+            let (c1, c2) = (1.0 - B1.powi(t as i32), 1.0 - B2.powi(t as i32));
+            for i in 0..n {
+                update_one(
+                    &mut want_p[i],
+                    &mut want_m[i],
+                    &mut want_v[i],
+                    g[i],
+                    0.01,
+                    c1,
+                    c2,
+                );
+            }
+        }
+        assert_eq!(p, want_p);
+        assert_eq!(a.m, want_m);
+        let mut b = Adam::new(4, 2);
+        let mut q = vec![1.0f32; 8];
+        b.step_columns(&mut q, &[1.0; 8], 1, &[0.1, 0.2, 0.3, 0.4], 2);
+        assert_eq!(&q[2..4], &[1.0, 1.0]);
+        assert_eq!(&b.m[2..4], &[0.0, 0.0]);
+        assert!(q[0] < 1.0 && q[1] < q[0] && q[4] == q[0]);
     }
 
     #[test]

@@ -245,6 +245,13 @@ impl Backend {
         }
     }
 
+    /// Whether the next backwards sum the camera's gradient (the CPU backend's costs a pass).
+    pub fn set_camera_grad(&mut self, on: bool) {
+        if let Backend::Cpu(c) = self {
+            c.raster.set_camera_grad(on);
+        }
+    }
+
     pub fn recycle(&mut self, grads: HostGrads) {
         if let Backend::Cpu(c) = self {
             c.grads = grads;

@@ -341,6 +341,7 @@ impl Trainer {
             width: w,
             m: take(w),
             v: take(w),
+            touched: w,
         };
         let adam = GaussAdam {
             means: moments(3),

@@ -9,9 +9,10 @@
 //! tests hold the two together.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::topo::PlaneGrad;
-use crate::model::geometry::{pixel_centre_at, Plane};
+use crate::model::geometry::{pixel_centre_at, Plane, MIN_DEPTH_M, PARALLEL_EPS};
 use crate::scene::Camera;
 use crate::splat::IMAGE_CHANNELS;
 
@@ -89,34 +90,120 @@ pub fn geo_loss(
 ) -> GeoLoss {
     let w = cam.intrinsics.width as usize;
     let c = cam.center();
-    // Pass 1: which pixels have a plane in front and a rendered surface.
-    let mut px: Vec<(usize, f64, DVec3, f64)> = Vec::new();
-    let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); planes.len()];
-    for (i, &p) in plane_of_pixel.iter().enumerate() {
-        if p < 0 {
-            continue;
-        }
-        let pl = planes[p as usize];
-        let q = pixel_centre_at(i, w);
-        let (_, r) = cam.ray_world(q);
-        let Some(t) = pl.pixel_depth(cam, q) else {
-            continue;
-        };
-        if image[i * IMAGE_CHANNELS + 7] > 0.05 {
-            px.push((i, t, r, pl.normal.dot(r)));
-            residuals[p as usize].push((image[i * IMAGE_CHANNELS + 3] as f64 - t).abs());
-        }
-    }
-    let medians: Vec<f64> = residuals
-        .iter_mut()
-        .map(|r| {
-            if r.is_empty() {
-                return 0.0;
-            }
-            let k = r.len() / 2;
-            *r.select_nth_unstable_by(k, f64::total_cmp).1
-        })
+    let rt = cam.rotation.transpose();
+    // Per plane: n . C + d and the normal in camera axes, so that a pixel's ray (camera z 1)
+    // meets it at t = -(n . C + d) / (n_cam . r_cam) without a world ray per pixel (the
+    // same as `Plane::pixel_point` up to rounding).
+    let per_plane: Vec<(f64, DVec3)> = planes
+        .iter()
+        .map(|p| (p.signed_distance(c), cam.rotation * p.normal))
         .collect();
+    // Taken out while in use: the second pass runs on the rayon pool, whose waiting thread
+    // may run another call of this.
+    let mut scratch = SCRATCH.take();
+    let loss = {
+        let GeoScratch {
+            px,
+            residuals,
+            start,
+        } = &mut scratch;
+        px.clear();
+        // Pass 1: which pixels have a plane in front and a rendered surface, with their
+        // plane depth; each plane's residuals for its median.
+        let mut count = vec![0usize; planes.len() + 1];
+        for (i, &p) in plane_of_pixel.iter().enumerate() {
+            if p < 0 || !(image[i * IMAGE_CHANNELS + 7] > 0.05) {
+                continue;
+            }
+            let (sd, n_cam) = per_plane[p as usize];
+            let r_cam = cam.ray_camera(pixel_centre_at(i, w));
+            let denom = n_cam.dot(r_cam);
+            if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
+                continue;
+            }
+            let t = -sd / denom;
+            if !(t.is_finite() && t > MIN_DEPTH_M) {
+                continue;
+            }
+            px.push((i as u32, t));
+            count[p as usize + 1] += 1;
+        }
+        start.clear();
+        start.push(0);
+        for k in 1..count.len() {
+            start.push(start[k - 1] + count[k]);
+        }
+        residuals.clear();
+        residuals.resize(px.len(), 0.0);
+        let mut next = start.clone();
+        for &(i, t) in px.iter() {
+            let p = plane_of_pixel[i as usize] as usize;
+            residuals[next[p]] = (image[i as usize * IMAGE_CHANNELS + 3] as f64 - t).abs();
+            next[p] += 1;
+        }
+        let medians: Vec<f64> = (0..planes.len())
+            .map(|p| {
+                let r = &mut residuals[start[p]..start[p + 1]];
+                if r.is_empty() {
+                    return 0.0;
+                }
+                let k = r.len() / 2;
+                *r.select_nth_unstable_by(k, f64::total_cmp).1
+            })
+            .collect();
+        accumulate(
+            cam,
+            plane_of_pixel,
+            planes,
+            image,
+            params,
+            scale,
+            upstream,
+            plane_grads,
+            px,
+            &medians,
+            rt,
+        )
+    };
+    SCRATCH.set(scratch);
+    loss
+}
+
+/// Buffers of `geo_loss` kept between its calls (a few MB at 640x480: allocated anew each
+/// step they were page faults).
+#[derive(Default)]
+struct GeoScratch {
+    /// (pixel, plane depth) of the pixels that take part.
+    px: Vec<(u32, f64)>,
+    /// Their depth residuals grouped by plane, plane p's at `start[p]..start[p + 1]`.
+    residuals: Vec<f64>,
+    start: Vec<usize>,
+}
+
+/// Pixels per task of `geo_loss`'s second pass.
+const GEO_CHUNK: usize = 8192;
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<GeoScratch> = std::cell::RefCell::new(GeoScratch::default());
+}
+
+/// Pass 2 of `geo_loss`: the loss and its gradients over the pixels of pass 1.
+#[allow(clippy::too_many_arguments)]
+fn accumulate(
+    cam: &Camera,
+    plane_of_pixel: &[i32],
+    planes: &[Plane],
+    image: &[f32],
+    params: &GeoParams,
+    scale: f32,
+    upstream: &mut [f32],
+    plane_grads: &mut [PlaneGrad],
+    px: &[(u32, f64)],
+    medians: &[f64],
+    rt: glam::DMat3,
+) -> GeoLoss {
+    let w = cam.intrinsics.width as usize;
+    let c = cam.center();
     if px.is_empty() {
         return GeoLoss::default();
     }
@@ -127,47 +214,84 @@ pub fn geo_loss(
     };
     let (dw, nw) = (params.depth_weight as f64, params.normal_weight as f64);
     let inv = 1.0 / px.len() as f64;
+    // Fixed chunks of the pixels (in pixel order), each with its own stretch of `upstream`,
+    // its partial sums and plane gradients, added in chunk order: the same bits on any
+    // number of threads.
+    let chunks: Vec<&[(u32, f64)]> = px.chunks(GEO_CHUNK).collect();
+    let mut parts = Vec::with_capacity(chunks.len());
+    let mut rest = &mut upstream[..];
+    // Where `rest` starts in `upstream`.
+    let mut first = 0usize;
+    for (k, chunk) in chunks.iter().enumerate() {
+        let end = match chunks.get(k + 1) {
+            Some(next) => next[0].0 as usize * IMAGE_CHANNELS,
+            None => first + rest.len(),
+        };
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(end - first);
+        parts.push((*chunk, head, first));
+        rest = tail;
+        first = end;
+    }
+    let partial: Vec<(f64, f64, f64, usize, Vec<PlaneGrad>)> = parts
+        .into_par_iter()
+        .map(|(chunk, upstream, first)| {
+            let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
+            let mut outliers = 0;
+            let mut grads = vec![PlaneGrad::default(); planes.len()];
+            for &(i, t) in chunk {
+                let i = i as usize;
+                let p = plane_of_pixel[i] as usize;
+                let r = rt * cam.ray_camera(pixel_centre_at(i, w));
+                let den = planes[p].normal.dot(r);
+                let keep = inlier(i, t);
+                outliers += usize::from(!keep);
+                let pl = planes[p];
+                let base = i * IMAGE_CHANNELS;
+                let up = base - first;
+                let dd = image[base + 3] as f64 - t;
+                sd += dd.abs();
+                let (ld, sdd) = huber(dd, params.huber_depth);
+                sl += dw * ld;
+                upstream[up + 3] += scale * (dw * sdd * inv) as f32;
+                // dL/dD_pi = -lambda_d sign / N.
+                let g_dpi = -dw * sdd * inv * scale as f64;
+                let x = c + r * t;
+                let mut g = PlaneGrad {
+                    n: g_dpi * (-x / den),
+                    d: g_dpi * (-1.0 / den),
+                };
+                let flip = if den < 0.0 { 1.0 } else { -1.0 };
+                let npi = pl.normal * flip;
+                // The rendered normal is alpha-weighted, like the depth before its division:
+                // compare N / alpha, or every pixel short of full alpha would pull the plane's
+                // normal toward the sign vector of its components.
+                let alpha = image[base + 7] as f64;
+                let mut g_alpha = 0.0;
+                for k in 0..3 {
+                    let nk = image[base + 4 + k] as f64;
+                    let dn = nk / alpha - npi[k];
+                    sn += dn.abs();
+                    let (ln, sg) = huber(dn, params.huber_normal);
+                    sl += nw * ln;
+                    let s = sg * nw * inv;
+                    upstream[up + 4 + k] += scale * (s / alpha) as f32;
+                    g_alpha -= s * nk / (alpha * alpha);
+                    g.n[k] -= scale as f64 * s * flip;
+                }
+                upstream[up + 7] += scale * g_alpha as f32;
+                if keep {
+                    grads[p] += g;
+                }
+            }
+            (sd, sn, sl, outliers, grads)
+        })
+        .collect();
     let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
     let mut outliers = 0;
-    for &(i, t, r, den) in &px {
-        let p = plane_of_pixel[i] as usize;
-        let keep = inlier(i, t);
-        outliers += usize::from(!keep);
-        let pl = planes[p];
-        let base = i * IMAGE_CHANNELS;
-        let dd = image[base + 3] as f64 - t;
-        sd += dd.abs();
-        let (ld, sdd) = huber(dd, params.huber_depth);
-        sl += dw * ld;
-        upstream[base + 3] += scale * (dw * sdd * inv) as f32;
-        // dL/dD_pi = -lambda_d sign / N.
-        let g_dpi = -dw * sdd * inv * scale as f64;
-        let x = c + r * t;
-        let mut g = PlaneGrad {
-            n: g_dpi * (-x / den),
-            d: g_dpi * (-1.0 / den),
-        };
-        let flip = if den < 0.0 { 1.0 } else { -1.0 };
-        let npi = pl.normal * flip;
-        // The rendered normal is alpha-weighted, like the depth before its division: compare
-        // N / alpha, or every pixel short of full alpha would pull the plane's normal toward
-        // the sign vector of its components.
-        let alpha = image[base + 7] as f64;
-        let mut g_alpha = 0.0;
-        for k in 0..3 {
-            let nk = image[base + 4 + k] as f64;
-            let dn = nk / alpha - npi[k];
-            sn += dn.abs();
-            let (ln, sg) = huber(dn, params.huber_normal);
-            sl += nw * ln;
-            let s = sg * nw * inv;
-            upstream[base + 4 + k] += scale * (s / alpha) as f32;
-            g_alpha -= s * nk / (alpha * alpha);
-            g.n[k] -= scale as f64 * s * flip;
-        }
-        upstream[base + 7] += scale * g_alpha as f32;
-        if keep {
-            plane_grads[p] += g;
+    for (d, n, l, o, grads) in partial {
+        (sd, sn, sl, outliers) = (sd + d, sn + n, sl + l, outliers + o);
+        for (acc, g) in plane_grads.iter_mut().zip(grads) {
+            *acc += g;
         }
     }
     let depth = (sd * inv) as f32;

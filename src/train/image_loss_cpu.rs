@@ -7,6 +7,7 @@
 use rayon::prelude::*;
 
 use super::image_loss::{ssim_at, window, RgbLoss, WINDOW};
+use crate::simd::{load, store, Lane, LANES};
 use crate::splat::IMAGE_CHANNELS;
 
 /// Scratch maps of one channel (each W*H), kept between calls.
@@ -22,27 +23,37 @@ pub struct CpuRgbLoss {
 
 const R: usize = WINDOW / 2;
 
-/// One row of the horizontal zero-padded blur.
+/// One row of the horizontal zero-padded blur: the interior `LANES` outputs at a time (each
+/// output's taps added in the same order as the scalar edges, so lanes change no bit).
 fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     let w = src.len();
-    for (x, o) in out.iter_mut().enumerate() {
-        if x >= R && x + R < w {
-            let win: &[f32; WINDOW] = src[x - R..x + R + 1].try_into().expect("11 taps");
-            let mut acc = 0.0;
-            for i in 0..WINDOW {
-                acc += k[i] * win[i];
+    let edge = |x: usize| {
+        let mut acc = 0.0;
+        for (i, kv) in k.iter().enumerate() {
+            let xx = x as isize + i as isize - R as isize;
+            if xx >= 0 && (xx as usize) < w {
+                acc += kv * src[xx as usize];
             }
-            *o = acc;
-        } else {
-            let mut acc = 0.0;
-            for (i, kv) in k.iter().enumerate() {
-                let xx = x as isize + i as isize - R as isize;
-                if xx >= 0 && (xx as usize) < w {
-                    acc += kv * src[xx as usize];
-                }
-            }
-            *o = acc;
         }
+        acc
+    };
+    let lanes = LANES as usize;
+    let mut x = 0;
+    while x < w.min(R) {
+        out[x] = edge(x);
+        x += 1;
+    }
+    while x + lanes + R <= w {
+        let mut acc = Lane::ZERO;
+        for (i, &kv) in k.iter().enumerate() {
+            acc += Lane::splat(kv) * load(src, x - R + i);
+        }
+        store(out, x, acc);
+        x += lanes;
+    }
+    while x < w {
+        out[x] = edge(x);
+        x += 1;
     }
 }
 

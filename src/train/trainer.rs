@@ -364,14 +364,20 @@ impl Trainer {
         self.poses = poses;
     }
 
-    /// One step of view `v`'s pose correction from the last backward's camera gradient.
-    fn pose_update(&mut self, v: usize) {
+    /// Whether this step corrects its view's pose (pose refinement on, inside its span).
+    fn poses_learn(&self) -> bool {
         let c = &self.config;
         let from = (c.iters as f64 * c.pose_refine_from).round() as u32;
         let until = (c.iters as f64 * c.pose_refine_until).round() as u32;
-        if self.poses.is_empty() || self.iteration < from || self.iteration >= until {
+        !self.poses.is_empty() && self.iteration >= from && self.iteration < until
+    }
+
+    /// One step of view `v`'s pose correction from the last backward's camera gradient.
+    fn pose_update(&mut self, v: usize) {
+        if !self.poses_learn() {
             return;
         }
+        let c = &self.config;
         let Some(g) = self.backend.camera_grad() else {
             return;
         };
@@ -569,6 +575,8 @@ impl Trainer {
             lap(&mut timings.render);
             self.pixel_losses(v, &mut losses, &mut plane_grads)?;
             lap(&mut timings.losses);
+            // The camera's gradient costs a pass over the Gaussians: only when it is used.
+            self.backend.set_camera_grad(self.poses_learn());
             host_grads = Some(self.backend.backward(&self.host)?);
             lap(&mut timings.backward);
             self.pose_update(v);

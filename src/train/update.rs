@@ -8,7 +8,7 @@ use super::planes::resolve;
 use super::topo::PlaneGrad;
 use super::trainer::Trainer;
 use crate::model::geometry::Plane;
-use crate::splat::HostGrads;
+use crate::splat::{sh_coeffs, HostGrads};
 
 impl Trainer {
     /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
@@ -54,35 +54,38 @@ impl Trainer {
             bytemuck::cast_slice_mut(&mut self.host.means),
             bytemuck::cast_slice(&g.means),
             t,
-            |_| pos_lr,
+            pos_lr,
         );
         self.adam.quats.step(
             bytemuck::cast_slice_mut(&mut self.host.quats),
             bytemuck::cast_slice(&g.quats),
             t,
-            |_| c.lr_rotation,
+            c.lr_rotation,
         );
         self.adam.scales.step(
             bytemuck::cast_slice_mut(&mut self.host.log_scales),
             &scale_grads,
             t,
-            |_| c.lr_scale,
+            c.lr_scale,
         );
         self.adam.opacity.step(
             &mut self.host.logit_opacities,
             &g.logit_opacities,
             t,
-            |_| c.lr_opacity,
+            c.lr_opacity,
         );
-        let per = 3 * self.host.coeffs();
-        let (dc, rest) = (c.lr_sh_dc, c.lr_sh_rest);
-        self.adam.sh.step(&mut self.host.sh, &g.sh, t, |i| {
-            if i % per < 3 {
-                dc
-            } else {
-                rest
-            }
-        });
+        // Only the SH bands active so far: the rest have had no gradient and zero moments.
+        let active = sh_coeffs(
+            self.config
+                .sh_degree_at(self.iteration)
+                .min(self.host.sh_degree),
+        );
+        let lr: Vec<f32> = (0..3 * self.host.coeffs())
+            .map(|i| if i < 3 { c.lr_sh_dc } else { c.lr_sh_rest })
+            .collect();
+        self.adam
+            .sh
+            .step_columns(&mut self.host.sh, &g.sh, t, &lr, 3 * active);
         // Flat Gaussians must stay renderable: a floor on the log scales.
         for s in self.host.log_scales.iter_mut().flatten() {
             *s = s.max(-16.0);
