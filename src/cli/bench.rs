@@ -74,8 +74,8 @@ pub struct BenchArgs {
     /// --device win over the file.
     #[arg(long)]
     pub train_params: Option<PathBuf>,
-    /// Where training runs (as `reconstruct --device`); `--speed` measures both backends
-    /// whatever this says.
+    /// Where training runs (as `reconstruct --device`); with `--speed`, `auto` measures both
+    /// backends and `cpu` or `gpu` only that one.
     #[arg(long, value_enum, default_value_t = super::reconstruct::DeviceArg::Auto)]
     pub device: super::reconstruct::DeviceArg,
     #[command(flatten)]
@@ -161,7 +161,7 @@ fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.speed.speed {
-        return super::bench_speed::run(&args.speed, &args.scenes);
+        return super::bench_speed::run(&args.speed, &args.scenes, args.device.into());
     }
     let names: Vec<String> = if args.scenes.is_empty() {
         SceneSpec::bench_default_names()
