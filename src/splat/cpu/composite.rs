@@ -198,17 +198,17 @@ impl RowSpans {
             self.boxes.push((j as u32, b));
         }
         self.start[0] = 0;
-        for r in 0..rows as usize {
-            self.start[r + 1] = self.start[r] + count[r];
+        for (r, n) in count.iter().take(rows as usize).enumerate() {
+            self.start[r + 1] = self.start[r] + n;
         }
         let mut next = self.start;
         self.spans.clear();
         self.spans
             .resize(self.start[rows as usize], RowSpan { j: 0, x0: 0, x1: 0 });
         for &(j, [x0, x1, r0, r1]) in &self.boxes {
-            for r in r0 as usize..=r1 as usize {
-                self.spans[next[r]] = RowSpan { j, x0, x1 };
-                next[r] += 1;
+            for slot in &mut next[r0 as usize..=r1 as usize] {
+                self.spans[*slot] = RowSpan { j, x0, x1 };
+                *slot += 1;
             }
         }
     }

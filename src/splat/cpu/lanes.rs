@@ -1,10 +1,11 @@
 //! The CPU rasterizer's tile stages over pixel lanes: a group of `simd::LANES` pixels of a
 //! tile row composited at once with the same rules as the scalar stages in `composite`
-//! (gsplat's classic ones). Where the scalar forward keeps each pixel's contributors for its
-//! backward, this one keeps only the final transmittance and the end of each pixel's run:
-//! the backward walks each row's splats back to front again and recomputes the exponentials,
-//! a group at a time, as the GPU's does. The exponential is `simd::exp_lanes`, the same bits
-//! in the forward and the backward.
+//! (gsplat's classic ones). The forward records, per group, each splat that shaded some of its
+//! lanes with exp(-sigma) at each lane (an `Event`; zero where it shaded none), so that the
+//! backward walks only those, back to front, with no exponential, no cutoff test and no walk
+//! over the splats that shaded nothing; a row's groups are merged by splat so that each
+//! splat's gradient is reduced across the row's lanes once. The exponential is
+//! `simd::exp_lanes`.
 
 use crate::simd::{exp_lanes, Lane, LANES};
 
@@ -85,8 +86,8 @@ impl Group {
 }
 
 /// Walks row `r`'s spans front to back for a group with gsplat's rules, handing `shade`
-/// each splat that shades some lane: its index, the splat, the lanes it shades (a mask) and
-/// their blending weights alpha T (zero elsewhere). Returns each lane's final transmittance
+/// each splat that shades some lane: its index, the splat, exp(-sigma) at the lanes it shades
+/// and their blending weights alpha T (both zero elsewhere). Returns each lane's final transmittance
 /// and the end of its run (the last contributor's index + 1, as a float).
 #[inline(always)]
 fn composite_group(
@@ -118,7 +119,12 @@ fn composite_group(
         active &= !stop;
         ok &= !stop;
         if ok.any() {
-            shade(j, s, ok, ok.select(alpha * t, Lane::ZERO));
+            shade(
+                j,
+                s,
+                ok.select(gauss, Lane::ZERO),
+                ok.select(alpha * t, Lane::ZERO),
+            );
             end = ok.select(Lane::splat((j + 1) as f32), end);
             t = ok.select(next_t, t);
         }
@@ -151,9 +157,18 @@ fn lane_pixels(view: &View, g: &Group, band_y0: u32) -> impl Iterator<Item = (us
     (0..n).map(move |k| (k, row * w + x_first + k))
 }
 
+/// A splat that shaded some lanes of a group, as the forward records it for the backward:
+/// its index in the tile's list and exp(-sigma) at each lane (zero at the lanes it did not
+/// shade, which makes its alpha there zero, its weight zero and its step back a no-op).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Event {
+    pub gauss: [f32; LANES as usize],
+    pub j: u32,
+}
+
 /// `composite::forward_tile` over lanes: composites tile `(tx, ty)` of a band of whole tile
-/// rows into `image` (`[W][8]` floats a row) and `state` (`end` and `t_final`; no
-/// contributor lists).
+/// rows into `image` (`[W][8]` floats a row) and `state`, and appends each group's events to
+/// the band's `events` (every lane's `PixelState::first` and `count` name its group's).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn forward_tile(
     view: &View,
@@ -163,6 +178,7 @@ pub(super) fn forward_tile(
     band_y0: u32,
     image: &mut [f32],
     state: &mut [PixelState],
+    events: &mut Vec<Event>,
     rows: &mut RowSpans,
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
@@ -171,7 +187,8 @@ pub(super) fn forward_tile(
         let zero = Lane::ZERO;
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
-        let (t, end) = composite_group(splats, rows, r, &g, |_, s, _, wgt| {
+        let first = events.len() as u32;
+        let (t, end) = composite_group(splats, rows, r, &g, |j, s, gauss, wgt| {
             cr += wgt * Lane::splat(s.color.x);
             cg += wgt * Lane::splat(s.color.y);
             cb += wgt * Lane::splat(s.color.z);
@@ -179,7 +196,12 @@ pub(super) fn forward_tile(
             nx += wgt * Lane::splat(s.normal.x);
             ny += wgt * Lane::splat(s.normal.y);
             nz += wgt * Lane::splat(s.normal.z);
+            events.push(Event {
+                gauss: gauss.to_array(),
+                j: j as u32,
+            });
         });
+        let count = events.len() as u32 - first;
         let a = Lane::ONE - t;
         let depth = depth / a.max(Lane::splat(1e-10));
         let ch = [cr, cg, cb, depth, nx, ny, nz, a].map(|v| v.to_array());
@@ -192,8 +214,8 @@ pub(super) fn forward_tile(
             state[i] = PixelState {
                 t_final: t[k],
                 end: end[k] as u32,
-                first: 0,
-                count: 0,
+                first,
+                count,
             };
         }
     }
@@ -280,12 +302,13 @@ fn gather_channel(buf: &[f32], pixels: &[usize; LANES as usize], n: usize, c: us
 }
 
 /// What the backward knows of one group of a row: the upstream gradient of its lanes, their
-/// final transmittance and run ends, and the running transmittance and sums behind the
-/// splat being visited (back to front).
-struct BackGroup {
+/// final transmittance, its events, and the running transmittance and sums behind the event
+/// being visited (back to front).
+struct BackGroup<'a> {
     g: Group,
-    end: Lane,
     t_final: Lane,
+    /// The group's events not yet visited, front to back.
+    events: &'a [Event],
     /// dL/d(r g b), dL/d(sum of weighted depth), dL/d(normal).
     v: [Lane; 7],
     v_a: Lane,
@@ -294,17 +317,24 @@ struct BackGroup {
     acc: [Lane; 7],
 }
 
-impl BackGroup {
-    fn new(view: &View, g: Group, image: &[f32], state: &[PixelState], upstream: &[f32]) -> Self {
+impl<'a> BackGroup<'a> {
+    fn new(
+        view: &View,
+        g: Group,
+        image: &[f32],
+        state: &[PixelState],
+        upstream: &[f32],
+        events: &'a [Event],
+    ) -> Self {
         let mut pixels = [0usize; LANES as usize];
         let mut n = 0;
-        let (mut t_final, mut end): (Lanes, Lanes) = Default::default();
+        let mut t_final: Lanes = Default::default();
         for (k, i) in lane_pixels(view, &g, 0) {
             pixels[k] = i;
             t_final[k] = state[i].t_final;
-            end[k] = state[i].end as f32;
             n = k + 1;
         }
+        let st = state[pixels[0]];
         let u = |c| gather_channel(upstream, &pixels, n, c);
         let a_out = gather_channel(image, &pixels, n, 7);
         let ed = gather_channel(image, &pixels, n, 3);
@@ -316,8 +346,8 @@ impl BackGroup {
         let v_dsum = u(3) / a_out.max(tiny);
         BackGroup {
             g,
-            end: Lane::from_array(end),
             t_final,
+            events: &events[st.first as usize..(st.first + st.count) as usize],
             v: [u(0), u(1), u(2), v_dsum, u(4), u(5), u(6)],
             v_a: u(7) - a_out.simd_gt(tiny).select(u(3) * ed / a_out, zero),
             t: t_final,
@@ -325,33 +355,28 @@ impl BackGroup {
         }
     }
 
-    fn max_end(&self) -> usize {
-        self.end.to_array().iter().fold(0.0f32, |a, &b| a.max(b)) as usize
+    /// The tile-local index of the group's next event back, if any.
+    fn next_j(&self) -> Option<u32> {
+        self.events.last().map(|e| e.j)
     }
 
-    /// Steps back over splat `j` and adds its lanes' shares into `sums` (see `backward_tile`);
-    /// false where it shades none of them.
+    /// Steps back over the group's last event (splat `s`) and adds its lanes' shares into
+    /// `sums` (see `backward_tile`).
     #[inline(always)]
-    fn visit(&mut self, view: &View, j: usize, s: &TileSplat, sums: &mut [Lane; 11]) -> bool {
+    fn visit(&mut self, view: &View, s: &TileSplat, sums: &mut [Lane; 11]) {
+        let (e, rest) = self.events.split_last().expect("an event to visit");
+        self.events = rest;
         let zero = Lane::ZERO;
         let sp = Lane::splat;
-        let (sigma, dx, _) = self.g.sigma(s);
-        let mut ok =
-            sp(j as f32).simd_lt(self.end) & sigma.simd_le(sp(s.sigma_cut)) & sigma.simd_ge(zero);
-        if ok.none() {
-            return false;
-        }
-        let gauss = exp_lanes(-sigma);
+        let dx = self.g.px - sp(s.xy.x);
+        // Zero where the splat shaded no lane: alpha zero, weight zero, T unchanged.
+        let gauss = Lane::from_array(e.gauss);
         let raw_alpha = sp(s.opacity) * gauss;
         let alpha = raw_alpha.min(sp(ALPHA_MAX));
-        ok &= alpha.simd_ge(sp(ALPHA_MIN));
-        if ok.none() {
-            return false;
-        }
         let ra = Lane::ONE / (Lane::ONE - alpha);
-        self.t = ok.select(self.t * ra, self.t);
+        self.t *= ra;
         let t = self.t;
-        let wgt = ok.select(alpha * t, zero);
+        let wgt = alpha * t;
         // The plane-depth ratio is a constant here (DepthMode::Plane).
         let ratio = self.g.depth_ratio(view, s);
         let (c, nrm) = (s.color, s.normal);
@@ -365,12 +390,12 @@ impl BackGroup {
             sp(nrm.z),
         ];
         let mut v_alpha = self.t_final * ra * self.v_a;
-        for k in 0..7 {
-            v_alpha += (feat[k] * t - self.acc[k] * ra) * self.v[k];
-            self.acc[k] += wgt * feat[k];
+        for ((&f, acc), &v) in feat.iter().zip(&mut self.acc).zip(&self.v) {
+            v_alpha += (f * t - *acc * ra) * v;
+            *acc += wgt * f;
         }
         // Clamped alpha passes no gradient to opacity or the falloff.
-        let v_alpha = (ok & raw_alpha.simd_le(sp(ALPHA_MAX))).select(v_alpha, zero);
+        let v_alpha = raw_alpha.simd_le(sp(ALPHA_MAX)).select(v_alpha, zero);
         let v_sigma = -alpha * v_alpha;
         sums[0] += gauss * v_alpha;
         sums[1] += v_sigma;
@@ -381,15 +406,13 @@ impl BackGroup {
             sums[8 + k] += wgt * self.v[4 + k];
         }
         sums[7] += wgt * self.v[3] * ratio;
-        true
     }
 }
 
 /// `composite::backward_tile` over lanes: adds into `grads` (one per splat of the tile) the
 /// gradients of the loss whose image gradient is `upstream` (whole image, `[H*W][8]`) for
-/// the pixels of tile `(tx, ty)`, walking each row's splats back to front from the end of
-/// its lanes' runs and recomputing their exponentials; a splat's shares of a row's lanes are
-/// summed across them once.
+/// the pixels of tile `(tx, ty)`, walking each group's events (`events`, its band's) back to
+/// front; a splat's shares of a row's groups are summed across them once.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn backward_tile(
     view: &View,
@@ -398,54 +421,34 @@ pub(super) fn backward_tile(
     ty: u32,
     image: &[f32],
     state: &[PixelState],
+    events: &[Event],
     upstream: &[f32],
     grads: &mut [Grad2d],
-    rows: &mut RowSpans,
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     let cols = x1 - x0;
-    rows.build_boxes(splats, x0, y0, y1, cols);
     for y in y0..y1 {
-        let r = (y - y0) as usize;
         let mut groups: [Option<BackGroup>; GROUPS] = std::array::from_fn(|_| None);
         for (slot, c) in groups.iter_mut().zip((0..cols).step_by(LANES as usize)) {
-            let g = BackGroup::new(
-                view,
-                Group::new(view, x0, c, cols, y),
-                image,
-                state,
-                upstream,
-            );
-            if g.max_end() > 0 {
+            let g = Group::new(view, x0, c, cols, y);
+            let g = BackGroup::new(view, g, image, state, upstream, events);
+            if !g.events.is_empty() {
                 *slot = Some(g);
             }
         }
-        let max_end = groups
-            .iter()
-            .flatten()
-            .map(BackGroup::max_end)
-            .max()
-            .unwrap_or(0);
-        let dy = y as f32 + 0.5;
-        for span in rows.row(r).iter().rev() {
-            let j = span.j as usize;
-            if j >= max_end {
-                continue;
-            }
-            let s = &splats[j];
+        let py = y as f32 + 0.5;
+        // The groups' events merged back to front by splat index.
+        while let Some(j) = groups.iter().flatten().filter_map(BackGroup::next_j).max() {
+            let s = &splats[j as usize];
             let mut sums = [Lane::ZERO; 11];
-            let mut any = false;
             for g in groups.iter_mut().flatten() {
-                if g.g.overlaps(span.x0, span.x1) {
-                    any |= g.visit(view, j, s, &mut sums);
+                if g.next_j() == Some(j) {
+                    g.visit(view, s, &mut sums);
                 }
             }
-            if !any {
-                continue;
-            }
             let [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz] = sums.map(|v| v.reduce_add());
-            let dy = dy - s.xy.y;
-            let gr = &mut grads[j];
+            let dy = py - s.xy.y;
+            let gr = &mut grads[j as usize];
             gr.opacity += op;
             // sigma = a/2 dx^2 + b dx dy + c/2 dy^2 with dy shared by the row: the sums of
             // v_sigma dx^k give the conic's and the mean's gradients.

@@ -37,8 +37,6 @@ mod composite;
 mod lanes;
 mod project;
 
-use std::cell::RefCell;
-
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -71,11 +69,6 @@ impl CpuOutput<'_> {
 /// Gaussians per chunk of the camera gradient's sum: a fixed partition, so that its rounding
 /// does not depend on how rayon split the work.
 const CAMERA_GRAD_CHUNK: usize = 1024;
-
-thread_local! {
-    /// The backward's row spans of the tile a pool thread is working on.
-    static SPAN_SCRATCH: RefCell<RowSpans> = RefCell::new(RowSpans::default());
-}
 
 /// How the pixel loops run: eight lanes at once (the default), or one pixel at a time, the
 /// reference the lanes are tested against (it keeps each pixel's contributors for the
@@ -119,8 +112,9 @@ pub struct CpuRasterizer {
     /// The row spans of the tile being composited, one per band of tile rows.
     band_scratch: Vec<RowSpans>,
     /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`;
-    /// the scalar kernel only).
+    /// the scalar kernel), or its groups' events (the lanes kernel).
     band_contribs: Vec<Vec<Contrib>>,
+    band_events: Vec<Vec<lanes::Event>>,
     grad2d: Vec<Grad2d>,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
     /// that came through the splats' own depths.
@@ -180,6 +174,7 @@ impl CpuRasterizer {
             state: Vec::new(),
             band_scratch: Vec::new(),
             band_contribs: Vec::new(),
+            band_events: Vec::new(),
             grad2d: Vec::new(),
             camera_grad: CameraGrad::default(),
             camera_grad_depth: CameraGrad::default(),
@@ -447,20 +442,23 @@ impl CpuRasterizer {
         let mut image = std::mem::take(&mut self.image);
         let mut state = std::mem::take(&mut self.state);
         let mut contribs = std::mem::take(&mut self.band_contribs);
+        let mut events = std::mem::take(&mut self.band_events);
         image.resize(IMAGE_CHANNELS * w * h, 0.0);
         state.resize(w * h, PixelState::default());
         contribs.resize_with(view.tiles_y as usize, Vec::new);
+        events.resize_with(view.tiles_y as usize, Vec::new);
         let kernel = self.kernel;
         let bands = image
             .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
             .zip(state.par_chunks_mut(w * band_rows))
-            .zip(contribs.par_iter_mut());
-        self.for_each_band(view, bands, |band, rows, ((img, st), list)| {
+            .zip(contribs.par_iter_mut().zip(events.par_iter_mut()));
+        self.for_each_band(view, bands, |band, rows, ((img, st), (list, ev))| {
             list.clear();
+            ev.clear();
             let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
             for (tx, tile) in band.tiles() {
                 match kernel {
-                    Kernel::Lanes => lanes::forward_tile(view, tile, tx, ty, y0, img, st, rows),
+                    Kernel::Lanes => lanes::forward_tile(view, tile, tx, ty, y0, img, st, ev, rows),
                     Kernel::Scalar => {
                         composite::forward_tile(view, tile, tx, ty, y0, img, st, list, rows)
                     }
@@ -470,6 +468,7 @@ impl CpuRasterizer {
         self.image = image;
         self.state = state;
         self.band_contribs = contribs;
+        self.band_events = events;
     }
 
     /// Gradients of the loss whose image gradient is `upstream` ([H*W][8], the forward
@@ -544,11 +543,17 @@ impl CpuRasterizer {
                 let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
                 let (image, state) = (&this.image[..], &this.state[..]);
                 match this.kernel {
-                    Kernel::Lanes => SPAN_SCRATCH.with_borrow_mut(|rows| {
-                        lanes::backward_tile(
-                            view, tile, tx, ty, image, state, upstream, grads, rows,
-                        )
-                    }),
+                    Kernel::Lanes => lanes::backward_tile(
+                        view,
+                        tile,
+                        tx,
+                        ty,
+                        image,
+                        state,
+                        &this.band_events[ty as usize],
+                        upstream,
+                        grads,
+                    ),
                     Kernel::Scalar => composite::backward_tile(
                         view,
                         tile,
