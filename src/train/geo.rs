@@ -110,23 +110,37 @@ pub fn geo_loss(
         px.clear();
         // Pass 1: which pixels have a plane in front and a rendered surface, with their
         // plane depth; each plane's residuals for its median.
+        let parts: Vec<Vec<(u32, f64)>> = plane_of_pixel
+            .par_chunks(GEO_CHUNK)
+            .enumerate()
+            .map(|(k, labels)| {
+                let mut part = Vec::new();
+                for (o, &p) in labels.iter().enumerate() {
+                    let i = k * GEO_CHUNK + o;
+                    let alpha = image[i * IMAGE_CHANNELS + 7];
+                    if p < 0 || alpha.is_nan() || alpha <= 0.05 {
+                        continue;
+                    }
+                    let (sd, n_cam) = per_plane[p as usize];
+                    let r_cam = cam.ray_camera(pixel_centre_at(i, w));
+                    let denom = n_cam.dot(r_cam);
+                    if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
+                        continue;
+                    }
+                    let t = -sd / denom;
+                    if t.is_finite() && t > MIN_DEPTH_M {
+                        part.push((i as u32, t));
+                    }
+                }
+                part
+            })
+            .collect();
         let mut count = vec![0usize; planes.len() + 1];
-        for (i, &p) in plane_of_pixel.iter().enumerate() {
-            if p < 0 || !(image[i * IMAGE_CHANNELS + 7] > 0.05) {
-                continue;
+        for part in parts {
+            for &(i, _) in &part {
+                count[plane_of_pixel[i as usize] as usize + 1] += 1;
             }
-            let (sd, n_cam) = per_plane[p as usize];
-            let r_cam = cam.ray_camera(pixel_centre_at(i, w));
-            let denom = n_cam.dot(r_cam);
-            if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
-                continue;
-            }
-            let t = -sd / denom;
-            if !(t.is_finite() && t > MIN_DEPTH_M) {
-                continue;
-            }
-            px.push((i as u32, t));
-            count[p as usize + 1] += 1;
+            px.extend_from_slice(&part);
         }
         start.clear();
         start.push(0);

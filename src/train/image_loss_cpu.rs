@@ -1,8 +1,10 @@
 //! L_rgb = (1 - lambda) L1 + lambda D-SSIM for the CPU backend: the loss of `image_loss`'s
 //! reference, computed straight from the rasterizer's [H*W][8] image and written into the
-//! RGB channels of the upstream gradient, with every map kept between steps and blurs laid out
-//! for vector units (the horizontal pass over fixed 11-tap windows, the vertical pass as
-//! whole-row multiply-adds), rows in parallel (rayon).
+//! RGB channels of the upstream gradient. Three passes over the rows per channel, rows in
+//! parallel (rayon): the five moment rows made and blurred horizontally; their vertical blur,
+//! SSIM and its three gradient rows, blurred horizontally at once; their vertical blur and the
+//! upstream gradient. The horizontal blur runs in `simd` lanes, the vertical one as whole-row
+//! multiply-adds; every tap is added in the reference's order. Maps are kept between steps.
 
 use rayon::prelude::*;
 
@@ -13,9 +15,9 @@ use crate::splat::IMAGE_CHANNELS;
 /// Scratch maps of one channel (each W*H), kept between calls.
 #[derive(Default)]
 pub struct CpuRgbLoss {
-    /// x, y, xx, yy, xy, then their blurs, then the three gradient maps and their blurs.
+    /// x, y, then the horizontal blurs of x, y, xx, yy, xy, then those of the three SSIM
+    /// gradient maps.
     maps: Vec<Vec<f32>>,
-    tmp: Vec<f32>,
     /// Per row, its L1 and SSIM sums, added in row order so that the loss does not depend on
     /// how rayon split the rows.
     row_sums: Vec<(f64, f64)>,
@@ -57,25 +59,20 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     }
 }
 
-/// Separable zero-padded blur of `src` (w x h) into `out`, through `tmp`.
-fn blur(src: &[f32], tmp: &mut [f32], out: &mut [f32], w: usize, h: usize, k: &[f32; WINDOW]) {
-    tmp.par_chunks_mut(w)
-        .zip(src.par_chunks(w))
-        .for_each(|(t, s)| blur_row(s, t, k));
-    let tmp = &*tmp;
-    out.par_chunks_mut(w).enumerate().for_each(|(y, o)| {
-        o.fill(0.0);
-        for (i, kv) in k.iter().enumerate() {
-            let yy = y as isize + i as isize - R as isize;
-            if yy < 0 || yy as usize >= h {
-                continue;
-            }
-            let row = &tmp[yy as usize * w..(yy as usize + 1) * w];
-            for (a, b) in o.iter_mut().zip(row) {
-                *a += kv * b;
-            }
+/// Row `y` of the vertical zero-padded blur of `src` (w x h) into `out` (w), the taps added
+/// top to bottom.
+fn vblur_row(src: &[f32], w: usize, h: usize, y: usize, k: &[f32; WINDOW], out: &mut [f32]) {
+    out.fill(0.0);
+    for (i, kv) in k.iter().enumerate() {
+        let yy = y as isize + i as isize - R as isize;
+        if yy < 0 || yy as usize >= h {
+            continue;
         }
-    });
+        let row = &src[yy as usize * w..(yy as usize + 1) * w];
+        for (a, b) in out.iter_mut().zip(row) {
+            *a += kv * b;
+        }
+    }
 }
 
 impl CpuRgbLoss {
@@ -108,90 +105,127 @@ impl CpuRgbLoss {
             }
             return RgbLoss::default();
         }
-        self.maps.resize_with(16, Vec::new);
+        self.maps.resize_with(10, Vec::new);
         for m in &mut self.maps {
             m.resize(n, 0.0);
         }
-        self.tmp.resize(n, 0.0);
         let k = window();
         let m = |p: usize| weights.map_or(1.0, |m| m[p]);
         let inv = 1.0 / (3.0 * count);
         let (mut l1, mut ssim_sum) = (0.0f64, 0.0f64);
         for c in 0..3 {
-            let [x, y, xx, yy, xy, mx, my, exx, eyy, exy, g_mu, g_xx, g_xy, bm, bxx, bxy] =
-                &mut self.maps[..]
-            else {
-                unreachable!("sixteen maps")
+            let [xs, ys, hx, hy, hxx, hyy, hxy, hgm, hgx, hgy] = &mut self.maps[..] else {
+                unreachable!("ten maps")
             };
-            x.par_iter_mut()
-                .zip(y.par_iter_mut())
-                .zip(xx.par_iter_mut())
-                .zip(yy.par_iter_mut())
-                .zip(xy.par_iter_mut())
+            // Pass 1: x, y and the horizontal blurs of the five moments, row by row.
+            xs.par_chunks_mut(w)
+                .zip(ys.par_chunks_mut(w))
+                .zip(hx.par_chunks_mut(w).zip(hy.par_chunks_mut(w)))
+                .zip(hxx.par_chunks_mut(w).zip(hyy.par_chunks_mut(w)))
+                .zip(hxy.par_chunks_mut(w))
                 .enumerate()
-                .for_each(|(p, ((((a, b), aa), bb), ab))| {
-                    *a = image[IMAGE_CHANNELS * p + c];
-                    *b = target[3 * p + c];
-                    *aa = *a * *a;
-                    *bb = *b * *b;
-                    *ab = *a * *b;
-                });
-            for (src, out) in [
-                (&*x, &mut **mx),
-                (&*y, &mut **my),
-                (&*xx, &mut **exx),
-                (&*yy, &mut **eyy),
-                (&*xy, &mut **exy),
-            ] {
-                blur(src, &mut self.tmp, out, w, h, &k);
-            }
-            let (mx, my, exx, eyy, exy) = (&*mx, &*my, &*exx, &*eyy, &*exy);
-            let (xs, ys) = (&*x, &*y);
-            g_mu.par_chunks_mut(w)
-                .zip(g_xx.par_chunks_mut(w))
-                .zip(g_xy.par_chunks_mut(w))
+                .for_each_init(
+                    || vec![0.0f32; 3 * w],
+                    |buf, (row, ((((x, y), (bx, by)), (bxx, byy)), bxy))| {
+                        for (i, (a, b)) in x.iter_mut().zip(y.iter_mut()).enumerate() {
+                            let p = row * w + i;
+                            *a = image[IMAGE_CHANNELS * p + c];
+                            *b = target[3 * p + c];
+                        }
+                        blur_row(x, bx, &k);
+                        blur_row(y, by, &k);
+                        let (sq, rest) = buf.split_at_mut(w);
+                        let (sq2, prod) = rest.split_at_mut(w);
+                        for ((((a, b), aa), bb), ab) in x
+                            .iter()
+                            .zip(y.iter())
+                            .zip(sq.iter_mut())
+                            .zip(sq2.iter_mut())
+                            .zip(prod.iter_mut())
+                        {
+                            *aa = a * a;
+                            *bb = b * b;
+                            *ab = a * b;
+                        }
+                        blur_row(sq, bxx, &k);
+                        blur_row(sq2, byy, &k);
+                        blur_row(prod, bxy, &k);
+                    },
+                );
+            // Pass 2: the vertical blurs, SSIM and its gradient maps, blurred horizontally.
+            let (hx, hy, hxx, hyy, hxy) = (&*hx, &*hy, &*hxx, &*hyy, &*hxy);
+            let (xs, ys) = (&*xs, &*ys);
+            hgm.par_chunks_mut(w)
+                .zip(hgx.par_chunks_mut(w))
+                .zip(hgy.par_chunks_mut(w))
                 .enumerate()
-                .map(|(row, ((gm, gx), gy))| {
-                    let (mut l, mut s_sum) = (0.0f64, 0.0f64);
-                    for i in 0..w {
-                        let p = row * w + i;
-                        let mp = m(p);
-                        let (s, g_m, g_x, g_y) = ssim_at(mx[p], my[p], exx[p], eyy[p], exy[p], mp);
-                        s_sum += (mp * s) as f64;
-                        l += (mp * (xs[p] - ys[p]).abs()) as f64;
-                        (gm[i], gx[i], gy[i]) = (g_m, g_x, g_y);
-                    }
-                    (l, s_sum)
-                })
+                .map_init(
+                    || vec![0.0f32; 8 * w],
+                    |buf, (row, ((gm, gx), gy))| {
+                        let (mu, rest) = buf.split_at_mut(5 * w);
+                        for (src, out) in [hx, hy, hxx, hyy, hxy].into_iter().zip(mu.chunks_mut(w))
+                        {
+                            vblur_row(src, w, h, row, &k, out);
+                        }
+                        let (g_mu, rest) = rest.split_at_mut(w);
+                        let (g_xx, g_xy) = rest.split_at_mut(w);
+                        let (l, s_sum) = (0..w).fold((0.0f64, 0.0f64), |(l, s_sum), i| {
+                            let p = row * w + i;
+                            let mp = m(p);
+                            let (s, g_m, g_x, g_y) = ssim_at(
+                                mu[i],
+                                mu[w + i],
+                                mu[2 * w + i],
+                                mu[3 * w + i],
+                                mu[4 * w + i],
+                                mp,
+                            );
+                            (g_mu[i], g_xx[i], g_xy[i]) = (g_m, g_x, g_y);
+                            (
+                                l + (mp * (xs[p] - ys[p]).abs()) as f64,
+                                s_sum + (mp * s) as f64,
+                            )
+                        });
+                        blur_row(g_mu, gm, &k);
+                        blur_row(g_xx, gx, &k);
+                        blur_row(g_xy, gy, &k);
+                        (l, s_sum)
+                    },
+                )
                 .collect_into_vec(&mut self.row_sums);
             for &(cl1, cssim) in &self.row_sums {
                 l1 += cl1;
                 ssim_sum += cssim;
             }
-            for (src, out) in [
-                (&*g_mu, &mut **bm),
-                (&*g_xx, &mut **bxx),
-                (&*g_xy, &mut **bxy),
-            ] {
-                blur(src, &mut self.tmp, out, w, h, &k);
-            }
-            let (bm, bxx, bxy) = (&*bm, &*bxx, &*bxy);
+            // Pass 3: the gradient maps' vertical blurs and dL/d(rgb).
+            let (hgm, hgx, hgy) = (&*hgm, &*hgx, &*hgy);
             upstream
-                .par_chunks_mut(IMAGE_CHANNELS)
+                .par_chunks_mut(IMAGE_CHANNELS * w)
                 .enumerate()
-                .for_each(|(p, u)| {
-                    let d = xs[p] - ys[p];
-                    let sign = if d > 0.0 {
-                        1.0
-                    } else if d < 0.0 {
-                        -1.0
-                    } else {
-                        0.0
-                    };
-                    let dssim = bm[p] + 2.0 * xs[p] * bxx[p] + ys[p] * bxy[p];
-                    // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
-                    u[c] = inv * ((1.0 - ssim_weight) * m(p) * sign - ssim_weight * dssim);
-                });
+                .for_each_init(
+                    || vec![0.0f32; 3 * w],
+                    |buf, (row, u)| {
+                        let (bm, rest) = buf.split_at_mut(w);
+                        let (bxx, bxy) = rest.split_at_mut(w);
+                        vblur_row(hgm, w, h, row, &k, bm);
+                        vblur_row(hgx, w, h, row, &k, bxx);
+                        vblur_row(hgy, w, h, row, &k, bxy);
+                        for (i, u) in u.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
+                            let p = row * w + i;
+                            let d = xs[p] - ys[p];
+                            let sign = if d > 0.0 {
+                                1.0
+                            } else if d < 0.0 {
+                                -1.0
+                            } else {
+                                0.0
+                            };
+                            let dssim = bm[i] + 2.0 * xs[p] * bxx[i] + ys[p] * bxy[i];
+                            // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
+                            u[c] = inv * ((1.0 - ssim_weight) * m(p) * sign - ssim_weight * dssim);
+                        }
+                    },
+                );
         }
         let l1 = (l1 / (3.0 * count as f64)) as f32;
         let ssim = (ssim_sum / (3.0 * count as f64)) as f32;
