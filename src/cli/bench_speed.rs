@@ -3,15 +3,14 @@
 //! trains `--steps` iterations of a schedule of that length twice, once with a wait between
 //! the stages (ms per stage, GPU timestamps where the adapter has them) and once as
 //! `reconstruct` trains (it/s), and prints Gaussians/s, the memory traffic a step implies and
-//! the resident and GPU buffer memory at the start and end (the leak check). With
-//! `--baseline BIN` it also times `BIN reconstruct` against this binary's, interleaved, so
-//! that the machine's load falls on both alike.
+//! the resident and GPU buffer memory at the start and end (the leak check); the CPU
+//! backend's kernels and bounds are `bench_cpu`'s lines. With `--baseline BIN` it also times
+//! `BIN reconstruct` against this binary's, interleaved, so that the machine's load falls on
+//! both alike (`bench_baseline`).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 
@@ -44,14 +43,14 @@ pub struct SpeedArgs {
 }
 
 /// Sums of a run's step timings and its clock.
-struct Measured {
-    steps: u32,
+pub(super) struct Measured {
+    pub(super) steps: u32,
     seconds: f64,
-    parts: StepTimings,
-    gaussians: usize,
+    pub(super) parts: StepTimings,
+    pub(super) gaussians: usize,
     intersections: u64,
     /// (pixel, Gaussian) pairs the last forward composited (CPU backend only).
-    pairs: Option<u64>,
+    pub(super) pairs: Option<u64>,
     start: MemorySample,
     end: MemorySample,
     /// GPU timestamps of the last step's stages, where the adapter has them.
@@ -152,88 +151,6 @@ fn row(label: &str, t: &Trainer, m: &Measured, timers: Option<&Measured>, pixels
     )
 }
 
-/// The machine's limits the CPU stages are held against: the clock (/proc/cpuinfo's MHz of
-/// the first core) and the memory bandwidth a parallel copy reaches (best of 3 over 256 MB).
-struct Limits {
-    hz: f64,
-    bytes_per_s: f64,
-}
-
-fn limits() -> Limits {
-    let mhz = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("cpu MHz"))
-                .and_then(|l| l.split(':').nth(1))
-                .and_then(|v| v.trim().parse::<f64>().ok())
-        })
-        .unwrap_or(3000.0);
-    use rayon::prelude::*;
-    let n = 1 << 26;
-    let src = vec![1.0f32; n];
-    let mut dst = vec![0.0f32; n];
-    let mut best = f64::INFINITY;
-    for _ in 0..3 {
-        let c = Instant::now();
-        dst.par_chunks_mut(1 << 16)
-            .zip(src.par_chunks(1 << 16))
-            .for_each(|(d, s)| d.copy_from_slice(s));
-        best = best.min(c.elapsed().as_secs_f64());
-    }
-    std::hint::black_box(&dst);
-    Limits {
-        hz: mhz * 1e6,
-        bytes_per_s: 2.0 * 4.0 * n as f64 / best,
-    }
-}
-
-/// Core-cycles per pixel-Gaussian pair an eight-wide compositing loop needs (the bound the
-/// render and backward stages are held to).
-const CYCLES_PER_PAIR_BOUND: f64 = 10.0;
-/// Bytes per pixel the CPU losses must move at least: L_rgb's sixteen maps of a channel
-/// written and read for three channels, and the image and its upstream gradient (8 floats
-/// each) read and written.
-const LOSS_BYTES_PER_PIXEL: f64 = 16.0 * 3.0 * 4.0 * 2.0 + 2.0 * 32.0 * 2.0;
-
-/// How far each CPU stage of a profiled run is from a bound: cycles per pair against
-/// `CYCLES_PER_PAIR_BOUND` for compositing and its backward, bytes against the measured
-/// memory bandwidth for the losses and Adam (parameters, gradients and both moments read,
-/// parameters and moments written: 28 bytes a float).
-fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> String {
-    let lim = limits();
-    let threads = rayon::current_num_threads() as f64;
-    let steps = p.steps.max(1) as f64;
-    let per_step = |s: f64| s / steps;
-    let core_cycles = |s: f64| per_step(s) * lim.hz * threads;
-    let pairs = p.pairs.unwrap_or(0).max(1) as f64;
-    let floats = (14 + 3 * t.gaussians().coeffs()) as f64 * p.gaussians as f64;
-    let adam_bytes = 28.0 * floats;
-    let loss_bytes = LOSS_BYTES_PER_PIXEL * pixels as f64;
-    let pct = |x: f64| 100.0 * x;
-    format!(
-        "  {label}: bounds at {:.2} GHz x {} threads, {:.1} GB/s measured copy bandwidth: \
-         render {:.1} core-cycles/pair ({:.0}/pixel), {:.0}% of {CYCLES_PER_PAIR_BOUND} \
-         cycles/pair; backward {:.1} cycles/pair ({:.0}/pixel), {:.0}%; losses {:.0} \
-         cycles/pixel, {:.1} GB/s = {:.0}% of bandwidth for {LOSS_BYTES_PER_PIXEL} B/pixel; \
-         update {:.1} GB/s for 28 B per parameter float = {:.0}% of bandwidth",
-        lim.hz / 1e9,
-        threads,
-        lim.bytes_per_s / 1e9,
-        core_cycles(p.parts.render) / pairs,
-        core_cycles(p.parts.render) / pixels.max(1) as f64,
-        pct(CYCLES_PER_PAIR_BOUND * pairs / core_cycles(p.parts.render).max(1.0)),
-        core_cycles(p.parts.backward) / pairs,
-        core_cycles(p.parts.backward) / pixels.max(1) as f64,
-        pct(CYCLES_PER_PAIR_BOUND * pairs / core_cycles(p.parts.backward).max(1.0)),
-        core_cycles(p.parts.losses) / pixels.max(1) as f64,
-        loss_bytes / per_step(p.parts.losses).max(1e-9) / 1e9,
-        pct(loss_bytes / per_step(p.parts.losses).max(1e-9) / lim.bytes_per_s),
-        adam_bytes / per_step(p.parts.update).max(1e-9) / 1e9,
-        pct(adam_bytes / per_step(p.parts.update).max(1e-9) / lim.bytes_per_s),
-    )
-}
-
 const HEADER: &str = "| scene, backend             | Gauss. | it/s   | kGauss/s | Mpair/s | render losses backw. update struct. | GB/s  | RSS MiB        | GPU buf MiB  |";
 
 fn measure_scene(
@@ -280,65 +197,9 @@ fn measure_scene(
             &mut cpu_it_s,
         )?;
     }
-    kernels(&scene, &dataset, &init, lines)?;
+    super::bench_cpu::kernels(&scene, &dataset, &init, lines)?;
     let ctx = if only == Device::Cpu { None } else { ctx };
     viewport_frame(&scene, &dataset, &init, ctx.as_ref(), lines)?;
-    Ok(())
-}
-
-/// The CPU rasterizer's two kernels (`splat::Kernel`) on the scene's starting Gaussians from
-/// its first view: forward and backward (with an upstream gradient on every channel), best
-/// of 7, the kernels alternated so that the machine's load falls on both alike.
-fn kernels(
-    scene: &str,
-    dataset: &crate::scene::Dataset,
-    init: &crate::init::InitResult,
-    lines: &mut Vec<String>,
-) -> anyhow::Result<()> {
-    use crate::splat::{CpuRasterizer, HostGrads, Kernel, IMAGE_CHANNELS};
-    let g =
-        crate::train::anchored_gaussians(dataset, init, &TrainConfig::default().anchor).gaussians;
-    let cam = dataset.views[0].camera;
-    let k = cam.intrinsics;
-    let opts = RenderOptions::default();
-    let upstream: Vec<f32> = (0..IMAGE_CHANNELS * (k.width * k.height) as usize)
-        .map(|i| 1e-6 * ((i as f32 * 0.618).fract() - 0.5))
-        .collect();
-    let kinds = [Kernel::Scalar, Kernel::Lanes];
-    let mut rasters = kinds.map(|k| {
-        let mut r = CpuRasterizer::with_kernel(k);
-        r.set_camera_grad(false);
-        r
-    });
-    let mut grads = HostGrads::default();
-    let mut best = [[f64::INFINITY; 2]; 2];
-    let mut pairs = 0;
-    for _ in 0..7 {
-        for (r, b) in rasters.iter_mut().zip(&mut best) {
-            let c = Instant::now();
-            r.forward(&g, &cam, &opts)?;
-            b[0] = b[0].min(c.elapsed().as_secs_f64());
-            let c = Instant::now();
-            r.backward(&g, &upstream, &mut grads)?;
-            b[1] = b[1].min(c.elapsed().as_secs_f64());
-            pairs = r.last_pairs();
-        }
-    }
-    let ms = |s: f64| 1e3 * s;
-    lines.push(format!(
-        "  {scene}: CPU raster kernels on {} Gaussians, {} pixel-Gaussian pairs (best of 7, \
-         alternated): scalar forward {:.1} ms / backward {:.1} ms, lanes {:.1} / {:.1} ms \
-         (x{:.2} / x{:.2}; {} rayon threads)",
-        g.len(),
-        pairs,
-        ms(best[0][0]),
-        ms(best[0][1]),
-        ms(best[1][0]),
-        ms(best[1][1]),
-        best[0][0] / best[1][0],
-        best[0][1] / best[1][1],
-        rayon::current_num_threads()
-    ));
     Ok(())
 }
 
@@ -370,7 +231,7 @@ fn measure_backend(
     let label = format!("{scene} {}", t.backend_kind());
     lines.push(row(&label, &t, &plain, Some(&profiled), px));
     if device == Device::Cpu {
-        lines.push(bounds(&label, &t, &profiled, px));
+        lines.push(super::bench_cpu::bounds(&label, &t, &profiled, px));
     }
     let it_s = plain.steps as f64 / plain.seconds.max(1e-9);
     match device {
@@ -572,158 +433,6 @@ fn million(n: usize, lines: &mut Vec<String>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `BIN reconstruct SCENE --iters N --device cpu`'s printed it/s and held-out PSNR, on
-/// `threads` rayon threads where given.
-fn reconstruct_it_s(
-    bin: &Path,
-    scene: &str,
-    steps: u32,
-    out: &Path,
-    threads: Option<usize>,
-) -> anyhow::Result<Run> {
-    let mut cmd = Command::new(bin);
-    cmd.args(["reconstruct", scene, "--device", "cpu", "--iters"])
-        .arg(steps.to_string())
-        .arg("--out")
-        .arg(out);
-    if let Some(n) = threads {
-        cmd.env("RAYON_NUM_THREADS", n.to_string());
-    }
-    let o = cmd
-        .output()
-        .with_context(|| format!("running {}", bin.display()))?;
-    let text = String::from_utf8_lossy(&o.stdout);
-    anyhow::ensure!(
-        o.status.success(),
-        "{} reconstruct {scene} failed: {}",
-        bin.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    // "NAME: N iterations in S s (X it/s), ..."
-    let line = text
-        .lines()
-        .find(|l| l.contains(" it/s)"))
-        .context("no it/s line in reconstruct's output")?;
-    let before = &line[..line.find(" it/s)").expect("found above")];
-    let x = before.rsplit('(').next().unwrap_or_default();
-    // "held-out PSNR X dB on all pixels, ..."
-    let psnr = text
-        .lines()
-        .find_map(|l| l.strip_prefix("held-out PSNR "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(f64::NAN);
-    // "step time: render A s, losses B s, backward C s, update D s, structure E s (...)"
-    let mut stages = [f64::NAN; 5];
-    if let Some(l) = text.lines().find_map(|l| l.strip_prefix("step time: ")) {
-        let secs = l.split(',').filter_map(|part| {
-            part.split_whitespace()
-                .nth(1)
-                .and_then(|v| v.parse::<f64>().ok())
-        });
-        for (slot, v) in stages.iter_mut().zip(secs) {
-            *slot = 1e3 * v / steps.max(1) as f64;
-        }
-    }
-    Ok(Run {
-        it_s: x.trim().parse()?,
-        psnr,
-        stages,
-    })
-}
-
-/// One `reconstruct` run's it/s, held-out PSNR (dB) and ms per step of each stage.
-#[derive(Clone, Copy)]
-struct Run {
-    it_s: f64,
-    psnr: f64,
-    stages: [f64; 5],
-}
-
-fn baseline(
-    bin: &Path,
-    scenes: &[String],
-    args: &SpeedArgs,
-    lines: &mut Vec<String>,
-) -> anyhow::Result<()> {
-    let me = std::env::current_exe()?;
-    let dir = std::env::temp_dir().join(format!("topogs-bench-speed-{}", std::process::id()));
-    lines.push(format!(
-        "\n`reconstruct SCENE --iters {} --device cpu` it/s and held-out PSNR, {} runs each, \
-         alternated (baseline {}), then this binary on one rayon thread",
-        args.steps,
-        args.reps,
-        bin.display()
-    ));
-    let avg =
-        |v: &[Run], f: &dyn Fn(&Run) -> f64| v.iter().map(f).sum::<f64>() / v.len().max(1) as f64;
-    let mean = |v: &[Run], k: usize| avg(v, &|r| if k == 0 { r.it_s } else { r.psnr });
-    let fmt = |v: &[Run]| {
-        v.iter()
-            .map(|x| format!("{:.2}", x.it_s))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    for scene in scenes {
-        let (mut old, mut new, mut one) = (Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..args.reps {
-            old.push(reconstruct_it_s(
-                bin,
-                scene,
-                args.steps,
-                &dir.join("old"),
-                None,
-            )?);
-            new.push(reconstruct_it_s(
-                &me,
-                scene,
-                args.steps,
-                &dir.join("new"),
-                None,
-            )?);
-            one.push(reconstruct_it_s(
-                &me,
-                scene,
-                args.steps,
-                &dir.join("one"),
-                Some(1),
-            )?);
-        }
-        lines.push(format!(
-            "  {scene:<12} baseline {} it/s (mean {:.2}, PSNR {:.3} dB)   this {} (mean {:.2}, \
-             PSNR {:.3} dB)   x{:.2}, PSNR {:+.3} dB;   one thread {} (mean {:.2}): {} threads \
-             x{:.2}",
-            fmt(&old),
-            mean(&old, 0),
-            mean(&old, 1),
-            fmt(&new),
-            mean(&new, 0),
-            mean(&new, 1),
-            mean(&new, 0) / mean(&old, 0).max(1e-9),
-            mean(&new, 1) - mean(&old, 1),
-            fmt(&one),
-            mean(&one, 0),
-            rayon::current_num_threads(),
-            mean(&new, 0) / mean(&one, 0).max(1e-9),
-        ));
-        let names = ["render", "losses", "backward", "update", "structure"];
-        let cells: Vec<String> = names
-            .iter()
-            .enumerate()
-            .map(|(k, n)| {
-                let (o, m) = (avg(&old, &|r| r.stages[k]), avg(&new, &|r| r.stages[k]));
-                format!("{n} {o:.1} -> {m:.1} (x{:.2})", o / m.max(1e-9))
-            })
-            .collect();
-        lines.push(format!(
-            "  {scene:<12} ms per step, baseline -> this: {}",
-            cells.join(", ")
-        ));
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(())
-}
-
 pub fn run(args: &SpeedArgs, scenes: &[String], only: Device) -> anyhow::Result<()> {
     let scenes: Vec<String> = if scenes.is_empty() {
         vec!["demo_room".into(), "sensor_room".into()]
@@ -767,7 +476,7 @@ pub fn run(args: &SpeedArgs, scenes: &[String], only: Device) -> anyhow::Result<
         million(1_000_000, &mut lines)?;
     }
     if let Some(bin) = &args.baseline {
-        baseline(bin, &scenes, args, &mut lines)?;
+        super::bench_baseline::baseline(bin, &scenes, args, &mut lines)?;
     }
     for l in &lines {
         println!("{l}");

@@ -6,6 +6,8 @@ mod assemble;
 mod batch;
 mod batch_report;
 mod bench;
+mod bench_baseline;
+mod bench_cpu;
 mod bench_population;
 mod bench_seeds;
 mod bench_speed;

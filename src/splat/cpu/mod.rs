@@ -17,10 +17,11 @@
 //! camera gradient is summed over fixed chunks of Gaussians, the chunks added in order, and
 //! only when asked for (`set_camera_grad`: a trainer whose poses do not learn skips it).
 //! Every buffer is kept between calls, so a trainer's steps allocate nothing once the sizes
-//! settle (one scratch of row spans per pool thread).
+//! settle.
 //!
-//! The pixel loops come in two kernels (`Kernel`): eight pixel lanes at once (`lanes`, the
-//! default) and one pixel at a time (`composite`, the reference the tests hold the lanes to).
+//! The pixel loops come in two kernels (`Kernel`): a group of `simd::LANES` pixels at once
+//! (`lanes`, the default) and one pixel at a time (`composite`, the reference the tests hold
+//! the lanes to).
 //!
 //! ```no_run
 //! # use topogs::{splat::*, scene::Camera};
@@ -33,6 +34,7 @@
 //! # Ok(()) }
 //! ```
 
+mod backward;
 mod composite;
 mod lanes;
 mod project;
@@ -41,9 +43,9 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use self::composite::{Contrib, PixelState, RowSpans, TileSplat};
-use self::project::{project, project_backward, Grad2d, ParamGrads, Params, Splat, View};
+use self::project::{project, Grad2d, Params, Splat, View};
 use super::{
-    CameraGrad, DisplayChannel, HostGaussians, HostGrads, RasterError, RenderImages, RenderOptions,
+    CameraGrad, DisplayChannel, HostGaussians, RasterError, RenderImages, RenderOptions,
     IMAGE_CHANNELS,
 };
 use crate::gpu::TILE_SIZE;
@@ -70,9 +72,9 @@ impl CpuOutput<'_> {
 /// does not depend on how rayon split the work.
 const CAMERA_GRAD_CHUNK: usize = 1024;
 
-/// How the pixel loops run: eight lanes at once (the default), or one pixel at a time, the
-/// reference the lanes are tested against (it keeps each pixel's contributors for the
-/// backward instead of recomputing them).
+/// How the pixel loops run: a group of `simd::LANES` pixels at once (the default; the
+/// forward records each group's contributing splats for the backward), or one pixel at a
+/// time, the reference the lanes are tested against (it keeps each pixel's contributors).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel {
     #[default]
@@ -469,232 +471,6 @@ impl CpuRasterizer {
         self.state = state;
         self.band_contribs = contribs;
         self.band_events = events;
-    }
-
-    /// Gradients of the loss whose image gradient is `upstream` ([H*W][8], the forward
-    /// image's layout) with respect to every parameter, written into `grads`; its
-    /// densification statistics accumulate (they restart when the Gaussian count changes).
-    /// Uses the last `forward`, so it must follow the forward of the same view and Gaussians.
-    pub fn backward(
-        &mut self,
-        g: &HostGaussians,
-        upstream: &[f32],
-        grads: &mut HostGrads,
-    ) -> Result<(), RasterError> {
-        let view = self.view.ok_or(RasterError::NoForward("view"))?;
-        if self.count != g.len() {
-            return Err(RasterError::NoForward("Gaussians"));
-        }
-        let need = IMAGE_CHANNELS * (view.width * view.height) as usize;
-        if upstream.len() < need {
-            return Err(RasterError::Upstream {
-                have: 4 * upstream.len() as u64,
-                need: 4 * need as u64,
-            });
-        }
-        self.tile_backward(&view, upstream);
-        self.sum_intersections();
-        (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads);
-        Ok(())
-    }
-
-    /// The last backward's gradient with respect to the camera's pose (what a camera
-    /// optimizer reads; the Gaussians' gradients are in the `HostGrads` it filled).
-    pub fn camera_grad(&self) -> CameraGrad {
-        self.camera_grad
-    }
-
-    /// The part of [`Self::camera_grad`] that came through each splat's own depth: the depth
-    /// image's upstream times d(camera z)/d(pose), with the plane-depth ratio held constant
-    /// as the Gaussians' gradients hold it. For Gaussians on a plane the exact share of a
-    /// loss on (rendered depth - plane depth) nearly cancels; held-constant it does not, so a
-    /// camera optimizer takes this part out (see `train::poses`).
-    pub fn camera_grad_depth(&self) -> CameraGrad {
-        self.camera_grad_depth
-    }
-
-    /// The tile passes of the backward, each tile into its own stretch of `isect_grads`.
-    fn tile_backward(&mut self, view: &View, upstream: &[f32]) {
-        let num_tiles = (view.tiles_x * view.tiles_y) as usize;
-        let mut isect_grads = std::mem::take(&mut self.isect_grads);
-        isect_grads.clear();
-        isect_grads.resize(self.isect.len(), Grad2d::default());
-        let mut per_tile: Vec<&mut [Grad2d]> = Vec::with_capacity(num_tiles);
-        let mut rest = &mut isect_grads[..];
-        for t in 0..num_tiles {
-            let len = (self.tile_start[t + 1] - self.tile_start[t]) as usize;
-            let (head, tail) = rest.split_at_mut(len);
-            per_tile.push(head);
-            rest = tail;
-        }
-        let this = &*self;
-        // One tile a task: rayon's stealing balances dense tiles against empty ones, and
-        // which thread ran a tile changes no bit of its gradients.
-        per_tile
-            .into_par_iter()
-            .enumerate()
-            .with_max_len(1)
-            .for_each(|(t, grads)| {
-                if grads.is_empty() {
-                    return;
-                }
-                let (a, b) = (this.tile_start[t] as usize, this.tile_start[t + 1] as usize);
-                let tile = &this.tile_splats[a..b];
-                let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
-                let (image, state) = (&this.image[..], &this.state[..]);
-                match this.kernel {
-                    Kernel::Lanes => lanes::backward_tile(
-                        view,
-                        tile,
-                        tx,
-                        ty,
-                        image,
-                        state,
-                        &this.band_events[ty as usize],
-                        upstream,
-                        grads,
-                    ),
-                    Kernel::Scalar => composite::backward_tile(
-                        view,
-                        tile,
-                        tx,
-                        ty,
-                        image,
-                        state,
-                        &this.band_contribs[ty as usize],
-                        upstream,
-                        grads,
-                    ),
-                }
-            });
-        self.isect_grads = isect_grads;
-    }
-
-    /// Each Gaussian's screen-space gradient: its intersections' gradients added in tile order.
-    fn sum_intersections(&mut self) {
-        let n = self.count;
-        let mut grad2d = std::mem::take(&mut self.grad2d);
-        grad2d.clear();
-        grad2d.resize(n, Grad2d::default());
-        let this = &*self;
-        grad2d.par_iter_mut().enumerate().for_each(|(i, out)| {
-            let (a, b) = (
-                this.gauss_start[i] as usize,
-                this.gauss_start[i + 1] as usize,
-            );
-            for &slot in &this.isect_of[a..b] {
-                *out += this.isect_grads[slot as usize];
-            }
-        });
-        self.grad2d = grad2d;
-    }
-
-    fn project_backward_all(
-        &self,
-        g: &HostGaussians,
-        view: &View,
-        grads: &mut HostGrads,
-    ) -> (CameraGrad, CameraGrad) {
-        let n = g.len();
-        let k = 3 * g.coeffs();
-        grads.means.resize(n, [0.0; 3]);
-        grads.quats.resize(n, [0.0; 4]);
-        grads.log_scales.resize(n, [0.0; 3]);
-        grads.logit_opacities.resize(n, 0.0);
-        grads.sh.resize(n * k, 0.0);
-        grads.normals.resize(n, [0.0; 3]);
-        if grads.densify_count.len() != n || grads.densify_grad_norm.len() != n {
-            grads.densify_count = vec![0.0; n];
-            grads.densify_grad_norm = vec![0.0; n];
-        }
-        let HostGrads {
-            means,
-            quats,
-            log_scales,
-            logit_opacities,
-            sh,
-            normals,
-            densify_grad_norm,
-            densify_count,
-        } = grads;
-        let per_gaussian = means
-            .par_iter_mut()
-            .zip(quats.par_iter_mut())
-            .zip(log_scales.par_iter_mut())
-            .zip(logit_opacities.par_iter_mut())
-            .zip(sh.par_chunks_mut(k.max(1)))
-            .zip(normals.par_iter_mut())
-            .zip(densify_grad_norm.par_iter_mut())
-            .zip(densify_count.par_iter_mut())
-            .enumerate()
-            .map(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
-                let sp = &self.splats[i];
-                if !sp.visible() {
-                    // Culled: every gradient is zero.
-                    *m = [0.0; 3];
-                    *q = [0.0; 4];
-                    *s = [0.0; 3];
-                    *o = 0.0;
-                    c.fill(0.0);
-                    *nrm = [0.0; 3];
-                    return None;
-                }
-                let g2 = &self.grad2d[i];
-                let pose = project_backward(
-                    view,
-                    &self.params(g, i),
-                    sp,
-                    g2,
-                    ParamGrads {
-                        mean: m,
-                        quat: q,
-                        log_scale: s,
-                        logit_opacity: o,
-                        sh: c,
-                        normal: nrm,
-                    },
-                );
-                // This view's screen-space mean-gradient norm, for densification.
-                *dn += g2.xy.length();
-                *dc += 1.0;
-                Some(pose)
-            });
-        if !self.camera_grads {
-            per_gaussian.for_each(drop);
-            return Default::default();
-        }
-        per_gaussian
-            .map(|pose| {
-                let Some(pose) = pose else {
-                    return Default::default();
-                };
-                // Summed in f64: thousands of f32 shares of both signs would cancel.
-                let full = CameraGrad {
-                    trans: pose.trans.as_dvec3(),
-                    rot: pose.rot.as_dvec3(),
-                };
-                let depth = CameraGrad {
-                    trans: pose.depth_trans.as_dvec3(),
-                    rot: pose.depth_rot.as_dvec3(),
-                };
-                (full, depth)
-            })
-            .fold_chunks(
-                CAMERA_GRAD_CHUNK,
-                <(CameraGrad, CameraGrad)>::default,
-                |mut a, b| {
-                    a.0 += b.0;
-                    a.1 += b.1;
-                    a
-                },
-            )
-            .collect::<Vec<_>>()
-            .into_iter()
-            .fold(Default::default(), |mut a, b| {
-                a.0 += b.0;
-                a.1 += b.1;
-                a
-            })
     }
 }
 

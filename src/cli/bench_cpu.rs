@@ -1,0 +1,147 @@
+//! `bench --speed`'s lines on the CPU backend: its two rasterizer kernels side by side, and
+//! each stage of a profiled run against a bound of the machine (the clock, a measured copy
+//! bandwidth).
+
+use std::time::Instant;
+
+use super::bench_speed::Measured;
+use crate::splat::RenderOptions;
+use crate::train::{TrainConfig, Trainer};
+
+/// The machine's limits the CPU stages are held against: the clock (/proc/cpuinfo's MHz of
+/// the first core) and the memory bandwidth a parallel copy reaches (best of 3 over 256 MB).
+struct Limits {
+    hz: f64,
+    bytes_per_s: f64,
+}
+
+fn limits() -> Limits {
+    let mhz = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("cpu MHz"))
+                .and_then(|l| l.split(':').nth(1))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+        })
+        .unwrap_or(3000.0);
+    use rayon::prelude::*;
+    let n = 1 << 26;
+    let src = vec![1.0f32; n];
+    let mut dst = vec![0.0f32; n];
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let c = Instant::now();
+        dst.par_chunks_mut(1 << 16)
+            .zip(src.par_chunks(1 << 16))
+            .for_each(|(d, s)| d.copy_from_slice(s));
+        best = best.min(c.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&dst);
+    Limits {
+        hz: mhz * 1e6,
+        bytes_per_s: 2.0 * 4.0 * n as f64 / best,
+    }
+}
+
+/// Core-cycles per pixel-Gaussian pair an eight-wide compositing loop needs (the bound the
+/// render and backward stages are held to).
+const CYCLES_PER_PAIR_BOUND: f64 = 10.0;
+/// Bytes per pixel the CPU losses must move at least: L_rgb's sixteen maps of a channel
+/// written and read for three channels, and the image and its upstream gradient (8 floats
+/// each) read and written.
+const LOSS_BYTES_PER_PIXEL: f64 = 16.0 * 3.0 * 4.0 * 2.0 + 2.0 * 32.0 * 2.0;
+
+/// How far each CPU stage of a profiled run is from a bound: cycles per pair against
+/// `CYCLES_PER_PAIR_BOUND` for compositing and its backward, bytes against the measured
+/// memory bandwidth for the losses and Adam (parameters, gradients and both moments read,
+/// parameters and moments written: 28 bytes a float).
+pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> String {
+    let lim = limits();
+    let threads = rayon::current_num_threads() as f64;
+    let steps = p.steps.max(1) as f64;
+    let per_step = |s: f64| s / steps;
+    let core_cycles = |s: f64| per_step(s) * lim.hz * threads;
+    let pairs = p.pairs.unwrap_or(0).max(1) as f64;
+    let floats = (14 + 3 * t.gaussians().coeffs()) as f64 * p.gaussians as f64;
+    let adam_bytes = 28.0 * floats;
+    let loss_bytes = LOSS_BYTES_PER_PIXEL * pixels as f64;
+    let pct = |x: f64| 100.0 * x;
+    format!(
+        "  {label}: bounds at {:.2} GHz x {} threads, {:.1} GB/s measured copy bandwidth: \
+         render {:.1} core-cycles/pair ({:.0}/pixel), {:.0}% of {CYCLES_PER_PAIR_BOUND} \
+         cycles/pair; backward {:.1} cycles/pair ({:.0}/pixel), {:.0}%; losses {:.0} \
+         cycles/pixel, {:.1} GB/s = {:.0}% of bandwidth for {LOSS_BYTES_PER_PIXEL} B/pixel; \
+         update {:.1} GB/s for 28 B per parameter float = {:.0}% of bandwidth",
+        lim.hz / 1e9,
+        threads,
+        lim.bytes_per_s / 1e9,
+        core_cycles(p.parts.render) / pairs,
+        core_cycles(p.parts.render) / pixels.max(1) as f64,
+        pct(CYCLES_PER_PAIR_BOUND * pairs / core_cycles(p.parts.render).max(1.0)),
+        core_cycles(p.parts.backward) / pairs,
+        core_cycles(p.parts.backward) / pixels.max(1) as f64,
+        pct(CYCLES_PER_PAIR_BOUND * pairs / core_cycles(p.parts.backward).max(1.0)),
+        core_cycles(p.parts.losses) / pixels.max(1) as f64,
+        loss_bytes / per_step(p.parts.losses).max(1e-9) / 1e9,
+        pct(loss_bytes / per_step(p.parts.losses).max(1e-9) / lim.bytes_per_s),
+        adam_bytes / per_step(p.parts.update).max(1e-9) / 1e9,
+        pct(adam_bytes / per_step(p.parts.update).max(1e-9) / lim.bytes_per_s),
+    )
+}
+
+/// The CPU rasterizer's two kernels (`splat::Kernel`) on the scene's starting Gaussians from
+/// its first view: forward and backward (with an upstream gradient on every channel), best
+/// of 7, the kernels alternated so that the machine's load falls on both alike.
+pub(super) fn kernels(
+    scene: &str,
+    dataset: &crate::scene::Dataset,
+    init: &crate::init::InitResult,
+    lines: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    use crate::splat::{CpuRasterizer, HostGrads, Kernel, IMAGE_CHANNELS};
+    let g =
+        crate::train::anchored_gaussians(dataset, init, &TrainConfig::default().anchor).gaussians;
+    let cam = dataset.views[0].camera;
+    let k = cam.intrinsics;
+    let opts = RenderOptions::default();
+    let upstream: Vec<f32> = (0..IMAGE_CHANNELS * (k.width * k.height) as usize)
+        .map(|i| 1e-6 * ((i as f32 * 0.618).fract() - 0.5))
+        .collect();
+    let kinds = [Kernel::Scalar, Kernel::Lanes];
+    let mut rasters = kinds.map(|k| {
+        let mut r = CpuRasterizer::with_kernel(k);
+        r.set_camera_grad(false);
+        r
+    });
+    let mut grads = HostGrads::default();
+    let mut best = [[f64::INFINITY; 2]; 2];
+    let mut pairs = 0;
+    for _ in 0..7 {
+        for (r, b) in rasters.iter_mut().zip(&mut best) {
+            let c = Instant::now();
+            r.forward(&g, &cam, &opts)?;
+            b[0] = b[0].min(c.elapsed().as_secs_f64());
+            let c = Instant::now();
+            r.backward(&g, &upstream, &mut grads)?;
+            b[1] = b[1].min(c.elapsed().as_secs_f64());
+            pairs = r.last_pairs();
+        }
+    }
+    let ms = |s: f64| 1e3 * s;
+    lines.push(format!(
+        "  {scene}: CPU raster kernels on {} Gaussians, {} pixel-Gaussian pairs (best of 7, \
+         alternated): scalar forward {:.1} ms / backward {:.1} ms, lanes {:.1} / {:.1} ms \
+         (x{:.2} / x{:.2}; {} rayon threads)",
+        g.len(),
+        pairs,
+        ms(best[0][0]),
+        ms(best[0][1]),
+        ms(best[1][0]),
+        ms(best[1][1]),
+        best[0][0] / best[1][0],
+        best[0][1] / best[1][1],
+        rayon::current_num_threads()
+    ));
+    Ok(())
+}
