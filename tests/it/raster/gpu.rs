@@ -267,6 +267,33 @@ fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
     compare_on(&Raster::Cpu(Kernel::Lanes), &g, &cam, &opts, 6);
 }
 
+/// Which pixels lie within 2e-4 of a cutoff (where two f32 computations may branch apart),
+/// and a random upstream gradient that is zero there.
+fn upstream_off_cutoffs(
+    g: &HostGaussians,
+    cam: &topogs::scene::Camera,
+    opts: &RenderOptions,
+    seed: u64,
+) -> (Vec<bool>, Vec<f64>) {
+    let skip = ambiguous_pixels(&Params::from_host(g), cam, opts, 2e-4);
+    let mut u = random_upstream(cam.intrinsics.pixel_count(), seed);
+    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
+        if *s {
+            px.fill(0.0);
+        }
+    }
+    (skip, u)
+}
+
+/// The values of `v` (`c` a pixel) at the pixels `skip` leaves in, as f64.
+fn kept(v: &[f32], c: usize, skip: &[bool]) -> Vec<f64> {
+    v.chunks_exact(c)
+        .zip(skip)
+        .filter(|(_, s)| !**s)
+        .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
+        .collect()
+}
+
 /// The CPU rasterizer's two kernels, lanes and scalar, give the same images, gradients and
 /// dominant Gaussians to f32 noise (their exponentials differ by an ulp or two, their sums
 /// are added in other orders), with plane depth and SH degree 3, away from the cutoffs.
@@ -277,23 +304,11 @@ fn cpu_lanes_and_scalar_kernels_agree() {
         depth: topogs::splat::DepthMode::Plane,
         ..Default::default()
     };
-    let skip = ambiguous_pixels(&Params::from_host(&g), &cam, &opts, 2e-4);
-    let mut u = random_upstream(cam.intrinsics.pixel_count(), 21);
-    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
-        if *s {
-            px.fill(0.0);
-        }
-    }
+    let (skip, u) = upstream_off_cutoffs(&g, &cam, &opts, 21);
     let (li, ln, lg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
     let (si, sn, sg) = Raster::Cpu(Kernel::Scalar).run(&g, &cam, &opts, &u);
     assert_eq!(ln, sn, "(tile, Gaussian) pairs");
-    let keep = |v: &[f32], c: usize| -> Vec<f64> {
-        v.chunks_exact(c)
-            .zip(&skip)
-            .filter(|(_, s)| !**s)
-            .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
-            .collect()
-    };
+    let keep = |v: &[f32], c: usize| kept(v, c, &skip);
     assert_close("rgb", &keep(&li.rgb, 3), &keep(&si.rgb, 3), 0.0, 2e-5);
     assert_close("alpha", &keep(&li.alpha, 1), &keep(&si.alpha, 1), 0.0, 2e-5);
     assert_close("depth", &keep(&li.depth, 1), &keep(&si.depth, 1), 2e-5, 0.0);
@@ -342,23 +357,11 @@ fn cpu_and_gpu_rasterizers_agree() {
     let ctx = gpu();
     let (g, cam) = random_scene(3000, 150, 100, 2, 9);
     let opts = RenderOptions::default();
-    let skip = ambiguous_pixels(&Params::from_host(&g), &cam, &opts, 2e-4);
-    let mut u = random_upstream(cam.intrinsics.pixel_count(), 9);
-    for (px, s) in u.chunks_exact_mut(8).zip(&skip) {
-        if *s {
-            px.fill(0.0);
-        }
-    }
+    let (skip, u) = upstream_off_cutoffs(&g, &cam, &opts, 9);
     let (gi, gn, gg) = Raster::Gpu(&ctx, None).run(&g, &cam, &opts, &u);
     let (ci, cn, cg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
     assert_eq!(gn, cn, "(tile, Gaussian) pairs");
-    let keep = |v: &[f32], c: usize| -> Vec<f64> {
-        v.chunks_exact(c)
-            .zip(&skip)
-            .filter(|(_, s)| !**s)
-            .flat_map(|(x, _)| x.iter().map(|&v| v as f64))
-            .collect()
-    };
+    let keep = |v: &[f32], c: usize| kept(v, c, &skip);
     assert_close("rgb", &keep(&ci.rgb, 3), &keep(&gi.rgb, 3), 0.0, 1e-4);
     assert_close("alpha", &keep(&ci.alpha, 1), &keep(&gi.alpha, 1), 0.0, 1e-4);
     assert_close(
