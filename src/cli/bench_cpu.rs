@@ -15,7 +15,13 @@ struct Limits {
     bytes_per_s: f64,
 }
 
-fn limits() -> Limits {
+/// Measured once a run: the copy allocates 512 MB.
+fn limits() -> &'static Limits {
+    static LIMITS: std::sync::OnceLock<Limits> = std::sync::OnceLock::new();
+    LIMITS.get_or_init(measure_limits)
+}
+
+fn measure_limits() -> Limits {
     let mhz = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {

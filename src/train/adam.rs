@@ -92,14 +92,15 @@ impl Adam {
         let len = params.len().min(grads.len()) / w * w;
         // Whole items per chunk (about 16k floats), on the rayon pool.
         let chunk = w * (CHUNK / w).max(1);
-        let full = cols == w;
+        // Every element of an item stepped at one rate: the flat lane loop.
+        let flat = cols == w && lr[..cols].iter().all(|&r| r == lr[0]);
         params[..len]
             .par_chunks_mut(chunk)
             .zip(self.m[..len].par_chunks_mut(chunk))
             .zip(self.v[..len].par_chunks_mut(chunk))
             .zip(grads[..len].par_chunks(chunk))
             .for_each(|(((p, m), v), g)| {
-                if full && lr.iter().all(|&r| r == lr[0]) {
+                if flat {
                     update_flat(p, m, v, g, lr[0], c1, c2);
                     return;
                 }
