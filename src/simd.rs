@@ -23,11 +23,15 @@ const L: usize = LANES as usize;
 /// e^x for x <= 0 (clamped to [-87, 0]): x = n ln 2 + r with |r| <= ln 2 / 2, a degree-7
 /// Taylor polynomial in r (truncation under 6e-9 relative), 2^n from the exponent bits. In
 /// plain multiplies and adds, no fused multiply-add, so that a forward and its backward, and
-/// two machines, compute the same bits; within 2 ulp of libm's expf.
+/// two machines, compute the same bits; within 2 ulp of libm's expf. n is rounded by adding
+/// 1.5 * 2^23, whose float has a unit last place there, and 2^n read off that sum's low bits
+/// (SSE2 has no single rounding instruction).
 #[inline(always)]
 pub fn exp_lanes(x: Lane) -> Lane {
-    let x = x.max(Lane::splat(-87.0)).min(Lane::ZERO);
-    let n = (x * Lane::splat(std::f32::consts::LOG2_E)).round();
+    const SHIFT: f32 = 12_582_912.0;
+    let x = x.fast_max(Lane::splat(-87.0)).fast_min(Lane::ZERO);
+    let shifted = x * Lane::splat(std::f32::consts::LOG2_E) + Lane::splat(SHIFT);
+    let n = shifted - Lane::splat(SHIFT);
     // ln 2 split so that n * LN2_HI is exact for |n| < 2^9.
     let r = (x - n * Lane::splat(0.693_359_4)) - n * Lane::splat(-2.121_944_4e-4);
     let mut p = Lane::splat(1.0 / 5040.0);
@@ -42,7 +46,9 @@ pub fn exp_lanes(x: Lane) -> Lane {
     ] {
         p = p * r + Lane::splat(c);
     }
-    let bits: LaneI = (n.round_int() + LaneI::splat(127)) << 23;
+    // shifted's bits are SHIFT's plus n; SHIFT's low nine bits are zero, so shifting the sum
+    // plus 127 left by 23 leaves (n + 127) << 23, the float 2^n (n >= -126 here).
+    let bits: LaneI = (bytemuck::cast::<Lane, LaneI>(shifted) + LaneI::splat(127)) << 23;
     p * Lane::from_bits(bytemuck::cast(bits))
 }
 

@@ -78,7 +78,9 @@ impl Group {
         }
         let n = s.n_cam;
         let den = Lane::splat(n.x) * self.ray_x + Lane::splat(n.y * self.ray_y + n.z);
-        let ratio = (Lane::splat(s.plane_num) / den).clamp(Lane::splat(0.5), Lane::splat(2.0));
+        let ratio = (Lane::splat(s.plane_num) / den)
+            .fast_max(Lane::splat(0.5))
+            .fast_min(Lane::splat(2.0));
         den.abs()
             .simd_lt(Lane::splat(1e-6))
             .select(Lane::ONE, ratio)
@@ -112,7 +114,9 @@ fn composite_group(
             continue;
         }
         let gauss = exp_lanes(-sigma);
-        let alpha = (Lane::splat(s.opacity) * gauss).min(Lane::splat(ALPHA_MAX));
+        // `fast_min` and `fast_max` throughout: `min`'s NaN rule costs four more SSE2
+        // instructions, and the lanes these kernels keep hold no NaN.
+        let alpha = (Lane::splat(s.opacity) * gauss).fast_min(Lane::splat(ALPHA_MAX));
         ok &= alpha.simd_ge(Lane::splat(ALPHA_MIN));
         let next_t = t * (Lane::ONE - alpha);
         let stop = ok & next_t.simd_le(Lane::splat(T_MIN));
@@ -183,11 +187,19 @@ pub(super) fn forward_tile(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0);
+    // `events` is grown ahead of each group by the row's span count (a group's events are at
+    // most that) and written through a cursor: a push's growth call in the loop made the
+    // accumulators live in memory.
+    let mut len = events.len();
     for (r, g) in tile_groups(view, tx, ty) {
         let zero = Lane::ZERO;
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
-        let first = events.len() as u32;
+        let first = len as u32;
+        let need = len + rows.row(r).len();
+        if events.len() < need {
+            events.resize(need, Event::default());
+        }
         let (t, end) = composite_group(splats, rows, r, &g, |j, s, gauss, wgt| {
             cr += wgt * Lane::splat(s.color.x);
             cg += wgt * Lane::splat(s.color.y);
@@ -196,14 +208,15 @@ pub(super) fn forward_tile(
             nx += wgt * Lane::splat(s.normal.x);
             ny += wgt * Lane::splat(s.normal.y);
             nz += wgt * Lane::splat(s.normal.z);
-            events.push(Event {
+            events[len] = Event {
                 gauss: gauss.to_array(),
                 j: j as u32,
-            });
+            };
+            len += 1;
         });
-        let count = events.len() as u32 - first;
+        let count = len as u32 - first;
         let a = Lane::ONE - t;
-        let depth = depth / a.max(Lane::splat(1e-10));
+        let depth = depth / a.fast_max(Lane::splat(1e-10));
         let ch = [cr, cg, cb, depth, nx, ny, nz, a].map(|v| v.to_array());
         let (t, end) = (t.to_array(), end.to_array());
         for (k, i) in lane_pixels(view, &g, band_y0) {
@@ -219,6 +232,7 @@ pub(super) fn forward_tile(
             };
         }
     }
+    events.truncate(len);
 }
 
 /// `composite::display_tile` over lanes: one channel and alpha per pixel, nothing kept.
@@ -253,7 +267,7 @@ pub(super) fn display_tile(
         });
         let a = Lane::ONE - t;
         if channel == DisplayChannel::Depth {
-            c0 /= a.max(Lane::splat(1e-10));
+            c0 /= a.fast_max(Lane::splat(1e-10));
             (c1, c2) = (c0, c0);
         }
         let ch = [c0, c1, c2, a].map(|v| v.to_array());
@@ -343,7 +357,7 @@ impl<'a> BackGroup<'a> {
         let t_final = Lane::from_array(t_final);
         // Expected depth = (sum w z) / max(alpha, 1e-10): its gradient splits into the sum
         // and the alpha it is divided by.
-        let v_dsum = u(3) / a_out.max(tiny);
+        let v_dsum = u(3) / a_out.fast_max(tiny);
         BackGroup {
             g,
             t_final,
@@ -372,7 +386,7 @@ impl<'a> BackGroup<'a> {
         // Zero where the splat shaded no lane: alpha zero, weight zero, T unchanged.
         let gauss = Lane::from_array(e.gauss);
         let raw_alpha = sp(s.opacity) * gauss;
-        let alpha = raw_alpha.min(sp(ALPHA_MAX));
+        let alpha = raw_alpha.fast_min(sp(ALPHA_MAX));
         let ra = Lane::ONE / (Lane::ONE - alpha);
         self.t *= ra;
         let t = self.t;
