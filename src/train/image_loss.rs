@@ -59,28 +59,47 @@ fn blur(src: &[f32], w: usize, h: usize, k: &[f32; WINDOW]) -> Vec<f32> {
 /// whose blurs give its gradient (G_mu, G_xx, G_xy), scaled by the pixel's weight `m` (which
 /// scales its SSIM's gradient maps before their blur).
 #[inline(always)]
-pub(super) fn ssim_at(
-    ux: f32,
-    uy: f32,
-    exx: f32,
-    eyy: f32,
-    exy: f32,
-    m: f32,
-) -> (f32, f32, f32, f32) {
+pub(super) fn ssim_at<T: Arith>(ux: T, uy: T, exx: T, eyy: T, exy: T, m: T) -> (T, T, T, T) {
+    let c = T::of;
     let sxx = exx - ux * ux;
     let syy = eyy - uy * uy;
     let sxy = exy - ux * uy;
-    let a1 = 2.0 * ux * uy + C1;
-    let a2 = 2.0 * sxy + C2;
-    let b1 = ux * ux + uy * uy + C1;
-    let b2 = sxx + syy + C2;
+    let a1 = c(2.0) * ux * uy + c(C1);
+    let a2 = c(2.0) * sxy + c(C2);
+    let b1 = ux * ux + uy * uy + c(C1);
+    let b2 = sxx + syy + c(C2);
     let s = a1 * a2 / (b1 * b2);
     (
         s,
-        m * s * (2.0 * uy / a1 - 2.0 * uy / a2 - 2.0 * ux / b1 + 2.0 * ux / b2),
+        m * s * (c(2.0) * uy / a1 - c(2.0) * uy / a2 - c(2.0) * ux / b1 + c(2.0) * ux / b2),
         m * -s / b2,
-        m * 2.0 * s / a2,
+        m * c(2.0) * s / a2,
     )
+}
+
+/// The arithmetic `ssim_at` needs, for f32 and for `simd` lanes: one formula for the
+/// reference and the lanes, which compute the same bits (IEEE operations, same order).
+pub(super) trait Arith:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    fn of(v: f32) -> Self;
+}
+
+impl Arith for f32 {
+    fn of(v: f32) -> Self {
+        v
+    }
+}
+
+impl Arith for crate::simd::Lane {
+    fn of(v: f32) -> Self {
+        Self::splat(v)
+    }
 }
 
 /// Value of L_rgb and its terms.

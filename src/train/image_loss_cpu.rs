@@ -3,8 +3,8 @@
 //! RGB channels of the upstream gradient. Three passes over the rows per channel, rows in
 //! parallel (rayon): the five moment rows made and blurred horizontally; their vertical blur,
 //! SSIM and its three gradient rows, blurred horizontally at once; their vertical blur and the
-//! upstream gradient. The horizontal blur runs in `simd` lanes, the vertical one as whole-row
-//! multiply-adds; every tap is added in the reference's order. Maps are kept between steps.
+//! upstream gradient. The blurs and SSIM run in `simd` lanes; every tap is added in the
+//! reference's order, so lanes change no bit. Maps are kept between steps.
 
 use rayon::prelude::*;
 
@@ -45,6 +45,23 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
         out[x] = edge(x);
         x += 1;
     }
+    // Four groups of lanes at once: each output's taps are one chain of dependent adds, and
+    // four chains keep the adder busy.
+    while x + 4 * lanes + R <= w {
+        let mut acc = [Lane::ZERO; 4];
+        // One bounds check for the window all sixteen taps of the four groups read.
+        let win = &src[x - R..x - R + 4 * lanes + WINDOW - 1];
+        for (i, &kv) in k.iter().enumerate() {
+            let kv = Lane::splat(kv);
+            for (g, a) in acc.iter_mut().enumerate() {
+                *a += kv * load(win, g * lanes + i);
+            }
+        }
+        for (g, a) in acc.into_iter().enumerate() {
+            store(out, x + g * lanes, a);
+        }
+        x += 4 * lanes;
+    }
     while x + lanes + R <= w {
         let mut acc = Lane::ZERO;
         for (i, &kv) in k.iter().enumerate() {
@@ -60,18 +77,66 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
 }
 
 /// Row `y` of the vertical zero-padded blur of `src` (w x h) into `out` (w), the taps added
-/// top to bottom.
+/// top to bottom, `LANES` columns at a time held in a register across the taps.
 fn vblur_row(src: &[f32], w: usize, h: usize, y: usize, k: &[f32; WINDOW], out: &mut [f32]) {
-    out.fill(0.0);
-    for (i, kv) in k.iter().enumerate() {
-        let yy = y as isize + i as isize - R as isize;
-        if yy < 0 || yy as usize >= h {
-            continue;
+    // Taps i0..i1 reach rows y + i - R inside the image.
+    let (i0, i1) = (R.saturating_sub(y), WINDOW.min(h + R - y));
+    let at = |i: usize, x: usize| (y + i - R) * w + x;
+    let lanes = LANES as usize;
+    let mut x = 0;
+    // Four groups of lanes at once, as in `blur_row`.
+    while x + 4 * lanes <= w {
+        let mut acc = [Lane::ZERO; 4];
+        for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
+            let kv = Lane::splat(kv);
+            let row = &src[at(i, x)..at(i, x) + 4 * lanes];
+            for (g, a) in acc.iter_mut().enumerate() {
+                *a += kv * load(row, g * lanes);
+            }
         }
-        let row = &src[yy as usize * w..(yy as usize + 1) * w];
-        for (a, b) in out.iter_mut().zip(row) {
-            *a += kv * b;
+        for (g, a) in acc.into_iter().enumerate() {
+            store(out, x + g * lanes, a);
         }
+        x += 4 * lanes;
+    }
+    while x + lanes <= w {
+        let mut acc = Lane::ZERO;
+        for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
+            acc += Lane::splat(kv) * load(src, at(i, x));
+        }
+        store(out, x, acc);
+        x += lanes;
+    }
+    for (x, o) in out.iter_mut().enumerate().skip(x) {
+        let mut acc = 0.0;
+        for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
+            acc += kv * src[at(i, x)];
+        }
+        *o = acc;
+    }
+}
+
+/// SSIM and its three gradient maps along a row, `LANES` pixels at a time (the moments'
+/// rows in `mu`, five of `w`; the pixel weights `m`), the rest one by one: the same bits.
+fn ssim_row(mu: &[f32], m: Option<&[f32]>, s: &mut [f32], g: [&mut [f32]; 3]) {
+    let w = s.len();
+    let [g_mu, g_xx, g_xy] = g;
+    let lanes = LANES as usize;
+    let mut x = 0;
+    while x + lanes <= w {
+        let ld = |k: usize| load(mu, k * w + x);
+        let mp = m.map_or(Lane::ONE, |m| load(m, x));
+        let (v, a, b, c) = ssim_at(ld(0), ld(1), ld(2), ld(3), ld(4), mp);
+        store(s, x, v);
+        store(g_mu, x, a);
+        store(g_xx, x, b);
+        store(g_xy, x, c);
+        x += lanes;
+    }
+    for x in x..w {
+        let mp = m.map_or(1.0, |m| m[x]);
+        let v = |k: usize| mu[k * w + x];
+        (s[x], g_mu[x], g_xx[x], g_xy[x]) = ssim_at(v(0), v(1), v(2), v(3), v(4), mp);
     }
 }
 
@@ -160,7 +225,7 @@ impl CpuRgbLoss {
                 .zip(hgy.par_chunks_mut(w))
                 .enumerate()
                 .map_init(
-                    || vec![0.0f32; 8 * w],
+                    || vec![0.0f32; 9 * w],
                     |buf, (row, ((gm, gx), gy))| {
                         let (mu, rest) = buf.split_at_mut(5 * w);
                         for (src, out) in [hx, hy, hxx, hyy, hxy].into_iter().zip(mu.chunks_mut(w))
@@ -168,22 +233,17 @@ impl CpuRgbLoss {
                             vblur_row(src, w, h, row, &k, out);
                         }
                         let (g_mu, rest) = rest.split_at_mut(w);
-                        let (g_xx, g_xy) = rest.split_at_mut(w);
+                        let (g_xx, rest) = rest.split_at_mut(w);
+                        let (g_xy, s) = rest.split_at_mut(w);
+                        let rows = row * w..(row + 1) * w;
+                        let m_row = weights.map(|m| &m[rows.clone()]);
+                        ssim_row(mu, m_row, s, [&mut *g_mu, &mut *g_xx, &mut *g_xy]);
                         let (l, s_sum) = (0..w).fold((0.0f64, 0.0f64), |(l, s_sum), i| {
                             let p = row * w + i;
                             let mp = m(p);
-                            let (s, g_m, g_x, g_y) = ssim_at(
-                                mu[i],
-                                mu[w + i],
-                                mu[2 * w + i],
-                                mu[3 * w + i],
-                                mu[4 * w + i],
-                                mp,
-                            );
-                            (g_mu[i], g_xx[i], g_xy[i]) = (g_m, g_x, g_y);
                             (
                                 l + (mp * (xs[p] - ys[p]).abs()) as f64,
-                                s_sum + (mp * s) as f64,
+                                s_sum + (mp * s[i]) as f64,
                             )
                         });
                         blur_row(g_mu, gm, &k);
