@@ -90,7 +90,6 @@ pub fn geo_loss(
 ) -> GeoLoss {
     let w = cam.intrinsics.width as usize;
     let c = cam.center();
-    let rt = cam.rotation.transpose();
     // Per plane: n . C + d and the normal in camera axes, so that a pixel's ray (camera z 1)
     // meets it at t = -(n . C + d) / (n_cam . r_cam) without a world ray per pixel (the
     // same as `Plane::pixel_point` up to rounding).
@@ -106,30 +105,53 @@ pub fn geo_loss(
             px,
             residuals,
             start,
+            ray_x,
+            ray_y,
         } = &mut scratch;
+        // The rays' camera x by column and y by row (`Camera::ray_camera`'s formula), so
+        // that no pixel divides.
+        let rows = plane_of_pixel.len() / w.max(1);
+        ray_x.clear();
+        ray_x.extend((0..w).map(|x| cam.ray_camera(pixel_centre_at(x, w)).x));
+        ray_y.clear();
+        ray_y.extend((0..rows).map(|y| cam.ray_camera(pixel_centre_at(y * w, w)).y));
+        let (ray_x, ray_y) = (&ray_x[..], &ray_y[..]);
         px.clear();
         // Pass 1: which pixels have a plane in front and a rendered surface, with their
         // plane depth; each plane's residuals for its median.
-        let parts: Vec<Vec<(u32, f64)>> = plane_of_pixel
+        let parts: Vec<Vec<GeoPixel>> = plane_of_pixel
             .par_chunks(GEO_CHUNK)
             .enumerate()
             .map(|(k, labels)| {
                 let mut part = Vec::new();
+                let first = k * GEO_CHUNK;
+                let (mut x, mut y) = (first % w, first / w);
                 for (o, &p) in labels.iter().enumerate() {
-                    let i = k * GEO_CHUNK + o;
+                    let (px_x, px_y) = (x, y);
+                    x += 1;
+                    if x == w {
+                        (x, y) = (0, y + 1);
+                    }
+                    let i = first + o;
                     let alpha = image[i * IMAGE_CHANNELS + 7];
                     if p < 0 || alpha.is_nan() || alpha <= 0.05 {
                         continue;
                     }
                     let (sd, n_cam) = per_plane[p as usize];
-                    let r_cam = cam.ray_camera(pixel_centre_at(i, w));
+                    let r_cam = DVec3::new(ray_x[px_x], ray_y[px_y], 1.0);
                     let denom = n_cam.dot(r_cam);
                     if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
                         continue;
                     }
                     let t = -sd / denom;
                     if t.is_finite() && t > MIN_DEPTH_M {
-                        part.push((i as u32, t));
+                        part.push(GeoPixel {
+                            i: i as u32,
+                            x: px_x as u32,
+                            y: px_y as u32,
+                            t,
+                            inv_den: 1.0 / denom,
+                        });
                     }
                 }
                 part
@@ -137,8 +159,8 @@ pub fn geo_loss(
             .collect();
         let mut count = vec![0usize; planes.len() + 1];
         for part in parts {
-            for &(i, _) in &part {
-                count[plane_of_pixel[i as usize] as usize + 1] += 1;
+            for g in &part {
+                count[plane_of_pixel[g.i as usize] as usize + 1] += 1;
             }
             px.extend_from_slice(&part);
         }
@@ -150,14 +172,22 @@ pub fn geo_loss(
         residuals.clear();
         residuals.resize(px.len(), 0.0);
         let mut next = start.clone();
-        for &(i, t) in px.iter() {
-            let p = plane_of_pixel[i as usize] as usize;
-            residuals[next[p]] = (image[i as usize * IMAGE_CHANNELS + 3] as f64 - t).abs();
+        for g in px.iter() {
+            let p = plane_of_pixel[g.i as usize] as usize;
+            residuals[next[p]] = (image[g.i as usize * IMAGE_CHANNELS + 3] as f64 - g.t).abs();
             next[p] += 1;
         }
-        let medians: Vec<f64> = (0..planes.len())
-            .map(|p| {
-                let r = &mut residuals[start[p]..start[p + 1]];
+        // Each plane's median apart: a selection in its own stretch of `residuals`.
+        let mut stretches = Vec::with_capacity(planes.len());
+        let mut rest = &mut residuals[..];
+        for p in 0..planes.len() {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(start[p + 1] - start[p]);
+            stretches.push(head);
+            rest = tail;
+        }
+        let medians: Vec<f64> = stretches
+            .into_par_iter()
+            .map(|r| {
                 if r.is_empty() {
                     return 0.0;
                 }
@@ -166,63 +196,94 @@ pub fn geo_loss(
             })
             .collect();
         accumulate(
-            cam,
-            plane_of_pixel,
-            planes,
-            image,
-            params,
-            scale,
+            &GeoPass {
+                cam,
+                plane_of_pixel,
+                planes,
+                image,
+                params,
+                scale,
+                ray_x,
+                ray_y,
+            },
             upstream,
             plane_grads,
             px,
             &medians,
-            rt,
         )
     };
     SCRATCH.set(scratch);
     loss
 }
 
+/// A pixel that takes part in L_geo: its index and column and row, its plane depth and
+/// 1 / (n_cam . r_cam) of its ray.
+#[derive(Clone, Copy, Debug)]
+struct GeoPixel {
+    i: u32,
+    x: u32,
+    y: u32,
+    t: f64,
+    inv_den: f64,
+}
+
 /// Buffers of `geo_loss` kept between its calls (a few MB at 640x480: allocated anew each
 /// step they were page faults).
 #[derive(Default)]
 struct GeoScratch {
-    /// (pixel, plane depth) of the pixels that take part.
-    px: Vec<(u32, f64)>,
+    /// The pixels that take part.
+    px: Vec<GeoPixel>,
     /// Their depth residuals grouped by plane, plane p's at `start[p]..start[p + 1]`.
     residuals: Vec<f64>,
     start: Vec<usize>,
+    ray_x: Vec<f64>,
+    ray_y: Vec<f64>,
 }
 
-/// Pixels per task of `geo_loss`'s second pass.
+/// Pixels per task of `geo_loss`'s passes.
 const GEO_CHUNK: usize = 8192;
 
 thread_local! {
     static SCRATCH: std::cell::RefCell<GeoScratch> = std::cell::RefCell::new(GeoScratch::default());
 }
 
-/// Pass 2 of `geo_loss`: the loss and its gradients over the pixels of pass 1.
-#[allow(clippy::too_many_arguments)]
-fn accumulate(
-    cam: &Camera,
-    plane_of_pixel: &[i32],
-    planes: &[Plane],
-    image: &[f32],
-    params: &GeoParams,
+/// What both passes of `geo_loss` read.
+struct GeoPass<'a> {
+    cam: &'a Camera,
+    plane_of_pixel: &'a [i32],
+    planes: &'a [Plane],
+    image: &'a [f32],
+    params: &'a GeoParams,
     scale: f32,
+    ray_x: &'a [f64],
+    ray_y: &'a [f64],
+}
+
+/// One plane's share of a chunk of pass 2: with w = dL/dD_pi / (n . r) at each pixel, the
+/// depth term's gradient to n is -w X = -w C - R^T (w t r_cam), summed here as sum w and
+/// sum w t r_cam (camera axes) and turned into world axes once per plane.
+#[derive(Clone, Copy, Default)]
+struct PlaneSums {
+    w: f64,
+    wtr: DVec3,
+    /// The normal term's gradient to n (world axes) and the gradient to d.
+    n: DVec3,
+    d: f64,
+}
+
+/// Pass 2 of `geo_loss`: the loss and its gradients over the pixels of pass 1.
+fn accumulate(
+    g: &GeoPass,
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
-    px: &[(u32, f64)],
+    px: &[GeoPixel],
     medians: &[f64],
-    rt: glam::DMat3,
 ) -> GeoLoss {
-    let w = cam.intrinsics.width as usize;
-    let c = cam.center();
+    let (params, image, planes, scale) = (g.params, g.image, g.planes, g.scale);
     if px.is_empty() {
         return GeoLoss::default();
     }
-    let inlier = |i: usize, t: f64| {
-        let p = plane_of_pixel[i] as usize;
+    let inlier = |p: usize, i: usize, t: f64| {
         let dd = (image[i * IMAGE_CHANNELS + 3] as f64 - t).abs();
         dd <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
     };
@@ -231,14 +292,14 @@ fn accumulate(
     // Fixed chunks of the pixels (in pixel order), each with its own stretch of `upstream`,
     // its partial sums and plane gradients, added in chunk order: the same bits on any
     // number of threads.
-    let chunks: Vec<&[(u32, f64)]> = px.chunks(GEO_CHUNK).collect();
+    let chunks: Vec<&[GeoPixel]> = px.chunks(GEO_CHUNK).collect();
     let mut parts = Vec::with_capacity(chunks.len());
     let mut rest = &mut upstream[..];
     // Where `rest` starts in `upstream`.
     let mut first = 0usize;
     for (k, chunk) in chunks.iter().enumerate() {
         let end = match chunks.get(k + 1) {
-            Some(next) => next[0].0 as usize * IMAGE_CHANNELS,
+            Some(next) => next[0].i as usize * IMAGE_CHANNELS,
             None => first + rest.len(),
         };
         let (head, tail) = std::mem::take(&mut rest).split_at_mut(end - first);
@@ -246,20 +307,17 @@ fn accumulate(
         rest = tail;
         first = end;
     }
-    let partial: Vec<(f64, f64, f64, usize, Vec<PlaneGrad>)> = parts
+    let partial: Vec<(f64, f64, f64, usize, Vec<PlaneSums>)> = parts
         .into_par_iter()
         .map(|(chunk, upstream, first)| {
             let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
             let mut outliers = 0;
-            let mut grads = vec![PlaneGrad::default(); planes.len()];
-            for &(i, t) in chunk {
-                let i = i as usize;
-                let p = plane_of_pixel[i] as usize;
-                let r = rt * cam.ray_camera(pixel_centre_at(i, w));
-                let den = planes[p].normal.dot(r);
-                let keep = inlier(i, t);
+            let mut sums = vec![PlaneSums::default(); planes.len()];
+            for q in chunk {
+                let (i, t) = (q.i as usize, q.t);
+                let p = g.plane_of_pixel[i] as usize;
+                let keep = inlier(p, i, t);
                 outliers += usize::from(!keep);
-                let pl = planes[p];
                 let base = i * IMAGE_CHANNELS;
                 let up = base - first;
                 let dd = image[base + 3] as f64 - t;
@@ -267,46 +325,59 @@ fn accumulate(
                 let (ld, sdd) = huber(dd, params.huber_depth);
                 sl += dw * ld;
                 upstream[up + 3] += scale * (dw * sdd * inv) as f32;
-                // dL/dD_pi = -lambda_d sign / N.
-                let g_dpi = -dw * sdd * inv * scale as f64;
-                let x = c + r * t;
-                let mut g = PlaneGrad {
-                    n: g_dpi * (-x / den),
-                    d: g_dpi * (-1.0 / den),
-                };
-                let flip = if den < 0.0 { 1.0 } else { -1.0 };
-                let npi = pl.normal * flip;
+                // dL/dD_pi = -lambda_d sign / N, and w = dL/dD_pi / (n . r).
+                let wgt = -dw * sdd * inv * scale as f64 * q.inv_den;
+                let flip = if q.inv_den < 0.0 { 1.0 } else { -1.0 };
+                let npi = planes[p].normal * flip;
                 // The rendered normal is alpha-weighted, like the depth before its division:
                 // compare N / alpha, or every pixel short of full alpha would pull the plane's
                 // normal toward the sign vector of its components.
                 let alpha = image[base + 7] as f64;
+                let inv_a = 1.0 / alpha;
                 let mut g_alpha = 0.0;
+                let mut g_n = DVec3::ZERO;
                 for k in 0..3 {
                     let nk = image[base + 4 + k] as f64;
-                    let dn = nk / alpha - npi[k];
+                    let dn = nk * inv_a - npi[k];
                     sn += dn.abs();
                     let (ln, sg) = huber(dn, params.huber_normal);
                     sl += nw * ln;
                     let s = sg * nw * inv;
-                    upstream[up + 4 + k] += scale * (s / alpha) as f32;
-                    g_alpha -= s * nk / (alpha * alpha);
-                    g.n[k] -= scale as f64 * s * flip;
+                    upstream[up + 4 + k] += scale * (s * inv_a) as f32;
+                    g_alpha -= s * nk * inv_a * inv_a;
+                    g_n[k] = -(scale as f64) * s * flip;
                 }
                 upstream[up + 7] += scale * g_alpha as f32;
                 if keep {
-                    grads[p] += g;
+                    let r_cam = DVec3::new(g.ray_x[q.x as usize], g.ray_y[q.y as usize], 1.0);
+                    let acc = &mut sums[p];
+                    acc.w += wgt;
+                    acc.wtr += r_cam * (wgt * t);
+                    acc.n += g_n;
+                    acc.d -= wgt;
                 }
             }
-            (sd, sn, sl, outliers, grads)
+            (sd, sn, sl, outliers, sums)
         })
         .collect();
     let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
     let mut outliers = 0;
-    for (d, n, l, o, grads) in partial {
+    let (c, rt) = (g.cam.center(), g.cam.rotation.transpose());
+    let mut total = vec![PlaneSums::default(); planes.len()];
+    for (d, n, l, o, sums) in partial {
         (sd, sn, sl, outliers) = (sd + d, sn + n, sl + l, outliers + o);
-        for (acc, g) in plane_grads.iter_mut().zip(grads) {
-            *acc += g;
+        for (acc, s) in total.iter_mut().zip(sums) {
+            acc.w += s.w;
+            acc.wtr += s.wtr;
+            acc.n += s.n;
+            acc.d += s.d;
         }
+    }
+    for (grad, s) in plane_grads.iter_mut().zip(total) {
+        *grad += PlaneGrad {
+            n: s.n - c * s.w - rt * s.wtr,
+            d: s.d,
+        };
     }
     let depth = (sd * inv) as f32;
     let normal = (sn * inv) as f32;
