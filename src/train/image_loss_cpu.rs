@@ -25,6 +25,32 @@ pub struct CpuRgbLoss {
 
 const R: usize = WINDOW / 2;
 
+/// `G` groups of `LANES` outputs of a blur from column `x` of `out`: tap i reads `tap(i)` (from
+/// the first output's source on), the taps in `taps` added in order. Several groups at once
+/// because each output's taps are one chain of dependent adds: four chains keep the adder
+/// busy. One bounds check a tap for all the groups' loads.
+#[inline(always)]
+fn blur_lanes<'a, const G: usize>(
+    k: &[f32; WINDOW],
+    taps: std::ops::Range<usize>,
+    tap: impl Fn(usize) -> &'a [f32],
+    out: &mut [f32],
+    x: usize,
+) {
+    let lanes = LANES as usize;
+    let mut acc = [Lane::ZERO; G];
+    for i in taps {
+        let kv = Lane::splat(k[i]);
+        let src = &tap(i)[..G * lanes];
+        for (g, a) in acc.iter_mut().enumerate() {
+            *a += kv * load(src, g * lanes);
+        }
+    }
+    for (g, a) in acc.into_iter().enumerate() {
+        store(out, x + g * lanes, a);
+    }
+}
+
 /// One row of the horizontal zero-padded blur: the interior `LANES` outputs at a time (each
 /// output's taps added in the same order as the scalar edges, so lanes change no bit).
 fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
@@ -45,29 +71,14 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
         out[x] = edge(x);
         x += 1;
     }
-    // Four groups of lanes at once: each output's taps are one chain of dependent adds, and
-    // four chains keep the adder busy.
     while x + 4 * lanes + R <= w {
-        let mut acc = [Lane::ZERO; 4];
-        // One bounds check for the window all sixteen taps of the four groups read.
-        let win = &src[x - R..x - R + 4 * lanes + WINDOW - 1];
-        for (i, &kv) in k.iter().enumerate() {
-            let kv = Lane::splat(kv);
-            for (g, a) in acc.iter_mut().enumerate() {
-                *a += kv * load(win, g * lanes + i);
-            }
-        }
-        for (g, a) in acc.into_iter().enumerate() {
-            store(out, x + g * lanes, a);
-        }
+        let win = &src[x - R..];
+        blur_lanes::<4>(k, 0..WINDOW, |i| &win[i..], out, x);
         x += 4 * lanes;
     }
     while x + lanes + R <= w {
-        let mut acc = Lane::ZERO;
-        for (i, &kv) in k.iter().enumerate() {
-            acc += Lane::splat(kv) * load(src, x - R + i);
-        }
-        store(out, x, acc);
+        let win = &src[x - R..];
+        blur_lanes::<1>(k, 0..WINDOW, |i| &win[i..], out, x);
         x += lanes;
     }
     while x < w {
@@ -84,27 +95,12 @@ fn vblur_row(src: &[f32], w: usize, h: usize, y: usize, k: &[f32; WINDOW], out: 
     let at = |i: usize, x: usize| (y + i - R) * w + x;
     let lanes = LANES as usize;
     let mut x = 0;
-    // Four groups of lanes at once, as in `blur_row`.
     while x + 4 * lanes <= w {
-        let mut acc = [Lane::ZERO; 4];
-        for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
-            let kv = Lane::splat(kv);
-            let row = &src[at(i, x)..at(i, x) + 4 * lanes];
-            for (g, a) in acc.iter_mut().enumerate() {
-                *a += kv * load(row, g * lanes);
-            }
-        }
-        for (g, a) in acc.into_iter().enumerate() {
-            store(out, x + g * lanes, a);
-        }
+        blur_lanes::<4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
         x += 4 * lanes;
     }
     while x + lanes <= w {
-        let mut acc = Lane::ZERO;
-        for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
-            acc += Lane::splat(kv) * load(src, at(i, x));
-        }
-        store(out, x, acc);
+        blur_lanes::<1>(k, i0..i1, |i| &src[at(i, x)..], out, x);
         x += lanes;
     }
     for (x, o) in out.iter_mut().enumerate().skip(x) {
