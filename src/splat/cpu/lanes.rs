@@ -187,8 +187,8 @@ pub(super) fn forward_tile(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0);
-    // `events` is grown ahead of each group by the row's span count (a group's events are at
-    // most that) and written through a cursor: a push's growth call in the loop made the
+    // `events` is grown ahead of each group by the count of spans that reach it (its events
+    // are at most that) and written through a cursor: a push's growth call in the loop made the
     // accumulators live in memory.
     let mut len = events.len();
     for (r, g) in tile_groups(view, tx, ty) {
@@ -196,7 +196,10 @@ pub(super) fn forward_tile(
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
         let first = len as u32;
-        let need = len + rows.row(r).len();
+        // The spans that reach the group bound its events; the row's whole list would keep
+        // twice the memory and let it climb for many steps.
+        let reach = rows.row(r).iter().filter(|s| g.overlaps(s.x0, s.x1));
+        let need = len + reach.count();
         if events.len() < need {
             events.resize(need, Event::default());
         }
