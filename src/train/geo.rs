@@ -283,9 +283,8 @@ fn accumulate(
     if px.is_empty() {
         return GeoLoss::default();
     }
-    let inlier = |p: usize, i: usize, t: f64| {
-        let dd = (image[i * IMAGE_CHANNELS + 3] as f64 - t).abs();
-        dd <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
+    let inlier = |p: usize, dd: f64, t: f64| {
+        dd.abs() <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
     };
     let (dw, nw) = (params.depth_weight as f64, params.normal_weight as f64);
     let inv = 1.0 / px.len() as f64;
@@ -316,11 +315,11 @@ fn accumulate(
             for q in chunk {
                 let (i, t) = (q.i as usize, q.t);
                 let p = g.plane_of_pixel[i] as usize;
-                let keep = inlier(p, i, t);
-                outliers += usize::from(!keep);
                 let base = i * IMAGE_CHANNELS;
                 let up = base - first;
                 let dd = image[base + 3] as f64 - t;
+                let keep = inlier(p, dd, t);
+                outliers += usize::from(!keep);
                 sd += dd.abs();
                 let (ld, sdd) = huber(dd, params.huber_depth);
                 sl += dw * ld;
