@@ -96,7 +96,7 @@ pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> Str
     )
 }
 
-/// The CPU rasterizer's two kernels (`splat::Kernel`) on the scene's starting Gaussians from
+/// The CPU rasterizer's kernels (`splat::Kernel`: scalar, four lanes, eight) on the scene's starting Gaussians from
 /// its first view: forward and backward (with an upstream gradient on every channel), best
 /// of 7, the kernels alternated so that the machine's load falls on both alike.
 pub(super) fn kernels(
@@ -114,14 +114,14 @@ pub(super) fn kernels(
     let upstream: Vec<f32> = (0..IMAGE_CHANNELS * (k.width * k.height) as usize)
         .map(|i| 1e-6 * ((i as f32 * 0.618).fract() - 0.5))
         .collect();
-    let kinds = [Kernel::Scalar, Kernel::Lanes];
+    let kinds = [Kernel::Scalar, Kernel::Lanes4, Kernel::Lanes8];
     let mut rasters = kinds.map(|k| {
         let mut r = CpuRasterizer::with_kernel(k);
         r.set_camera_grad(false);
         r
     });
     let mut grads = HostGrads::default();
-    let mut best = [[f64::INFINITY; 2]; 2];
+    let mut best = [[f64::INFINITY; 2]; 3];
     let mut pairs = 0;
     for _ in 0..7 {
         for (r, b) in rasters.iter_mut().zip(&mut best) {
@@ -135,18 +135,30 @@ pub(super) fn kernels(
         }
     }
     let ms = |s: f64| 1e3 * s;
+    let [scalar, four, eight] = best;
+    let eight_on = if crate::simd::has_avx2() {
+        "AVX2"
+    } else {
+        "no AVX2 here: plain code"
+    };
     lines.push(format!(
         "  {scene}: CPU raster kernels on {} Gaussians, {} pixel-Gaussian pairs (best of 7, \
-         alternated): scalar forward {:.1} ms / backward {:.1} ms, lanes {:.1} / {:.1} ms \
-         (x{:.2} / x{:.2}; {} rayon threads)",
+         alternated): scalar forward {:.1} ms / backward {:.1} ms, lanes4 {:.1} / {:.1} ms \
+         (x{:.2} / x{:.2}), lanes8 {:.1} / {:.1} ms (x{:.2} / x{:.2}; {eight_on}); default {:?}; \
+         {} rayon threads",
         g.len(),
         pairs,
-        ms(best[0][0]),
-        ms(best[0][1]),
-        ms(best[1][0]),
-        ms(best[1][1]),
-        best[0][0] / best[1][0],
-        best[0][1] / best[1][1],
+        ms(scalar[0]),
+        ms(scalar[1]),
+        ms(four[0]),
+        ms(four[1]),
+        scalar[0] / four[0],
+        scalar[1] / four[1],
+        ms(eight[0]),
+        ms(eight[1]),
+        scalar[0] / eight[0],
+        scalar[1] / eight[1],
+        Kernel::Lanes.resolve(),
         rayon::current_num_threads()
     ));
     Ok(())

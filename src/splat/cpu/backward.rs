@@ -6,7 +6,8 @@
 use rayon::prelude::*;
 
 use super::project::{project_backward, Grad2d, ParamGrads, View};
-use super::{composite, lanes, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK};
+use super::{composite, lanes, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK, F4, LANES8_HAS_AVX2};
+use crate::simd::{self, X8};
 use crate::splat::{CameraGrad, HostGaussians, HostGrads, RasterError, IMAGE_CHANNELS};
 
 impl CpuRasterizer {
@@ -81,18 +82,29 @@ impl CpuRasterizer {
                 let tile = &this.tile_splats[a..b];
                 let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
                 let (image, state) = (&this.image[..], &this.state[..]);
+                let band = ty as usize;
                 match this.kernel {
-                    Kernel::Lanes => lanes::backward_tile(
+                    Kernel::Lanes | Kernel::Lanes4 => lanes::backward_tile::<F4>(
                         view,
                         tile,
                         tx,
                         ty,
                         image,
                         state,
-                        &this.band_events[ty as usize],
+                        &this.band_events[band],
                         upstream,
                         grads,
                     ),
+                    Kernel::Lanes8 => simd::avx2(
+                        #[inline(always)]
+                        || {
+                            let events = &this.band_events8[band];
+                            lanes::backward_tile::<X8>(
+                                view, tile, tx, ty, image, state, events, upstream, grads,
+                            )
+                        },
+                    )
+                    .expect(LANES8_HAS_AVX2),
                     Kernel::Scalar => composite::backward_tile(
                         view,
                         tile,
@@ -100,7 +112,7 @@ impl CpuRasterizer {
                         ty,
                         image,
                         state,
-                        &this.band_contribs[ty as usize],
+                        &this.band_contribs[band],
                         upstream,
                         grads,
                     ),

@@ -1,89 +1,91 @@
-//! The CPU rasterizer's tile stages over pixel lanes: a group of `simd::LANES` pixels of a
-//! tile row composited at once with the same rules as the scalar stages in `composite`
+//! The CPU rasterizer's tile stages over pixel lanes: a group of `L::N` pixels of a tile row
+//! (four or eight, the lane type `L: Simd` the caller picks) composited at once with the same rules as the scalar stages in `composite`
 //! (gsplat's classic ones). The forward records, per group, each splat that shaded some of its
 //! lanes with exp(-sigma) at each lane (an `Event`; zero where it shaded none), so that the
 //! backward walks only those, back to front, with no exponential, no cutoff test and no walk
 //! over the splats that shaded nothing; a row's groups are merged by splat so that each
 //! splat's gradient is reduced across the row's lanes once. The exponential is
-//! `simd::exp_lanes`.
+//! `simd::exp`. Everything here is `#[inline(always)]` down to the lanes, so that a kernel
+//! inlines whole into `simd::avx2`'s AVX2 function.
 
-use crate::simd::{exp_lanes, Lane, LANES};
+use crate::simd::{exp, Simd};
 
 use super::composite::{tile_rect, PixelState, RowSpans, TileSplat};
 use super::project::{Grad2d, View, ALPHA_MAX, ALPHA_MIN, T_MIN};
 use crate::splat::DisplayChannel;
 use glam::{Vec2, Vec3};
 
-/// Groups in a tile row.
-const GROUPS: usize = (crate::gpu::TILE_SIZE / LANES) as usize;
-/// A group's lanes as an array.
-type Lanes = [f32; LANES as usize];
+/// Groups in a tile row at four lanes (at eight, the first half).
+const MAX_GROUPS: usize = (crate::gpu::TILE_SIZE / 4) as usize;
 
 /// Each lane's index as a float.
 #[inline(always)]
-fn lane_ids() -> Lane {
-    Lane::from_array(std::array::from_fn(|k| k as f32))
+fn lane_ids<L: Simd>() -> L {
+    let mut a = L::Array::default();
+    for (k, v) in a.as_mut().iter_mut().enumerate() {
+        *v = k as f32;
+    }
+    L::from_array(a)
 }
 
 /// One group of up to eight pixels of a tile row: their centres' x (the row's y is shared),
 /// the rays' x at camera z 1, and which lanes are pixels of the image.
 #[derive(Clone, Copy)]
-struct Group {
+struct Group<L> {
     /// Tile-local column of lane 0.
     col0: u16,
-    px: Lane,
+    px: L,
     py: f32,
-    ray_x: Lane,
+    ray_x: L,
     ray_y: f32,
-    live: Lane,
+    live: L,
 }
 
-impl Group {
-    fn new(view: &View, x0: u32, col0: u32, cols: u32, y: u32) -> Group {
-        let px = Lane::splat((x0 + col0) as f32 + 0.5) + lane_ids();
+impl<L: Simd> Group<L> {
+    #[inline(always)]
+    fn new(view: &View, x0: u32, col0: u32, cols: u32, y: u32) -> Self {
+        let px = L::splat((x0 + col0) as f32 + 0.5) + lane_ids();
         let py = y as f32 + 0.5;
         Group {
             col0: col0 as u16,
             px,
             py,
-            ray_x: (px - Lane::splat(view.cx)) / Lane::splat(view.fx),
+            ray_x: (px - L::splat(view.cx)) / L::splat(view.fx),
             ray_y: (py - view.cy) / view.fy,
-            live: lane_ids().simd_lt(Lane::splat((cols - col0).min(LANES) as f32)),
+            live: lane_ids::<L>().simd_lt(L::splat((cols - col0).min(L::N as u32) as f32)),
         }
     }
 
     /// Whether a span of tile-local columns [x0, x1] reaches any of the group's columns.
     #[inline(always)]
     fn overlaps(&self, x0: u16, x1: u16) -> bool {
-        x1 >= self.col0 && x0 < self.col0 + LANES as u16
+        x1 >= self.col0 && x0 < self.col0 + L::N as u16
     }
 
     /// The splat's exponent at each lane and the lanes' x offsets from its centre (the row's
     /// y offset is the scalar `py - s.xy.y`), in the scalar `TileSplat::sigma`'s order.
     #[inline(always)]
-    fn sigma(&self, s: &TileSplat) -> (Lane, Lane, f32) {
-        let dx = self.px - Lane::splat(s.xy.x);
+    fn sigma(&self, s: &TileSplat) -> (L, L, f32) {
+        let dx = self.px - L::splat(s.xy.x);
         let dy = self.py - s.xy.y;
         let (a, b, c) = (s.conic.x, s.conic.y, s.conic.z);
-        let sigma = Lane::splat(0.5) * (Lane::splat(a) * dx * dx + Lane::splat(c * dy * dy))
-            + Lane::splat(b) * dx * Lane::splat(dy);
+        let sigma = L::splat(0.5) * (L::splat(a) * dx * dx + L::splat(c * dy * dy))
+            + L::splat(b) * dx * L::splat(dy);
         (sigma, dx, dy)
     }
 
     /// The plane-depth ratio of each lane (see `project::plane_depth_ratio`).
     #[inline(always)]
-    fn depth_ratio(&self, view: &View, s: &TileSplat) -> Lane {
+    fn depth_ratio(&self, view: &View, s: &TileSplat) -> L {
         if !view.plane_depth {
-            return Lane::ONE;
+            return L::ONE;
         }
         let n = s.n_cam;
-        let den = Lane::splat(n.x) * self.ray_x + Lane::splat(n.y * self.ray_y + n.z);
-        let ratio = (Lane::splat(s.plane_num) / den)
-            .fast_max(Lane::splat(0.5))
-            .fast_min(Lane::splat(2.0));
-        den.abs()
-            .simd_lt(Lane::splat(1e-6))
-            .select(Lane::ONE, ratio)
+        let den = L::splat(n.x) * self.ray_x + L::splat(n.y * self.ray_y + n.z);
+        let ratio = (L::splat(s.plane_num) / den)
+            .fast_max(L::splat(0.5))
+            .fast_min(L::splat(2.0));
+        den.abs().simd_lt(L::splat(1e-6)).select(L::ONE, ratio)
     }
 }
 
@@ -92,15 +94,15 @@ impl Group {
 /// and their blending weights alpha T (both zero elsewhere). Returns each lane's final transmittance
 /// and the end of its run (the last contributor's index + 1, as a float).
 #[inline(always)]
-fn composite_group(
+fn composite_group<L: Simd>(
     splats: &[TileSplat],
     rows: &RowSpans,
     r: usize,
-    g: &Group,
-    mut shade: impl FnMut(usize, &TileSplat, Lane, Lane),
-) -> (Lane, Lane) {
-    let mut t = Lane::ONE;
-    let mut end = Lane::ZERO;
+    g: &Group<L>,
+    mut shade: impl FnMut(usize, &TileSplat, L, L),
+) -> (L, L) {
+    let mut t = L::ONE;
+    let mut end = L::ZERO;
     let mut active = g.live;
     for span in rows.row(r) {
         if !g.overlaps(span.x0, span.x1) {
@@ -109,27 +111,27 @@ fn composite_group(
         let j = span.j as usize;
         let s = &splats[j];
         let (sigma, _, _) = g.sigma(s);
-        let mut ok = active & sigma.simd_le(Lane::splat(s.sigma_cut)) & sigma.simd_ge(Lane::ZERO);
+        let mut ok = active & sigma.simd_le(L::splat(s.sigma_cut)) & sigma.simd_ge(L::ZERO);
         if ok.none() {
             continue;
         }
-        let gauss = exp_lanes(-sigma);
+        let gauss = exp(-sigma);
         // `fast_min` and `fast_max` throughout: `min`'s NaN rule costs four more SSE2
         // instructions, and the lanes these kernels keep hold no NaN.
-        let alpha = (Lane::splat(s.opacity) * gauss).fast_min(Lane::splat(ALPHA_MAX));
-        ok &= alpha.simd_ge(Lane::splat(ALPHA_MIN));
-        let next_t = t * (Lane::ONE - alpha);
-        let stop = ok & next_t.simd_le(Lane::splat(T_MIN));
+        let alpha = (L::splat(s.opacity) * gauss).fast_min(L::splat(ALPHA_MAX));
+        ok &= alpha.simd_ge(L::splat(ALPHA_MIN));
+        let next_t = t * (L::ONE - alpha);
+        let stop = ok & next_t.simd_le(L::splat(T_MIN));
         active &= !stop;
         ok &= !stop;
         if ok.any() {
             shade(
                 j,
                 s,
-                ok.select(gauss, Lane::ZERO),
-                ok.select(alpha * t, Lane::ZERO),
+                ok.select(gauss, L::ZERO),
+                ok.select(alpha * t, L::ZERO),
             );
-            end = ok.select(Lane::splat((j + 1) as f32), end);
+            end = ok.select(L::splat((j + 1) as f32), end);
             t = ok.select(next_t, t);
         }
         if active.none() {
@@ -140,12 +142,17 @@ fn composite_group(
 }
 
 /// The groups of tile `(tx, ty)`, row by row: (tile-local row, group).
-fn tile_groups(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (usize, Group)> + '_ {
+#[inline(always)]
+fn tile_groups<L: Simd>(
+    view: &View,
+    tx: u32,
+    ty: u32,
+) -> impl Iterator<Item = (usize, Group<L>)> + '_ {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     let cols = x1 - x0;
     (y0..y1).flat_map(move |y| {
         (0..cols)
-            .step_by(LANES as usize)
+            .step_by(L::N)
             .map(move |c| ((y - y0) as usize, Group::new(view, x0, c, cols, y)))
     })
 }
@@ -153,20 +160,24 @@ fn tile_groups(view: &View, tx: u32, ty: u32) -> impl Iterator<Item = (usize, Gr
 /// The image row index and columns of a group's live lanes: (lane, pixel index in `rows_of`'s
 /// frame, x), for pixels whose row is `y - band_y0`.
 #[inline(always)]
-fn lane_pixels(view: &View, g: &Group, band_y0: u32) -> impl Iterator<Item = (usize, usize)> {
+fn lane_pixels<L: Simd>(
+    view: &View,
+    g: &Group<L>,
+    band_y0: u32,
+) -> impl Iterator<Item = (usize, usize)> {
     let w = view.width as usize;
     let row = (g.py as u32 - band_y0) as usize;
-    let x_first = (g.px.to_array()[0] - 0.5) as usize;
-    let n = g.live.to_bitmask().count_ones() as usize;
+    let x_first = (g.px.to_array().as_ref()[0] - 0.5) as usize;
+    let n = g.live.count_true() as usize;
     (0..n).map(move |k| (k, row * w + x_first + k))
 }
 
 /// A splat that shaded some lanes of a group, as the forward records it for the backward:
 /// its index in the tile's list and exp(-sigma) at each lane (zero at the lanes it did not
 /// shade, which makes its alpha there zero, its weight zero and its step back a no-op).
-#[derive(Clone, Copy, Debug, Default)]
-pub(super) struct Event {
-    pub gauss: [f32; LANES as usize],
+#[derive(Clone, Copy, Default)]
+pub(super) struct Event<L: Simd> {
+    pub gauss: L::Array,
     pub j: u32,
 }
 
@@ -174,7 +185,8 @@ pub(super) struct Event {
 /// rows into `image` (`[W][8]` floats a row) and `state`, and appends each group's events to
 /// the band's `events` (every lane's `PixelState::first` and `count` name its group's).
 #[allow(clippy::too_many_arguments)]
-pub(super) fn forward_tile(
+#[inline(always)]
+pub(super) fn forward_tile<L: Simd>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
@@ -182,7 +194,7 @@ pub(super) fn forward_tile(
     band_y0: u32,
     image: &mut [f32],
     state: &mut [PixelState],
-    events: &mut Vec<Event>,
+    events: &mut Vec<Event<L>>,
     rows: &mut RowSpans,
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
@@ -191,8 +203,8 @@ pub(super) fn forward_tile(
     // are at most that) and written through a cursor: a push's growth call in the loop made the
     // accumulators live in memory.
     let mut len = events.len();
-    for (r, g) in tile_groups(view, tx, ty) {
-        let zero = Lane::ZERO;
+    for (r, g) in tile_groups::<L>(view, tx, ty) {
+        let zero = L::ZERO;
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
         let first = len as u32;
@@ -204,13 +216,13 @@ pub(super) fn forward_tile(
             events.resize(need, Event::default());
         }
         let (t, end) = composite_group(splats, rows, r, &g, |j, s, gauss, wgt| {
-            cr += wgt * Lane::splat(s.color.x);
-            cg += wgt * Lane::splat(s.color.y);
-            cb += wgt * Lane::splat(s.color.z);
-            depth += wgt * Lane::splat(s.depth) * g.depth_ratio(view, s);
-            nx += wgt * Lane::splat(s.normal.x);
-            ny += wgt * Lane::splat(s.normal.y);
-            nz += wgt * Lane::splat(s.normal.z);
+            cr += wgt * L::splat(s.color.x);
+            cg += wgt * L::splat(s.color.y);
+            cb += wgt * L::splat(s.color.z);
+            depth += wgt * L::splat(s.depth) * g.depth_ratio(view, s);
+            nx += wgt * L::splat(s.normal.x);
+            ny += wgt * L::splat(s.normal.y);
+            nz += wgt * L::splat(s.normal.z);
             events[len] = Event {
                 gauss: gauss.to_array(),
                 j: j as u32,
@@ -218,18 +230,18 @@ pub(super) fn forward_tile(
             len += 1;
         });
         let count = len as u32 - first;
-        let a = Lane::ONE - t;
-        let depth = depth / a.fast_max(Lane::splat(1e-10));
-        let ch = [cr, cg, cb, depth, nx, ny, nz, a].map(|v| v.to_array());
+        let a = L::ONE - t;
+        let depth = depth / a.fast_max(L::splat(1e-10));
+        let ch = [cr, cg, cb, depth, nx, ny, nz, a].map(L::to_array);
         let (t, end) = (t.to_array(), end.to_array());
         for (k, i) in lane_pixels(view, &g, band_y0) {
             let px = &mut image[8 * i..8 * i + 8];
             for (c, v) in px.iter_mut().zip(&ch) {
-                *c = v[k];
+                *c = v.as_ref()[k];
             }
             state[i] = PixelState {
-                t_final: t[k],
-                end: end[k] as u32,
+                t_final: t.as_ref()[k],
+                end: end.as_ref()[k] as u32,
                 first,
                 count,
             };
@@ -240,7 +252,8 @@ pub(super) fn forward_tile(
 
 /// `composite::display_tile` over lanes: one channel and alpha per pixel, nothing kept.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn display_tile(
+#[inline(always)]
+pub(super) fn display_tile<L: Simd>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
@@ -252,37 +265,37 @@ pub(super) fn display_tile(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0);
-    for (r, g) in tile_groups(view, tx, ty) {
-        let zero = Lane::ZERO;
+    for (r, g) in tile_groups::<L>(view, tx, ty) {
+        let zero = L::ZERO;
         let (mut c0, mut c1, mut c2) = (zero, zero, zero);
         let (t, _) = composite_group(splats, rows, r, &g, |_, s, _, wgt| {
             let v = match channel {
                 DisplayChannel::Colour => s.color,
                 DisplayChannel::Normal => s.normal,
                 DisplayChannel::Depth => {
-                    c0 += wgt * Lane::splat(s.depth) * g.depth_ratio(view, s);
+                    c0 += wgt * L::splat(s.depth) * g.depth_ratio(view, s);
                     return;
                 }
             };
-            c0 += wgt * Lane::splat(v.x);
-            c1 += wgt * Lane::splat(v.y);
-            c2 += wgt * Lane::splat(v.z);
+            c0 += wgt * L::splat(v.x);
+            c1 += wgt * L::splat(v.y);
+            c2 += wgt * L::splat(v.z);
         });
-        let a = Lane::ONE - t;
+        let a = L::ONE - t;
         if channel == DisplayChannel::Depth {
-            c0 /= a.fast_max(Lane::splat(1e-10));
+            c0 /= a.fast_max(L::splat(1e-10));
             (c1, c2) = (c0, c0);
         }
-        let ch = [c0, c1, c2, a].map(|v| v.to_array());
+        let ch = [c0, c1, c2, a].map(L::to_array);
         for (k, i) in lane_pixels(view, &g, band_y0) {
-            image[i] = [ch[0][k], ch[1][k], ch[2][k], ch[3][k]];
+            image[i] = ch.map(|v| v.as_ref()[k]);
         }
     }
 }
 
 /// Per pixel of tile `(tx, ty)` (row-major within the image), the tile-local index of the
 /// splat with the largest blending weight, or `u32::MAX` where none shades it.
-pub(super) fn dominant_tile(
+pub(super) fn dominant_tile<L: Simd>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
@@ -292,11 +305,11 @@ pub(super) fn dominant_tile(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0);
-    for (r, g) in tile_groups(view, tx, ty) {
-        let mut best = [u32::MAX; LANES as usize];
-        let mut best_w = [0.0f32; LANES as usize];
+    for (r, g) in tile_groups::<L>(view, tx, ty) {
+        let mut best = [u32::MAX; 8];
+        let mut best_w = [0.0f32; 8];
         composite_group(splats, rows, r, &g, |j, _, _, wgt| {
-            for (k, w) in wgt.to_array().into_iter().enumerate() {
+            for (k, &w) in wgt.to_array().as_ref().iter().enumerate() {
                 if w > best_w[k] {
                     (best[k], best_w[k]) = (j as u32, w);
                 }
@@ -310,54 +323,55 @@ pub(super) fn dominant_tile(
 
 /// Eight floats of channel `c` of the `[8]`-interleaved `buf` at the group's live pixels.
 #[inline(always)]
-fn gather_channel(buf: &[f32], pixels: &[usize; LANES as usize], n: usize, c: usize) -> Lane {
-    let mut v: Lanes = Default::default();
-    for k in 0..n {
-        v[k] = buf[8 * pixels[k] + c];
+fn gather_channel<L: Simd>(buf: &[f32], pixels: &[usize; 8], n: usize, c: usize) -> L {
+    let mut v = L::Array::default();
+    for (k, v) in v.as_mut()[..n].iter_mut().enumerate() {
+        *v = buf[8 * pixels[k] + c];
     }
-    Lane::from_array(v)
+    L::from_array(v)
 }
 
 /// What the backward knows of one group of a row: the upstream gradient of its lanes, their
 /// final transmittance, its events, and the running transmittance and sums behind the event
 /// being visited (back to front).
-struct BackGroup<'a> {
-    g: Group,
-    t_final: Lane,
+struct BackGroup<'a, L: Simd> {
+    g: Group<L>,
+    t_final: L,
     /// The group's events not yet visited, front to back.
-    events: &'a [Event],
+    events: &'a [Event<L>],
     /// dL/d(r g b), dL/d(sum of weighted depth), dL/d(normal).
-    v: [Lane; 7],
-    v_a: Lane,
-    t: Lane,
+    v: [L; 7],
+    v_a: L,
+    t: L,
     /// The weighted sums of colour, depth and normal of the splats behind.
-    acc: [Lane; 7],
+    acc: [L; 7],
 }
 
-impl<'a> BackGroup<'a> {
+impl<'a, L: Simd> BackGroup<'a, L> {
+    #[inline(always)]
     fn new(
         view: &View,
-        g: Group,
+        g: Group<L>,
         image: &[f32],
         state: &[PixelState],
         upstream: &[f32],
-        events: &'a [Event],
+        events: &'a [Event<L>],
     ) -> Self {
-        let mut pixels = [0usize; LANES as usize];
+        let mut pixels = [0usize; 8];
         let mut n = 0;
-        let mut t_final: Lanes = Default::default();
+        let mut t_final = L::Array::default();
         for (k, i) in lane_pixels(view, &g, 0) {
             pixels[k] = i;
-            t_final[k] = state[i].t_final;
+            t_final.as_mut()[k] = state[i].t_final;
             n = k + 1;
         }
         let st = state[pixels[0]];
-        let u = |c| gather_channel(upstream, &pixels, n, c);
-        let a_out = gather_channel(image, &pixels, n, 7);
-        let ed = gather_channel(image, &pixels, n, 3);
-        let tiny = Lane::splat(1e-10);
-        let zero = Lane::ZERO;
-        let t_final = Lane::from_array(t_final);
+        let u = |c| gather_channel::<L>(upstream, &pixels, n, c);
+        let a_out = gather_channel::<L>(image, &pixels, n, 7);
+        let ed = gather_channel::<L>(image, &pixels, n, 3);
+        let tiny = L::splat(1e-10);
+        let zero = L::ZERO;
+        let t_final = L::from_array(t_final);
         // Expected depth = (sum w z) / max(alpha, 1e-10): its gradient splits into the sum
         // and the alpha it is divided by.
         let v_dsum = u(3) / a_out.fast_max(tiny);
@@ -373,6 +387,7 @@ impl<'a> BackGroup<'a> {
     }
 
     /// The tile-local index of the group's next event back, if any.
+    #[inline(always)]
     fn next_j(&self) -> Option<u32> {
         self.events.last().map(|e| e.j)
     }
@@ -380,17 +395,17 @@ impl<'a> BackGroup<'a> {
     /// Steps back over the group's last event (splat `s`) and adds its lanes' shares into
     /// `sums` (see `backward_tile`).
     #[inline(always)]
-    fn visit(&mut self, view: &View, s: &TileSplat, sums: &mut [Lane; 11]) {
+    fn visit(&mut self, view: &View, s: &TileSplat, sums: &mut [L; 11]) {
         let (e, rest) = self.events.split_last().expect("an event to visit");
         self.events = rest;
-        let zero = Lane::ZERO;
-        let sp = Lane::splat;
+        let zero = L::ZERO;
+        let sp = L::splat;
         let dx = self.g.px - sp(s.xy.x);
         // Zero where the splat shaded no lane: alpha zero, weight zero, T unchanged.
-        let gauss = Lane::from_array(e.gauss);
+        let gauss = L::from_array(e.gauss);
         let raw_alpha = sp(s.opacity) * gauss;
         let alpha = raw_alpha.fast_min(sp(ALPHA_MAX));
-        let ra = Lane::ONE / (Lane::ONE - alpha);
+        let ra = L::ONE / (L::ONE - alpha);
         self.t *= ra;
         let t = self.t;
         let wgt = alpha * t;
@@ -431,22 +446,23 @@ impl<'a> BackGroup<'a> {
 /// the pixels of tile `(tx, ty)`, walking each group's events (`events`, its band's) back to
 /// front; a splat's shares of a row's groups are summed across them once.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn backward_tile(
+#[inline(always)]
+pub(super) fn backward_tile<L: Simd>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
     ty: u32,
     image: &[f32],
     state: &[PixelState],
-    events: &[Event],
+    events: &[Event<L>],
     upstream: &[f32],
     grads: &mut [Grad2d],
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     let cols = x1 - x0;
     for y in y0..y1 {
-        let mut groups: [Option<BackGroup>; GROUPS] = std::array::from_fn(|_| None);
-        for (slot, c) in groups.iter_mut().zip((0..cols).step_by(LANES as usize)) {
+        let mut groups: [Option<BackGroup<L>>; MAX_GROUPS] = std::array::from_fn(|_| None);
+        for (slot, c) in groups.iter_mut().zip((0..cols).step_by(L::N)) {
             let g = Group::new(view, x0, c, cols, y);
             let g = BackGroup::new(view, g, image, state, upstream, events);
             if !g.events.is_empty() {
@@ -457,13 +473,15 @@ pub(super) fn backward_tile(
         // The groups' events merged back to front by splat index.
         while let Some(j) = groups.iter().flatten().filter_map(BackGroup::next_j).max() {
             let s = &splats[j as usize];
-            let mut sums = [Lane::ZERO; 11];
+            let mut sums = [L::ZERO; 11];
             for g in groups.iter_mut().flatten() {
                 if g.next_j() == Some(j) {
                     g.visit(view, s, &mut sums);
                 }
             }
-            let [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz] = sums.map(|v| v.reduce_add());
+            let [op, s0, s1, s2, r_, g_, b_, d_] =
+                L::reduce_add_8(std::array::from_fn(|k| sums[k]));
+            let [nx, ny, nz] = [sums[8], sums[9], sums[10]].map(L::reduce_add);
             let dy = py - s.xy.y;
             let gr = &mut grads[j as usize];
             gr.opacity += op;

@@ -19,9 +19,10 @@
 //! Every buffer is kept between calls, so a trainer's steps allocate nothing once the sizes
 //! settle.
 //!
-//! The pixel loops come in two kernels (`Kernel`): a group of `simd::LANES` pixels at once
-//! (`lanes`, the default) and one pixel at a time (`composite`, the reference the tests hold
-//! the lanes to).
+//! The pixel loops come in two kernels (`Kernel`): a group of lanes at once (`lanes`, the
+//! default: eight run compiled for AVX2 where the CPU has it, through `simd::avx2`, four
+//! otherwise) and one pixel at a time (`composite`, the reference the tests hold the lanes
+//! to).
 //!
 //! ```no_run
 //! # use topogs::{splat::*, scene::Camera};
@@ -50,6 +51,7 @@ use super::{
 };
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
+use crate::simd::{self, X8};
 
 /// A forward pass's result, borrowed from the rasterizer until its next call.
 #[derive(Clone, Copy, Debug)]
@@ -72,15 +74,39 @@ impl CpuOutput<'_> {
 /// does not depend on how rayon split the work.
 const CAMERA_GRAD_CHUNK: usize = 1024;
 
-/// How the pixel loops run: a group of `simd::LANES` pixels at once (the default; the
-/// forward records each group's contributing splats for the backward), or one pixel at a
-/// time, the reference the lanes are tested against (it keeps each pixel's contributors).
+/// How the pixel loops run: a group of pixels at once (the forward records each group's
+/// contributing splats for the backward), or one pixel at a time, the reference the lanes are
+/// tested against (it keeps each pixel's contributors).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel {
+    /// The default: `Lanes8` where the CPU has AVX2, `Lanes4` otherwise.
     #[default]
     Lanes,
+    /// Four lanes (SSE2 or NEON, or AVX where the build assumes it).
+    Lanes4,
+    /// Eight lanes, run compiled for AVX2; `Lanes4` where the CPU has no AVX2.
+    Lanes8,
     Scalar,
 }
+
+impl Kernel {
+    /// The kernel that runs on this CPU: `Lanes` and `Lanes8` are `Lanes8` where it has
+    /// AVX2, `Lanes4` elsewhere.
+    pub fn resolve(self) -> Kernel {
+        match self {
+            Kernel::Lanes | Kernel::Lanes8 if crate::simd::has_avx2() => Kernel::Lanes8,
+            Kernel::Lanes | Kernel::Lanes8 => Kernel::Lanes4,
+            k => k,
+        }
+    }
+}
+
+/// Why `simd::avx2` runs every `Lanes8` kernel: `Kernel::resolve` keeps `Lanes8` only where
+/// the CPU has AVX2.
+const LANES8_HAS_AVX2: &str = "Lanes8 is kept only where the CPU has AVX2";
+
+/// The four-lane kernels' lanes.
+type F4 = wide::f32x4;
 
 /// See the module documentation.
 pub struct CpuRasterizer {
@@ -114,9 +140,10 @@ pub struct CpuRasterizer {
     /// The row spans of the tile being composited, one per band of tile rows.
     band_scratch: Vec<RowSpans>,
     /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`;
-    /// the scalar kernel), or its groups' events (the lanes kernel).
+    /// the scalar kernel), or its groups' events (the lanes kernels, four or eight).
     band_contribs: Vec<Vec<Contrib>>,
-    band_events: Vec<Vec<lanes::Event>>,
+    band_events: Vec<Vec<lanes::Event<F4>>>,
+    band_events8: Vec<Vec<lanes::Event<X8>>>,
     grad2d: Vec<Grad2d>,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
     /// that came through the splats' own depths.
@@ -157,7 +184,7 @@ impl CpuRasterizer {
 
     pub fn with_kernel(kernel: Kernel) -> Self {
         CpuRasterizer {
-            kernel,
+            kernel: kernel.resolve(),
             camera_grads: true,
             view: None,
             count: 0,
@@ -177,6 +204,7 @@ impl CpuRasterizer {
             band_scratch: Vec::new(),
             band_contribs: Vec::new(),
             band_events: Vec::new(),
+            band_events8: Vec::new(),
             grad2d: Vec::new(),
             camera_grad: CameraGrad::default(),
             camera_grad_depth: CameraGrad::default(),
@@ -257,9 +285,14 @@ impl CpuRasterizer {
             let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
             for (tx, tile) in band.tiles() {
                 match kernel {
-                    Kernel::Lanes => {
-                        lanes::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
+                    Kernel::Lanes | Kernel::Lanes4 => {
+                        lanes::display_tile::<F4>(&view, tile, tx, ty, y0, channel, img, rows)
                     }
+                    Kernel::Lanes8 => simd::avx2(
+                        #[inline(always)]
+                        || lanes::display_tile::<X8>(&view, tile, tx, ty, y0, channel, img, rows),
+                    )
+                    .expect(LANES8_HAS_AVX2),
                     Kernel::Scalar => {
                         composite::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
                     }
@@ -310,7 +343,7 @@ impl CpuRasterizer {
                 let t = ty * view.tiles_x as usize + tx as usize;
                 let (a, b) = (self.tile_start[t] as usize, self.tile_start[t + 1] as usize);
                 let tile = &self.tile_splats[a..b];
-                lanes::dominant_tile(&view, tile, tx, ty as u32, &mut rows, |i, j| {
+                lanes::dominant_tile::<F4>(&view, tile, tx, ty as u32, &mut rows, |i, j| {
                     if j != u32::MAX {
                         out[i - ty * band] = self.isect[a + j as usize];
                     }
@@ -445,22 +478,33 @@ impl CpuRasterizer {
         let mut state = std::mem::take(&mut self.state);
         let mut contribs = std::mem::take(&mut self.band_contribs);
         let mut events = std::mem::take(&mut self.band_events);
+        let mut events8 = std::mem::take(&mut self.band_events8);
         image.resize(IMAGE_CHANNELS * w * h, 0.0);
         state.resize(w * h, PixelState::default());
         contribs.resize_with(view.tiles_y as usize, Vec::new);
         events.resize_with(view.tiles_y as usize, Vec::new);
+        events8.resize_with(view.tiles_y as usize, Vec::new);
         let kernel = self.kernel;
         let bands = image
             .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
             .zip(state.par_chunks_mut(w * band_rows))
-            .zip(contribs.par_iter_mut().zip(events.par_iter_mut()));
-        self.for_each_band(view, bands, |band, rows, ((img, st), (list, ev))| {
+            .zip(contribs.par_iter_mut())
+            .zip(events.par_iter_mut().zip(events8.par_iter_mut()));
+        self.for_each_band(view, bands, |band, rows, (((img, st), list), (ev, ev8))| {
             list.clear();
             ev.clear();
+            ev8.clear();
             let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
             for (tx, tile) in band.tiles() {
                 match kernel {
-                    Kernel::Lanes => lanes::forward_tile(view, tile, tx, ty, y0, img, st, ev, rows),
+                    Kernel::Lanes | Kernel::Lanes4 => {
+                        lanes::forward_tile::<F4>(view, tile, tx, ty, y0, img, st, ev, rows)
+                    }
+                    Kernel::Lanes8 => simd::avx2(
+                        #[inline(always)]
+                        || lanes::forward_tile::<X8>(view, tile, tx, ty, y0, img, st, ev8, rows),
+                    )
+                    .expect(LANES8_HAS_AVX2),
                     Kernel::Scalar => {
                         composite::forward_tile(view, tile, tx, ty, y0, img, st, list, rows)
                     }
@@ -471,6 +515,7 @@ impl CpuRasterizer {
         self.state = state;
         self.band_contribs = contribs;
         self.band_events = events;
+        self.band_events8 = events8;
     }
 }
 

@@ -245,7 +245,7 @@ fn time_sliced_tile_passes_match_reference() {
 fn cpu_matches_reference_on_random_scenes_with_sh_degree_3() {
     for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
         let (g, cam) = random_scene(3000, w, h, 3, seed);
-        for k in [Kernel::Lanes, Kernel::Scalar] {
+        for k in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Scalar] {
             compare_on(&Raster::Cpu(k), &g, &cam, &RenderOptions::default(), seed);
         }
     }
@@ -264,7 +264,9 @@ fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
         depth: topogs::splat::DepthMode::Plane,
         ..Default::default()
     };
-    compare_on(&Raster::Cpu(Kernel::Lanes), &g, &cam, &opts, 6);
+    for k in [Kernel::Lanes4, Kernel::Lanes8] {
+        compare_on(&Raster::Cpu(k), &g, &cam, &opts, 6);
+    }
 }
 
 /// Which pixels lie within 2e-4 of a cutoff (where two f32 computations may branch apart),
@@ -294,9 +296,11 @@ fn kept(v: &[f32], c: usize, skip: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// The CPU rasterizer's two kernels, lanes and scalar, give the same images, gradients and
-/// dominant Gaussians to f32 noise (their exponentials differ by an ulp or two, their sums
-/// are added in other orders), with plane depth and SH degree 3, away from the cutoffs.
+/// The CPU rasterizer's kernels, four lanes, eight and scalar, give the same images,
+/// gradients and dominant Gaussians to f32 noise (the lanes' exponential differs from libm's
+/// by an ulp or two, sums are added in other orders), with plane depth and SH degree 3, away
+/// from the cutoffs; four and eight lanes composite each pixel with the same operations, so
+/// their images are the same bits (eight run compiled for AVX2 where this CPU has it).
 #[test]
 fn cpu_lanes_and_scalar_kernels_agree() {
     let (g, cam) = random_scene(3000, 133, 91, 3, 21);
@@ -305,49 +309,64 @@ fn cpu_lanes_and_scalar_kernels_agree() {
         ..Default::default()
     };
     let (skip, u) = upstream_off_cutoffs(&g, &cam, &opts, 21);
-    let (li, ln, lg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
     let (si, sn, sg) = Raster::Cpu(Kernel::Scalar).run(&g, &cam, &opts, &u);
-    assert_eq!(ln, sn, "(tile, Gaussian) pairs");
-    let keep = |v: &[f32], c: usize| kept(v, c, &skip);
-    assert_close("rgb", &keep(&li.rgb, 3), &keep(&si.rgb, 3), 0.0, 2e-5);
-    assert_close("alpha", &keep(&li.alpha, 1), &keep(&si.alpha, 1), 0.0, 2e-5);
-    assert_close("depth", &keep(&li.depth, 1), &keep(&si.depth, 1), 2e-5, 0.0);
-    assert_close(
-        "normal",
-        &keep(&li.normal, 3),
-        &keep(&si.normal, 3),
-        0.0,
-        2e-5,
-    );
-    let flat = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
-    assert_close("grad means", &flat(&lg.means), &flat(&sg.means), 1e-3, 1e-6);
-    assert_close(
-        "grad log scales",
-        &flat(&lg.log_scales),
-        &flat(&sg.log_scales),
-        1e-3,
-        1e-6,
-    );
-    assert_close(
-        "grad opacities",
-        &f64s(&lg.logit_opacities),
-        &f64s(&sg.logit_opacities),
-        1e-3,
-        1e-6,
-    );
-    assert_close("grad sh", &f64s(&lg.sh), &f64s(&sg.sh), 1e-3, 1e-6);
-    let mut lanes = CpuRasterizer::with_kernel(Kernel::Lanes);
-    let mut scalar = CpuRasterizer::with_kernel(Kernel::Scalar);
-    lanes.forward(&g, &cam, &opts).unwrap();
-    scalar.forward(&g, &cam, &opts).unwrap();
-    let (a, b) = (lanes.dominant(), scalar.dominant());
-    let same = a.iter().zip(&b).filter(|(x, y)| x == y).count();
+    let mut images = Vec::new();
+    for kernel in [Kernel::Lanes4, Kernel::Lanes8] {
+        let (li, ln, lg) = Raster::Cpu(kernel).run(&g, &cam, &opts, &u);
+        assert_eq!(ln, sn, "{kernel:?}: (tile, Gaussian) pairs");
+        let keep = |v: &[f32], c: usize| kept(v, c, &skip);
+        let close = |what: &str, a: &[f64], b: &[f64], rel: f64, abs: f64| {
+            assert_close(&format!("{kernel:?} {what}"), a, b, rel, abs)
+        };
+        close("rgb", &keep(&li.rgb, 3), &keep(&si.rgb, 3), 0.0, 2e-5);
+        close("alpha", &keep(&li.alpha, 1), &keep(&si.alpha, 1), 0.0, 2e-5);
+        close("depth", &keep(&li.depth, 1), &keep(&si.depth, 1), 2e-5, 0.0);
+        close(
+            "normal",
+            &keep(&li.normal, 3),
+            &keep(&si.normal, 3),
+            0.0,
+            2e-5,
+        );
+        let flat = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
+        close("grad means", &flat(&lg.means), &flat(&sg.means), 1e-3, 1e-6);
+        close(
+            "grad log scales",
+            &flat(&lg.log_scales),
+            &flat(&sg.log_scales),
+            1e-3,
+            1e-6,
+        );
+        close(
+            "grad opacities",
+            &f64s(&lg.logit_opacities),
+            &f64s(&sg.logit_opacities),
+            1e-3,
+            1e-6,
+        );
+        close("grad sh", &f64s(&lg.sh), &f64s(&sg.sh), 1e-3, 1e-6);
+        let mut lanes = CpuRasterizer::with_kernel(kernel);
+        let mut scalar = CpuRasterizer::with_kernel(Kernel::Scalar);
+        lanes.forward(&g, &cam, &opts).unwrap();
+        scalar.forward(&g, &cam, &opts).unwrap();
+        let (a, b) = (lanes.dominant(), scalar.dominant());
+        let same = a.iter().zip(&b).filter(|(x, y)| x == y).count();
+        assert!(
+            same as f64 >= 0.999 * a.len() as f64,
+            "{kernel:?}: dominant Gaussians agree at {same} of {} pixels",
+            a.len()
+        );
+        assert!(a.iter().any(|&id| id != u32::MAX), "something is dominant");
+        images.push(lanes.image().to_vec());
+    }
     assert!(
-        same as f64 >= 0.999 * a.len() as f64,
-        "dominant Gaussians agree at {same} of {} pixels",
-        a.len()
+        images[0]
+            .iter()
+            .zip(&images[1])
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "four and eight lanes composite the same bits (AVX2 on this CPU: {})",
+        topogs::simd::has_avx2()
     );
-    assert!(a.iter().any(|&id| id != u32::MAX), "something is dominant");
 }
 
 /// Both rasterizers on the same scene give the same images and gradients, to f32 noise, away

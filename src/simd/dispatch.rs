@@ -1,0 +1,38 @@
+//! Running a kernel compiled for AVX2 when the CPU has it and the build did not assume it:
+//! the call of a `#[target_feature]` function, made only after the CPU was asked.
+#![allow(unsafe_code)]
+
+/// Whether this CPU runs AVX2 (the answer is cached by the standard library; false off
+/// x86-64).
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Runs `f` compiled for AVX2, or returns `None` where the CPU has no AVX2. Only what inlines
+/// into `f` is compiled so: the kernels mark their lane code `#[inline(always)]` and `f`
+/// should be an `#[inline(always)]` closure. No fused multiply-add is enabled, so that a
+/// kernel's lanes compute the bits they compute on four lanes.
+#[inline(always)]
+pub(crate) fn avx2<R>(f: impl FnOnce() -> R) -> Option<R> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: calling a function compiled for AVX2 needs only a CPU that has AVX2,
+        // checked just above.
+        return Some(unsafe { with_avx2(f) });
+    }
+    let _ = f;
+    None
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}

@@ -1,0 +1,283 @@
+//! The lanes the CPU kernels share. `Lane` (the SSIM blurs, Adam) is `wide`'s portable vector
+//! of the width the build has: eight floats where it has AVX (one register), four otherwise
+//! (SSE2 on a default x86-64 build, NEON on aarch64); eight on two 128-bit registers each ran
+//! out of registers in the rasterizer's backward and spilled (measured on SSE2). The
+//! rasterizer's kernels are generic over `Simd`, which `Lane` and the eight-lane `X8` both
+//! are, so that `dispatch::avx2` can run them eight wide on a CPU with AVX2 that the build did
+//! not assume. Also the lanes' exponential and unaligned loads and stores of slices.
+
+mod dispatch;
+mod x8;
+
+pub(crate) use dispatch::avx2;
+pub use dispatch::has_avx2;
+pub(crate) use x8::X8;
+
+use std::ops::{
+    Add, AddAssign, BitAnd, BitAndAssign, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub,
+};
+
+#[cfg(target_feature = "avx")]
+pub type Lane = wide::f32x8;
+#[cfg(target_feature = "avx")]
+pub const LANES: u32 = 8;
+
+#[cfg(not(target_feature = "avx"))]
+pub type Lane = wide::f32x4;
+#[cfg(not(target_feature = "avx"))]
+pub const LANES: u32 = 4;
+
+const L: usize = LANES as usize;
+
+/// What the rasterizer's kernels ask of a lane type: arithmetic, comparisons into masks (lanes
+/// of all ones or all zeros) and their tests, and the exponential's bit step.
+pub trait Simd:
+    Copy
+    + Default
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + MulAssign
+    + DivAssign
+    + BitAnd<Output = Self>
+    + BitAndAssign
+    + Not<Output = Self>
+{
+    /// Lanes.
+    const N: usize;
+    /// `[f32; N]`.
+    type Array: Copy + Default + std::fmt::Debug + AsRef<[f32]> + AsMut<[f32]>;
+    const ZERO: Self;
+    const ONE: Self;
+    fn splat(v: f32) -> Self;
+    fn from_array(a: Self::Array) -> Self;
+    fn to_array(self) -> Self::Array;
+    fn simd_lt(self, o: Self) -> Self;
+    fn simd_le(self, o: Self) -> Self;
+    fn simd_gt(self, o: Self) -> Self;
+    fn simd_ge(self, o: Self) -> Self;
+    /// `t` where the mask `self` is set, `f` elsewhere.
+    fn select(self, t: Self, f: Self) -> Self;
+    fn any(self) -> bool;
+    fn none(self) -> bool;
+    /// The mask's set lanes.
+    fn count_true(self) -> u32;
+    /// The lanes' sum (in an order of the type's).
+    fn reduce_add(self) -> f32;
+    /// Eight vectors' sums at once.
+    #[inline(always)]
+    fn reduce_add_8(v: [Self; 8]) -> [f32; 8] {
+        v.map(Self::reduce_add)
+    }
+    fn abs(self) -> Self;
+    /// The smaller of each pair, `o` where either is NaN.
+    fn fast_min(self, o: Self) -> Self;
+    fn fast_max(self, o: Self) -> Self;
+    /// 2^n from `exp`'s shifted sum (whose low bits hold n): the float of bits (s + 127) << 23.
+    fn pow2_of_shifted(self) -> Self;
+}
+
+/// `Simd` for `wide`'s vectors, each method its own.
+macro_rules! simd_for_wide {
+    ($t:ty, $i:ty, $n:expr) => {
+        impl Simd for $t {
+            const N: usize = $n;
+            type Array = [f32; $n];
+            const ZERO: Self = <$t>::ZERO;
+            const ONE: Self = <$t>::ONE;
+            #[inline(always)]
+            fn splat(v: f32) -> Self {
+                <$t>::splat(v)
+            }
+            #[inline(always)]
+            fn from_array(a: Self::Array) -> Self {
+                <$t>::from_array(a)
+            }
+            #[inline(always)]
+            fn to_array(self) -> Self::Array {
+                <$t>::to_array(self)
+            }
+            #[inline(always)]
+            fn simd_lt(self, o: Self) -> Self {
+                <$t>::simd_lt(self, o)
+            }
+            #[inline(always)]
+            fn simd_le(self, o: Self) -> Self {
+                <$t>::simd_le(self, o)
+            }
+            #[inline(always)]
+            fn simd_gt(self, o: Self) -> Self {
+                <$t>::simd_gt(self, o)
+            }
+            #[inline(always)]
+            fn simd_ge(self, o: Self) -> Self {
+                <$t>::simd_ge(self, o)
+            }
+            #[inline(always)]
+            fn select(self, t: Self, f: Self) -> Self {
+                <$t>::select(self, t, f)
+            }
+            #[inline(always)]
+            fn any(self) -> bool {
+                <$t>::any(self)
+            }
+            #[inline(always)]
+            fn none(self) -> bool {
+                <$t>::none(self)
+            }
+            #[inline(always)]
+            fn count_true(self) -> u32 {
+                <$t>::to_bitmask(self).count_ones()
+            }
+            #[inline(always)]
+            fn reduce_add(self) -> f32 {
+                <$t>::reduce_add(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+            #[inline(always)]
+            fn fast_min(self, o: Self) -> Self {
+                <$t>::fast_min(self, o)
+            }
+            #[inline(always)]
+            fn fast_max(self, o: Self) -> Self {
+                <$t>::fast_max(self, o)
+            }
+            #[inline(always)]
+            fn pow2_of_shifted(self) -> Self {
+                let bits = (bytemuck::cast::<Self, $i>(self) + <$i>::splat(127)) << 23;
+                <$t>::from_bits(bytemuck::cast(bits))
+            }
+        }
+    };
+}
+simd_for_wide!(wide::f32x4, wide::i32x4, 4);
+simd_for_wide!(wide::f32x8, wide::i32x8, 8);
+
+/// e^x for x <= 0 (clamped to [-87, 0]): x = n ln 2 + r with |r| <= ln 2 / 2, a degree-7
+/// Taylor polynomial in r (truncation under 6e-9 relative), 2^n from the exponent bits. In
+/// plain multiplies and adds, no fused multiply-add, so that a forward and its backward, and
+/// two machines, compute the same bits; within 2 ulp of libm's expf. n is rounded by adding
+/// 1.5 * 2^23, whose float has a unit last place there, and 2^n read off that sum's low bits
+/// (SSE2 has no single rounding instruction).
+#[inline(always)]
+pub fn exp_lanes(x: Lane) -> Lane {
+    exp(x)
+}
+
+/// `exp_lanes` for any lane type.
+#[inline(always)]
+pub fn exp<V: Simd>(x: V) -> V {
+    const SHIFT: f32 = 12_582_912.0;
+    let x = x.fast_max(V::splat(-87.0)).fast_min(V::ZERO);
+    let shifted = x * V::splat(std::f32::consts::LOG2_E) + V::splat(SHIFT);
+    let n = shifted - V::splat(SHIFT);
+    // ln 2 split so that n * LN2_HI is exact for |n| < 2^9.
+    let r = (x - n * V::splat(0.693_359_4)) - n * V::splat(-2.121_944_4e-4);
+    let mut p = V::splat(1.0 / 5040.0);
+    for c in [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + V::splat(c);
+    }
+    // shifted's bits are SHIFT's plus n; SHIFT's low nine bits are zero, so shifting the sum
+    // plus 127 left by 23 leaves (n + 127) << 23, the float 2^n (n >= -126 here).
+    p * shifted.pow2_of_shifted()
+}
+
+/// The `LANES` floats of `s` from `at`.
+#[inline(always)]
+pub fn load(s: &[f32], at: usize) -> Lane {
+    let a: [f32; L] = s[at..at + L].try_into().expect("LANES floats");
+    Lane::from_array(a)
+}
+
+/// Writes `v` into the `LANES` floats of `s` from `at`.
+#[inline(always)]
+pub fn store(s: &mut [f32], at: usize, v: Lane) {
+    s[at..at + L].copy_from_slice(&v.to_array());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lanes' exponential is within 2 ulp of libm's over the range alpha reaches (and
+    /// a little past it), and 1 at 0.
+    #[test]
+    fn exp_lanes_matches_libm() {
+        let mut worst = 0.0f32;
+        for i in 0..200_000 {
+            let x = -20.0 * i as f32 / 200_000.0;
+            let got = exp_lanes(Lane::splat(x)).to_array()[1];
+            let want = x.exp();
+            worst = worst.max(((got - want) / want).abs());
+        }
+        assert!(worst < 2.5e-7, "worst relative error {worst}");
+        assert!(exp_lanes(Lane::ZERO).to_array().iter().all(|&v| v == 1.0));
+    }
+
+    /// `X8`, the eight-lane type the AVX2 kernels run, computes each lane's exponential, masks
+    /// and selects with the same bits as `wide`'s four lanes.
+    #[test]
+    fn x8_matches_wide_lanes() {
+        let xs: Vec<f32> = (0..64).map(|i| -0.37 * i as f32 + 0.5).collect();
+        let four: Vec<f32> = xs
+            .chunks(4)
+            .flat_map(|c| {
+                let v = wide::f32x4::from_array(c.try_into().unwrap());
+                let e = exp(v);
+                let m = v.simd_lt(wide::f32x4::splat(-3.0)) & !v.simd_gt(wide::f32x4::splat(-9.0));
+                Simd::select(m, e, v.abs()).to_array()
+            })
+            .collect();
+        let eight = avx2(|| {
+            let from = |a: [f32; 8]| X8::from_array(a);
+            let eight: Vec<f32> = xs
+                .chunks(8)
+                .flat_map(|c| {
+                    let v = from(c.try_into().unwrap());
+                    let e = exp(v);
+                    let m = v.simd_lt(X8::splat(-3.0)) & !v.simd_gt(X8::splat(-9.0));
+                    m.select(e, v.abs()).to_array()
+                })
+                .collect();
+            let m = X8::splat(1.0).simd_lt(from([0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0]));
+            let sum = from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]).reduce_add();
+            let none = X8::ZERO.simd_gt(X8::ONE).none();
+            (eight, (m.count_true(), m.any(), m.none()), sum, none)
+        });
+        let Some((eight, mask, sum, none)) = eight else {
+            eprintln!("NOT TESTED: this CPU has no AVX2, so X8 cannot run here");
+            return;
+        };
+        assert_eq!(eight, four);
+        assert_eq!(mask, (2, true, false));
+        let vs: [[f32; 8]; 8] =
+            std::array::from_fn(|i| std::array::from_fn(|k| (i * 8 + k) as f32));
+        let sums = avx2(|| X8::reduce_add_8(vs.map(X8::from_array))).unwrap();
+        assert_eq!(sums, vs.map(|v| v.iter().sum::<f32>()));
+        assert_eq!(sum, 36.0);
+        assert!(none);
+    }
+
+    #[test]
+    fn load_and_store_round_trip() {
+        let src: Vec<f32> = (0..20).map(|i| i as f32).collect();
+        let mut out = vec![0.0; 20];
+        store(&mut out, 3, load(&src, 3));
+        assert_eq!(&out[3..3 + L], &src[3..3 + L]);
+        assert_eq!(out[2], 0.0);
+    }
+}
