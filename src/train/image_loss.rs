@@ -96,9 +96,10 @@ impl Arith for f32 {
     }
 }
 
-impl Arith for crate::simd::Lane {
+impl<L: crate::simd::Simd> Arith for L {
+    #[inline(always)]
     fn of(v: f32) -> Self {
-        Self::splat(v)
+        L::splat(v)
     }
 }
 

@@ -3,18 +3,21 @@
 //! RGB channels of the upstream gradient. Three passes over the rows per channel, rows in
 //! parallel (rayon): the five moment rows made and blurred horizontally; their vertical blur,
 //! SSIM and its three gradient rows, blurred horizontally at once; their vertical blur and the
-//! upstream gradient. The blurs and SSIM run in `simd` lanes; every tap is added in the
-//! reference's order, so lanes change no bit. Maps are kept between steps.
+//! upstream gradient. The blurs and SSIM run in `simd` lanes, eight compiled for AVX2 where
+//! the CPU has it (`simd::avx2`, one dispatch a row), `simd::Lane` otherwise; every tap is
+//! added in the reference's order, so lanes change no bit. Maps are kept between steps.
 
 use rayon::prelude::*;
 
 use super::image_loss::{ssim_at, window, RgbLoss, WINDOW};
-use crate::simd::{load, store, Lane, LANES};
+use crate::simd::{self, Simd, X8};
 use crate::splat::IMAGE_CHANNELS;
 
 /// Scratch maps of one channel (each W*H), kept between calls.
 #[derive(Default)]
 pub struct CpuRgbLoss {
+    /// Whether the rows run on eight lanes compiled for AVX2 (`new`: where the CPU has it).
+    eight: bool,
     /// x, y, then the horizontal blurs of x, y, xx, yy, xy, then those of the three SSIM
     /// gradient maps.
     maps: Vec<Vec<f32>>,
@@ -25,25 +28,52 @@ pub struct CpuRgbLoss {
 
 const R: usize = WINDOW / 2;
 
-/// `G` groups of `LANES` outputs of a blur from column `x` of `out`: tap i reads `tap(i)` (from
+/// The `L::N` floats of `s` from `at`.
+#[inline(always)]
+fn load<L: Simd>(s: &[f32], at: usize) -> L {
+    let mut a = L::Array::default();
+    a.as_mut().copy_from_slice(&s[at..at + L::N]);
+    L::from_array(a)
+}
+
+/// Writes `v` into the `L::N` floats of `s` from `at`.
+#[inline(always)]
+fn store<L: Simd>(s: &mut [f32], at: usize, v: L) {
+    s[at..at + L::N].copy_from_slice(v.to_array().as_ref());
+}
+
+/// Runs a row function of this module on the lanes `eight` names: `simd::X8` inside
+/// `simd::avx2`'s AVX2 function, or `simd::Lane`.
+macro_rules! on_lanes {
+    ($eight:expr, $f:ident ( $($a:expr),* $(,)? )) => {
+        if $eight {
+            simd::avx2(#[inline(always)] || $f::<X8>($($a),*))
+                .expect("eight lanes only where the CPU has AVX2")
+        } else {
+            $f::<simd::Lane>($($a),*)
+        }
+    };
+}
+
+/// `G` groups of `L::N` outputs of a blur from column `x` of `out`: tap i reads `tap(i)` (from
 /// the first output's source on), the taps in `taps` added in order. Several groups at once
 /// because each output's taps are one chain of dependent adds: four chains keep the adder
 /// busy. One bounds check a tap for all the groups' loads.
 #[inline(always)]
-fn blur_lanes<'a, const G: usize>(
+fn blur_lanes<'a, L: Simd, const G: usize>(
     k: &[f32; WINDOW],
     taps: std::ops::Range<usize>,
     tap: impl Fn(usize) -> &'a [f32],
     out: &mut [f32],
     x: usize,
 ) {
-    let lanes = LANES as usize;
-    let mut acc = [Lane::ZERO; G];
+    let lanes = L::N;
+    let mut acc = [L::ZERO; G];
     for i in taps {
-        let kv = Lane::splat(k[i]);
+        let kv = L::splat(k[i]);
         let src = &tap(i)[..G * lanes];
         for (g, a) in acc.iter_mut().enumerate() {
-            *a += kv * load(src, g * lanes);
+            *a += kv * load::<L>(src, g * lanes);
         }
     }
     for (g, a) in acc.into_iter().enumerate() {
@@ -51,9 +81,10 @@ fn blur_lanes<'a, const G: usize>(
     }
 }
 
-/// One row of the horizontal zero-padded blur: the interior `LANES` outputs at a time (each
+/// One row of the horizontal zero-padded blur: the interior `L::N` outputs at a time (each
 /// output's taps added in the same order as the scalar edges, so lanes change no bit).
-fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
+#[inline(always)]
+fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     let w = src.len();
     let edge = |x: usize| {
         let mut acc = 0.0;
@@ -65,7 +96,7 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
         }
         acc
     };
-    let lanes = LANES as usize;
+    let lanes = L::N;
     let mut x = 0;
     while x < w.min(R) {
         out[x] = edge(x);
@@ -73,12 +104,12 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     }
     while x + 4 * lanes + R <= w {
         let win = &src[x - R..];
-        blur_lanes::<4>(k, 0..WINDOW, |i| &win[i..], out, x);
+        blur_lanes::<L, 4>(k, 0..WINDOW, |i| &win[i..], out, x);
         x += 4 * lanes;
     }
     while x + lanes + R <= w {
         let win = &src[x - R..];
-        blur_lanes::<1>(k, 0..WINDOW, |i| &win[i..], out, x);
+        blur_lanes::<L, 1>(k, 0..WINDOW, |i| &win[i..], out, x);
         x += lanes;
     }
     while x < w {
@@ -88,19 +119,27 @@ fn blur_row(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
 }
 
 /// Row `y` of the vertical zero-padded blur of `src` (w x h) into `out` (w), the taps added
-/// top to bottom, `LANES` columns at a time held in a register across the taps.
-fn vblur_row(src: &[f32], w: usize, h: usize, y: usize, k: &[f32; WINDOW], out: &mut [f32]) {
+/// top to bottom, `L::N` columns at a time held in a register across the taps.
+#[inline(always)]
+fn vblur_row<L: Simd>(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    y: usize,
+    k: &[f32; WINDOW],
+    out: &mut [f32],
+) {
     // Taps i0..i1 reach rows y + i - R inside the image.
     let (i0, i1) = (R.saturating_sub(y), WINDOW.min(h + R - y));
     let at = |i: usize, x: usize| (y + i - R) * w + x;
-    let lanes = LANES as usize;
+    let lanes = L::N;
     let mut x = 0;
     while x + 4 * lanes <= w {
-        blur_lanes::<4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        blur_lanes::<L, 4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
         x += 4 * lanes;
     }
     while x + lanes <= w {
-        blur_lanes::<1>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        blur_lanes::<L, 1>(k, i0..i1, |i| &src[at(i, x)..], out, x);
         x += lanes;
     }
     for (x, o) in out.iter_mut().enumerate().skip(x) {
@@ -112,16 +151,17 @@ fn vblur_row(src: &[f32], w: usize, h: usize, y: usize, k: &[f32; WINDOW], out: 
     }
 }
 
-/// SSIM and its three gradient maps along a row, `LANES` pixels at a time (the moments'
+/// SSIM and its three gradient maps along a row, `L::N` pixels at a time (the moments'
 /// rows in `mu`, five of `w`; the pixel weights `m`), the rest one by one: the same bits.
-fn ssim_row(mu: &[f32], m: Option<&[f32]>, s: &mut [f32], g: [&mut [f32]; 3]) {
+#[inline(always)]
+fn ssim_row<L: Simd>(mu: &[f32], m: Option<&[f32]>, s: &mut [f32], g: [&mut [f32]; 3]) {
     let w = s.len();
     let [g_mu, g_xx, g_xy] = g;
-    let lanes = LANES as usize;
+    let lanes = L::N;
     let mut x = 0;
     while x + lanes <= w {
-        let ld = |k: usize| load(mu, k * w + x);
-        let mp = m.map_or(Lane::ONE, |m| load(m, x));
+        let ld = |k: usize| load::<L>(mu, k * w + x);
+        let mp = m.map_or(L::ONE, |m| load(m, x));
         let (v, a, b, c) = ssim_at(ld(0), ld(1), ld(2), ld(3), ld(4), mp);
         store(s, x, v);
         store(g_mu, x, a);
@@ -138,7 +178,10 @@ fn ssim_row(mu: &[f32], m: Option<&[f32]>, s: &mut [f32], g: [&mut [f32]; 3]) {
 
 impl CpuRgbLoss {
     pub fn new() -> Self {
-        Self::default()
+        Self {
+            eight: simd::has_avx2(),
+            ..Self::default()
+        }
     }
 
     /// The loss of `image`'s RGB against `target` (H*W*3 in [0, 1]), as the weighted mean of
@@ -171,6 +214,7 @@ impl CpuRgbLoss {
             m.resize(n, 0.0);
         }
         let k = window();
+        let eight = self.eight;
         let m = |p: usize| weights.map_or(1.0, |m| m[p]);
         let inv = 1.0 / (3.0 * count);
         let (mut l1, mut ssim_sum) = (0.0f64, 0.0f64);
@@ -193,8 +237,8 @@ impl CpuRgbLoss {
                             *a = image[IMAGE_CHANNELS * p + c];
                             *b = target[3 * p + c];
                         }
-                        blur_row(x, bx, &k);
-                        blur_row(y, by, &k);
+                        on_lanes!(eight, blur_row(x, bx, &k));
+                        on_lanes!(eight, blur_row(y, by, &k));
                         let (sq, rest) = buf.split_at_mut(w);
                         let (sq2, prod) = rest.split_at_mut(w);
                         for ((((a, b), aa), bb), ab) in x
@@ -208,9 +252,9 @@ impl CpuRgbLoss {
                             *bb = b * b;
                             *ab = a * b;
                         }
-                        blur_row(sq, bxx, &k);
-                        blur_row(sq2, byy, &k);
-                        blur_row(prod, bxy, &k);
+                        on_lanes!(eight, blur_row(sq, bxx, &k));
+                        on_lanes!(eight, blur_row(sq2, byy, &k));
+                        on_lanes!(eight, blur_row(prod, bxy, &k));
                     },
                 );
             // Pass 2: the vertical blurs, SSIM and its gradient maps, blurred horizontally.
@@ -226,14 +270,15 @@ impl CpuRgbLoss {
                         let (mu, rest) = buf.split_at_mut(5 * w);
                         for (src, out) in [hx, hy, hxx, hyy, hxy].into_iter().zip(mu.chunks_mut(w))
                         {
-                            vblur_row(src, w, h, row, &k, out);
+                            on_lanes!(eight, vblur_row(src, w, h, row, &k, out));
                         }
                         let (g_mu, rest) = rest.split_at_mut(w);
                         let (g_xx, rest) = rest.split_at_mut(w);
                         let (g_xy, s) = rest.split_at_mut(w);
                         let rows = row * w..(row + 1) * w;
                         let m_row = weights.map(|m| &m[rows.clone()]);
-                        ssim_row(mu, m_row, s, [&mut *g_mu, &mut *g_xx, &mut *g_xy]);
+                        let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
+                        on_lanes!(eight, ssim_row(mu, m_row, s, g));
                         let (l, s_sum) = (0..w).fold((0.0f64, 0.0f64), |(l, s_sum), i| {
                             let p = row * w + i;
                             let mp = m(p);
@@ -242,9 +287,9 @@ impl CpuRgbLoss {
                                 s_sum + (mp * s[i]) as f64,
                             )
                         });
-                        blur_row(g_mu, gm, &k);
-                        blur_row(g_xx, gx, &k);
-                        blur_row(g_xy, gy, &k);
+                        on_lanes!(eight, blur_row(g_mu, gm, &k));
+                        on_lanes!(eight, blur_row(g_xx, gx, &k));
+                        on_lanes!(eight, blur_row(g_xy, gy, &k));
                         (l, s_sum)
                     },
                 )
@@ -263,9 +308,9 @@ impl CpuRgbLoss {
                     |buf, (row, u)| {
                         let (bm, rest) = buf.split_at_mut(w);
                         let (bxx, bxy) = rest.split_at_mut(w);
-                        vblur_row(hgm, w, h, row, &k, bm);
-                        vblur_row(hgx, w, h, row, &k, bxx);
-                        vblur_row(hgy, w, h, row, &k, bxy);
+                        on_lanes!(eight, vblur_row(hgm, w, h, row, &k, bm));
+                        on_lanes!(eight, vblur_row(hgx, w, h, row, &k, bxx));
+                        on_lanes!(eight, vblur_row(hgy, w, h, row, &k, bxy));
                         for (i, u) in u.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
                             let p = row * w + i;
                             let d = xs[p] - ys[p];
@@ -299,10 +344,20 @@ mod tests {
     use crate::train::image_loss::rgb_loss_weighted;
 
     /// The fast loss gives the reference's value and gradient, with and without weights, on
-    /// an image narrower and shorter than two windows and on a larger one.
+    /// an image narrower and shorter than two windows and on a larger one, on the build's
+    /// lanes and, where the CPU has AVX2, on eight.
     #[test]
     fn matches_the_reference_loss_and_gradient() {
-        for (w, h) in [(13usize, 9usize), (70, 41)] {
+        let widths: &[bool] = if simd::has_avx2() {
+            &[false, true]
+        } else {
+            eprintln!("eight lanes NOT TESTED: this CPU has no AVX2");
+            &[false]
+        };
+        for (&eight, (w, h)) in widths
+            .iter()
+            .flat_map(|e| [(e, (13usize, 9usize)), (e, (70, 41))])
+        {
             let rgb: Vec<f32> = (0..w * h * 3)
                 .map(|i| 0.5 + 0.4 * ((i as f32) * 0.37).sin())
                 .collect();
@@ -321,7 +376,11 @@ mod tests {
                 let want =
                     rgb_loss_weighted(&rgb, &target, w, h, 0.2, weights, Some((&mut want_g, 1.0)));
                 let mut up = vec![5.0; image.len()];
-                let got = CpuRgbLoss::new().run(&image, &target, w, h, 0.2, weights, &mut up);
+                let mut loss = CpuRgbLoss {
+                    eight,
+                    ..CpuRgbLoss::default()
+                };
+                let got = loss.run(&image, &target, w, h, 0.2, weights, &mut up);
                 assert!((got.loss - want.loss).abs() < 1e-6, "{got:?} vs {want:?}");
                 assert!((got.ssim - want.ssim).abs() < 1e-6, "{got:?} vs {want:?}");
                 for (p, u) in up.chunks_exact(IMAGE_CHANNELS).enumerate() {
