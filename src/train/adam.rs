@@ -31,8 +31,45 @@ fn update_one(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, c1: f32, c
     *p -= lr * (*m / c1) / ((*v / c2).sqrt() + EPS);
 }
 
-/// `update_one` over slices at one rate, `LANES` elements at a time.
-fn update_flat(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], lr: f32, c1: f32, c2: f32) {
+/// The rate of each element of a slice `update_lanes` steps.
+#[derive(Clone, Copy)]
+enum Rates<'a> {
+    /// One for all.
+    One(f32),
+    /// Element k's is `[k]`.
+    Each(&'a [f32]),
+}
+
+impl Rates<'_> {
+    #[inline(always)]
+    fn lanes(self, i: usize) -> Lane {
+        match self {
+            Rates::One(r) => Lane::splat(r),
+            Rates::Each(r) => load(r, i),
+        }
+    }
+
+    #[inline(always)]
+    fn at(self, i: usize) -> f32 {
+        match self {
+            Rates::One(r) => r,
+            Rates::Each(r) => r[i],
+        }
+    }
+}
+
+/// `update_one` over slices, `LANES` elements at a time (the same arithmetic in the same
+/// order: lanes change no bit).
+#[inline(always)]
+fn update_lanes(
+    p: &mut [f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    g: &[f32],
+    lr: Rates,
+    c1: f32,
+    c2: f32,
+) {
     let n = p.len();
     let lanes = LANES as usize;
     let sp = Lane::splat;
@@ -42,14 +79,14 @@ fn update_flat(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], lr: f32, 
         let gi = gi.is_finite().select(gi, Lane::ZERO);
         let mi = sp(B1) * load(m, i) + sp(1.0 - B1) * gi;
         let vi = sp(B2) * load(v, i) + sp(1.0 - B2) * gi * gi;
-        let step = sp(lr) * (mi / sp(c1)) / ((vi / sp(c2)).sqrt() + sp(EPS));
+        let step = lr.lanes(i) * (mi / sp(c1)) / ((vi / sp(c2)).sqrt() + sp(EPS));
         store(p, i, load(p, i) - step);
         store(m, i, mi);
         store(v, i, vi);
         i += lanes;
     }
     for k in i..n {
-        update_one(&mut p[k], &mut m[k], &mut v[k], g[k], lr, c1, c2);
+        update_one(&mut p[k], &mut m[k], &mut v[k], g[k], lr.at(k), c1, c2);
     }
 }
 
@@ -74,8 +111,9 @@ impl Adam {
     /// are left as they are: they have had no gradient and their moments are zero, so a step
     /// would leave them unchanged anyway (SH bands not yet active).
     ///
-    /// Whole items `LANES` floats at a time when every element is stepped; the arithmetic is
-    /// the scalar update's, in its order, so lanes change no bit.
+    /// Whole items `LANES` floats at a time when every element is stepped at one rate, else
+    /// each item's stepped columns; the arithmetic is the scalar update's, in its order, so
+    /// lanes change no bit.
     pub fn step_columns(
         &mut self,
         params: &mut [f32],
@@ -101,18 +139,28 @@ impl Adam {
             .zip(grads[..len].par_chunks(chunk))
             .for_each(|(((p, m), v), g)| {
                 if flat {
-                    update_flat(p, m, v, g, lr[0], c1, c2);
+                    update_lanes(p, m, v, g, Rates::One(lr[0]), c1, c2);
                     return;
                 }
+                // Item by item, its stepped columns in lanes at their own rates (the SH
+                // coefficients: 48 a Gaussian at degree 3, one at a time they were most of
+                // the update's time).
+                let rates = Rates::Each(&lr[..cols]);
                 for (((p, m), v), g) in p
                     .chunks_exact_mut(w)
                     .zip(m.chunks_exact_mut(w))
                     .zip(v.chunks_exact_mut(w))
                     .zip(g.chunks_exact(w))
                 {
-                    for c in 0..cols {
-                        update_one(&mut p[c], &mut m[c], &mut v[c], g[c], lr[c], c1, c2);
-                    }
+                    update_lanes(
+                        &mut p[..cols],
+                        &mut m[..cols],
+                        &mut v[..cols],
+                        &g[..cols],
+                        rates,
+                        c1,
+                        c2,
+                    );
                 }
             });
     }
@@ -217,6 +265,24 @@ mod tests {
         assert_eq!(&q[2..4], &[1.0, 1.0]);
         assert_eq!(&b.m[2..4], &[0.0, 0.0]);
         assert!(q[0] < 1.0 && q[1] < q[0] && q[4] == q[0]);
+        // Items of 48 (SH at degree 3) at a rate per column, all or the first 12 stepped:
+        // the columns' lanes give the scalar update's bits.
+        let (w, items) = (48, 20);
+        let rates: Vec<f32> = (0..w).map(|c| 0.01 / (1 + c) as f32).collect();
+        for cols in [w, 12] {
+            let mut c = Adam::new(w, items);
+            let mut q: Vec<f32> = p[..w * items].to_vec();
+            let (mut want_q, mut want_m) = (q.clone(), vec![0.0; w * items]);
+            let mut want_v = want_m.clone();
+            c.step_columns(&mut q, &g[..w * items], 1, &rates, cols);
+            let (c1, c2) = (1.0 - B1, 1.0 - B2);
+            for i in (0..w * items).filter(|i| i % w < cols) {
+                let (pi, mi, vi) = (&mut want_q[i], &mut want_m[i], &mut want_v[i]);
+                update_one(pi, mi, vi, g[i], rates[i % w], c1, c2);
+            }
+            assert_eq!(q, want_q, "{cols} columns");
+            assert_eq!(c.v, want_v, "{cols} columns");
+        }
     }
 
     #[test]
