@@ -343,8 +343,10 @@ struct BackGroup<'a, L: Simd> {
     v: [L; 7],
     v_a: L,
     t: L,
-    /// The weighted sums of colour, depth and normal of the splats behind.
-    acc: [L; 7],
+    /// The weighted sum of the splats behind of their features (colour, depth, normal)
+    /// dotted with `v`: all the step back needs of those sums, one lane value instead of
+    /// seven.
+    acc_v: L,
 }
 
 impl<'a, L: Simd> BackGroup<'a, L> {
@@ -382,7 +384,7 @@ impl<'a, L: Simd> BackGroup<'a, L> {
             v: [u(0), u(1), u(2), v_dsum, u(4), u(5), u(6)],
             v_a: u(7) - a_out.simd_gt(tiny).select(u(3) * ed / a_out, zero),
             t: t_final,
-            acc: [zero; 7],
+            acc_v: zero,
         }
     }
 
@@ -421,11 +423,14 @@ impl<'a, L: Simd> BackGroup<'a, L> {
             sp(nrm.y),
             sp(nrm.z),
         ];
-        let mut v_alpha = self.t_final * ra * self.v_a;
-        for ((&f, acc), &v) in feat.iter().zip(&mut self.acc).zip(&self.v) {
-            v_alpha += (f * t - *acc * ra) * v;
-            *acc += wgt * f;
+        // dL/dalpha = T_final / (1 - alpha) v_a + sum_k (f_k T - acc_k / (1 - alpha)) v_k,
+        // the sum taken as T (f . v) - (acc . v) / (1 - alpha).
+        let mut fv = feat[0] * self.v[0];
+        for (&f, &v) in feat[1..].iter().zip(&self.v[1..]) {
+            fv += f * v;
         }
+        let v_alpha = self.t_final * ra * self.v_a + (t * fv - self.acc_v * ra);
+        self.acc_v += wgt * fv;
         // Clamped alpha passes no gradient to opacity or the falloff.
         let v_alpha = raw_alpha.simd_le(sp(ALPHA_MAX)).select(v_alpha, zero);
         let v_sigma = -alpha * v_alpha;
