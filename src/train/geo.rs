@@ -102,9 +102,7 @@ pub fn geo_loss(
     let mut scratch = SCRATCH.take();
     let loss = {
         let GeoScratch {
-            px,
-            residuals,
-            start,
+            parts,
             ray_x,
             ray_y,
         } = &mut scratch;
@@ -116,14 +114,17 @@ pub fn geo_loss(
         ray_y.clear();
         ray_y.extend((0..rows).map(|y| cam.ray_camera(pixel_centre_at(y * w, w)).y));
         let (ray_x, ray_y) = (&ray_x[..], &ray_y[..]);
-        px.clear();
+        parts.resize_with(plane_of_pixel.len().div_ceil(GEO_CHUNK), GeoPart::default);
         // Pass 1: which pixels have a plane in front and a rendered surface, with their
-        // plane depth; each plane's residuals for its median.
-        let parts: Vec<Vec<GeoPixel>> = plane_of_pixel
+        // plane depth; each chunk's residuals grouped by plane for the medians.
+        plane_of_pixel
             .par_chunks(GEO_CHUNK)
+            .zip(parts.par_iter_mut())
             .enumerate()
-            .map(|(k, labels)| {
-                let mut part = Vec::new();
+            .for_each(|(k, (labels, part))| {
+                part.px.clear();
+                part.start.clear();
+                part.start.resize(planes.len() + 1, 0);
                 let first = k * GEO_CHUNK;
                 let (mut x, mut y) = (first % w, first / w);
                 for (o, &p) in labels.iter().enumerate() {
@@ -145,7 +146,8 @@ pub fn geo_loss(
                     }
                     let t = -sd / denom;
                     if t.is_finite() && t > MIN_DEPTH_M {
-                        part.push(GeoPixel {
+                        part.start[p as usize + 1] += 1;
+                        part.px.push(GeoPixel {
                             i: i as u32,
                             x: px_x as u32,
                             y: px_y as u32,
@@ -154,40 +156,30 @@ pub fn geo_loss(
                         });
                     }
                 }
-                part
-            })
-            .collect();
-        let mut count = vec![0usize; planes.len() + 1];
-        for part in parts {
-            for g in &part {
-                count[plane_of_pixel[g.i as usize] as usize + 1] += 1;
-            }
-            px.extend_from_slice(&part);
-        }
-        start.clear();
-        start.push(0);
-        for k in 1..count.len() {
-            start.push(start[k - 1] + count[k]);
-        }
-        residuals.clear();
-        residuals.resize(px.len(), 0.0);
-        let mut next = start.clone();
-        for g in px.iter() {
-            let p = plane_of_pixel[g.i as usize] as usize;
-            residuals[next[p]] = (image[g.i as usize * IMAGE_CHANNELS + 3] as f64 - g.t).abs();
-            next[p] += 1;
-        }
-        // Each plane's median apart: a selection in its own stretch of `residuals`.
-        let mut stretches = Vec::with_capacity(planes.len());
-        let mut rest = &mut residuals[..];
-        for p in 0..planes.len() {
-            let (head, tail) = std::mem::take(&mut rest).split_at_mut(start[p + 1] - start[p]);
-            stretches.push(head);
-            rest = tail;
-        }
-        let medians: Vec<f64> = stretches
+                for p in 0..planes.len() {
+                    part.start[p + 1] += part.start[p];
+                }
+                part.next.clear();
+                part.next.extend_from_slice(&part.start[..planes.len()]);
+                part.residuals.clear();
+                part.residuals.resize(part.px.len(), 0.0);
+                for g in &part.px {
+                    let p = plane_of_pixel[g.i as usize] as usize;
+                    let d = image[g.i as usize * IMAGE_CHANNELS + 3] as f64;
+                    part.residuals[part.next[p]] = (d - g.t).abs();
+                    part.next[p] += 1;
+                }
+            });
+        // Each plane's median apart, its residuals gathered from the chunks (the median does
+        // not depend on their order).
+        let parts = &parts[..];
+        let medians: Vec<f64> = (0..planes.len())
             .into_par_iter()
-            .map(|r| {
+            .map_init(Vec::new, |r: &mut Vec<f64>, p| {
+                r.clear();
+                for part in parts {
+                    r.extend_from_slice(&part.residuals[part.start[p]..part.start[p + 1]]);
+                }
                 if r.is_empty() {
                     return 0.0;
                 }
@@ -208,7 +200,7 @@ pub fn geo_loss(
             },
             upstream,
             plane_grads,
-            px,
+            parts,
             &medians,
         )
     };
@@ -227,20 +219,29 @@ struct GeoPixel {
     inv_den: f64,
 }
 
-/// Buffers of `geo_loss` kept between its calls (a few MB at 640x480: allocated anew each
-/// step they were page faults).
+/// Pass 1's findings in one chunk of `GEO_CHUNK` image pixels.
 #[derive(Default)]
-struct GeoScratch {
-    /// The pixels that take part.
+struct GeoPart {
+    /// The pixels that take part, in pixel order.
     px: Vec<GeoPixel>,
     /// Their depth residuals grouped by plane, plane p's at `start[p]..start[p + 1]`.
     residuals: Vec<f64>,
     start: Vec<usize>,
+    /// The grouping's next free slot per plane.
+    next: Vec<usize>,
+}
+
+/// Buffers of `geo_loss` kept between its calls (a few MB at 640x480: allocated anew each
+/// step they were page faults).
+#[derive(Default)]
+struct GeoScratch {
+    parts: Vec<GeoPart>,
     ray_x: Vec<f64>,
     ray_y: Vec<f64>,
 }
 
-/// Pixels per task of `geo_loss`'s passes.
+/// Image pixels per task of `geo_loss`'s passes (fixed, so that its sums are added in one
+/// order on any number of threads).
 const GEO_CHUNK: usize = 8192;
 
 thread_local! {
@@ -276,43 +277,31 @@ fn accumulate(
     g: &GeoPass,
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
-    px: &[GeoPixel],
+    parts: &[GeoPart],
     medians: &[f64],
 ) -> GeoLoss {
     let (params, image, planes, scale) = (g.params, g.image, g.planes, g.scale);
-    if px.is_empty() {
+    let pixels: usize = parts.iter().map(|p| p.px.len()).sum();
+    if pixels == 0 {
         return GeoLoss::default();
     }
     let inlier = |p: usize, dd: f64, t: f64| {
         dd.abs() <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
     };
     let (dw, nw) = (params.depth_weight as f64, params.normal_weight as f64);
-    let inv = 1.0 / px.len() as f64;
-    // Fixed chunks of the pixels (in pixel order), each with its own stretch of `upstream`,
-    // its partial sums and plane gradients, added in chunk order: the same bits on any
-    // number of threads.
-    let chunks: Vec<&[GeoPixel]> = px.chunks(GEO_CHUNK).collect();
-    let mut parts = Vec::with_capacity(chunks.len());
-    let mut rest = &mut upstream[..];
-    // Where `rest` starts in `upstream`.
-    let mut first = 0usize;
-    for (k, chunk) in chunks.iter().enumerate() {
-        let end = match chunks.get(k + 1) {
-            Some(next) => next[0].i as usize * IMAGE_CHANNELS,
-            None => first + rest.len(),
-        };
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(end - first);
-        parts.push((*chunk, head, first));
-        rest = tail;
-        first = end;
-    }
-    let partial: Vec<(f64, f64, f64, usize, Vec<PlaneSums>)> = parts
-        .into_par_iter()
-        .map(|(chunk, upstream, first)| {
+    let inv = 1.0 / pixels as f64;
+    // Pass 1's chunks, each with its own stretch of `upstream`, its partial sums and plane
+    // gradients, added in chunk order: the same bits on any number of threads.
+    let partial: Vec<(f64, f64, f64, usize, Vec<PlaneSums>)> = upstream
+        .par_chunks_mut(GEO_CHUNK * IMAGE_CHANNELS)
+        .zip(parts.par_iter())
+        .enumerate()
+        .map(|(k, (upstream, part))| {
+            let first = k * GEO_CHUNK * IMAGE_CHANNELS;
             let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
             let mut outliers = 0;
             let mut sums = vec![PlaneSums::default(); planes.len()];
-            for q in chunk {
+            for q in &part.px {
                 let (i, t) = (q.i as usize, q.t);
                 let p = g.plane_of_pixel[i] as usize;
                 let base = i * IMAGE_CHANNELS;
@@ -384,7 +373,7 @@ fn accumulate(
         loss: (sl * inv) as f32,
         depth,
         normal,
-        pixels: px.len(),
+        pixels,
         outliers,
     }
 }
