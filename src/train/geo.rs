@@ -52,11 +52,28 @@ pub struct GeoParams {
 }
 
 /// Huber with L1 slope 1 beyond `delta`: (value, derivative).
-fn huber(r: f64, delta: f64) -> (f64, f64) {
-    if r.abs() >= delta || delta <= 0.0 {
-        (r.abs(), r.signum())
-    } else {
-        (0.5 * (r * r / delta + delta), r / delta)
+#[derive(Clone, Copy)]
+struct Huber {
+    delta: f64,
+    /// 1 / delta: four f64 divisions a pixel were a good part of pass 2's time.
+    inv: f64,
+}
+
+impl Huber {
+    fn new(delta: f64) -> Self {
+        Huber {
+            delta,
+            inv: 1.0 / delta,
+        }
+    }
+
+    #[inline(always)]
+    fn at(self, r: f64) -> (f64, f64) {
+        if r.abs() >= self.delta || self.delta <= 0.0 {
+            (r.abs(), r.signum())
+        } else {
+            (0.5 * (r * r * self.inv + self.delta), r * self.inv)
+        }
     }
 }
 
@@ -289,6 +306,10 @@ fn accumulate(
         dd.abs() <= (params.outlier_factor * medians[p]).max(params.outlier_floor * t)
     };
     let (dw, nw) = (params.depth_weight as f64, params.normal_weight as f64);
+    let (h_depth, h_normal) = (
+        Huber::new(params.huber_depth),
+        Huber::new(params.huber_normal),
+    );
     let inv = 1.0 / pixels as f64;
     // Pass 1's chunks, each with its own stretch of `upstream`, its partial sums and plane
     // gradients, added in chunk order: the same bits on any number of threads.
@@ -310,7 +331,7 @@ fn accumulate(
                 let keep = inlier(p, dd, t);
                 outliers += usize::from(!keep);
                 sd += dd.abs();
-                let (ld, sdd) = huber(dd, params.huber_depth);
+                let (ld, sdd) = h_depth.at(dd);
                 sl += dw * ld;
                 upstream[up + 3] += scale * (dw * sdd * inv) as f32;
                 // dL/dD_pi = -lambda_d sign / N, and w = dL/dD_pi / (n . r).
@@ -328,7 +349,7 @@ fn accumulate(
                     let nk = image[base + 4 + k] as f64;
                     let dn = nk * inv_a - npi[k];
                     sn += dn.abs();
-                    let (ln, sg) = huber(dn, params.huber_normal);
+                    let (ln, sg) = h_normal.at(dn);
                     sl += nw * ln;
                     let s = sg * nw * inv;
                     upstream[up + 4 + k] += scale * (s * inv_a) as f32;
