@@ -61,7 +61,8 @@ const LOSS_BYTES_PER_PIXEL: f64 = 16.0 * 3.0 * 4.0 * 2.0 + 2.0 * 32.0 * 2.0;
 /// How far each CPU stage of a profiled run is from a bound: cycles per pair against
 /// `CYCLES_PER_PAIR_BOUND` for compositing and its backward, bytes against the measured
 /// memory bandwidth for the losses and Adam (parameters, gradients and both moments read,
-/// parameters and moments written: 28 bytes a float).
+/// parameters and moments written: 28 bytes a float stepped; of the SH, the bands active at
+/// the last step, which Adam alone steps).
 pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> String {
     let lim = limits();
     let threads = rayon::current_num_threads() as f64;
@@ -69,7 +70,12 @@ pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> Str
     let per_step = |s: f64| s / steps;
     let core_cycles = |s: f64| per_step(s) * lim.hz * threads;
     let pairs = p.pairs.unwrap_or(0).max(1) as f64;
-    let floats = (14 + 3 * t.gaussians().coeffs()) as f64 * p.gaussians as f64;
+    let degree = t
+        .config()
+        .sh_degree_at(t.iteration())
+        .min(t.gaussians().sh_degree);
+    let sh = 3 * crate::splat::sh_coeffs(degree);
+    let floats = (14 + sh) as f64 * p.gaussians as f64;
     let adam_bytes = 28.0 * floats;
     let loss_bytes = LOSS_BYTES_PER_PIXEL * pixels as f64;
     let pct = |x: f64| 100.0 * x;

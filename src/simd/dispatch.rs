@@ -36,3 +36,18 @@ pub(crate) fn avx2<R>(f: impl FnOnce() -> R) -> Option<R> {
 fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
+
+/// `f::<simd::X8>(args)` run under `avx2` where `eight`, `f::<Four>(args)` otherwise:
+/// `on_lanes!(eight, Four, f(args))`, for a function generic over `Simd` whose lane code is
+/// `#[inline(always)]`. `eight` must hold only where the CPU has AVX2.
+macro_rules! on_lanes {
+    ($eight:expr, $four:ty, $($f:ident)::+ ( $($a:expr),* $(,)? )) => {
+        if $eight {
+            $crate::simd::avx2(#[inline(always)] || $($f)::+::<$crate::simd::X8>($($a),*))
+                .expect("eight lanes only where the CPU has AVX2")
+        } else {
+            $($f)::+::<$four>($($a),*)
+        }
+    };
+}
+pub(crate) use on_lanes;

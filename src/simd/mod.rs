@@ -4,12 +4,13 @@
 //! out of registers in the rasterizer's backward and spilled (measured on SSE2). The
 //! rasterizer's kernels are generic over `Simd`, which `Lane` and the eight-lane `X8` both
 //! are, so that `dispatch::avx2` can run them eight wide on a CPU with AVX2 that the build did
-//! not assume. Also the lanes' exponential and unaligned loads and stores of slices.
+//! not assume (`on_lanes!` picks). Also the lanes' exponential and unaligned loads and stores of
+//! slices.
 
 mod dispatch;
 mod x8;
 
-pub(crate) use dispatch::avx2;
+pub(crate) use dispatch::{avx2, on_lanes};
 pub use dispatch::has_avx2;
 pub(crate) use x8::X8;
 
@@ -26,8 +27,6 @@ pub const LANES: u32 = 8;
 pub type Lane = wide::f32x4;
 #[cfg(not(target_feature = "avx"))]
 pub const LANES: u32 = 4;
-
-const L: usize = LANES as usize;
 
 /// What the rasterizer's kernels ask of a lane type: arithmetic, comparisons into masks (lanes
 /// of all ones or all zeros) and their tests, and the exponential's bit step.
@@ -166,12 +165,6 @@ simd_for_wide!(wide::f32x8, wide::i32x8, 8);
 /// 1.5 * 2^23, whose float has a unit last place there, and 2^n read off that sum's low bits
 /// (SSE2 has no single rounding instruction).
 #[inline(always)]
-pub fn exp_lanes(x: Lane) -> Lane {
-    exp(x)
-}
-
-/// `exp_lanes` for any lane type.
-#[inline(always)]
 pub fn exp<V: Simd>(x: V) -> V {
     const SHIFT: f32 = 12_582_912.0;
     let x = x.fast_max(V::splat(-87.0)).fast_min(V::ZERO);
@@ -196,17 +189,18 @@ pub fn exp<V: Simd>(x: V) -> V {
     p * shifted.pow2_of_shifted()
 }
 
-/// The `LANES` floats of `s` from `at`.
+/// The `V::N` floats of `s` from `at`.
 #[inline(always)]
-pub fn load(s: &[f32], at: usize) -> Lane {
-    let a: [f32; L] = s[at..at + L].try_into().expect("LANES floats");
-    Lane::from_array(a)
+pub fn load<V: Simd>(s: &[f32], at: usize) -> V {
+    let mut a = V::Array::default();
+    a.as_mut().copy_from_slice(&s[at..at + V::N]);
+    V::from_array(a)
 }
 
-/// Writes `v` into the `LANES` floats of `s` from `at`.
+/// Writes `v` into the `V::N` floats of `s` from `at`.
 #[inline(always)]
-pub fn store(s: &mut [f32], at: usize, v: Lane) {
-    s[at..at + L].copy_from_slice(&v.to_array());
+pub fn store<V: Simd>(s: &mut [f32], at: usize, v: V) {
+    s[at..at + V::N].copy_from_slice(v.to_array().as_ref());
 }
 
 #[cfg(test)]
@@ -216,16 +210,16 @@ mod tests {
     /// The lanes' exponential is within 2 ulp of libm's over the range alpha reaches (and
     /// a little past it), and 1 at 0.
     #[test]
-    fn exp_lanes_matches_libm() {
+    fn exp_matches_libm() {
         let mut worst = 0.0f32;
         for i in 0..200_000 {
             let x = -20.0 * i as f32 / 200_000.0;
-            let got = exp_lanes(Lane::splat(x)).to_array()[1];
+            let got = exp(Lane::splat(x)).to_array()[1];
             let want = x.exp();
             worst = worst.max(((got - want) / want).abs());
         }
         assert!(worst < 2.5e-7, "worst relative error {worst}");
-        assert!(exp_lanes(Lane::ZERO).to_array().iter().all(|&v| v == 1.0));
+        assert!(exp(Lane::ZERO).to_array().iter().all(|&v| v == 1.0));
     }
 
     /// `X8`, the eight-lane type the AVX2 kernels run, computes each lane's exponential, masks
@@ -276,8 +270,9 @@ mod tests {
     fn load_and_store_round_trip() {
         let src: Vec<f32> = (0..20).map(|i| i as f32).collect();
         let mut out = vec![0.0; 20];
-        store(&mut out, 3, load(&src, 3));
-        assert_eq!(&out[3..3 + L], &src[3..3 + L]);
+        store(&mut out, 3, load::<Lane>(&src, 3));
+        let l = LANES as usize;
+        assert_eq!(&out[3..3 + l], &src[3..3 + l]);
         assert_eq!(out[2], 0.0);
     }
 }

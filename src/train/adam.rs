@@ -45,7 +45,7 @@ impl Rates<'_> {
     fn lanes(self, i: usize) -> Lane {
         match self {
             Rates::One(r) => Lane::splat(r),
-            Rates::Each(r) => load(r, i),
+            Rates::Each(r) => load::<Lane>(r, i),
         }
     }
 
@@ -75,12 +75,12 @@ fn update_lanes(
     let sp = Lane::splat;
     let mut i = 0;
     while i + lanes <= n {
-        let gi = load(g, i);
+        let gi = load::<Lane>(g, i);
         let gi = gi.is_finite().select(gi, Lane::ZERO);
-        let mi = sp(B1) * load(m, i) + sp(1.0 - B1) * gi;
-        let vi = sp(B2) * load(v, i) + sp(1.0 - B2) * gi * gi;
+        let mi = sp(B1) * load::<Lane>(m, i) + sp(1.0 - B1) * gi;
+        let vi = sp(B2) * load::<Lane>(v, i) + sp(1.0 - B2) * gi * gi;
         let step = lr.lanes(i) * (mi / sp(c1)) / ((vi / sp(c2)).sqrt() + sp(EPS));
-        store(p, i, load(p, i) - step);
+        store(p, i, load::<Lane>(p, i) - step);
         store(m, i, mi);
         store(v, i, vi);
         i += lanes;

@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 
 use super::image_loss::{ssim_at, window, RgbLoss, WINDOW};
-use crate::simd::{self, Simd, X8};
+use crate::simd::{self, load, on_lanes, store, Simd};
 use crate::splat::IMAGE_CHANNELS;
 
 /// Scratch maps of one channel (each W*H), kept between calls.
@@ -27,33 +27,6 @@ pub struct CpuRgbLoss {
 }
 
 const R: usize = WINDOW / 2;
-
-/// The `L::N` floats of `s` from `at`.
-#[inline(always)]
-fn load<L: Simd>(s: &[f32], at: usize) -> L {
-    let mut a = L::Array::default();
-    a.as_mut().copy_from_slice(&s[at..at + L::N]);
-    L::from_array(a)
-}
-
-/// Writes `v` into the `L::N` floats of `s` from `at`.
-#[inline(always)]
-fn store<L: Simd>(s: &mut [f32], at: usize, v: L) {
-    s[at..at + L::N].copy_from_slice(v.to_array().as_ref());
-}
-
-/// Runs a row function of this module on the lanes `eight` names: `simd::X8` inside
-/// `simd::avx2`'s AVX2 function, or `simd::Lane`.
-macro_rules! on_lanes {
-    ($eight:expr, $f:ident ( $($a:expr),* $(,)? )) => {
-        if $eight {
-            simd::avx2(#[inline(always)] || $f::<X8>($($a),*))
-                .expect("eight lanes only where the CPU has AVX2")
-        } else {
-            $f::<simd::Lane>($($a),*)
-        }
-    };
-}
 
 /// `G` groups of `L::N` outputs of a blur from column `x` of `out`: tap i reads `tap(i)` (from
 /// the first output's source on), the taps in `taps` added in order. Several groups at once
@@ -237,8 +210,8 @@ impl CpuRgbLoss {
                             *a = image[IMAGE_CHANNELS * p + c];
                             *b = target[3 * p + c];
                         }
-                        on_lanes!(eight, blur_row(x, bx, &k));
-                        on_lanes!(eight, blur_row(y, by, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(x, bx, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(y, by, &k));
                         let (sq, rest) = buf.split_at_mut(w);
                         let (sq2, prod) = rest.split_at_mut(w);
                         for ((((a, b), aa), bb), ab) in x
@@ -252,9 +225,9 @@ impl CpuRgbLoss {
                             *bb = b * b;
                             *ab = a * b;
                         }
-                        on_lanes!(eight, blur_row(sq, bxx, &k));
-                        on_lanes!(eight, blur_row(sq2, byy, &k));
-                        on_lanes!(eight, blur_row(prod, bxy, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(sq, bxx, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(sq2, byy, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(prod, bxy, &k));
                     },
                 );
             // Pass 2: the vertical blurs, SSIM and its gradient maps, blurred horizontally.
@@ -270,7 +243,7 @@ impl CpuRgbLoss {
                         let (mu, rest) = buf.split_at_mut(5 * w);
                         for (src, out) in [hx, hy, hxx, hyy, hxy].into_iter().zip(mu.chunks_mut(w))
                         {
-                            on_lanes!(eight, vblur_row(src, w, h, row, &k, out));
+                            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, row, &k, out));
                         }
                         let (g_mu, rest) = rest.split_at_mut(w);
                         let (g_xx, rest) = rest.split_at_mut(w);
@@ -278,7 +251,7 @@ impl CpuRgbLoss {
                         let rows = row * w..(row + 1) * w;
                         let m_row = weights.map(|m| &m[rows.clone()]);
                         let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
-                        on_lanes!(eight, ssim_row(mu, m_row, s, g));
+                        on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
                         let (l, s_sum) = (0..w).fold((0.0f64, 0.0f64), |(l, s_sum), i| {
                             let p = row * w + i;
                             let mp = m(p);
@@ -287,9 +260,9 @@ impl CpuRgbLoss {
                                 s_sum + (mp * s[i]) as f64,
                             )
                         });
-                        on_lanes!(eight, blur_row(g_mu, gm, &k));
-                        on_lanes!(eight, blur_row(g_xx, gx, &k));
-                        on_lanes!(eight, blur_row(g_xy, gy, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(g_mu, gm, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(g_xx, gx, &k));
+                        on_lanes!(eight, simd::Lane, blur_row(g_xy, gy, &k));
                         (l, s_sum)
                     },
                 )
@@ -308,9 +281,9 @@ impl CpuRgbLoss {
                     |buf, (row, u)| {
                         let (bm, rest) = buf.split_at_mut(w);
                         let (bxx, bxy) = rest.split_at_mut(w);
-                        on_lanes!(eight, vblur_row(hgm, w, h, row, &k, bm));
-                        on_lanes!(eight, vblur_row(hgx, w, h, row, &k, bxx));
-                        on_lanes!(eight, vblur_row(hgy, w, h, row, &k, bxy));
+                        on_lanes!(eight, simd::Lane, vblur_row(hgm, w, h, row, &k, bm));
+                        on_lanes!(eight, simd::Lane, vblur_row(hgx, w, h, row, &k, bxx));
+                        on_lanes!(eight, simd::Lane, vblur_row(hgy, w, h, row, &k, bxy));
                         for (i, u) in u.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
                             let p = row * w + i;
                             let d = xs[p] - ys[p];

@@ -5,9 +5,10 @@
 
 use rayon::prelude::*;
 
+use super::lanes::F4;
 use super::project::{project_backward, Grad2d, ParamGrads, View};
-use super::{composite, lanes, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK, F4, LANES8_HAS_AVX2};
-use crate::simd::{self, X8};
+use super::{composite, lanes, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK};
+use crate::simd::on_lanes;
 use crate::splat::{CameraGrad, HostGaussians, HostGrads, RasterError, IMAGE_CHANNELS};
 
 impl CpuRasterizer {
@@ -84,38 +85,22 @@ impl CpuRasterizer {
                 let (image, state) = (&this.image[..], &this.state[..]);
                 let band = ty as usize;
                 match this.kernel {
-                    Kernel::Lanes | Kernel::Lanes4 => lanes::backward_tile::<F4>(
-                        view,
-                        tile,
-                        tx,
-                        ty,
-                        image,
-                        state,
-                        &this.band_events[band],
-                        upstream,
-                        grads,
-                    ),
-                    Kernel::Lanes8 => simd::avx2(
-                        #[inline(always)]
-                        || {
-                            let events = &this.band_events8[band];
-                            lanes::backward_tile::<X8>(
-                                view, tile, tx, ty, image, state, events, upstream, grads,
+                    Kernel::Scalar => {
+                        let contribs = &this.band_contribs[band];
+                        composite::backward_tile(
+                            view, tile, tx, ty, image, state, contribs, upstream, grads,
+                        )
+                    }
+                    k => {
+                        let events = &this.band_events[band];
+                        on_lanes!(
+                            k == Kernel::Lanes8,
+                            F4,
+                            lanes::backward_tile(
+                                view, tile, tx, ty, image, state, events, upstream, grads
                             )
-                        },
-                    )
-                    .expect(LANES8_HAS_AVX2),
-                    Kernel::Scalar => composite::backward_tile(
-                        view,
-                        tile,
-                        tx,
-                        ty,
-                        image,
-                        state,
-                        &this.band_contribs[band],
-                        upstream,
-                        grads,
-                    ),
+                        )
+                    }
                 }
             });
         self.isect_grads = isect_grads;

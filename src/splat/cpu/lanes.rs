@@ -8,7 +8,7 @@
 //! `simd::exp`. Everything here is `#[inline(always)]` down to the lanes, so that a kernel
 //! inlines whole into `simd::avx2`'s AVX2 function.
 
-use crate::simd::{exp, Simd};
+use crate::simd::{exp, Simd, X8};
 
 use super::composite::{tile_rect, PixelState, RowSpans, TileSplat};
 use super::project::{Grad2d, View, ALPHA_MAX, ALPHA_MIN, T_MIN};
@@ -181,12 +181,53 @@ pub(super) struct Event<L: Simd> {
     pub j: u32,
 }
 
+/// The four-lane kernels' lanes.
+pub(super) type F4 = wide::f32x4;
+
+/// A band's events, of the kernel width that ran (the other stays empty).
+#[derive(Default)]
+pub(super) struct BandEvents {
+    four: Vec<Event<F4>>,
+    eight: Vec<Event<X8>>,
+}
+
+impl BandEvents {
+    pub fn clear(&mut self) {
+        self.four.clear();
+        self.eight.clear();
+    }
+}
+
+/// A lane type the rasterizer's kernels run on, and where its events go.
+pub(super) trait KernelLanes: Simd {
+    fn events(b: &BandEvents) -> &Vec<Event<Self>>;
+    fn events_mut(b: &mut BandEvents) -> &mut Vec<Event<Self>>;
+}
+
+impl KernelLanes for F4 {
+    fn events(b: &BandEvents) -> &Vec<Event<F4>> {
+        &b.four
+    }
+    fn events_mut(b: &mut BandEvents) -> &mut Vec<Event<F4>> {
+        &mut b.four
+    }
+}
+
+impl KernelLanes for X8 {
+    fn events(b: &BandEvents) -> &Vec<Event<X8>> {
+        &b.eight
+    }
+    fn events_mut(b: &mut BandEvents) -> &mut Vec<Event<X8>> {
+        &mut b.eight
+    }
+}
+
 /// `composite::forward_tile` over lanes: composites tile `(tx, ty)` of a band of whole tile
 /// rows into `image` (`[W][8]` floats a row) and `state`, and appends each group's events to
 /// the band's `events` (every lane's `PixelState::first` and `count` name its group's).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(super) fn forward_tile<L: Simd>(
+pub(super) fn forward_tile<L: KernelLanes>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
@@ -194,9 +235,10 @@ pub(super) fn forward_tile<L: Simd>(
     band_y0: u32,
     image: &mut [f32],
     state: &mut [PixelState],
-    events: &mut Vec<Event<L>>,
+    events: &mut BandEvents,
     rows: &mut RowSpans,
 ) {
+    let events = L::events_mut(events);
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0);
     // `events` is grown ahead of each group by the count of spans that reach it (its events
@@ -452,17 +494,18 @@ impl<'a, L: Simd> BackGroup<'a, L> {
 /// front; a splat's shares of a row's groups are summed across them once.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(super) fn backward_tile<L: Simd>(
+pub(super) fn backward_tile<L: KernelLanes>(
     view: &View,
     splats: &[TileSplat],
     tx: u32,
     ty: u32,
     image: &[f32],
     state: &[PixelState],
-    events: &[Event<L>],
+    events: &BandEvents,
     upstream: &[f32],
     grads: &mut [Grad2d],
 ) {
+    let events = L::events(events);
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     let cols = x1 - x0;
     for y in y0..y1 {

@@ -44,6 +44,7 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use self::composite::{Contrib, PixelState, RowSpans, TileSplat};
+use self::lanes::F4;
 use self::project::{project, Grad2d, Params, Splat, View};
 use super::{
     CameraGrad, DisplayChannel, HostGaussians, RasterError, RenderImages, RenderOptions,
@@ -51,7 +52,7 @@ use super::{
 };
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
-use crate::simd::{self, X8};
+use crate::simd::on_lanes;
 
 /// A forward pass's result, borrowed from the rasterizer until its next call.
 #[derive(Clone, Copy, Debug)]
@@ -101,13 +102,6 @@ impl Kernel {
     }
 }
 
-/// Why `simd::avx2` runs every `Lanes8` kernel: `Kernel::resolve` keeps `Lanes8` only where
-/// the CPU has AVX2.
-const LANES8_HAS_AVX2: &str = "Lanes8 is kept only where the CPU has AVX2";
-
-/// The four-lane kernels' lanes.
-type F4 = wide::f32x4;
-
 /// See the module documentation.
 pub struct CpuRasterizer {
     kernel: Kernel,
@@ -142,8 +136,7 @@ pub struct CpuRasterizer {
     /// Each band's pixels' contributors, in pixel order (`PixelState::first`, `count`;
     /// the scalar kernel), or its groups' events (the lanes kernels, four or eight).
     band_contribs: Vec<Vec<Contrib>>,
-    band_events: Vec<Vec<lanes::Event<F4>>>,
-    band_events8: Vec<Vec<lanes::Event<X8>>>,
+    band_events: Vec<lanes::BandEvents>,
     grad2d: Vec<Grad2d>,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
     /// that came through the splats' own depths.
@@ -204,7 +197,6 @@ impl CpuRasterizer {
             band_scratch: Vec::new(),
             band_contribs: Vec::new(),
             band_events: Vec::new(),
-            band_events8: Vec::new(),
             grad2d: Vec::new(),
             camera_grad: CameraGrad::default(),
             camera_grad_depth: CameraGrad::default(),
@@ -285,17 +277,14 @@ impl CpuRasterizer {
             let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
             for (tx, tile) in band.tiles() {
                 match kernel {
-                    Kernel::Lanes | Kernel::Lanes4 => {
-                        lanes::display_tile::<F4>(&view, tile, tx, ty, y0, channel, img, rows)
-                    }
-                    Kernel::Lanes8 => simd::avx2(
-                        #[inline(always)]
-                        || lanes::display_tile::<X8>(&view, tile, tx, ty, y0, channel, img, rows),
-                    )
-                    .expect(LANES8_HAS_AVX2),
                     Kernel::Scalar => {
                         composite::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
                     }
+                    k => on_lanes!(
+                        k == Kernel::Lanes8,
+                        F4,
+                        lanes::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
+                    ),
                 }
             }
         });
@@ -478,36 +467,29 @@ impl CpuRasterizer {
         let mut state = std::mem::take(&mut self.state);
         let mut contribs = std::mem::take(&mut self.band_contribs);
         let mut events = std::mem::take(&mut self.band_events);
-        let mut events8 = std::mem::take(&mut self.band_events8);
         image.resize(IMAGE_CHANNELS * w * h, 0.0);
         state.resize(w * h, PixelState::default());
         contribs.resize_with(view.tiles_y as usize, Vec::new);
-        events.resize_with(view.tiles_y as usize, Vec::new);
-        events8.resize_with(view.tiles_y as usize, Vec::new);
+        events.resize_with(view.tiles_y as usize, Default::default);
         let kernel = self.kernel;
         let bands = image
             .par_chunks_mut(IMAGE_CHANNELS * w * band_rows)
             .zip(state.par_chunks_mut(w * band_rows))
-            .zip(contribs.par_iter_mut())
-            .zip(events.par_iter_mut().zip(events8.par_iter_mut()));
-        self.for_each_band(view, bands, |band, rows, (((img, st), list), (ev, ev8))| {
+            .zip(contribs.par_iter_mut().zip(events.par_iter_mut()));
+        self.for_each_band(view, bands, |band, rows, ((img, st), (list, ev))| {
             list.clear();
             ev.clear();
-            ev8.clear();
             let (ty, y0) = (band.ty, band.ty * TILE_SIZE);
             for (tx, tile) in band.tiles() {
                 match kernel {
-                    Kernel::Lanes | Kernel::Lanes4 => {
-                        lanes::forward_tile::<F4>(view, tile, tx, ty, y0, img, st, ev, rows)
-                    }
-                    Kernel::Lanes8 => simd::avx2(
-                        #[inline(always)]
-                        || lanes::forward_tile::<X8>(view, tile, tx, ty, y0, img, st, ev8, rows),
-                    )
-                    .expect(LANES8_HAS_AVX2),
                     Kernel::Scalar => {
                         composite::forward_tile(view, tile, tx, ty, y0, img, st, list, rows)
                     }
+                    k => on_lanes!(
+                        k == Kernel::Lanes8,
+                        F4,
+                        lanes::forward_tile(view, tile, tx, ty, y0, img, st, ev, rows)
+                    ),
                 }
             }
         });
@@ -515,7 +497,6 @@ impl CpuRasterizer {
         self.state = state;
         self.band_contribs = contribs;
         self.band_events = events;
-        self.band_events8 = events8;
     }
 }
 
