@@ -10,8 +10,8 @@
 mod dispatch;
 mod x8;
 
-pub(crate) use dispatch::{avx2, on_lanes};
 pub use dispatch::has_avx2;
+pub(crate) use dispatch::{avx2, on_lanes};
 pub(crate) use x8::X8;
 
 use std::ops::{

@@ -3,12 +3,16 @@
 //! upload of the parameters to the GPU. The step itself is in `trainer`.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::planes::resolve;
 use super::topo::PlaneGrad;
 use super::trainer::Trainer;
 use crate::model::geometry::Plane;
 use crate::splat::{sh_coeffs, HostGrads};
+
+/// Gaussians per task of L_scale's gradient.
+const SCALE_CHUNK: usize = 8192;
 
 impl Trainer {
     /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
@@ -39,17 +43,31 @@ impl Trainer {
             * self.extent
             * c.decay(self.iteration, (c.lr_position_final / c.lr_position) as f64))
             as f32;
+        // L_scale on each Gaussian's smallest scale, in fixed chunks in parallel (serial, it
+        // was half of `Trainer::step`'s own time in perf), the chunks' sums added in order:
+        // the same bits on any number of threads.
         let mut scale_grads: Vec<f32> = g.log_scales.iter().flatten().copied().collect();
-        let mut scale_sum = 0.0f64;
-        for (k, s) in self.host.log_scales.iter().enumerate() {
-            let (m, &v) = s
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(b.1))
-                .expect("three scales");
-            scale_sum += v.exp() as f64;
-            scale_grads[3 * k + m] += c.scale_weight * v.exp() / n as f32;
-        }
+        let sums: Vec<f64> = self
+            .host
+            .log_scales
+            .par_chunks(SCALE_CHUNK)
+            .zip(scale_grads.par_chunks_mut(3 * SCALE_CHUNK))
+            .map(|(scales, grads)| {
+                let mut sum = 0.0f64;
+                for (s, gr) in scales.iter().zip(grads.chunks_exact_mut(3)) {
+                    let (m, &v) = s
+                        .iter()
+                        .enumerate()
+                        .min_by(|a, b| a.1.total_cmp(b.1))
+                        .expect("three scales");
+                    let e = v.exp();
+                    sum += e as f64;
+                    gr[m] += c.scale_weight * e / n as f32;
+                }
+                sum
+            })
+            .collect();
+        let scale_sum: f64 = sums.iter().sum();
         self.adam.means.step(
             bytemuck::cast_slice_mut(&mut self.host.means),
             bytemuck::cast_slice(&g.means),
