@@ -137,49 +137,30 @@ fn compare_on(
     let want = backward(&p, cam, opts, &u);
     let (rel, abs) = (1e-3, 1e-6);
     let w3 = |v: &[glam::DVec3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
-    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
-    assert_close_vec("grad means", &g3(&got.means), &w3(&want.means), 3, rel, abs);
-    let q: Vec<f64> = got.quats.iter().flatten().map(|&x| x as f64).collect();
-    assert_close_vec(
-        "grad quats",
-        &q,
-        &want
-            .quats
-            .iter()
-            .flat_map(|x| x.to_array())
-            .collect::<Vec<_>>(),
-        4,
-        rel,
-        abs,
-    );
-    assert_close_vec(
-        "grad log scales",
-        &g3(&got.log_scales),
-        &w3(&want.log_scales),
-        3,
-        rel,
-        abs,
-    );
+    let want_quats: Vec<f64> = want.quats.iter().flat_map(|x| x.to_array()).collect();
+    for (what, got, want, dim) in [
+        ("grad means", f64s_flat(&got.means), w3(&want.means), 3),
+        ("grad quats", f64s_flat(&got.quats), want_quats, 4),
+        (
+            "grad log scales",
+            f64s_flat(&got.log_scales),
+            w3(&want.log_scales),
+            3,
+        ),
+        ("grad sh", f64s(&got.sh), want.sh.clone(), 3 * g.coeffs()),
+        (
+            "grad normals",
+            f64s_flat(&got.normals),
+            w3(&want.normals),
+            3,
+        ),
+    ] {
+        assert_close_vec(what, &got, &want, dim, rel, abs);
+    }
     assert_close(
         "grad logit opacities",
         &f64s(&got.logit_opacities),
         &want.logit_opacities,
-        rel,
-        abs,
-    );
-    assert_close_vec(
-        "grad sh",
-        &f64s(&got.sh),
-        &want.sh,
-        3 * g.coeffs(),
-        rel,
-        abs,
-    );
-    assert_close_vec(
-        "grad normals",
-        &g3(&got.normals),
-        &w3(&want.normals),
-        3,
         rel,
         abs,
     );
@@ -287,6 +268,35 @@ fn upstream_off_cutoffs(
     (skip, u)
 }
 
+/// `got`'s rgb, alpha and normal within `abs` of `want`'s at the pixels `skip` leaves in
+/// (`what` begins each label).
+fn assert_surface_close(
+    what: &str,
+    got: &RenderImages,
+    want: &RenderImages,
+    skip: &[bool],
+    abs: f64,
+) {
+    let keep = |v: &[f32], c: usize| kept(v, c, skip);
+    let label = |name: &str| format!("{what}{name}");
+    assert_close(
+        &label("rgb"),
+        &keep(&got.rgb, 3),
+        &keep(&want.rgb, 3),
+        0.0,
+        abs,
+    );
+    assert_close(
+        &label("alpha"),
+        &keep(&got.alpha, 1),
+        &keep(&want.alpha, 1),
+        0.0,
+        abs,
+    );
+    let (gn, wn) = (keep(&got.normal, 3), keep(&want.normal, 3));
+    assert_close(&label("normal"), &gn, &wn, 0.0, abs);
+}
+
 /// The values of `v` (`c` a pixel) at the pixels `skip` leaves in, as f64.
 fn kept(v: &[f32], c: usize, skip: &[bool]) -> Vec<f64> {
     v.chunks_exact(c)
@@ -314,26 +324,23 @@ fn cpu_lanes_and_scalar_kernels_agree() {
     for kernel in [Kernel::Lanes4, Kernel::Lanes8] {
         let (li, ln, lg) = Raster::Cpu(kernel).run(&g, &cam, &opts, &u);
         assert_eq!(ln, sn, "{kernel:?}: (tile, Gaussian) pairs");
+        assert_surface_close(&format!("{kernel:?} "), &li, &si, &skip, 2e-5);
         let keep = |v: &[f32], c: usize| kept(v, c, &skip);
         let close = |what: &str, a: &[f64], b: &[f64], rel: f64, abs: f64| {
             assert_close(&format!("{kernel:?} {what}"), a, b, rel, abs)
         };
-        close("rgb", &keep(&li.rgb, 3), &keep(&si.rgb, 3), 0.0, 2e-5);
-        close("alpha", &keep(&li.alpha, 1), &keep(&si.alpha, 1), 0.0, 2e-5);
         close("depth", &keep(&li.depth, 1), &keep(&si.depth, 1), 2e-5, 0.0);
         close(
-            "normal",
-            &keep(&li.normal, 3),
-            &keep(&si.normal, 3),
-            0.0,
-            2e-5,
+            "grad means",
+            &f64s_flat(&lg.means),
+            &f64s_flat(&sg.means),
+            1e-3,
+            1e-6,
         );
-        let flat = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
-        close("grad means", &flat(&lg.means), &flat(&sg.means), 1e-3, 1e-6);
         close(
             "grad log scales",
-            &flat(&lg.log_scales),
-            &flat(&sg.log_scales),
+            &f64s_flat(&lg.log_scales),
+            &f64s_flat(&sg.log_scales),
             1e-3,
             1e-6,
         );
@@ -380,18 +387,15 @@ fn cpu_and_gpu_rasterizers_agree() {
     let (gi, gn, gg) = Raster::Gpu(&ctx, None).run(&g, &cam, &opts, &u);
     let (ci, cn, cg) = Raster::Cpu(Kernel::Lanes).run(&g, &cam, &opts, &u);
     assert_eq!(gn, cn, "(tile, Gaussian) pairs");
-    let keep = |v: &[f32], c: usize| kept(v, c, &skip);
-    assert_close("rgb", &keep(&ci.rgb, 3), &keep(&gi.rgb, 3), 0.0, 1e-4);
-    assert_close("alpha", &keep(&ci.alpha, 1), &keep(&gi.alpha, 1), 0.0, 1e-4);
-    assert_close(
-        "normal",
-        &keep(&ci.normal, 3),
-        &keep(&gi.normal, 3),
-        0.0,
-        1e-4,
+    assert_surface_close("", &ci, &gi, &skip, 1e-4);
+    assert_close_vec(
+        "grad means",
+        &f64s_flat(&cg.means),
+        &f64s_flat(&gg.means),
+        3,
+        1e-3,
+        1e-6,
     );
-    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
-    assert_close_vec("grad means", &g3(&cg.means), &g3(&gg.means), 3, 1e-3, 1e-6);
     assert_close_vec("grad sh", &f64s(&cg.sh), &f64s(&gg.sh), 27, 1e-3, 1e-6);
     assert_eq!(
         cg.densify_count, gg.densify_count,

@@ -93,10 +93,9 @@ fn check_backward(name: &str, cpu: Option<Kernel>) {
     let (_, got) = run(&o, cpu);
     let (rel, abs) = (1e-3, 1e-6);
     let flat3 = |v: &[[f64; 3]]| -> Vec<f64> { v.iter().flatten().copied().collect() };
-    let g3 = |v: &[[f32; 3]]| -> Vec<f64> { v.iter().flatten().map(|&x| x as f64).collect() };
     assert_close(
         &format!("{name} grad means"),
-        &g3(&got.means),
+        &f64s_flat(&got.means),
         &flat3(&o.grad_means),
         rel,
         abs,
@@ -114,7 +113,7 @@ fn check_backward(name: &str, cpu: Option<Kernel>) {
     );
     assert_close(
         &format!("{name} grad log scales"),
-        &g3(&got.log_scales),
+        &f64s_flat(&got.log_scales),
         &flat3(&o.grad_log_scales),
         rel,
         abs,
@@ -137,7 +136,7 @@ fn check_backward(name: &str, cpu: Option<Kernel>) {
     );
     assert_close(
         &format!("{name} grad normals"),
-        &g3(&got.normals),
+        &f64s_flat(&got.normals),
         &flat3(&o.grad_normals),
         rel,
         abs,

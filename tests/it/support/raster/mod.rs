@@ -204,6 +204,11 @@ pub fn f64s(v: &[f32]) -> Vec<f64> {
     v.iter().map(|&x| x as f64).collect()
 }
 
+/// The floats of fixed-size rows (means, quaternions), flattened, as f64.
+pub fn f64s_flat<const N: usize>(v: &[[f32; N]]) -> Vec<f64> {
+    v.iter().flatten().map(|&x| x as f64).collect()
+}
+
 /// A random scene in front of a camera looking down +y: `n` Gaussians spread over the view
 /// and beyond it (so some straddle the border and tile edges), some near or behind the near
 /// plane, flat and round ones, SH of degree `sh_degree`.
