@@ -2,12 +2,12 @@
 //! the call of a `#[target_feature]` function, made only after the CPU was asked.
 #![allow(unsafe_code)]
 
-/// Whether this CPU runs AVX2 (the answer is cached by the standard library; false off
-/// x86-64).
+/// Whether this CPU runs AVX2 and FMA, which the eight-lane kernels are compiled for (the
+/// answer is cached by the standard library; false off x86-64).
 pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::is_x86_feature_detected!("avx2")
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -15,10 +15,11 @@ pub fn has_avx2() -> bool {
     }
 }
 
-/// Runs `f` compiled for AVX2, or returns `None` where the CPU has no AVX2. Only what inlines
-/// into `f` is compiled so: the kernels mark their lane code `#[inline(always)]` and `f`
-/// should be an `#[inline(always)]` closure. No fused multiply-add is enabled, so that a
-/// kernel's lanes compute the bits they compute on four lanes.
+/// Runs `f` compiled for AVX2 and FMA, or returns `None` where the CPU lacks either. Only
+/// what inlines into `f` is compiled so: the kernels mark their lane code `#[inline(always)]`
+/// and `f` should be an `#[inline(always)]` closure. FMA is enabled for `X8::mul_add` (the
+/// exponential's Horner steps, the compositing sums, the blurs' taps): one rounding where
+/// four lanes round twice, so eight and four lanes agree to rounding, not to the bit.
 #[inline(always)]
 pub(crate) fn avx2<R>(f: impl FnOnce() -> R) -> Option<R> {
     #[cfg(target_arch = "x86_64")]
@@ -32,7 +33,7 @@ pub(crate) fn avx2<R>(f: impl FnOnce() -> R) -> Option<R> {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
 }

@@ -77,6 +77,13 @@ pub trait Simd:
     fn fast_max(self, o: Self) -> Self;
     /// 2^n from `exp`'s shifted sum (whose low bits hold n): the float of bits (s + 127) << 23.
     fn pow2_of_shifted(self) -> Self;
+    /// `self * a + b`: one fused multiply-add (one rounding) on `X8`, whose kernels run where
+    /// the CPU has FMA; a multiply and an add (two roundings) on `wide`'s vectors, whose
+    /// builds do not assume it.
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        self * a + b
+    }
 }
 
 /// `Simd` for `wide`'s vectors, each method its own.
@@ -159,11 +166,11 @@ simd_for_wide!(wide::f32x4, wide::i32x4, 4);
 simd_for_wide!(wide::f32x8, wide::i32x8, 8);
 
 /// e^x for x <= 0 (clamped to [-87, 0]): x = n ln 2 + r with |r| <= ln 2 / 2, a degree-7
-/// Taylor polynomial in r (truncation under 6e-9 relative), 2^n from the exponent bits. In
-/// plain multiplies and adds, no fused multiply-add, so that a forward and its backward, and
-/// two machines, compute the same bits; within 2 ulp of libm's expf. n is rounded by adding
-/// 1.5 * 2^23, whose float has a unit last place there, and 2^n read off that sum's low bits
-/// (SSE2 has no single rounding instruction).
+/// Taylor polynomial in r (truncation under 6e-9 relative), 2^n from the exponent bits. The
+/// Horner steps are `Simd::mul_add`: fused on `X8` (eight lanes under AVX2 and FMA), a multiply
+/// and an add on `wide`'s vectors; within 2 ulp of libm's expf either way. n is rounded by
+/// adding 1.5 * 2^23, whose float has a unit last place there, and 2^n read off that sum's low
+/// bits (SSE2 has no single rounding instruction).
 #[inline(always)]
 pub fn exp<V: Simd>(x: V) -> V {
     const SHIFT: f32 = 12_582_912.0;
@@ -182,7 +189,7 @@ pub fn exp<V: Simd>(x: V) -> V {
         1.0,
         1.0,
     ] {
-        p = p * r + V::splat(c);
+        p = p.mul_add(r, V::splat(c));
     }
     // shifted's bits are SHIFT's plus n; SHIFT's low nine bits are zero, so shifting the sum
     // plus 127 left by 23 leaves (n + 127) << 23, the float 2^n (n >= -126 here).
@@ -222,8 +229,9 @@ mod tests {
         assert!(exp(Lane::ZERO).to_array().iter().all(|&v| v == 1.0));
     }
 
-    /// `X8`, the eight-lane type the AVX2 kernels run, computes each lane's exponential, masks
-    /// and selects with the same bits as `wide`'s four lanes.
+    /// `X8`, the eight-lane type the AVX2 kernels run, computes each lane's masks and
+    /// selects with the same bits as `wide`'s four lanes and their exponential to rounding
+    /// (its Horner steps are fused multiply-adds), and its `mul_add` rounds once.
     #[test]
     fn x8_matches_wide_lanes() {
         let xs: Vec<f32> = (0..64).map(|i| -0.37 * i as f32 + 0.5).collect();
@@ -247,6 +255,15 @@ mod tests {
                     m.select(e, v.abs()).to_array()
                 })
                 .collect();
+            let fused = X8::splat(1.0 + f32::EPSILON)
+                .mul_add(X8::splat(1.0 - f32::EPSILON), X8::splat(-1.0))
+                .to_array()[3];
+            assert_eq!(
+                fused,
+                (1.0 + f32::EPSILON).mul_add(1.0 - f32::EPSILON, -1.0),
+                "one rounding"
+            );
+            assert_ne!(fused, 0.0, "two roundings would give zero");
             let m = X8::splat(1.0).simd_lt(from([0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0]));
             let sum = from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]).reduce_add();
             let none = X8::ZERO.simd_gt(X8::ONE).none();
@@ -256,7 +273,13 @@ mod tests {
             eprintln!("NOT TESTED: this CPU has no AVX2, so X8 cannot run here");
             return;
         };
-        assert_eq!(eight, four);
+        for (k, (e, f)) in eight.iter().zip(&four).enumerate() {
+            assert!((e - f).abs() <= 2.5e-7 * f.abs(), "lane {k}: {e} vs {f}");
+            // Where the mask picked |x|, both lanes are the same bits.
+            if xs[k] > -9.0 {
+                assert_eq!(e, f, "lane {k}");
+            }
+        }
         assert_eq!(mask, (2, true, false));
         let vs: [[f32; 8]; 8] =
             std::array::from_fn(|i| std::array::from_fn(|k| (i * 8 + k) as f32));

@@ -200,6 +200,10 @@ mod avx {
             X8(op!(_mm256_max_ps(self.0, o.0)))
         }
         #[inline(always)]
+        fn mul_add(self, a: X8, b: X8) -> X8 {
+            X8(op!(_mm256_fmadd_ps(self.0, a.0, b.0)))
+        }
+        #[inline(always)]
         fn pow2_of_shifted(self) -> X8 {
             let bits = op!(_mm256_add_epi32(
                 _mm256_castps_si256(self.0),

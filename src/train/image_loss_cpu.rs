@@ -27,11 +27,14 @@ pub struct CpuRgbLoss {
 }
 
 const R: usize = WINDOW / 2;
+/// Groups of lanes a blur computes at once: eight chains of dependent multiply-adds keep two
+/// FMA units busy through their four-cycle latency (four did for separate adds).
+const GROUPS: usize = 8;
 
 /// `G` groups of `L::N` outputs of a blur from column `x` of `out`: tap i reads `tap(i)` (from
-/// the first output's source on), the taps in `taps` added in order. Several groups at once
-/// because each output's taps are one chain of dependent adds: four chains keep the adder
-/// busy. One bounds check a tap for all the groups' loads.
+/// the first output's source on), the taps in `taps` added in order (`Simd::mul_add`). Several
+/// groups at once because each output's taps are one chain of dependent multiply-adds (see
+/// `GROUPS`). One bounds check a tap for all the groups' loads.
 #[inline(always)]
 fn blur_lanes<'a, L: Simd, const G: usize>(
     k: &[f32; WINDOW],
@@ -46,7 +49,7 @@ fn blur_lanes<'a, L: Simd, const G: usize>(
         let kv = L::splat(k[i]);
         let src = &tap(i)[..G * lanes];
         for (g, a) in acc.iter_mut().enumerate() {
-            *a += kv * load::<L>(src, g * lanes);
+            *a = kv.mul_add(load::<L>(src, g * lanes), *a);
         }
     }
     for (g, a) in acc.into_iter().enumerate() {
@@ -55,7 +58,7 @@ fn blur_lanes<'a, L: Simd, const G: usize>(
 }
 
 /// One row of the horizontal zero-padded blur: the interior `L::N` outputs at a time (each
-/// output's taps added in the same order as the scalar edges, so lanes change no bit).
+/// output's taps added in the same order as the scalar edges).
 #[inline(always)]
 fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     let w = src.len();
@@ -75,10 +78,10 @@ fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
         out[x] = edge(x);
         x += 1;
     }
-    while x + 4 * lanes + R <= w {
+    while x + GROUPS * lanes + R <= w {
         let win = &src[x - R..];
-        blur_lanes::<L, 4>(k, 0..WINDOW, |i| &win[i..], out, x);
-        x += 4 * lanes;
+        blur_lanes::<L, GROUPS>(k, 0..WINDOW, |i| &win[i..], out, x);
+        x += GROUPS * lanes;
     }
     while x + lanes + R <= w {
         let win = &src[x - R..];
@@ -107,9 +110,9 @@ fn vblur_row<L: Simd>(
     let at = |i: usize, x: usize| (y + i - R) * w + x;
     let lanes = L::N;
     let mut x = 0;
-    while x + 4 * lanes <= w {
-        blur_lanes::<L, 4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
-        x += 4 * lanes;
+    while x + GROUPS * lanes <= w {
+        blur_lanes::<L, GROUPS>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        x += GROUPS * lanes;
     }
     while x + lanes <= w {
         blur_lanes::<L, 1>(k, i0..i1, |i| &src[at(i, x)..], out, x);

@@ -309,8 +309,9 @@ fn kept(v: &[f32], c: usize, skip: &[bool]) -> Vec<f64> {
 /// The CPU rasterizer's kernels, four lanes, eight and scalar, give the same images,
 /// gradients and dominant Gaussians to f32 noise (the lanes' exponential differs from libm's
 /// by an ulp or two, sums are added in other orders), with plane depth and SH degree 3, away
-/// from the cutoffs; four and eight lanes composite each pixel with the same operations, so
-/// their images are the same bits (eight run compiled for AVX2 where this CPU has it).
+/// from the cutoffs; four and eight lanes composite each pixel with the same operations but
+/// for eight's fused multiply-adds (eight run compiled for AVX2 and FMA where this CPU has
+/// them), so their images agree to a few roundings.
 #[test]
 fn cpu_lanes_and_scalar_kernels_agree() {
     let (g, cam) = random_scene(3000, 133, 91, 3, 21);
@@ -366,13 +367,18 @@ fn cpu_lanes_and_scalar_kernels_agree() {
         assert!(a.iter().any(|&id| id != u32::MAX), "something is dominant");
         images.push(lanes.image().to_vec());
     }
-    assert!(
-        images[0]
-            .iter()
-            .zip(&images[1])
-            .all(|(a, b)| a.to_bits() == b.to_bits()),
-        "four and eight lanes composite the same bits (AVX2 on this CPU: {})",
-        topogs::simd::has_avx2()
+    // Eight lanes fuse their multiply-adds (four, on a build that does not assume FMA, do
+    // not): the two images agree to the rounding of one operation, far tighter than either
+    // does with the scalar kernel's libm exponential.
+    assert_close(
+        &format!(
+            "four against eight lanes (AVX2 and FMA on this CPU: {})",
+            topogs::simd::has_avx2()
+        ),
+        &kept(&images[0], 8, &skip),
+        &kept(&images[1], 8, &skip),
+        2e-6,
+        1e-7,
     );
 }
 
