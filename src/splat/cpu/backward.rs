@@ -33,9 +33,15 @@ impl CpuRasterizer {
                 need: 4 * need as u64,
             });
         }
+        let clock = std::time::Instant::now();
         self.tile_backward(&view, upstream);
+        self.phases.back_tiles = clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         self.sum_intersections();
+        self.phases.back_sums = clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads);
+        self.phases.back_project = clock.elapsed().as_secs_f64();
         Ok(())
     }
 
@@ -58,7 +64,8 @@ impl CpuRasterizer {
     fn tile_backward(&mut self, view: &View, upstream: &[f32]) {
         let num_tiles = (view.tiles_x * view.tiles_y) as usize;
         let mut isect_grads = std::mem::take(&mut self.isect_grads);
-        isect_grads.clear();
+        // Each tile zeroes its own stretch in its task (below): zeroing the whole list here
+        // was one thread writing every intersection's gradient once more, out of cache.
         isect_grads.resize(self.isect.len(), Grad2d::default());
         let mut per_tile: Vec<&mut [Grad2d]> = Vec::with_capacity(num_tiles);
         let mut rest = &mut isect_grads[..];
@@ -79,6 +86,7 @@ impl CpuRasterizer {
                 if grads.is_empty() {
                     return;
                 }
+                grads.fill(Grad2d::default());
                 let (a, b) = (this.tile_start[t] as usize, this.tile_start[t + 1] as usize);
                 let tile = &this.tile_splats[a..b];
                 let (tx, ty) = (t as u32 % view.tiles_x, t as u32 / view.tiles_x);
@@ -110,7 +118,6 @@ impl CpuRasterizer {
     fn sum_intersections(&mut self) {
         let n = self.count;
         let mut grad2d = std::mem::take(&mut self.grad2d);
-        grad2d.clear();
         grad2d.resize(n, Grad2d::default());
         let this = &*self;
         grad2d.par_iter_mut().enumerate().for_each(|(i, out)| {
@@ -118,9 +125,11 @@ impl CpuRasterizer {
                 this.gauss_start[i] as usize,
                 this.gauss_start[i + 1] as usize,
             );
+            let mut sum = Grad2d::default();
             for &slot in &this.isect_of[a..b] {
-                *out += this.isect_grads[slot as usize];
+                sum += this.isect_grads[slot as usize];
             }
+            *out = sum;
         });
         self.grad2d = grad2d;
     }

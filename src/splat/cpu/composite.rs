@@ -92,11 +92,18 @@ pub(super) struct RowSpan {
     pub x1: u16,
 }
 
-/// Each pixel row's spans of a tile, front to back (scratch kept by the caller).
+/// Most lane groups a tile row has (four lanes a group).
+const MAX_ROW_GROUPS: usize = TILE_SIZE as usize / 4;
+
+/// Each pixel row's spans of a tile, front to back (scratch kept by the caller): per row
+/// (`build`) or per group of lanes of a row (`build_boxes`).
 #[derive(Default)]
 pub(super) struct RowSpans {
     spans: Vec<RowSpan>,
-    start: [usize; TILE_SIZE as usize + 1],
+    /// Where each list starts in `spans`: list r (`build`) or r * groups + g (`build_boxes`).
+    start: Vec<usize>,
+    /// Lists a row has: 1 for `build`, the row's lane groups for `build_boxes`.
+    groups: usize,
     /// `build_boxes`' scratch: each splat's (index, columns, rows) box in the tile.
     boxes: Vec<(u32, [u16; 4])>,
 }
@@ -126,6 +133,8 @@ impl RowSpans {
     /// one, decides at its edges.
     pub fn build(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
         self.spans.clear();
+        self.groups = 1;
+        self.start.resize(TILE_SIZE as usize + 1, 0);
         for (r, y) in (y0..y1).enumerate() {
             self.start[r] = self.spans.len();
             let py = y as f32 + 0.5;
@@ -160,12 +169,25 @@ impl RowSpans {
     /// Coarser spans for the lane kernels, built in one pass over the splats: each splat's
     /// bounding box of the ellipse where its exponent is under `sigma_cut` (half-widths
     /// sqrt(2 cut C^-1) of the conic C, widened by a hundredth of a pixel), the same columns
-    /// on every row it reaches. The lanes test each pixel exactly; what the box costs over
-    /// the parabola of `build` is a few exponents tested and not taken.
-    pub fn build_boxes(&mut self, splats: &[TileSplat], x0: u32, y0: u32, y1: u32, cols: u32) {
+    /// on every row it reaches, listed for each group of `lanes` columns of a row that the
+    /// box reaches (`group`): a group walks only the splats whose box reaches it (one list
+    /// per row, each group skipped the others' splats, a branch a span that missed often).
+    /// The lanes test each pixel exactly; what the box costs over the parabola of `build` is
+    /// a few exponents tested and not taken.
+    pub fn build_boxes(
+        &mut self,
+        splats: &[TileSplat],
+        x0: u32,
+        y0: u32,
+        y1: u32,
+        cols: u32,
+        lanes: usize,
+    ) {
         let rows = y1 - y0;
+        let groups = (cols as usize).div_ceil(lanes);
+        self.groups = groups;
         self.boxes.clear();
-        let mut count = [0usize; TILE_SIZE as usize + 1];
+        let mut count = [0usize; TILE_SIZE as usize * MAX_ROW_GROUPS];
         for (j, s) in splats.iter().enumerate() {
             let (a, b, c) = (s.conic.x, s.conic.y, s.conic.z);
             let det = a * c - b * b;
@@ -192,29 +214,46 @@ impl RowSpans {
             if b[0] > b[1] || b[2] > b[3] {
                 continue;
             }
-            for n in &mut count[b[2] as usize..=b[3] as usize] {
-                *n += 1;
+            let (g0, g1) = (b[0] as usize / lanes, b[1] as usize / lanes);
+            for r in b[2] as usize..=b[3] as usize {
+                for n in &mut count[r * groups + g0..=r * groups + g1] {
+                    *n += 1;
+                }
             }
             self.boxes.push((j as u32, b));
         }
+        let lists = rows as usize * groups;
+        self.start.resize(lists + 1, 0);
         self.start[0] = 0;
-        for (r, n) in count.iter().take(rows as usize).enumerate() {
-            self.start[r + 1] = self.start[r] + n;
+        for (l, n) in count.iter().take(lists).enumerate() {
+            self.start[l + 1] = self.start[l] + n;
         }
-        let mut next = self.start;
+        let mut next = [0usize; TILE_SIZE as usize * MAX_ROW_GROUPS];
+        next[..lists].copy_from_slice(&self.start[..lists]);
         self.spans.clear();
         self.spans
-            .resize(self.start[rows as usize], RowSpan { j: 0, x0: 0, x1: 0 });
+            .resize(self.start[lists], RowSpan { j: 0, x0: 0, x1: 0 });
         for &(j, [x0, x1, r0, r1]) in &self.boxes {
-            for slot in &mut next[r0 as usize..=r1 as usize] {
-                self.spans[*slot] = RowSpan { j, x0, x1 };
-                *slot += 1;
+            let (g0, g1) = (x0 as usize / lanes, x1 as usize / lanes);
+            for r in r0 as usize..=r1 as usize {
+                for slot in &mut next[r * groups + g0..=r * groups + g1] {
+                    self.spans[*slot] = RowSpan { j, x0, x1 };
+                    *slot += 1;
+                }
             }
         }
     }
 
+    /// Row `r`'s spans (after `build`).
     pub fn row(&self, r: usize) -> &[RowSpan] {
+        debug_assert_eq!(self.groups, 1);
         &self.spans[self.start[r]..self.start[r + 1]]
+    }
+
+    /// The spans of row `r` whose box reaches its lane group `g` (after `build_boxes`).
+    pub fn group(&self, r: usize, g: usize) -> &[RowSpan] {
+        let l = r * self.groups + g;
+        &self.spans[self.start[l]..self.start[l + 1]]
     }
 }
 

@@ -56,12 +56,6 @@ impl<L: Simd> Group<L> {
         }
     }
 
-    /// Whether a span of tile-local columns [x0, x1] reaches any of the group's columns.
-    #[inline(always)]
-    fn overlaps(&self, x0: u16, x1: u16) -> bool {
-        x1 >= self.col0 && x0 < self.col0 + L::N as u16
-    }
-
     /// The splat's exponent at each lane and the lanes' x offsets from its centre (the row's
     /// y offset is the scalar `py - s.xy.y`), in the scalar `TileSplat::sigma`'s order.
     #[inline(always)]
@@ -89,10 +83,21 @@ impl<L: Simd> Group<L> {
     }
 }
 
-/// Walks row `r`'s spans front to back for a group with gsplat's rules, handing `shade`
-/// each splat that shades some lane: its index, the splat, exp(-sigma) at the lanes it shades
-/// and their blending weights alpha T (both zero elsewhere). Returns each lane's final transmittance
-/// and the end of its run (the last contributor's index + 1, as a float).
+/// Spans a group's falloffs are computed for at a time, ahead of their compositing.
+const AHEAD: usize = 16;
+
+/// Walks the spans of row `r` that reach the group front to back with gsplat's rules, handing
+/// `shade` each splat that shades some lane: its index, the splat, exp(-sigma) at the lanes it
+/// shades and their blending weights alpha T (both zero elsewhere). Returns each lane's final
+/// transmittance and the end of its run (the last contributor's index + 1, as a float).
+///
+/// In two passes over each `AHEAD` spans: their exponents, falloffs and alphas first, which
+/// depend on nothing the compositing changes (a chain of independent work the CPU overlaps),
+/// then their compositing in order, whose only long dependency is the transmittance. In one
+/// pass each span's exponential waited behind the branch on the last one's lanes, and a
+/// mispredicted one emptied the pipeline of both (measured: about 94 cycles a span at eight
+/// lanes). The arithmetic is the one-pass walk's: the same bits; what it costs is the
+/// exponentials of up to `AHEAD` spans past the point where every lane is opaque.
 #[inline(always)]
 fn composite_group<L: Simd>(
     splats: &[TileSplat],
@@ -104,38 +109,45 @@ fn composite_group<L: Simd>(
     let mut t = L::ONE;
     let mut end = L::ZERO;
     let mut active = g.live;
-    for span in rows.row(r) {
-        if !g.overlaps(span.x0, span.x1) {
-            continue;
+    let mut gauss_at = [L::ZERO; AHEAD];
+    let mut alpha_at = [L::ZERO; AHEAD];
+    let mut ok_at = [L::ZERO; AHEAD];
+    for spans in rows.group(r, g.col0 as usize / L::N).chunks(AHEAD) {
+        for (k, span) in spans.iter().enumerate() {
+            let s = &splats[span.j as usize];
+            let (sigma, _, _) = g.sigma(s);
+            let ok = sigma.simd_le(L::splat(s.sigma_cut)) & sigma.simd_ge(L::ZERO);
+            let gauss = exp(-sigma);
+            // `fast_min` and `fast_max` throughout: `min`'s NaN rule costs four more SSE2
+            // instructions, and the lanes these kernels keep hold no NaN.
+            let alpha = (L::splat(s.opacity) * gauss).fast_min(L::splat(ALPHA_MAX));
+            gauss_at[k] = gauss;
+            alpha_at[k] = alpha;
+            ok_at[k] = ok & alpha.simd_ge(L::splat(ALPHA_MIN));
         }
-        let j = span.j as usize;
-        let s = &splats[j];
-        let (sigma, _, _) = g.sigma(s);
-        let mut ok = active & sigma.simd_le(L::splat(s.sigma_cut)) & sigma.simd_ge(L::ZERO);
-        if ok.none() {
-            continue;
-        }
-        let gauss = exp(-sigma);
-        // `fast_min` and `fast_max` throughout: `min`'s NaN rule costs four more SSE2
-        // instructions, and the lanes these kernels keep hold no NaN.
-        let alpha = (L::splat(s.opacity) * gauss).fast_min(L::splat(ALPHA_MAX));
-        ok &= alpha.simd_ge(L::splat(ALPHA_MIN));
-        let next_t = t * (L::ONE - alpha);
-        let stop = ok & next_t.simd_le(L::splat(T_MIN));
-        active &= !stop;
-        ok &= !stop;
-        if ok.any() {
-            shade(
-                j,
-                s,
-                ok.select(gauss, L::ZERO),
-                ok.select(alpha * t, L::ZERO),
-            );
-            end = ok.select(L::splat((j + 1) as f32), end);
-            t = ok.select(next_t, t);
-        }
-        if active.none() {
-            break;
+        for (k, span) in spans.iter().enumerate() {
+            let mut ok = active & ok_at[k];
+            if ok.none() {
+                continue;
+            }
+            let (j, alpha) = (span.j as usize, alpha_at[k]);
+            let next_t = t * (L::ONE - alpha);
+            let stop = ok & next_t.simd_le(L::splat(T_MIN));
+            active &= !stop;
+            ok &= !stop;
+            if ok.any() {
+                shade(
+                    j,
+                    &splats[j],
+                    ok.select(gauss_at[k], L::ZERO),
+                    ok.select(alpha * t, L::ZERO),
+                );
+                end = ok.select(L::splat((j + 1) as f32), end);
+                t = ok.select(next_t, t);
+            }
+            if active.none() {
+                return (t, end);
+            }
         }
     }
     (t, end)
@@ -184,17 +196,21 @@ pub(super) struct Event<L: Simd> {
 /// The four-lane kernels' lanes.
 pub(super) type F4 = wide::f32x4;
 
-/// A band's events, of the kernel width that ran (the other stays empty).
+/// A band's events, of the kernel width that ran (the other stays empty): the first `used`
+/// of the vector are this render's. The vector keeps its length between renders, so that
+/// growing it ahead of a group writes only what it has never held (sized to the group's
+/// bound every time, it wrote a default event for every span that reached a group, as many
+/// bytes again as the events).
 #[derive(Default)]
 pub(super) struct BandEvents {
     four: Vec<Event<F4>>,
     eight: Vec<Event<X8>>,
+    used: usize,
 }
 
 impl BandEvents {
     pub fn clear(&mut self) {
-        self.four.clear();
-        self.eight.clear();
+        self.used = 0;
     }
 }
 
@@ -238,33 +254,31 @@ pub(super) fn forward_tile<L: KernelLanes>(
     events: &mut BandEvents,
     rows: &mut RowSpans,
 ) {
-    let events = L::events_mut(events);
+    let band = events;
+    let mut len = band.used;
+    let events = L::events_mut(band);
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
-    rows.build_boxes(splats, x0, y0, y1, x1 - x0);
-    // `events` is grown ahead of each group by the count of spans that reach it (its events
-    // are at most that) and written through a cursor: a push's growth call in the loop made the
-    // accumulators live in memory.
-    let mut len = events.len();
+    rows.build_boxes(splats, x0, y0, y1, x1 - x0, L::N);
+    // `events` is grown ahead of each group to hold one event per span of its list (its
+    // events are at most that) and written through a cursor: a push's growth call in the loop
+    // made the accumulators live in memory.
     for (r, g) in tile_groups::<L>(view, tx, ty) {
         let zero = L::ZERO;
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
         let first = len as u32;
-        // The spans that reach the group bound its events; the row's whole list would keep
-        // twice the memory and let it climb for many steps.
-        let reach = rows.row(r).iter().filter(|s| g.overlaps(s.x0, s.x1));
-        let need = len + reach.count();
+        let need = len + rows.group(r, g.col0 as usize / L::N).len();
         if events.len() < need {
             events.resize(need, Event::default());
         }
         let (t, end) = composite_group(splats, rows, r, &g, |j, s, gauss, wgt| {
-            cr += wgt * L::splat(s.color.x);
-            cg += wgt * L::splat(s.color.y);
-            cb += wgt * L::splat(s.color.z);
-            depth += wgt * L::splat(s.depth) * g.depth_ratio(view, s);
-            nx += wgt * L::splat(s.normal.x);
-            ny += wgt * L::splat(s.normal.y);
-            nz += wgt * L::splat(s.normal.z);
+            cr = wgt.mul_add(L::splat(s.color.x), cr);
+            cg = wgt.mul_add(L::splat(s.color.y), cg);
+            cb = wgt.mul_add(L::splat(s.color.z), cb);
+            depth = (wgt * L::splat(s.depth)).mul_add(g.depth_ratio(view, s), depth);
+            nx = wgt.mul_add(L::splat(s.normal.x), nx);
+            ny = wgt.mul_add(L::splat(s.normal.y), ny);
+            nz = wgt.mul_add(L::splat(s.normal.z), nz);
             events[len] = Event {
                 gauss: gauss.to_array(),
                 j: j as u32,
@@ -289,7 +303,7 @@ pub(super) fn forward_tile<L: KernelLanes>(
             };
         }
     }
-    events.truncate(len);
+    band.used = len;
 }
 
 /// `composite::display_tile` over lanes: one channel and alpha per pixel, nothing kept.
@@ -306,7 +320,7 @@ pub(super) fn display_tile<L: Simd>(
     rows: &mut RowSpans,
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
-    rows.build_boxes(splats, x0, y0, y1, x1 - x0);
+    rows.build_boxes(splats, x0, y0, y1, x1 - x0, L::N);
     for (r, g) in tile_groups::<L>(view, tx, ty) {
         let zero = L::ZERO;
         let (mut c0, mut c1, mut c2) = (zero, zero, zero);
@@ -346,7 +360,7 @@ pub(super) fn dominant_tile<L: Simd>(
     mut out: impl FnMut(usize, u32),
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
-    rows.build_boxes(splats, x0, y0, y1, x1 - x0);
+    rows.build_boxes(splats, x0, y0, y1, x1 - x0, L::N);
     for (r, g) in tile_groups::<L>(view, tx, ty) {
         let mut best = [u32::MAX; 8];
         let mut best_w = [0.0f32; 8];
@@ -469,22 +483,23 @@ impl<'a, L: Simd> BackGroup<'a, L> {
         // the sum taken as T (f . v) - (acc . v) / (1 - alpha).
         let mut fv = feat[0] * self.v[0];
         for (&f, &v) in feat[1..].iter().zip(&self.v[1..]) {
-            fv += f * v;
+            fv = f.mul_add(v, fv);
         }
-        let v_alpha = self.t_final * ra * self.v_a + (t * fv - self.acc_v * ra);
-        self.acc_v += wgt * fv;
+        let v_alpha = (self.t_final * ra).mul_add(self.v_a, t.mul_add(fv, -(self.acc_v * ra)));
+        self.acc_v = wgt.mul_add(fv, self.acc_v);
         // Clamped alpha passes no gradient to opacity or the falloff.
         let v_alpha = raw_alpha.simd_le(sp(ALPHA_MAX)).select(v_alpha, zero);
         let v_sigma = -alpha * v_alpha;
-        sums[0] += gauss * v_alpha;
+        sums[0] = gauss.mul_add(v_alpha, sums[0]);
         sums[1] += v_sigma;
-        sums[2] += v_sigma * dx;
-        sums[3] += v_sigma * dx * dx;
+        let vdx = v_sigma * dx;
+        sums[2] += vdx;
+        sums[3] = vdx.mul_add(dx, sums[3]);
         for k in 0..3 {
-            sums[4 + k] += wgt * self.v[k];
-            sums[8 + k] += wgt * self.v[4 + k];
+            sums[4 + k] = wgt.mul_add(self.v[k], sums[4 + k]);
+            sums[8 + k] = wgt.mul_add(self.v[4 + k], sums[8 + k]);
         }
-        sums[7] += wgt * self.v[3] * ratio;
+        sums[7] = (wgt * self.v[3]).mul_add(ratio, sums[7]);
     }
 }
 
