@@ -128,9 +128,12 @@ pub(super) fn kernels(
     });
     let mut grads = HostGrads::default();
     let mut best = [[f64::INFINITY; 2]; 3];
+    // The default kernel's phases, each its best of the 7.
+    let mut phases = [f64::INFINITY; 6];
+    let default = kinds.iter().position(|&k| k == Kernel::Lanes.resolve());
     let mut pairs = 0;
     for _ in 0..7 {
-        for (r, b) in rasters.iter_mut().zip(&mut best) {
+        for (i, (r, b)) in rasters.iter_mut().zip(&mut best).enumerate() {
             let c = Instant::now();
             r.forward(&g, &cam, &opts)?;
             b[0] = b[0].min(c.elapsed().as_secs_f64());
@@ -138,6 +141,20 @@ pub(super) fn kernels(
             r.backward(&g, &upstream, &mut grads)?;
             b[1] = b[1].min(c.elapsed().as_secs_f64());
             pairs = r.last_pairs();
+            if Some(i) == default {
+                let p = r.phase_times();
+                let now = [
+                    p.project,
+                    p.bin,
+                    p.tiles,
+                    p.back_tiles,
+                    p.back_sums,
+                    p.back_project,
+                ];
+                for (b, v) in phases.iter_mut().zip(now) {
+                    *b = b.min(v);
+                }
+            }
         }
     }
     let ms = |s: f64| 1e3 * s;
@@ -166,6 +183,12 @@ pub(super) fn kernels(
         scalar[1] / eight[1],
         Kernel::Lanes.resolve(),
         rayon::current_num_threads()
+    ));
+    let [p, b, t, bt, bs, bp] = phases.map(ms);
+    lines.push(format!(
+        "  {scene}: the default kernel's phases (best of 7 each): forward = projection {p:.1} + \
+         depth sort and binning {b:.1} + tiles {t:.1} ms; backward = tiles {bt:.1} + sums per \
+         Gaussian {bs:.1} + projection's chain rule {bp:.1} ms"
     ));
     Ok(())
 }

@@ -38,7 +38,7 @@ mod slicing;
 mod sort;
 mod timing;
 
-pub use cpu::{CpuOutput, CpuRasterizer, Kernel};
+pub use cpu::{CpuOutput, CpuRasterizer, Kernel, PhaseTimes};
 pub use gaussians::{
     sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
 };

@@ -37,6 +37,7 @@
 
 mod backward;
 mod composite;
+mod depth_sort;
 mod lanes;
 mod project;
 
@@ -113,6 +114,8 @@ pub struct CpuRasterizer {
     splats: Vec<Splat>,
     /// (depth bits << 32 | Gaussian id) of the visible Gaussians, sorted.
     depth_order: Vec<u64>,
+    /// The depth sort's other buffer.
+    depth_scratch: Vec<u64>,
     /// Tile t's splats are `isect[tile_start[t]..tile_start[t + 1]]`, front to back.
     tile_start: Vec<u32>,
     isect: Vec<u32>,
@@ -138,10 +141,28 @@ pub struct CpuRasterizer {
     band_contribs: Vec<Vec<Contrib>>,
     band_events: Vec<lanes::BandEvents>,
     grad2d: Vec<Grad2d>,
+    /// Seconds the last forward and backward spent in each phase (`phase_times`).
+    phases: PhaseTimes,
     /// The last backward's gradient with respect to the camera's pose, and the part of it
     /// that came through the splats' own depths.
     camera_grad: CameraGrad,
     camera_grad_depth: CameraGrad,
+}
+
+/// Seconds the last forward and backward spent in each of their phases: what `bench
+/// --speed` reports of the kernels beside their whole time.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PhaseTimes {
+    /// Forward: the projection of every Gaussian, the depth sort and tile binning, the tile
+    /// passes.
+    pub project: f64,
+    pub bin: f64,
+    pub tiles: f64,
+    /// Backward: the tile passes, each Gaussian's sum of its intersections, the projection's
+    /// chain rule.
+    pub back_tiles: f64,
+    pub back_sums: f64,
+    pub back_project: f64,
 }
 
 /// The tile lists of one band of tile rows (see `CpuRasterizer::for_each_band`).
@@ -184,6 +205,7 @@ impl CpuRasterizer {
             feature_normals: Vec::new(),
             splats: Vec::new(),
             depth_order: Vec::new(),
+            depth_scratch: Vec::new(),
             tile_start: Vec::new(),
             isect: Vec::new(),
             cursor: Vec::new(),
@@ -198,6 +220,7 @@ impl CpuRasterizer {
             band_contribs: Vec::new(),
             band_events: Vec::new(),
             grad2d: Vec::new(),
+            phases: PhaseTimes::default(),
             camera_grad: CameraGrad::default(),
             camera_grad_depth: CameraGrad::default(),
         }
@@ -241,9 +264,15 @@ impl CpuRasterizer {
         let view = View::new(camera, opts, g.sh_degree);
         self.view = Some(view);
         self.count = g.len();
+        let clock = std::time::Instant::now();
         self.project_all(g, &view);
+        self.phases.project = clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         self.sort_and_bin(&view);
+        self.phases.bin = clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         self.composite(&view);
+        self.phases.tiles = clock.elapsed().as_secs_f64();
         Ok(CpuOutput {
             width: view.width,
             height: view.height,
@@ -303,6 +332,11 @@ impl CpuRasterizer {
             )));
         }
         Ok(())
+    }
+
+    /// Seconds the last forward and backward spent in each phase.
+    pub fn phase_times(&self) -> PhaseTimes {
+        self.phases
     }
 
     /// (pixel, Gaussian) pairs the last forward walked: each pixel's run up to its last
@@ -365,7 +399,7 @@ impl CpuRasterizer {
                 .filter(|(_, s)| s.visible())
                 .map(|(i, s)| ((s.depth.to_bits() as u64) << 32) | i as u64),
         );
-        self.depth_order.par_sort_unstable();
+        depth_sort::sort_depth_keys(&mut self.depth_order, &mut self.depth_scratch);
         self.tile_start.clear();
         self.tile_start.resize(num_tiles + 1, 0);
         self.gauss_start.clear();
