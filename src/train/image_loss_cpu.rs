@@ -83,6 +83,12 @@ fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
         blur_lanes::<L, GROUPS>(k, 0..WINDOW, |i| &win[i..], out, x);
         x += GROUPS * lanes;
     }
+    // The rest of a row in fewer chains: one at a time they waited on each other's latency.
+    while x + 4 * lanes + R <= w {
+        let win = &src[x - R..];
+        blur_lanes::<L, 4>(k, 0..WINDOW, |i| &win[i..], out, x);
+        x += 4 * lanes;
+    }
     while x + lanes + R <= w {
         let win = &src[x - R..];
         blur_lanes::<L, 1>(k, 0..WINDOW, |i| &win[i..], out, x);
@@ -113,6 +119,10 @@ fn vblur_row<L: Simd>(
     while x + GROUPS * lanes <= w {
         blur_lanes::<L, GROUPS>(k, i0..i1, |i| &src[at(i, x)..], out, x);
         x += GROUPS * lanes;
+    }
+    while x + 4 * lanes <= w {
+        blur_lanes::<L, 4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        x += 4 * lanes;
     }
     while x + lanes <= w {
         blur_lanes::<L, 1>(k, i0..i1, |i| &src[at(i, x)..], out, x);
