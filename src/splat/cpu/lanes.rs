@@ -92,12 +92,13 @@ const AHEAD: usize = 16;
 /// transmittance and the end of its run (the last contributor's index + 1, as a float).
 ///
 /// In two passes over each `AHEAD` spans: their exponents, falloffs and alphas first, which
-/// depend on nothing the compositing changes (a chain of independent work the CPU overlaps),
-/// then their compositing in order, whose only long dependency is the transmittance. In one
-/// pass each span's exponential waited behind the branch on the last one's lanes, and a
-/// mispredicted one emptied the pipeline of both (measured: about 94 cycles a span at eight
-/// lanes). The arithmetic is the one-pass walk's: the same bits; what it costs is the
-/// exponentials of up to `AHEAD` spans past the point where every lane is opaque.
+/// depend on nothing the compositing changes (work the CPU can overlap), then their
+/// compositing in order, whose only long dependency is the transmittance. The one-pass walk
+/// took about 94 cycles a span at eight lanes (sensor_room, the tile phase's time over the
+/// spans walked), each span's exponential behind the branch on the last one's lanes; this
+/// order measured a few per cent faster (four lanes 7%, eight within the machine's noise).
+/// The arithmetic is the one-pass walk's: the same bits; what it costs is the exponentials of
+/// up to `AHEAD` spans past the point where every lane is opaque.
 #[inline(always)]
 fn composite_group<L: Simd>(
     splats: &[TileSplat],
