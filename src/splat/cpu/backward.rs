@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::lanes::F4;
 use super::project::{project_backward, Grad2d, ParamGrads, View};
-use super::{composite, lanes, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK};
+use super::{composite, lanes, seconds, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK};
 use crate::simd::on_lanes;
 use crate::splat::{CameraGrad, HostGaussians, HostGrads, RasterError, IMAGE_CHANNELS};
 
@@ -33,15 +33,11 @@ impl CpuRasterizer {
                 need: 4 * need as u64,
             });
         }
-        let clock = std::time::Instant::now();
-        self.tile_backward(&view, upstream);
-        self.phases.back_tiles = clock.elapsed().as_secs_f64();
-        let clock = std::time::Instant::now();
-        self.sum_intersections();
-        self.phases.back_sums = clock.elapsed().as_secs_f64();
-        let clock = std::time::Instant::now();
-        (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads);
-        self.phases.back_project = clock.elapsed().as_secs_f64();
+        self.phases.back_tiles = seconds(|| self.tile_backward(&view, upstream));
+        self.phases.back_sums = seconds(|| self.sum_intersections());
+        self.phases.back_project = seconds(|| {
+            (self.camera_grad, self.camera_grad_depth) = self.project_backward_all(g, &view, grads)
+        });
         Ok(())
     }
 

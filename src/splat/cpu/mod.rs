@@ -165,6 +165,13 @@ pub struct PhaseTimes {
     pub back_project: f64,
 }
 
+/// The seconds `f` took (a phase of `PhaseTimes`).
+fn seconds(f: impl FnOnce()) -> f64 {
+    let clock = std::time::Instant::now();
+    f();
+    clock.elapsed().as_secs_f64()
+}
+
 /// The tile lists of one band of tile rows (see `CpuRasterizer::for_each_band`).
 struct BandTiles<'a> {
     ty: u32,
@@ -264,15 +271,9 @@ impl CpuRasterizer {
         let view = View::new(camera, opts, g.sh_degree);
         self.view = Some(view);
         self.count = g.len();
-        let clock = std::time::Instant::now();
-        self.project_all(g, &view);
-        self.phases.project = clock.elapsed().as_secs_f64();
-        let clock = std::time::Instant::now();
-        self.sort_and_bin(&view);
-        self.phases.bin = clock.elapsed().as_secs_f64();
-        let clock = std::time::Instant::now();
-        self.composite(&view);
-        self.phases.tiles = clock.elapsed().as_secs_f64();
+        self.phases.project = seconds(|| self.project_all(g, &view));
+        self.phases.bin = seconds(|| self.sort_and_bin(&view));
+        self.phases.tiles = seconds(|| self.composite(&view));
         Ok(CpuOutput {
             width: view.width,
             height: view.height,
