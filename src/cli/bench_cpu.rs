@@ -53,14 +53,16 @@ fn measure_limits() -> Limits {
 /// Core-cycles per pixel-Gaussian pair an eight-wide compositing loop needs (the bound the
 /// render and backward stages are held to).
 const CYCLES_PER_PAIR_BOUND: f64 = 10.0;
-/// Bytes per pixel the CPU losses must move at least: L_rgb's sixteen maps of a channel
-/// written and read for three channels, and the image and its upstream gradient (8 floats
-/// each) read and written.
-const LOSS_BYTES_PER_PIXEL: f64 = 16.0 * 3.0 * 4.0 * 2.0 + 2.0 * 32.0 * 2.0;
+/// Core-cycles per pixel L_rgb needs at least: sixteen blurred rows of 11 taps a channel
+/// (five moments and three gradient maps, each blurred across and down), 528 multiply-adds a
+/// pixel, on eight lanes and two FMA units. Its maps stream through cache
+/// (`train::image_loss_cpu`), so the multiply-adds, not the bytes, are its bound.
+const LOSS_CYCLES_PER_PIXEL: f64 = 16.0 * 11.0 * 3.0 / 16.0;
 
 /// How far each CPU stage of a profiled run is from a bound: cycles per pair against
-/// `CYCLES_PER_PAIR_BOUND` for compositing and its backward, bytes against the measured
-/// memory bandwidth for the losses and Adam (parameters, gradients and both moments read,
+/// `CYCLES_PER_PAIR_BOUND` for compositing and its backward, cycles per pixel against
+/// `LOSS_CYCLES_PER_PIXEL` for the losses (L_geo's time included), bytes against the measured
+/// memory bandwidth for Adam (parameters, gradients and both moments read,
 /// parameters and moments written: 28 bytes a float stepped; of the SH, the bands active at
 /// the last step, which Adam alone steps).
 pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> String {
@@ -77,14 +79,12 @@ pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> Str
     let sh = 3 * crate::splat::sh_coeffs(degree);
     let floats = (14 + sh) as f64 * p.gaussians as f64;
     let adam_bytes = 28.0 * floats;
-    let loss_bytes = LOSS_BYTES_PER_PIXEL * pixels as f64;
     let pct = |x: f64| 100.0 * x;
     format!(
         "  {label}: bounds at {:.2} GHz x {} threads, {:.1} GB/s measured copy bandwidth: \
          render {:.1} core-cycles/pair ({:.0}/pixel), {:.0}% of {CYCLES_PER_PAIR_BOUND} \
          cycles/pair; backward {:.1} cycles/pair ({:.0}/pixel), {:.0}%; losses {:.0} \
-         cycles/pixel, {:.1} GB/s = {:.0}% of bandwidth for {LOSS_BYTES_PER_PIXEL} B/pixel; \
-         update {:.1} GB/s for 28 B per parameter float = {:.0}% of bandwidth",
+         cycles/pixel, {:.0}% of L_rgb's {LOSS_CYCLES_PER_PIXEL} cycles/pixel; update {:.1} GB/s for 28 B per parameter float = {:.0}% of bandwidth",
         lim.hz / 1e9,
         threads,
         lim.bytes_per_s / 1e9,
@@ -95,8 +95,7 @@ pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> Str
         core_cycles(p.parts.backward) / pixels.max(1) as f64,
         pct(CYCLES_PER_PAIR_BOUND * pairs / core_cycles(p.parts.backward).max(1.0)),
         core_cycles(p.parts.losses) / pixels.max(1) as f64,
-        loss_bytes / per_step(p.parts.losses).max(1e-9) / 1e9,
-        pct(loss_bytes / per_step(p.parts.losses).max(1e-9) / lim.bytes_per_s),
+        pct(LOSS_CYCLES_PER_PIXEL * pixels as f64 / core_cycles(p.parts.losses).max(1.0)),
         adam_bytes / per_step(p.parts.update).max(1e-9) / 1e9,
         pct(adam_bytes / per_step(p.parts.update).max(1e-9) / lim.bytes_per_s),
     )

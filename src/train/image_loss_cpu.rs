@@ -1,11 +1,14 @@
 //! L_rgb = (1 - lambda) L1 + lambda D-SSIM for the CPU backend: the loss of `image_loss`'s
 //! reference, computed straight from the rasterizer's [H*W][8] image and written into the
-//! RGB channels of the upstream gradient. Three passes over the rows per channel, rows in
-//! parallel (rayon): the five moment rows made and blurred horizontally; their vertical blur,
-//! SSIM and its three gradient rows, blurred horizontally at once; their vertical blur and the
-//! upstream gradient. The blurs and SSIM run in `simd` lanes, eight compiled for AVX2 where
-//! the CPU has it (`simd::avx2`, one dispatch a row), `simd::Lane` otherwise; every tap is
-//! added in the reference's order, so lanes change no bit. Maps are kept between steps.
+//! RGB channels of the upstream gradient. The image's rows are cut into bands, in parallel
+//! (rayon); each band streams its rows per channel through three steps, each as soon as the
+//! rows it needs exist: the five moment rows made and blurred horizontally; their vertical
+//! blur, SSIM and its three gradient rows, blurred horizontally; their vertical blur and the
+//! upstream gradient. Only the last `WINDOW` rows of each blurred map are kept, so a band's
+//! work stays in cache (a band recomputes the few rows its neighbours also need). The blurs
+//! and SSIM run in `simd` lanes, eight compiled for AVX2 where the CPU has it (`simd::avx2`,
+//! one dispatch a row), `simd::Lane` otherwise; every tap is added in the reference's order,
+//! so neither lanes nor bands change a bit. Rows are kept between steps.
 
 use rayon::prelude::*;
 
@@ -13,18 +16,42 @@ use super::image_loss::{ssim_at, window, RgbLoss, WINDOW};
 use crate::simd::{self, load, on_lanes, store, Simd};
 use crate::splat::IMAGE_CHANNELS;
 
-/// Scratch maps of one channel (each W*H), kept between calls.
+/// The loss's state kept between calls: scratch rows of each band of image rows.
 #[derive(Default)]
 pub struct CpuRgbLoss {
     /// Whether the rows run on eight lanes compiled for AVX2 (`new`: where the CPU has it).
     eight: bool,
-    /// x, y, then the horizontal blurs of x, y, xx, yy, xy, then those of the three SSIM
-    /// gradient maps.
-    maps: Vec<Vec<f32>>,
-    /// Per row, its L1 and SSIM sums, added in row order so that the loss does not depend on
-    /// how rayon split the rows.
+    bands: Vec<BandRows>,
+    /// Per row and channel ([row][3]), its L1 and SSIM sums, added channel by channel in row
+    /// order so that the loss does not depend on the bands or on how rayon ran them.
     row_sums: Vec<(f64, f64)>,
 }
+
+/// The rows one band of the image works in (`CpuRgbLoss::run`): per channel its rings, and
+/// sixteen rows of scratch.
+#[derive(Default)]
+struct BandRows {
+    rings: [Rings; 3],
+    /// x^2, y^2, xy, then over them the moments' vertical blurs; SSIM's three gradient maps
+    /// and SSIM; the gradient maps' vertical blurs; the three channels' gradient rows.
+    rows: Vec<f32>,
+}
+
+/// One channel's last `WINDOW` rows of each map that is blurred vertically, and of x and y
+/// (a row's SSIM and gradient come R and 2R rows after its moments): map k's row r at
+/// `(k * WINDOW + r % WINDOW) * w`.
+#[derive(Default)]
+struct Rings {
+    /// The horizontal blurs of x, y, xx, yy, xy.
+    moments: Vec<f32>,
+    /// The horizontal blurs of SSIM's three gradient maps.
+    grads: Vec<f32>,
+    xy: Vec<f32>,
+}
+
+/// Fewest image rows a band takes: each band computes `2 * WINDOW - 2` rows of moments and
+/// `WINDOW - 1` of SSIM beyond its own, which its neighbours compute too.
+const MIN_BAND_ROWS: usize = 32;
 
 const R: usize = WINDOW / 2;
 /// Groups of lanes a blur computes at once: eight chains of dependent multiply-adds keep two
@@ -100,11 +127,13 @@ fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     }
 }
 
-/// Row `y` of the vertical zero-padded blur of `src` (w x h) into `out` (w), the taps added
-/// top to bottom, `L::N` columns at a time held in a register across the taps.
+/// Row `y` of the vertical zero-padded blur of an image of `h` rows into `out` (w), the taps
+/// added top to bottom, `L::N` columns at a time held in a register across the taps. `ring`
+/// holds the image's rows that the taps reach, row r at `(r % WINDOW) * w`: a band keeps only
+/// the last `WINDOW` rows of each map it blurs (see `CpuRgbLoss::run`).
 #[inline(always)]
 fn vblur_row<L: Simd>(
-    src: &[f32],
+    ring: &[f32],
     w: usize,
     h: usize,
     y: usize,
@@ -113,25 +142,25 @@ fn vblur_row<L: Simd>(
 ) {
     // Taps i0..i1 reach rows y + i - R inside the image.
     let (i0, i1) = (R.saturating_sub(y), WINDOW.min(h + R - y));
-    let at = |i: usize, x: usize| (y + i - R) * w + x;
+    let at = |i: usize, x: usize| ((y + i - R) % WINDOW) * w + x;
     let lanes = L::N;
     let mut x = 0;
     while x + GROUPS * lanes <= w {
-        blur_lanes::<L, GROUPS>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        blur_lanes::<L, GROUPS>(k, i0..i1, |i| &ring[at(i, x)..], out, x);
         x += GROUPS * lanes;
     }
     while x + 4 * lanes <= w {
-        blur_lanes::<L, 4>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        blur_lanes::<L, 4>(k, i0..i1, |i| &ring[at(i, x)..], out, x);
         x += 4 * lanes;
     }
     while x + lanes <= w {
-        blur_lanes::<L, 1>(k, i0..i1, |i| &src[at(i, x)..], out, x);
+        blur_lanes::<L, 1>(k, i0..i1, |i| &ring[at(i, x)..], out, x);
         x += lanes;
     }
     for (x, o) in out.iter_mut().enumerate().skip(x) {
         let mut acc = 0.0;
         for (i, &kv) in k.iter().enumerate().take(i1).skip(i0) {
-            acc += kv * src[at(i, x)];
+            acc += kv * ring[at(i, x)];
         }
         *o = acc;
     }
@@ -159,6 +188,83 @@ fn ssim_row<L: Simd>(mu: &[f32], m: Option<&[f32]>, s: &mut [f32], g: [&mut [f32
         let mp = m.map_or(1.0, |m| m[x]);
         let v = |k: usize| mu[k * w + x];
         (s[x], g_mu[x], g_xx[x], g_xy[x]) = ssim_at(v(0), v(1), v(2), v(3), v(4), mp);
+    }
+}
+
+/// A row's sums of m |x - y| and m SSIM, `L::N` pixels at a time into lane sums (then the
+/// rest), added up in f64 at the end of the row: a fixed order on any thread.
+#[inline(always)]
+fn sums_row<L: Simd>(x: &[f32], y: &[f32], s: &[f32], m: Option<&[f32]>) -> (f64, f64) {
+    let w = s.len();
+    let lanes = L::N;
+    let (mut l1, mut ss) = (L::ZERO, L::ZERO);
+    let mut i = 0;
+    while i + lanes <= w {
+        let mp = m.map_or(L::ONE, |m| load(m, i));
+        let d = load::<L>(x, i) - load::<L>(y, i);
+        l1 += mp * d.abs();
+        ss += mp * load::<L>(s, i);
+        i += lanes;
+    }
+    let (mut l1, mut ss) = (l1.reduce_add() as f64, ss.reduce_add() as f64);
+    for i in i..w {
+        let mp = m.map_or(1.0, |m| m[i]);
+        l1 += (mp * (x[i] - y[i]).abs()) as f64;
+        ss += (mp * s[i]) as f64;
+    }
+    (l1, ss)
+}
+
+/// A row of dL/d(channel) into `out`: L1's sign and the gradient maps' vertical blurs `b`
+/// (three rows of `w`), `L::N` pixels at a time, then the rest, in the same operations.
+#[inline(always)]
+fn gradient_row<L: Simd>(
+    x: &[f32],
+    y: &[f32],
+    b: &[f32],
+    m: Option<&[f32]>,
+    (inv, lambda): (f32, f32),
+    out: &mut [f32],
+) {
+    #[inline(always)]
+    fn at<T: super::image_loss::Arith>(x: T, y: T, b: [T; 3], m: T, sign: T, k: (f32, f32)) -> T {
+        let c = T::of;
+        let dssim = b[0] + c(2.0) * x * b[1] + y * b[2];
+        // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
+        c(k.0) * (c(1.0 - k.1) * m * sign - c(k.1) * dssim)
+    }
+    let w = out.len();
+    let lanes = L::N;
+    let mut i = 0;
+    while i + lanes <= w {
+        let (xv, yv) = (load::<L>(x, i), load::<L>(y, i));
+        let d = xv - yv;
+        let sign = d
+            .simd_gt(L::ZERO)
+            .select(L::ONE, d.simd_lt(L::ZERO).select(-L::ONE, L::ZERO));
+        let bv = [load(b, i), load(b, w + i), load(b, 2 * w + i)];
+        let mp = m.map_or(L::ONE, |m| load(m, i));
+        store(out, i, at(xv, yv, bv, mp, sign, (inv, lambda)));
+        i += lanes;
+    }
+    for i in i..w {
+        let d = x[i] - y[i];
+        let sign = if d > 0.0 {
+            1.0
+        } else if d < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        let mp = m.map_or(1.0, |m| m[i]);
+        out[i] = at(
+            x[i],
+            y[i],
+            [b[i], b[w + i], b[2 * w + i]],
+            mp,
+            sign,
+            (inv, lambda),
+        );
     }
 }
 
@@ -195,124 +301,37 @@ impl CpuRgbLoss {
             }
             return RgbLoss::default();
         }
-        self.maps.resize_with(10, Vec::new);
-        for m in &mut self.maps {
-            m.resize(n, 0.0);
-        }
-        let k = window();
-        let eight = self.eight;
-        let m = |p: usize| weights.map_or(1.0, |m| m[p]);
-        let inv = 1.0 / (3.0 * count);
+        // Bands of rows, one a thread (or more where the image is tall): each streams its
+        // rows through `BandRows`, which stay in cache, where whole-image maps (ten of them,
+        // 1.2 MB each at 640x480) went to memory and back on every pass.
+        let threads = rayon::current_num_threads().max(1);
+        let band = h.div_ceil(threads).max(MIN_BAND_ROWS).min(h);
+        self.bands.resize_with(h.div_ceil(band), BandRows::default);
+        self.row_sums.clear();
+        self.row_sums.resize(3 * h, (0.0, 0.0));
+        let pass = Band {
+            image,
+            target,
+            weights,
+            w,
+            h,
+            k: window(),
+            eight: self.eight,
+            inv: 1.0 / (3.0 * count),
+            ssim_weight,
+        };
+        upstream
+            .par_chunks_mut(IMAGE_CHANNELS * w * band)
+            .zip(self.row_sums.par_chunks_mut(3 * band))
+            .zip(self.bands.par_iter_mut())
+            .enumerate()
+            .for_each(|(b, ((up, sums), rows))| pass.run(b * band, up, sums, rows));
         let (mut l1, mut ssim_sum) = (0.0f64, 0.0f64);
         for c in 0..3 {
-            let [xs, ys, hx, hy, hxx, hyy, hxy, hgm, hgx, hgy] = &mut self.maps[..] else {
-                unreachable!("ten maps")
-            };
-            // Pass 1: x, y and the horizontal blurs of the five moments, row by row.
-            xs.par_chunks_mut(w)
-                .zip(ys.par_chunks_mut(w))
-                .zip(hx.par_chunks_mut(w).zip(hy.par_chunks_mut(w)))
-                .zip(hxx.par_chunks_mut(w).zip(hyy.par_chunks_mut(w)))
-                .zip(hxy.par_chunks_mut(w))
-                .enumerate()
-                .for_each_init(
-                    || vec![0.0f32; 3 * w],
-                    |buf, (row, ((((x, y), (bx, by)), (bxx, byy)), bxy))| {
-                        for (i, (a, b)) in x.iter_mut().zip(y.iter_mut()).enumerate() {
-                            let p = row * w + i;
-                            *a = image[IMAGE_CHANNELS * p + c];
-                            *b = target[3 * p + c];
-                        }
-                        on_lanes!(eight, simd::Lane, blur_row(x, bx, &k));
-                        on_lanes!(eight, simd::Lane, blur_row(y, by, &k));
-                        let (sq, rest) = buf.split_at_mut(w);
-                        let (sq2, prod) = rest.split_at_mut(w);
-                        for ((((a, b), aa), bb), ab) in x
-                            .iter()
-                            .zip(y.iter())
-                            .zip(sq.iter_mut())
-                            .zip(sq2.iter_mut())
-                            .zip(prod.iter_mut())
-                        {
-                            *aa = a * a;
-                            *bb = b * b;
-                            *ab = a * b;
-                        }
-                        on_lanes!(eight, simd::Lane, blur_row(sq, bxx, &k));
-                        on_lanes!(eight, simd::Lane, blur_row(sq2, byy, &k));
-                        on_lanes!(eight, simd::Lane, blur_row(prod, bxy, &k));
-                    },
-                );
-            // Pass 2: the vertical blurs, SSIM and its gradient maps, blurred horizontally.
-            let (hx, hy, hxx, hyy, hxy) = (&*hx, &*hy, &*hxx, &*hyy, &*hxy);
-            let (xs, ys) = (&*xs, &*ys);
-            hgm.par_chunks_mut(w)
-                .zip(hgx.par_chunks_mut(w))
-                .zip(hgy.par_chunks_mut(w))
-                .enumerate()
-                .map_init(
-                    || vec![0.0f32; 9 * w],
-                    |buf, (row, ((gm, gx), gy))| {
-                        let (mu, rest) = buf.split_at_mut(5 * w);
-                        for (src, out) in [hx, hy, hxx, hyy, hxy].into_iter().zip(mu.chunks_mut(w))
-                        {
-                            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, row, &k, out));
-                        }
-                        let (g_mu, rest) = rest.split_at_mut(w);
-                        let (g_xx, rest) = rest.split_at_mut(w);
-                        let (g_xy, s) = rest.split_at_mut(w);
-                        let rows = row * w..(row + 1) * w;
-                        let m_row = weights.map(|m| &m[rows.clone()]);
-                        let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
-                        on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
-                        let (l, s_sum) = (0..w).fold((0.0f64, 0.0f64), |(l, s_sum), i| {
-                            let p = row * w + i;
-                            let mp = m(p);
-                            (
-                                l + (mp * (xs[p] - ys[p]).abs()) as f64,
-                                s_sum + (mp * s[i]) as f64,
-                            )
-                        });
-                        on_lanes!(eight, simd::Lane, blur_row(g_mu, gm, &k));
-                        on_lanes!(eight, simd::Lane, blur_row(g_xx, gx, &k));
-                        on_lanes!(eight, simd::Lane, blur_row(g_xy, gy, &k));
-                        (l, s_sum)
-                    },
-                )
-                .collect_into_vec(&mut self.row_sums);
-            for &(cl1, cssim) in &self.row_sums {
+            for &(cl1, cssim) in self.row_sums.iter().skip(c).step_by(3) {
                 l1 += cl1;
                 ssim_sum += cssim;
             }
-            // Pass 3: the gradient maps' vertical blurs and dL/d(rgb).
-            let (hgm, hgx, hgy) = (&*hgm, &*hgx, &*hgy);
-            upstream
-                .par_chunks_mut(IMAGE_CHANNELS * w)
-                .enumerate()
-                .for_each_init(
-                    || vec![0.0f32; 3 * w],
-                    |buf, (row, u)| {
-                        let (bm, rest) = buf.split_at_mut(w);
-                        let (bxx, bxy) = rest.split_at_mut(w);
-                        on_lanes!(eight, simd::Lane, vblur_row(hgm, w, h, row, &k, bm));
-                        on_lanes!(eight, simd::Lane, vblur_row(hgx, w, h, row, &k, bxx));
-                        on_lanes!(eight, simd::Lane, vblur_row(hgy, w, h, row, &k, bxy));
-                        for (i, u) in u.chunks_exact_mut(IMAGE_CHANNELS).enumerate() {
-                            let p = row * w + i;
-                            let d = xs[p] - ys[p];
-                            let sign = if d > 0.0 {
-                                1.0
-                            } else if d < 0.0 {
-                                -1.0
-                            } else {
-                                0.0
-                            };
-                            let dssim = bm[i] + 2.0 * xs[p] * bxx[i] + ys[p] * bxy[i];
-                            // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
-                            u[c] = inv * ((1.0 - ssim_weight) * m(p) * sign - ssim_weight * dssim);
-                        }
-                    },
-                );
         }
         let l1 = (l1 / (3.0 * count as f64)) as f32;
         let ssim = (ssim_sum / (3.0 * count as f64)) as f32;
@@ -321,6 +340,150 @@ impl CpuRgbLoss {
             l1,
             ssim,
         }
+    }
+}
+
+/// What every band of `CpuRgbLoss::run` reads.
+struct Band<'a> {
+    image: &'a [f32],
+    target: &'a [f32],
+    weights: Option<&'a [f32]>,
+    w: usize,
+    h: usize,
+    k: [f32; WINDOW],
+    eight: bool,
+    /// 1 / (3 * the weights' sum): the mean's factor.
+    inv: f32,
+    ssim_weight: f32,
+}
+
+impl Band<'_> {
+    /// The rows from `y0` that `up` holds ([rows][w][8]): the moments' rows from 2R above
+    /// to 2R below, SSIM's from R above to R below, each as soon as the rows it blurs are
+    /// made, the three channels together, so that every map is read while it is in cache and
+    /// `up` is written once. Each row's sums into `sums` ([rows][3]).
+    fn run(&self, y0: usize, up: &mut [f32], sums: &mut [(f64, f64)], band: &mut BandRows) {
+        let (w, h) = (self.w, self.h);
+        let y1 = y0 + up.len() / (IMAGE_CHANNELS * w);
+        for ring in &mut band.rings {
+            ring.moments.resize(5 * WINDOW * w, 0.0);
+            ring.grads.resize(3 * WINDOW * w, 0.0);
+            ring.xy.resize(2 * WINDOW * w, 0.0);
+        }
+        let rows = &mut band.rows;
+        rows.resize(16 * w, 0.0);
+        let mut next_m = y0.saturating_sub(2 * R);
+        let mut next_s = y0.saturating_sub(R);
+        for y in y0..y1 {
+            while next_s < (y + R + 1).min(h) {
+                while next_m < (next_s + R + 1).min(h) {
+                    for (c, ring) in band.rings.iter_mut().enumerate() {
+                        self.moments(c, next_m, ring, rows);
+                    }
+                    next_m += 1;
+                }
+                let own = (y0..y1).contains(&next_s);
+                for (c, ring) in band.rings.iter_mut().enumerate() {
+                    let s = self.ssim(next_s, own, ring, rows);
+                    if own {
+                        sums[(next_s - y0) * 3 + c] = s;
+                    }
+                }
+                next_s += 1;
+            }
+            for (c, ring) in band.rings.iter().enumerate() {
+                self.gradient(y, ring, rows, c);
+            }
+            let at = (y - y0) * IMAGE_CHANNELS * w;
+            let (r, rest) = rows[13 * w..].split_at(w);
+            let (g, b) = rest.split_at(w);
+            let up = &mut up[at..at + IMAGE_CHANNELS * w];
+            for (((u, &r), &g), &b) in up.chunks_exact_mut(IMAGE_CHANNELS).zip(r).zip(g).zip(b) {
+                u[..3].copy_from_slice(&[r, g, b]);
+            }
+        }
+    }
+
+    /// Row `y` of x and y in channel `c` into their ring, their squares and product, the
+    /// five blurred horizontally into the moments' ring.
+    fn moments(&self, c: usize, y: usize, ring: &mut Rings, rows: &mut [f32]) {
+        let (w, k, eight) = (self.w, &self.k, self.eight);
+        let slot = y % WINDOW;
+        let (xr, yr) = ring.xy.split_at_mut(WINDOW * w);
+        let x = &mut xr[slot * w..(slot + 1) * w];
+        let yv = &mut yr[slot * w..(slot + 1) * w];
+        let (sq, rest) = rows.split_at_mut(w);
+        let (sq2, rest) = rest.split_at_mut(w);
+        let prod = &mut rest[..w];
+        let image = &self.image[y * w * IMAGE_CHANNELS..(y + 1) * w * IMAGE_CHANNELS];
+        let target = &self.target[y * w * 3..(y + 1) * w * 3];
+        for (((((px, t), a), b), (aa, bb)), ab) in image
+            .chunks_exact(IMAGE_CHANNELS)
+            .zip(target.chunks_exact(3))
+            .zip(x.iter_mut())
+            .zip(yv.iter_mut())
+            .zip(sq.iter_mut().zip(sq2.iter_mut()))
+            .zip(prod.iter_mut())
+        {
+            (*a, *b) = (px[c], t[c]);
+            (*aa, *bb, *ab) = (*a * *a, *b * *b, *a * *b);
+        }
+        let mut out = ring.moments.chunks_exact_mut(w).skip(slot).step_by(WINDOW);
+        for src in [&*x, &*yv, &*sq, &*sq2, &*prod] {
+            let out = out.next().expect("five moments");
+            on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+        }
+    }
+
+    /// Row `y` of the moments' vertical blurs, SSIM and its gradient maps, those blurred
+    /// horizontally into the gradients' ring; the row's L1 and SSIM sums where `own`.
+    fn ssim(&self, y: usize, own: bool, ring: &mut Rings, rows: &mut [f32]) -> (f64, f64) {
+        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
+        let (mu, rest) = rows.split_at_mut(5 * w);
+        for (src, out) in ring.moments.chunks_exact(WINDOW * w).zip(mu.chunks_mut(w)) {
+            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, y, &k, out));
+        }
+        let (g_mu, rest) = rest.split_at_mut(w);
+        let (g_xx, rest) = rest.split_at_mut(w);
+        let (g_xy, rest) = rest.split_at_mut(w);
+        let s = &mut rest[..w];
+        let rows_px = y * w..(y + 1) * w;
+        let m_row = self.weights.map(|m| &m[rows_px]);
+        let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
+        on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
+        let sums = if own {
+            let slot = (y % WINDOW) * w;
+            let (x, yv) = ring.xy.split_at(WINDOW * w);
+            let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
+            on_lanes!(eight, simd::Lane, sums_row(x, yv, s, m_row))
+        } else {
+            (0.0, 0.0)
+        };
+        let slot = y % WINDOW;
+        let mut out = ring.grads.chunks_exact_mut(w).skip(slot).step_by(WINDOW);
+        for src in [&*g_mu, &*g_xx, &*g_xy] {
+            let out = out.next().expect("three gradient maps");
+            on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+        }
+        sums
+    }
+
+    /// Row `y` of dL/d(channel `c`) into scratch row 13 + c: the gradient maps' vertical
+    /// blurs and L1's sign.
+    fn gradient(&self, y: usize, ring: &Rings, rows: &mut [f32], c: usize) {
+        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
+        let (b, out) = rows[9 * w..16 * w].split_at_mut(3 * w);
+        let out = &mut out[(1 + c) * w..(2 + c) * w];
+        for (src, o) in ring.grads.chunks_exact(WINDOW * w).zip(b.chunks_mut(w)) {
+            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, y, &k, o));
+        }
+        let slot = (y % WINDOW) * w;
+        let (x, yv) = ring.xy.split_at(WINDOW * w);
+        let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
+        let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
+        let scale = (self.inv, self.ssim_weight);
+        let b = &*b;
+        on_lanes!(eight, simd::Lane, gradient_row(x, yv, b, m_row, scale, out));
     }
 }
 
@@ -377,6 +540,42 @@ mod tests {
                     assert_eq!(&u[3..], &[5.0; 5], "the other channels are kept");
                 }
             }
+        }
+    }
+
+    /// The bands a call cuts the rows into follow the thread count; the loss and gradient
+    /// are the same bits on one thread (one band) and on three (three bands, each computing
+    /// its neighbours' edge rows again), with and without weights.
+    #[test]
+    fn bands_change_no_bit() {
+        let (w, h) = (37usize, 150usize);
+        let target: Vec<f32> = (0..w * h * 3)
+            .map(|i| 0.5 + 0.3 * ((i as f32) * 0.11).cos())
+            .collect();
+        let image: Vec<f32> = (0..w * h * IMAGE_CHANNELS)
+            .map(|i| 0.5 + 0.4 * ((i as f32) * 0.37).sin())
+            .collect();
+        let weights: Vec<f32> = (0..w * h).map(|p| (p % 7) as f32 / 6.0).collect();
+        for weights in [None, Some(&weights[..])] {
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("a pool");
+                pool.install(|| {
+                    let mut up = vec![0.0; image.len()];
+                    let l = CpuRgbLoss::new().run(&image, &target, w, h, 0.2, weights, &mut up);
+                    (l, up)
+                })
+            };
+            let (one, up_one) = run(1);
+            let (three, up_three) = run(3);
+            assert_eq!(one, three);
+            assert!(up_one
+                .iter()
+                .zip(&up_three)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            assert!(up_one.iter().any(|&v| v != 0.0));
         }
     }
 }
