@@ -3,6 +3,7 @@
 //! gradient buffer the backward pass writes (`GaussianGrads`, layout in `GradLayout`).
 
 use crate::gpu::{read_buffer, GpuContext, GpuError, ReadBack};
+use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 /// Gaussians in the parameterisation the rasterizer differentiates: means (world), unnormalised
@@ -70,22 +71,39 @@ impl HostGaussians {
 
     /// The Gaussians at `old_from_new`, in that order.
     pub fn select(&self, old_from_new: &[usize]) -> HostGaussians {
-        let k = self.coeffs() * 3;
+        let pick = |v: &[[f32; 3]]| old_from_new.par_iter().map(|&g| v[g]).collect();
         HostGaussians {
-            means: old_from_new.iter().map(|&g| self.means[g]).collect(),
-            quats: old_from_new.iter().map(|&g| self.quats[g]).collect(),
-            log_scales: old_from_new.iter().map(|&g| self.log_scales[g]).collect(),
+            means: pick(&self.means),
+            quats: old_from_new.par_iter().map(|&g| self.quats[g]).collect(),
+            log_scales: pick(&self.log_scales),
             logit_opacities: old_from_new
-                .iter()
+                .par_iter()
                 .map(|&g| self.logit_opacities[g])
                 .collect(),
-            sh: old_from_new
-                .iter()
-                .flat_map(|&g| self.sh[g * k..(g + 1) * k].iter().copied())
-                .collect(),
+            sh: gather_rows(&self.sh, self.coeffs() * 3, old_from_new),
             sh_degree: self.sh_degree,
         }
     }
+}
+
+/// Rows of `width` floats of `src`, row i of the result row `old_from_new[i]` of `src`, copied
+/// in parallel into a buffer of the exact size (densification moves every Gaussian's SH and
+/// Adam moments this way: element by element into a growing vector, a third of a second a
+/// time at 140k Gaussians).
+pub fn gather_rows(src: &[f32], width: usize, old_from_new: &[usize]) -> Vec<f32> {
+    const ROWS: usize = 1024;
+    let mut out = vec![0.0; old_from_new.len() * width];
+    if width == 0 {
+        return out;
+    }
+    out.par_chunks_mut(width * ROWS)
+        .zip(old_from_new.par_chunks(ROWS))
+        .for_each(|(out, rows)| {
+            for (o, &g) in out.chunks_exact_mut(width).zip(rows) {
+                o.copy_from_slice(&src[g * width..(g + 1) * width]);
+            }
+        });
+    out
 }
 
 /// Gaussian parameters in GPU storage buffers (flat f32 arrays in `HostGaussians`' layouts),
@@ -279,5 +297,25 @@ impl GaussianGrads {
             densify_grad_norm: d[..n].to_vec(),
             densify_count: d[n..].to_vec(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows picked across several of the parallel copy's chunks, repeated and out of order,
+    /// are the rows a plain loop picks; width 0 gives nothing.
+    #[test]
+    fn gathered_rows_are_the_picked_rows() {
+        let width = 5;
+        let src: Vec<f32> = (0..3000 * width).map(|i| i as f32).collect();
+        let old_from_new: Vec<usize> = (0..2500).map(|i| (i * 7919) % 3000).collect();
+        let want: Vec<f32> = old_from_new
+            .iter()
+            .flat_map(|&g| src[g * width..(g + 1) * width].to_vec())
+            .collect();
+        assert_eq!(gather_rows(&src, width, &old_from_new), want);
+        assert!(gather_rows(&[], 0, &[0, 0]).is_empty());
     }
 }

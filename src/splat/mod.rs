@@ -40,7 +40,8 @@ mod timing;
 
 pub use cpu::{CpuOutput, CpuRasterizer, Kernel, PhaseTimes};
 pub use gaussians::{
-    sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads, SH_C0,
+    gather_rows, sh_coeffs, GaussianBuffers, GaussianGrads, GradLayout, HostGaussians, HostGrads,
+    SH_C0,
 };
 pub use rasterizer::{Rasterizer, RenderImages, RenderOutput};
 pub use timing::StageTimes;

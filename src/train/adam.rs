@@ -15,6 +15,7 @@ pub struct Adam {
 use rayon::prelude::*;
 
 use crate::simd::{load, store, Lane, LANES};
+use crate::splat::gather_rows;
 
 const B1: f32 = 0.9;
 const B2: f32 = 0.999;
@@ -168,22 +169,15 @@ impl Adam {
     /// The state of the items at `old_from_new`, in that order.
     pub fn select(&self, old_from_new: &[usize]) -> Adam {
         let w = self.width;
-        let pick = |s: &[f32]| -> Vec<f32> {
-            old_from_new
-                .iter()
-                .flat_map(|&g| s[g * w..(g + 1) * w].iter().copied())
-                .collect()
-        };
         Adam {
             width: w,
-            m: pick(&self.m),
-            v: pick(&self.v),
+            m: gather_rows(&self.m, w, old_from_new),
+            v: gather_rows(&self.v, w, old_from_new),
             touched: self.touched,
         }
     }
 }
 
-/// Adam in f64 for the few plane parameters.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Adam64 {
     pub m: Vec<f64>,

@@ -4,6 +4,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use super::Trainer;
 use crate::splat::HostGrads;
@@ -42,6 +43,7 @@ impl Trainer {
             is_split[k] = true;
         }
         let mut keep: Vec<usize> = (0..n)
+            .into_par_iter()
             .filter(|&k| {
                 let o = 1.0 / (1.0 + (-self.host.logit_opacities[k]).exp());
                 let smax = self.host.log_scales[k]
@@ -55,6 +57,11 @@ impl Trainer {
             })
             .collect();
         let kept = keep.len();
+        // Most decisions late in the schedule change nothing: keep the Gaussians and their
+        // moments where they are (copying them was 0.1 s a time at 140k Gaussians).
+        if kept == n && clone.is_empty() {
+            return (0, 0);
+        }
         keep.extend(&clone);
         let first_split = keep.len();
         keep.extend(split.iter().flat_map(|&k| [k, k]));
