@@ -12,6 +12,7 @@
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, Adam64};
@@ -116,7 +117,7 @@ impl ViewData {
     /// The photo as the losses read it, RGB in 0-1, into `out` (its buffer kept).
     pub fn target_into(&self, out: &mut Vec<f32>) {
         out.clear();
-        out.extend(self.rgb.iter().map(|&c| c as f32 / 255.0));
+        out.par_extend(self.rgb.par_iter().map(|&c| c as f32 / 255.0));
     }
 
     pub fn target(&self) -> Vec<f32> {
@@ -514,14 +515,18 @@ impl Trainer {
 
     /// A view's plane per pixel after plane control.
     pub fn resolved_labels(&self, v: usize) -> Vec<i32> {
+        // Each plane resolved once, not once a pixel (every step, 300k pixels at 640x480).
+        let current: Vec<i32> = (0..self.planes.len())
+            .map(|p| resolve(&self.planes, p).map_or(-1, |q| q as i32))
+            .collect();
         self.views[v]
             .plane_of_pixel
-            .iter()
+            .par_iter()
             .map(|&p| {
                 if p < 0 {
                     -1
                 } else {
-                    resolve(&self.planes, p as usize).map_or(-1, |q| q as i32)
+                    current.get(p as usize).copied().unwrap_or(-1)
                 }
             })
             .collect()
@@ -585,7 +590,7 @@ impl Trainer {
             losses.topo = self.topo_into(v, &mut plane_grads) as f32;
         }
         let t = it + 1;
-        if let Some(g) = &host_grads {
+        if let Some(g) = &mut host_grads {
             losses.scale = self.gaussian_update(g, t);
         }
         if it >= self.config.planes_from() {

@@ -35,8 +35,8 @@ impl Trainer {
         loss
     }
 
-    /// Adam on every Gaussian group, with L_scale's gradient added; returns L_scale.
-    pub(super) fn gaussian_update(&mut self, g: &HostGrads, t: u32) -> f32 {
+    /// Adam on every Gaussian group, with L_scale's gradient added into `g`; returns L_scale.
+    pub(super) fn gaussian_update(&mut self, g: &mut HostGrads, t: u32) -> f32 {
         let c = &self.config;
         let n = self.host.len();
         let pos_lr = (c.lr_position as f64
@@ -46,7 +46,9 @@ impl Trainer {
         // L_scale on each Gaussian's smallest scale, in fixed chunks in parallel (serial, it
         // was half of `Trainer::step`'s own time in perf), the chunks' sums added in order:
         // the same bits on any number of threads.
-        let mut scale_grads: Vec<f32> = g.log_scales.iter().flatten().copied().collect();
+        // L_scale's gradient goes into the backward's own buffer (given back after the step),
+        // not a copy of it (1.7 MB a step at 140k Gaussians).
+        let scale_grads: &mut [f32] = bytemuck::cast_slice_mut(&mut g.log_scales);
         let sums: Vec<f64> = self
             .host
             .log_scales
@@ -82,7 +84,7 @@ impl Trainer {
         );
         self.adam.scales.step(
             bytemuck::cast_slice_mut(&mut self.host.log_scales),
-            &scale_grads,
+            scale_grads,
             t,
             c.lr_scale,
         );
