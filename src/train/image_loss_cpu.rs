@@ -4,8 +4,9 @@
 //! (rayon); each band streams its rows per channel through three steps, each as soon as the
 //! rows it needs exist: the five moment rows made and blurred horizontally; their vertical
 //! blur, SSIM and its three gradient rows, blurred horizontally; their vertical blur and the
-//! upstream gradient. Only the last `WINDOW` rows of each blurred map are kept, so a band's
-//! work stays in cache (a band recomputes the few rows its neighbours also need). The blurs
+//! upstream gradient. Only the last `RING` rows of each blurred map are kept, so a band's
+//! work stays in cache (a band recomputes the few rows its neighbours also need); the
+//! vertical blurs make `BLOCK` rows at a time, each source row loaded once for all. The blurs
 //! and SSIM run in `simd` lanes, eight compiled for AVX2 where the CPU has it (`simd::avx2`,
 //! one dispatch a row), `simd::Lane` otherwise; every tap is added in the reference's order,
 //! so neither lanes nor bands change a bit. Rows are kept between steps.
@@ -28,18 +29,17 @@ pub struct CpuRgbLoss {
 }
 
 /// The rows one band of the image works in (`CpuRgbLoss::run`): per channel its rings, and
-/// sixteen rows of scratch.
+/// scratch rows.
 #[derive(Default)]
 struct BandRows {
     rings: [Rings; 3],
-    /// x^2, y^2, xy, then over them the moments' vertical blurs; SSIM's three gradient maps
-    /// and SSIM; the gradient maps' vertical blurs; the three channels' gradient rows.
+    /// `ROWS` rows of the image's width, laid out as `SQUARES`..`OUT` say.
     rows: Vec<f32>,
 }
 
-/// One channel's last `WINDOW` rows of each map that is blurred vertically, and of x and y
+/// One channel's last `RING` rows of each map that is blurred vertically, and of x and y
 /// (a row's SSIM and gradient come R and 2R rows after its moments): map k's row r at
-/// `(k * WINDOW + r % WINDOW) * w`.
+/// `(k * RING + r % RING) * w`.
 #[derive(Default)]
 struct Rings {
     /// The horizontal blurs of x, y, xx, yy, xy.
@@ -54,6 +54,22 @@ struct Rings {
 const MIN_BAND_ROWS: usize = 32;
 
 const R: usize = WINDOW / 2;
+/// Rows of SSIM and of the gradient a band makes at once: one pass down a column group
+/// blurs them all, each tap's row loaded once for all of them (row by row, each of the 11
+/// loads fed one multiply-add and the loads were the bound).
+const BLOCK: usize = 4;
+/// Rows a ring keeps: a block's vertical blur reads `BLOCK + 2R` rows of a map.
+const RING: usize = 16;
+/// A band's scratch rows (in rows of the image's width), from these offsets: x^2, y^2 and xy
+/// (3); the moments' vertical blurs, five per row of a block; SSIM's three gradient maps and
+/// SSIM (4); the gradient maps' vertical blurs, three per row of a block; the three
+/// channels' gradient rows of a block.
+const SQUARES: usize = 0;
+const MU: usize = 3;
+const SSIM: usize = MU + 5 * BLOCK;
+const BLURRED: usize = SSIM + 4;
+const OUT: usize = BLURRED + 3 * BLOCK;
+const ROWS: usize = OUT + 3 * BLOCK;
 /// Groups of lanes a blur computes at once: eight chains of dependent multiply-adds keep two
 /// FMA units busy through their four-cycle latency (four did for separate adds).
 const GROUPS: usize = 8;
@@ -129,8 +145,8 @@ fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
 
 /// Row `y` of the vertical zero-padded blur of an image of `h` rows into `out` (w), the taps
 /// added top to bottom, `L::N` columns at a time held in a register across the taps. `ring`
-/// holds the image's rows that the taps reach, row r at `(r % WINDOW) * w`: a band keeps only
-/// the last `WINDOW` rows of each map it blurs (see `CpuRgbLoss::run`).
+/// holds the image's rows that the taps reach, row r at `(r % RING) * w`: a band keeps only
+/// the last `RING` rows of each map it blurs (see `CpuRgbLoss::run`).
 #[inline(always)]
 fn vblur_row<L: Simd>(
     ring: &[f32],
@@ -142,7 +158,7 @@ fn vblur_row<L: Simd>(
 ) {
     // Taps i0..i1 reach rows y + i - R inside the image.
     let (i0, i1) = (R.saturating_sub(y), WINDOW.min(h + R - y));
-    let at = |i: usize, x: usize| ((y + i - R) % WINDOW) * w + x;
+    let at = |i: usize, x: usize| ((y + i - R) % RING) * w + x;
     let lanes = L::N;
     let mut x = 0;
     while x + GROUPS * lanes <= w {
@@ -163,6 +179,84 @@ fn vblur_row<L: Simd>(
             acc += kv * ring[at(i, x)];
         }
         *o = acc;
+    }
+}
+
+/// Rows `y..y + n` (n <= `BLOCK`) of the vertical blur of a ring (as `vblur_row`) into `out`,
+/// row b at `b * stride`. Away from the image's top and bottom, `G` lane groups of the `n`
+/// rows at once: each of the `n + 2R` rows the taps reach loaded once and fed to every output
+/// it is a tap of, each output's taps still added top to bottom, so the bits are
+/// `vblur_row`'s; by the edges, row by row.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn vblur_rows<L: Simd>(
+    ring: &[f32],
+    w: usize,
+    h: usize,
+    y: usize,
+    n: usize,
+    k: &[f32; WINDOW],
+    out: &mut [f32],
+    stride: usize,
+) {
+    if n != BLOCK || y < R || y + BLOCK + R > h {
+        for b in 0..n {
+            vblur_row::<L>(ring, w, h, y + b, k, &mut out[b * stride..b * stride + w]);
+        }
+        return;
+    }
+    let lanes = L::N;
+    let mut x = 0;
+    while x + 2 * lanes <= w {
+        vblur_block::<L, 2>(ring, w, y, k, out, stride, x);
+        x += 2 * lanes;
+    }
+    while x + lanes <= w {
+        vblur_block::<L, 1>(ring, w, y, k, out, stride, x);
+        x += lanes;
+    }
+    // The last columns one by one, as `vblur_row` adds them.
+    for b in 0..BLOCK {
+        for xx in x..w {
+            let mut acc = 0.0;
+            for (i, &kv) in k.iter().enumerate() {
+                acc += kv * ring[((y + b + i - R) % RING) * w + xx];
+            }
+            out[b * stride + xx] = acc;
+        }
+    }
+}
+
+/// `G` lane groups from column `x` of `BLOCK` interior rows from `y` (see `vblur_rows`).
+#[inline(always)]
+fn vblur_block<L: Simd, const G: usize>(
+    ring: &[f32],
+    w: usize,
+    y: usize,
+    k: &[f32; WINDOW],
+    out: &mut [f32],
+    stride: usize,
+    x: usize,
+) {
+    let lanes = L::N;
+    let mut acc = [[L::ZERO; G]; BLOCK];
+    // Input row y - R + r is tap r - b of output row y + b.
+    for r in 0..BLOCK + 2 * R {
+        let row = &ring[((y + r - R) % RING) * w + x..][..G * lanes];
+        let v: [L; G] = std::array::from_fn(|g| load::<L>(row, g * lanes));
+        for (b, acc) in acc.iter_mut().enumerate() {
+            if r >= b && r - b < WINDOW {
+                let kv = L::splat(k[r - b]);
+                for (a, &v) in acc.iter_mut().zip(&v) {
+                    *a = kv.mul_add(v, *a);
+                }
+            }
+        }
+    }
+    for (b, acc) in acc.into_iter().enumerate() {
+        for (g, a) in acc.into_iter().enumerate() {
+            store(out, b * stride + x + g * lanes, a);
+        }
     }
 }
 
@@ -360,47 +454,57 @@ struct Band<'a> {
 impl Band<'_> {
     /// The rows from `y0` that `up` holds ([rows][w][8]): the moments' rows from 2R above
     /// to 2R below, SSIM's from R above to R below, each as soon as the rows it blurs are
-    /// made, the three channels together, so that every map is read while it is in cache and
-    /// `up` is written once. Each row's sums into `sums` ([rows][3]).
+    /// made (SSIM and the gradient `BLOCK` rows at a time), the three channels together, so
+    /// that every map is read while it is in cache and `up` is written once. Each row's sums
+    /// into `sums` ([rows][3]).
     fn run(&self, y0: usize, up: &mut [f32], sums: &mut [(f64, f64)], band: &mut BandRows) {
         let (w, h) = (self.w, self.h);
         let y1 = y0 + up.len() / (IMAGE_CHANNELS * w);
         for ring in &mut band.rings {
-            ring.moments.resize(5 * WINDOW * w, 0.0);
-            ring.grads.resize(3 * WINDOW * w, 0.0);
-            ring.xy.resize(2 * WINDOW * w, 0.0);
+            ring.moments.resize(5 * RING * w, 0.0);
+            ring.grads.resize(3 * RING * w, 0.0);
+            ring.xy.resize(2 * RING * w, 0.0);
         }
         let rows = &mut band.rows;
-        rows.resize(16 * w, 0.0);
+        rows.resize(ROWS * w, 0.0);
         let mut next_m = y0.saturating_sub(2 * R);
         let mut next_s = y0.saturating_sub(R);
-        for y in y0..y1 {
-            while next_s < (y + R + 1).min(h) {
-                while next_m < (next_s + R + 1).min(h) {
+        let mut y = y0;
+        while y < y1 {
+            let y_end = (y + BLOCK).min(y1);
+            // The gradient rows y..y_end blur SSIM's rows down to y_end - 1 + R, each of which
+            // blurs the moments' rows down to R below it.
+            while next_s < (y_end + R).min(h) {
+                let s_end = (next_s + BLOCK).min((y_end + R).min(h));
+                while next_m < (s_end + R).min(h) {
                     for (c, ring) in band.rings.iter_mut().enumerate() {
                         self.moments(c, next_m, ring, rows);
                     }
                     next_m += 1;
                 }
-                let own = (y0..y1).contains(&next_s);
                 for (c, ring) in band.rings.iter_mut().enumerate() {
-                    let s = self.ssim(next_s, own, ring, rows);
-                    if own {
-                        sums[(next_s - y0) * 3 + c] = s;
-                    }
+                    self.ssim(next_s..s_end, (y0..y1, &mut *sums), c, ring, rows);
                 }
-                next_s += 1;
+                next_s = s_end;
             }
             for (c, ring) in band.rings.iter().enumerate() {
-                self.gradient(y, ring, rows, c);
+                self.gradient(y..y_end, ring, rows, c);
             }
-            let at = (y - y0) * IMAGE_CHANNELS * w;
-            let (r, rest) = rows[13 * w..].split_at(w);
-            let (g, b) = rest.split_at(w);
-            let up = &mut up[at..at + IMAGE_CHANNELS * w];
-            for (((u, &r), &g), &b) in up.chunks_exact_mut(IMAGE_CHANNELS).zip(r).zip(g).zip(b) {
-                u[..3].copy_from_slice(&[r, g, b]);
+            let out = &rows[OUT * w..(OUT + 3 * BLOCK) * w];
+            for (b, yy) in (y..y_end).enumerate() {
+                let at = (yy - y0) * IMAGE_CHANNELS * w;
+                let up = &mut up[at..at + IMAGE_CHANNELS * w];
+                let row = |c: usize| &out[(c * BLOCK + b) * w..(c * BLOCK + b + 1) * w];
+                for (((u, &r), &g), &b) in up
+                    .chunks_exact_mut(IMAGE_CHANNELS)
+                    .zip(row(0))
+                    .zip(row(1))
+                    .zip(row(2))
+                {
+                    u[..3].copy_from_slice(&[r, g, b]);
+                }
             }
+            y = y_end;
         }
     }
 
@@ -408,13 +512,12 @@ impl Band<'_> {
     /// five blurred horizontally into the moments' ring.
     fn moments(&self, c: usize, y: usize, ring: &mut Rings, rows: &mut [f32]) {
         let (w, k, eight) = (self.w, &self.k, self.eight);
-        let slot = y % WINDOW;
-        let (xr, yr) = ring.xy.split_at_mut(WINDOW * w);
+        let slot = y % RING;
+        let (xr, yr) = ring.xy.split_at_mut(RING * w);
         let x = &mut xr[slot * w..(slot + 1) * w];
         let yv = &mut yr[slot * w..(slot + 1) * w];
-        let (sq, rest) = rows.split_at_mut(w);
-        let (sq2, rest) = rest.split_at_mut(w);
-        let prod = &mut rest[..w];
+        let (sq, rest) = rows[SQUARES * w..(SQUARES + 3) * w].split_at_mut(w);
+        let (sq2, prod) = rest.split_at_mut(w);
         let image = &self.image[y * w * IMAGE_CHANNELS..(y + 1) * w * IMAGE_CHANNELS];
         let target = &self.target[y * w * 3..(y + 1) * w * 3];
         for (((((px, t), a), b), (aa, bb)), ab) in image
@@ -428,62 +531,84 @@ impl Band<'_> {
             (*a, *b) = (px[c], t[c]);
             (*aa, *bb, *ab) = (*a * *a, *b * *b, *a * *b);
         }
-        let mut out = ring.moments.chunks_exact_mut(w).skip(slot).step_by(WINDOW);
+        let mut out = ring.moments.chunks_exact_mut(w).skip(slot).step_by(RING);
         for src in [&*x, &*yv, &*sq, &*sq2, &*prod] {
             let out = out.next().expect("five moments");
             on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
         }
     }
 
-    /// Row `y` of the moments' vertical blurs, SSIM and its gradient maps, those blurred
-    /// horizontally into the gradients' ring; the row's L1 and SSIM sums where `own`.
-    fn ssim(&self, y: usize, own: bool, ring: &mut Rings, rows: &mut [f32]) -> (f64, f64) {
+    /// Rows `ys` of the moments' vertical blurs, SSIM and its gradient maps, those blurred
+    /// horizontally into the gradients' ring; the L1 and SSIM sums of channel `c` of each row
+    /// inside the band's own rows into their slot of `sums`.
+    fn ssim(
+        &self,
+        ys: std::ops::Range<usize>,
+        (own, sums): (std::ops::Range<usize>, &mut [(f64, f64)]),
+        c: usize,
+        ring: &mut Rings,
+        rows: &mut [f32],
+    ) {
         let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
-        let (mu, rest) = rows.split_at_mut(5 * w);
-        for (src, out) in ring.moments.chunks_exact(WINDOW * w).zip(mu.chunks_mut(w)) {
-            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, y, &k, out));
+        let n = ys.len();
+        let (mu, rest) = rows[MU * w..(SSIM + 4) * w].split_at_mut(5 * BLOCK * w);
+        for (m, src) in ring.moments.chunks_exact(RING * w).enumerate() {
+            let out = &mut mu[m * w..];
+            on_lanes!(
+                eight,
+                simd::Lane,
+                vblur_rows(src, w, h, ys.start, n, &k, out, 5 * w)
+            );
         }
-        let (g_mu, rest) = rest.split_at_mut(w);
-        let (g_xx, rest) = rest.split_at_mut(w);
-        let (g_xy, rest) = rest.split_at_mut(w);
-        let s = &mut rest[..w];
-        let rows_px = y * w..(y + 1) * w;
-        let m_row = self.weights.map(|m| &m[rows_px]);
-        let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
-        on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
-        let sums = if own {
-            let slot = (y % WINDOW) * w;
-            let (x, yv) = ring.xy.split_at(WINDOW * w);
-            let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
-            on_lanes!(eight, simd::Lane, sums_row(x, yv, s, m_row))
-        } else {
-            (0.0, 0.0)
-        };
-        let slot = y % WINDOW;
-        let mut out = ring.grads.chunks_exact_mut(w).skip(slot).step_by(WINDOW);
-        for src in [&*g_mu, &*g_xx, &*g_xy] {
-            let out = out.next().expect("three gradient maps");
-            on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+        for (b, y) in ys.enumerate() {
+            let mu = &mu[b * 5 * w..(b + 1) * 5 * w];
+            let (g_mu, rest) = rest.split_at_mut(w);
+            let (g_xx, rest) = rest.split_at_mut(w);
+            let (g_xy, s) = rest.split_at_mut(w);
+            let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
+            let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
+            on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
+            if own.contains(&y) {
+                let slot = (y % RING) * w;
+                let (x, yv) = ring.xy.split_at(RING * w);
+                let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
+                let s = &*s;
+                sums[(y - own.start) * 3 + c] =
+                    on_lanes!(eight, simd::Lane, sums_row(x, yv, s, m_row));
+            }
+            let slot = y % RING;
+            let mut out = ring.grads.chunks_exact_mut(w).skip(slot).step_by(RING);
+            for src in [&*g_mu, &*g_xx, &*g_xy] {
+                let out = out.next().expect("three gradient maps");
+                on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+            }
         }
-        sums
     }
 
-    /// Row `y` of dL/d(channel `c`) into scratch row 13 + c: the gradient maps' vertical
-    /// blurs and L1's sign.
-    fn gradient(&self, y: usize, ring: &Rings, rows: &mut [f32], c: usize) {
+    /// Rows `ys` of dL/d(channel `c`) into the output rows (channel c's row b at
+    /// `OUT + c * BLOCK + b`): the gradient maps' vertical blurs and L1's sign.
+    fn gradient(&self, ys: std::ops::Range<usize>, ring: &Rings, rows: &mut [f32], c: usize) {
         let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
-        let (b, out) = rows[9 * w..16 * w].split_at_mut(3 * w);
-        let out = &mut out[(1 + c) * w..(2 + c) * w];
-        for (src, o) in ring.grads.chunks_exact(WINDOW * w).zip(b.chunks_mut(w)) {
-            on_lanes!(eight, simd::Lane, vblur_row(src, w, h, y, &k, o));
+        let n = ys.len();
+        let (b_rows, out) = rows[BLURRED * w..(OUT + 3 * BLOCK) * w].split_at_mut(3 * BLOCK * w);
+        for (m, src) in ring.grads.chunks_exact(RING * w).enumerate() {
+            let o = &mut b_rows[m * w..];
+            on_lanes!(
+                eight,
+                simd::Lane,
+                vblur_rows(src, w, h, ys.start, n, &k, o, 3 * w)
+            );
         }
-        let slot = (y % WINDOW) * w;
-        let (x, yv) = ring.xy.split_at(WINDOW * w);
-        let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
-        let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
         let scale = (self.inv, self.ssim_weight);
-        let b = &*b;
-        on_lanes!(eight, simd::Lane, gradient_row(x, yv, b, m_row, scale, out));
+        for (b, y) in ys.enumerate() {
+            let slot = (y % RING) * w;
+            let (x, yv) = ring.xy.split_at(RING * w);
+            let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
+            let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
+            let bl = &b_rows[b * 3 * w..(b + 1) * 3 * w];
+            let o = &mut out[(c * BLOCK + b) * w..(c * BLOCK + b + 1) * w];
+            on_lanes!(eight, simd::Lane, gradient_row(x, yv, bl, m_row, scale, o));
+        }
     }
 }
 
@@ -576,6 +701,37 @@ mod tests {
                 .zip(&up_three)
                 .all(|(a, b)| a.to_bits() == b.to_bits()));
             assert!(up_one.iter().any(|&v| v != 0.0));
+        }
+    }
+
+    /// A block of rows blurred down at once is, bit for bit, the rows blurred one by one, at
+    /// the image's top and bottom and inside, on the build's lanes and on eight.
+    #[test]
+    fn block_blur_is_the_row_blur() {
+        let (w, h) = (43usize, 30usize);
+        let ring: Vec<f32> = (0..RING * w).map(|i| ((i as f32) * 0.731).sin()).collect();
+        let k = window();
+        for y in 0..=h - BLOCK {
+            let mut block = vec![0.0; 2 * BLOCK * w];
+            let mut rows = block.clone();
+            vblur_rows::<simd::Lane>(&ring, w, h, y, BLOCK, &k, &mut block, 2 * w);
+            for b in 0..BLOCK {
+                let out = &mut rows[b * 2 * w..b * 2 * w + w];
+                vblur_row::<simd::Lane>(&ring, w, h, y + b, &k, out);
+            }
+            assert_eq!(block, rows, "rows {y}..");
+            if simd::has_avx2() {
+                let (mut b8, mut r8) = (vec![0.0; 2 * BLOCK * w], vec![0.0; 2 * BLOCK * w]);
+                simd::avx2(|| {
+                    vblur_rows::<simd::X8>(&ring, w, h, y, BLOCK, &k, &mut b8, 2 * w);
+                    for b in 0..BLOCK {
+                        let out = &mut r8[b * 2 * w..b * 2 * w + w];
+                        vblur_row::<simd::X8>(&ring, w, h, y + b, &k, out);
+                    }
+                })
+                .expect("AVX2");
+                assert_eq!(b8, r8, "eight lanes, rows {y}..");
+            }
         }
     }
 }
