@@ -147,7 +147,7 @@ pub(super) fn sh_basis(d: Vec3) -> [f32; 16] {
     let (x, y, z) = (d.x, d.y, d.z);
     let (xx, yy, zz) = (x * x, y * y, z * z);
     [
-        0.282_094_8,
+        SH_BAND_0,
         -0.488_602_5 * y,
         0.488_602_5 * z,
         -0.488_602_5 * x,
@@ -189,6 +189,19 @@ fn sh_basis_grad(d: Vec3, k: usize) -> Vec3 {
         _ => Vec3::ZERO,
     }
 }
+
+/// The SH colour of a Gaussian toward the camera; at degree 0 without the view direction
+/// and the basis (the same bits: `sh_colour` adds only the constant band then).
+fn colour(view: &View, p: &Params) -> Vec3 {
+    if let (0, [r, g, b, ..]) = (view.sh_degree, p.sh) {
+        return Vec3::splat(0.5) + SH_BAND_0 * Vec3::new(*r, *g, *b);
+    }
+    let dir = (p.mean - view.cam_pos).normalize();
+    sh_colour(view, p.sh, &sh_basis(dir))
+}
+
+/// The constant SH basis function, `sh_basis(..)[0]`.
+const SH_BAND_0: f32 = 0.282_094_8;
 
 fn sh_colour(view: &View, sh: &[f32], basis: &[f32; 16]) -> Vec3 {
     let nk = ((view.sh_degree + 1) * (view.sh_degree + 1)) as usize;
@@ -262,8 +275,7 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     {
         return None;
     }
-    let dir = (p.mean - view.cam_pos).normalize();
-    let color = sh_colour(view, p.sh, &sh_basis(dir)).max(Vec3::ZERO);
+    let color = colour(view, p).max(Vec3::ZERO);
 
     let mut axis = 0usize;
     if s.y < s[axis] {
@@ -391,30 +403,48 @@ pub(super) fn project_backward(
     let m = Mat3::from_cols(r.x_axis * s.x, r.y_axis * s.y, r.z_axis * s.z);
     let sigma_c = view.rot * (m * m.transpose()) * view.rot.transpose();
 
-    // Colour: SH coefficients and the view direction.
-    let dir_raw = p.mean - view.cam_pos;
-    let dir_len = dir_raw.length();
-    let dir = dir_raw / dir_len;
-    let basis = sh_basis(dir);
-    let nk = ((view.sh_degree + 1) * (view.sh_degree + 1)) as usize;
-    let raw = sh_colour(view, p.sh, &basis);
+    // Colour: SH coefficients and, past degree 0, the view direction (the constant band's
+    // basis has no gradient to it: v_mean starts at zero, as the general path gives).
+    let mut v_mean = Vec3::ZERO;
+    let raw = colour(view, p);
     // Clamped channels pass no gradient.
     let v_rgb = Vec3::select(raw.cmpge(Vec3::ZERO), g.color, Vec3::ZERO);
-    let mut v_dir = Vec3::ZERO;
-    for (k, (o, c)) in out
-        .sh
-        .chunks_exact_mut(3)
-        .zip(p.sh.chunks_exact(3))
-        .enumerate()
-    {
-        let mut vk = Vec3::ZERO;
-        if k < nk {
-            vk = basis[k] * v_rgb;
-            v_dir += Vec3::new(c[0], c[1], c[2]).dot(v_rgb) * sh_basis_grad(dir, k);
+    if view.sh_degree == 0 {
+        for (k, (o, _)) in out
+            .sh
+            .chunks_exact_mut(3)
+            .zip(p.sh.chunks_exact(3))
+            .enumerate()
+        {
+            let vk = if k == 0 {
+                SH_BAND_0 * v_rgb
+            } else {
+                Vec3::ZERO
+            };
+            o.copy_from_slice(&vk.to_array());
         }
-        o.copy_from_slice(&vk.to_array());
+    } else {
+        let dir_raw = p.mean - view.cam_pos;
+        let dir_len = dir_raw.length();
+        let dir = dir_raw / dir_len;
+        let basis = sh_basis(dir);
+        let nk = ((view.sh_degree + 1) * (view.sh_degree + 1)) as usize;
+        let mut v_dir = Vec3::ZERO;
+        for (k, (o, c)) in out
+            .sh
+            .chunks_exact_mut(3)
+            .zip(p.sh.chunks_exact(3))
+            .enumerate()
+        {
+            let mut vk = Vec3::ZERO;
+            if k < nk {
+                vk = basis[k] * v_rgb;
+                v_dir += Vec3::new(c[0], c[1], c[2]).dot(v_rgb) * sh_basis_grad(dir, k);
+            }
+            o.copy_from_slice(&vk.to_array());
+        }
+        v_mean = (v_dir - dir * dir.dot(v_dir)) / dir_len;
     }
-    let mut v_mean = (v_dir - dir * dir.dot(v_dir)) / dir_len;
     let v_centre_trans = view.rot * v_mean;
 
     let o = s2.opacity;
