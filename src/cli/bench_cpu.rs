@@ -184,10 +184,30 @@ pub(super) fn kernels(
         rayon::current_num_threads()
     ));
     let [p, b, t, bt, bs, bp] = phases.map(ms);
+    // L_rgb alone on the default kernel's last render against the view's photo: the losses
+    // stage less it is L_geo and the step's own preparation.
+    let image = rasters[default.unwrap_or(kinds.len() - 1)].image();
+    let target: Vec<f32> = dataset.views[0]
+        .image
+        .as_raw()
+        .iter()
+        .map(|&c| c as f32 / 255.0)
+        .collect();
+    let mut rgb_loss = crate::train::image_loss_cpu::CpuRgbLoss::new();
+    let mut up = vec![0.0; image.len()];
+    let mut rgb = f64::INFINITY;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let ssim_weight = TrainConfig::default().ssim_weight;
+    for _ in 0..7 {
+        let c = Instant::now();
+        rgb_loss.run(image, &target, w, h, ssim_weight, None, &mut up);
+        rgb = rgb.min(c.elapsed().as_secs_f64());
+    }
     lines.push(format!(
         "  {scene}: the default kernel's phases (best of 7 each): forward = projection {p:.1} + \
          depth sort and binning {b:.1} + tiles {t:.1} ms; backward = tiles {bt:.1} + sums per \
-         Gaussian {bs:.1} + projection's chain rule {bp:.1} ms"
+         Gaussian {bs:.1} + projection's chain rule {bp:.1} ms; L_rgb alone {:.1} ms",
+        ms(rgb)
     ));
     Ok(())
 }
