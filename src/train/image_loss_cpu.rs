@@ -105,13 +105,13 @@ fn blur_lanes<'a, L: Simd, const G: usize>(
 #[inline(always)]
 fn blur_row<L: Simd>(src: &[f32], out: &mut [f32], k: &[f32; WINDOW]) {
     let w = src.len();
+    // Taps i0..i1 reach columns x + i - R inside the row (a test a tap was a good part of
+    // the edges' time).
     let edge = |x: usize| {
+        let (i0, i1) = (R.saturating_sub(x), WINDOW.min(w + R - x));
         let mut acc = 0.0;
-        for (i, kv) in k.iter().enumerate() {
-            let xx = x as isize + i as isize - R as isize;
-            if xx >= 0 && (xx as usize) < w {
-                acc += kv * src[xx as usize];
-            }
+        for (kv, v) in k[i0..i1].iter().zip(&src[x + i0 - R..]) {
+            acc += kv * v;
         }
         acc
     };
