@@ -72,12 +72,17 @@ pub(super) fn bounds(label: &str, t: &Trainer, p: &Measured, pixels: u64) -> Str
     let per_step = |s: f64| s / steps;
     let core_cycles = |s: f64| per_step(s) * lim.hz * threads;
     let pairs = p.pairs.unwrap_or(0).max(1) as f64;
-    let degree = t
-        .config()
-        .sh_degree_at(t.iteration())
-        .min(t.gaussians().sh_degree);
-    let sh = 3 * crate::splat::sh_coeffs(degree);
-    let floats = (14 + sh) as f64 * p.gaussians as f64;
+    // The SH bands Adam steps grow over the run: their mean over the measured steps (the
+    // last step's count, all 48 floats, put the update past the memory's speed).
+    let end = t.iteration();
+    let sh = (end.saturating_sub(p.steps)..end)
+        .map(|it| {
+            let degree = t.config().sh_degree_at(it).min(t.gaussians().sh_degree);
+            3 * crate::splat::sh_coeffs(degree)
+        })
+        .sum::<usize>() as f64
+        / steps;
+    let floats = (14.0 + sh) * p.gaussians as f64;
     let adam_bytes = 28.0 * floats;
     let pct = |x: f64| 100.0 * x;
     format!(
