@@ -77,6 +77,17 @@ pub(super) fn ssim_at<T: Arith>(ux: T, uy: T, exx: T, eyy: T, exy: T, m: T) -> (
     )
 }
 
+/// L1's derivative: the sign of `d`, 0 at 0.
+pub(super) fn l1_sign(d: f32) -> f32 {
+    if d > 0.0 {
+        1.0
+    } else if d < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
 /// The arithmetic `ssim_at` needs, for f32 and for `simd` lanes: one formula for the
 /// reference and the lanes, which compute the same bits (IEEE operations, same order).
 pub(super) trait Arith:
@@ -189,14 +200,7 @@ pub fn rgb_loss_weighted(
     if let Some((g, scale)) = grad {
         let inv = 1.0 / (3.0 * n);
         for i in 0..rendered.len() {
-            let d = rendered[i] - target[i];
-            let sign = if d > 0.0 {
-                1.0
-            } else if d < 0.0 {
-                -1.0
-            } else {
-                0.0
-            };
+            let sign = l1_sign(rendered[i] - target[i]);
             // D-SSIM = 1 - SSIM, so its gradient is minus SSIM's.
             g[i] += scale * inv * ((1.0 - ssim_weight) * m(i / 3) * sign - ssim_weight * dssim[i]);
         }

@@ -212,6 +212,21 @@ impl Band<'_> {
         }
     }
 
+    /// Rows `ys` of the vertical blurs of every map in `rings` (each `RING` rows) into `out`:
+    /// row b's maps side by side (map m of row b at `(b * maps + m) * w`).
+    fn blur_down(&self, rings: &[f32], ys: std::ops::Range<usize>, out: &mut [f32]) {
+        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
+        let maps = rings.len() / (RING * w);
+        for (m, src) in rings.chunks_exact(RING * w).enumerate() {
+            let (y, n, o) = (ys.start, ys.len(), &mut out[m * w..]);
+            on_lanes!(
+                eight,
+                simd::Lane,
+                vblur_rows(src, w, h, y, n, &k, o, maps * w)
+            );
+        }
+    }
+
     /// Row `y` of x and y in channel `c` into their ring, their squares and product, the
     /// five blurred horizontally into the moments' ring.
     fn moments(&self, c: usize, y: usize, ring: &mut Rings, rows: &mut [f32]) {
@@ -253,17 +268,9 @@ impl Band<'_> {
         ring: &mut Rings,
         rows: &mut [f32],
     ) {
-        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
-        let n = ys.len();
+        let (w, k, eight) = (self.w, &self.k, self.eight);
         let (mu, rest) = rows[MU * w..(SSIM + 4) * w].split_at_mut(5 * BLOCK * w);
-        for (m, src) in ring.moments.chunks_exact(RING * w).enumerate() {
-            let out = &mut mu[m * w..];
-            on_lanes!(
-                eight,
-                simd::Lane,
-                vblur_rows(src, w, h, ys.start, n, &k, out, 5 * w)
-            );
-        }
+        self.blur_down(&ring.moments, ys.clone(), mu);
         for (b, y) in ys.enumerate() {
             let mu = &mu[b * 5 * w..(b + 1) * 5 * w];
             let (g_mu, rest) = rest.split_at_mut(w);
@@ -292,17 +299,9 @@ impl Band<'_> {
     /// Rows `ys` of dL/d(channel `c`) into the output rows (channel c's row b at
     /// `OUT + c * BLOCK + b`): the gradient maps' vertical blurs and L1's sign.
     fn gradient(&self, ys: std::ops::Range<usize>, ring: &Rings, rows: &mut [f32], c: usize) {
-        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
-        let n = ys.len();
+        let (w, eight) = (self.w, self.eight);
         let (b_rows, out) = rows[BLURRED * w..(OUT + 3 * BLOCK) * w].split_at_mut(3 * BLOCK * w);
-        for (m, src) in ring.grads.chunks_exact(RING * w).enumerate() {
-            let o = &mut b_rows[m * w..];
-            on_lanes!(
-                eight,
-                simd::Lane,
-                vblur_rows(src, w, h, ys.start, n, &k, o, 3 * w)
-            );
-        }
+        self.blur_down(&ring.grads, ys.clone(), b_rows);
         let scale = (self.inv, self.ssim_weight);
         for (b, y) in ys.enumerate() {
             let slot = (y % RING) * w;

@@ -4,7 +4,7 @@
 //! row's sums and a row of the upstream gradient. Every output's taps are added in the
 //! reference's order (`image_loss`), so lanes and blocks change no bit.
 
-use super::super::image_loss::{ssim_at, Arith, WINDOW};
+use super::super::image_loss::{l1_sign, ssim_at, Arith, WINDOW};
 use crate::simd::{load, store, Simd};
 
 pub(super) const R: usize = WINDOW / 2;
@@ -286,14 +286,7 @@ pub(super) fn gradient_row<L: Simd>(
         i += lanes;
     }
     for i in i..w {
-        let d = x[i] - y[i];
-        let sign = if d > 0.0 {
-            1.0
-        } else if d < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
+        let sign = l1_sign(x[i] - y[i]);
         let mp = m.map_or(1.0, |m| m[i]);
         out[i] = at(
             x[i],
