@@ -178,6 +178,7 @@ impl Adam {
     }
 }
 
+/// Adam in f64 for the few plane parameters.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Adam64 {
     pub m: Vec<f64>,

@@ -58,7 +58,8 @@ impl Trainer {
             .collect();
         let kept = keep.len();
         // Most decisions late in the schedule change nothing: keep the Gaussians and their
-        // moments where they are (copying them was 0.1 s a time at 140k Gaussians).
+        // moments where they are (copying them was 0.1 s a time at 140k Gaussians). A split
+        // Gaussian is not kept, so all kept means none split and none pruned.
         if kept == n && clone.is_empty() {
             return (0, 0);
         }
