@@ -169,8 +169,7 @@ impl CpuRasterizer {
             .zip(densify_count.par_iter_mut())
             .enumerate()
             .map(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
-                let sp = &self.splats[i];
-                if !sp.visible() {
+                if !self.visible[i] {
                     // Culled: every gradient is zero.
                     *m = [0.0; 3];
                     *q = [0.0; 4];
@@ -184,7 +183,7 @@ impl CpuRasterizer {
                 let pose = project_backward(
                     view,
                     &self.params(g, i),
-                    sp,
+                    &self.splats[i],
                     g2,
                     ParamGrads {
                         mean: m,

@@ -36,6 +36,7 @@
 //! ```
 
 mod backward;
+mod bin;
 mod composite;
 mod depth_sort;
 mod lanes;
@@ -112,6 +113,9 @@ pub struct CpuRasterizer {
     count: usize,
     feature_normals: Vec<[f32; 3]>,
     splats: Vec<Splat>,
+    /// Each Gaussian's tile rectangle [x0, y0, x1, y1) (empty when culled) and visibility.
+    rects: Vec<[u32; 4]>,
+    visible: Vec<bool>,
     /// (depth bits << 32 | Gaussian id) of the visible Gaussians, sorted.
     depth_order: Vec<u64>,
     /// The depth sort's other buffer.
@@ -211,6 +215,8 @@ impl CpuRasterizer {
             count: 0,
             feature_normals: Vec::new(),
             splats: Vec::new(),
+            rects: Vec::new(),
+            visible: Vec::new(),
             depth_order: Vec::new(),
             depth_scratch: Vec::new(),
             tile_start: Vec::new(),
@@ -377,73 +383,30 @@ impl CpuRasterizer {
         ids
     }
 
+    /// Every Gaussian's splat, and beside it (for the binning and the backward, which walk
+    /// them without the rest of the splat) its tile rectangle and whether it is visible.
     fn project_all(&mut self, g: &HostGaussians, view: &View) {
         let n = g.len();
         let mut splats = std::mem::take(&mut self.splats);
+        let mut rects = std::mem::take(&mut self.rects);
+        let mut visible = std::mem::take(&mut self.visible);
         splats.resize(n, Splat::default());
+        rects.resize(n, [0; 4]);
+        visible.resize(n, false);
         let this = &*self;
-        splats.par_iter_mut().enumerate().for_each(|(i, s)| {
-            *s = project(view, &this.params(g, i)).unwrap_or_default();
-        });
+        splats
+            .par_iter_mut()
+            .zip(rects.par_iter_mut())
+            .zip(visible.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((s, rect), vis))| {
+                *s = project(view, &this.params(g, i)).unwrap_or_default();
+                *vis = s.visible();
+                *rect = if *vis { view.tile_rect(s) } else { [0; 4] };
+            });
         self.splats = splats;
-    }
-
-    /// The depth sort of the visible Gaussians and their binning into tiles in that order.
-    fn sort_and_bin(&mut self, view: &View) {
-        let num_tiles = (view.tiles_x * view.tiles_y) as usize;
-        self.depth_order.clear();
-        // Positive floats order like their bit patterns; depth > near > 0 for every visible one.
-        self.depth_order.extend(
-            self.splats
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| s.visible())
-                .map(|(i, s)| ((s.depth.to_bits() as u64) << 32) | i as u64),
-        );
-        depth_sort::sort_depth_keys(&mut self.depth_order, &mut self.depth_scratch);
-        self.tile_start.clear();
-        self.tile_start.resize(num_tiles + 1, 0);
-        self.gauss_start.clear();
-        self.gauss_start.resize(self.splats.len() + 1, 0);
-        for &key in &self.depth_order {
-            let id = key as u32 as usize;
-            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[id]);
-            for ty in y0..y1 {
-                for tx in x0..x1 {
-                    self.tile_start[(ty * view.tiles_x + tx) as usize + 1] += 1;
-                }
-            }
-            self.gauss_start[id + 1] = (x1 - x0) * (y1 - y0);
-        }
-        for t in 0..num_tiles {
-            self.tile_start[t + 1] += self.tile_start[t];
-        }
-        for i in 0..self.splats.len() {
-            self.gauss_start[i + 1] += self.gauss_start[i];
-        }
-        let total = self.tile_start[num_tiles] as usize;
-        self.isect.resize(total, 0);
-        self.isect_of.resize(total, 0);
-        // The next free slot of each tile, walking the Gaussians front to back.
-        let mut next = std::mem::take(&mut self.cursor);
-        next.clear();
-        next.extend_from_slice(&self.tile_start[..num_tiles]);
-        for &key in &self.depth_order {
-            let id = key as u32;
-            let [x0, y0, x1, y1] = view.tile_rect(&self.splats[id as usize]);
-            // Rows outer, columns inner: the Gaussian's slots in increasing tile order.
-            let mut own = self.gauss_start[id as usize] as usize;
-            for ty in y0..y1 {
-                for tx in x0..x1 {
-                    let t = (ty * view.tiles_x + tx) as usize;
-                    self.isect[next[t] as usize] = id;
-                    self.isect_of[own] = next[t];
-                    own += 1;
-                    next[t] += 1;
-                }
-            }
-        }
-        self.cursor = next;
+        self.rects = rects;
+        self.visible = visible;
     }
 
     /// Runs `f` on every band of tile rows in parallel, with the band's tile lists (copied
