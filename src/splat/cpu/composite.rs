@@ -44,7 +44,7 @@ impl TileSplat {
             normal: s.normal,
             plane_num: s.plane_num,
             n_cam: s.n_cam,
-            sigma_cut: (s.opacity / ALPHA_MIN).ln() + 1e-3,
+            sigma_cut: s.ln_alpha + 1e-3,
         }
     }
 

@@ -76,10 +76,10 @@ impl View {
     pub fn tile_rect(&self, s: &Splat) -> [u32; 4] {
         let ts = TILE_SIZE as f32;
         let (tx, ty) = (self.tiles_x as f32, self.tiles_y as f32);
-        let lo_x = ((s.xy.x - s.radius.x) / ts).floor().clamp(0.0, tx);
-        let lo_y = ((s.xy.y - s.radius.y) / ts).floor().clamp(0.0, ty);
-        let hi_x = ((s.xy.x + s.radius.x) / ts).ceil().clamp(0.0, tx);
-        let hi_y = ((s.xy.y + s.radius.y) / ts).ceil().clamp(0.0, ty);
+        let lo_x = floor((s.xy.x - s.radius.x) / ts).clamp(0.0, tx);
+        let lo_y = floor((s.xy.y - s.radius.y) / ts).clamp(0.0, ty);
+        let hi_x = ceil((s.xy.x + s.radius.x) / ts).clamp(0.0, tx);
+        let hi_y = ceil((s.xy.y + s.radius.y) / ts).clamp(0.0, ty);
         [lo_x as u32, lo_y as u32, hi_x as u32, hi_y as u32]
     }
 }
@@ -99,6 +99,9 @@ pub(super) struct Splat {
     pub plane_num: f32,
     pub n_cam: Vec3,
     pub axis: u32,
+    /// ln(opacity / ALPHA_MIN): the exponent past which alpha is under ALPHA_MIN (taken once
+    /// here; the tile lists' copies read it where they took a logarithm each).
+    pub ln_alpha: f32,
 }
 
 impl Splat {
@@ -136,6 +139,29 @@ fn quat_to_rotmat(q: Vec4) -> Mat3 {
             1.0 - 2.0 * (x * x + y * y),
         ),
     )
+}
+
+/// `v.ceil()`, bit for bit (signed zeros, NaN and infinities included), without the call
+/// into libm that a build for baseline x86-64 (no SSE4.1 rounding) makes of it: six a
+/// Gaussian were a good part of the projection's time.
+#[inline(always)]
+pub(super) fn ceil(v: f32) -> f32 {
+    // At 2^23 and beyond every f32 is a whole number.
+    if v.is_nan() || v.abs() >= 8_388_608.0 {
+        return v;
+    }
+    let t = v as i32 as f32;
+    (if t < v { t + 1.0 } else { t }).copysign(v)
+}
+
+/// `v.floor()`, bit for bit, as `ceil`.
+#[inline(always)]
+pub(super) fn floor(v: f32) -> f32 {
+    if v.is_nan() || v.abs() >= 8_388_608.0 {
+        return v;
+    }
+    let t = v as i32 as f32;
+    (if t > v { t - 1.0 } else { t }).copysign(v)
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -232,6 +258,13 @@ fn not_finite(v: f32) -> bool {
 /// Projects one Gaussian; `None` when it is culled (non-finite or degenerate input, outside
 /// the depth range, alpha under 1/255 everywhere, or off the image).
 pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
+    // Outside the depth range first: most of a room's Gaussians are behind the camera or
+    // past its far plane, and the test needs no exponential. It culls what the order below
+    // culls (a non-finite mean fails neither comparison and is caught with the rest).
+    let t = view.rot * p.mean + view.trans;
+    if t.z <= view.near || t.z >= view.far {
+        return None;
+    }
     let s = Vec3::new(
         p.log_scale.x.exp(),
         p.log_scale.y.exp(),
@@ -244,10 +277,6 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
         bad = bad || not_finite(p.mean[i]) || not_finite(s[i]) || s[i] <= 0.0;
     }
     if bad {
-        return None;
-    }
-    let t = view.rot * p.mean + view.trans;
-    if t.z <= view.near || t.z >= view.far {
         return None;
     }
     let qn = p.quat * (1.0 / qq.sqrt());
@@ -263,11 +292,12 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     let xy = Vec2::new(view.fx * t.x * rz + view.cx, view.fy * t.y * rz + view.cy);
     // Past k sigmas alpha is under ALPHA_MIN and the compositor skips the splat (gsplat's
     // 3.33 is k at opacity 1).
-    let k = 3.33f32.min((2.0 * (opacity / ALPHA_MIN).max(1.0).ln()).sqrt());
+    let ln_alpha = (opacity / ALPHA_MIN).max(1.0).ln();
+    let k = 3.33f32.min((2.0 * ln_alpha).sqrt());
     if k <= 0.0 {
         return None;
     }
-    let radius = Vec2::new((k * c00.sqrt()).ceil(), (k * c11.sqrt()).ceil());
+    let radius = Vec2::new(ceil(k * c00.sqrt()), ceil(k * c11.sqrt()));
     if xy.x + radius.x <= 0.0
         || xy.x - radius.x >= view.width as f32
         || xy.y + radius.y <= 0.0
@@ -304,6 +334,9 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
         plane_num: n_cam.dot(mpx),
         n_cam,
         axis: axis as u32,
+        // A visible splat has opacity over ALPHA_MIN (else k is zero), so the max above
+        // changed nothing: the logarithm of the ratio itself.
+        ln_alpha,
     })
 }
 
@@ -567,4 +600,52 @@ pub(super) fn project_backward(
     );
     *out.quat = ((v_qn - qn * qn.dot(v_qn)) / qlen).to_array();
     pose
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The same bits as the standard library's ceil and floor, on whole and half numbers,
+    /// signed zeros, the 2^23 edge, extremes, infinities and NaN.
+    #[test]
+    fn ceil_and_floor_are_the_standard_ones() {
+        let mut values = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            2.999_999_8,
+            -2.999_999_8,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -8_388_609.0,
+            1e10,
+            -1e10,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-45,
+            -1e-45,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let mut state = 7u32;
+        for _ in 0..10_000 {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            values.push(f32::from_bits(state));
+            values.push((state >> 8) as f32 / 4096.0 - 2048.0);
+        }
+        for v in values {
+            assert_eq!(ceil(v).to_bits(), v.ceil().to_bits(), "ceil {v:e}");
+            assert_eq!(floor(v).to_bits(), v.floor().to_bits(), "floor {v:e}");
+        }
+    }
 }
