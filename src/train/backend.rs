@@ -9,6 +9,8 @@
 //! `TrainConfig::device` picks one; `Auto` takes the GPU backend on a real GPU and the CPU
 //! backend on a CPU adapter (lavapipe, llvmpipe, WARP, SwiftShader) or where none opens.
 
+use rayon::prelude::*;
+
 use super::config::{Device, LossDevice};
 use super::geo::{geo_loss, GeoParams};
 use super::geo_gpu::GpuGeoLoss;
@@ -306,8 +308,14 @@ impl CpuBackend {
         let k = &input.camera.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
         let image = self.raster.image();
-        self.upstream.clear();
+        // Every channel is written below (L_geo or a clear the channels after RGB, L_rgb the
+        // RGB): no fill of the whole buffer first.
         self.upstream.resize(image.len(), 0.0);
+        if input.geo.is_none() {
+            self.upstream
+                .par_chunks_mut(1 << 16)
+                .for_each(super::geo::clear_after_rgb);
+        }
         if let Some(params) = &input.geo {
             let g = geo_loss(
                 input.camera,

@@ -67,13 +67,19 @@ impl Huber {
         }
     }
 
+    /// Both branches computed and one picked: residuals sit around `delta` once training
+    /// settles, and the branch on which side was mispredicted about every other time (four
+    /// residuals a pixel in pass 2).
     #[inline(always)]
     fn at(self, r: f64) -> (f64, f64) {
-        if r.abs() >= self.delta || self.delta <= 0.0 {
-            (r.abs(), r.signum())
-        } else {
-            (0.5 * (r * r * self.inv + self.delta), r * self.inv)
-        }
+        let a = r.abs();
+        let linear = (a >= self.delta) | (self.delta <= 0.0);
+        let quad = (0.5 * (r * r * self.inv + self.delta), r * self.inv);
+        let lin = (a, r.signum());
+        (
+            if linear { lin.0 } else { quad.0 },
+            if linear { lin.1 } else { quad.1 },
+        )
     }
 }
 
@@ -88,8 +94,9 @@ pub struct GeoLoss {
     pub outliers: usize,
 }
 
-/// `image` is the forward output ([H*W][8]); adds `scale` * dL/d(image) into `upstream` (same
-/// layout) and `scale` * dL/d(plane) into `plane_grads`.
+/// `image` is the forward output ([H*W][8]); writes `scale` * dL/d(image) into the channels
+/// after RGB of every pixel of `upstream` (same layout; zero where a pixel takes no part, the
+/// RGB left as they are: L_rgb's) and adds `scale` * dL/d(plane) into `plane_grads`.
 ///
 /// Why the outlier rule: L1's gradient is a sign, and Adam normalises the plane's gradient, so
 /// any net imbalance of signs moves a plane at its full rate. Boundary pixels, where the
@@ -204,6 +211,10 @@ pub fn geo_loss(
                 *r.select_nth_unstable_by(k, f64::total_cmp).1
             })
             .collect();
+        // Pixels past the labels (none when they cover the image) take no part.
+        if let Some(rest) = upstream.get_mut(parts.len() * GEO_CHUNK * IMAGE_CHANNELS..) {
+            clear_after_rgb(rest);
+        }
         accumulate(
             &GeoPass {
                 cam,
@@ -289,6 +300,13 @@ struct PlaneSums {
     d: f64,
 }
 
+/// Zeroes the channels after RGB of each pixel of `upstream` ([..][8]).
+pub fn clear_after_rgb(upstream: &mut [f32]) {
+    for u in upstream.chunks_exact_mut(IMAGE_CHANNELS) {
+        u[3..].fill(0.0);
+    }
+}
+
 /// Pass 2 of `geo_loss`: the loss and its gradients over the pixels of pass 1.
 fn accumulate(
     g: &GeoPass,
@@ -300,6 +318,9 @@ fn accumulate(
     let (params, image, planes, scale) = (g.params, g.image, g.planes, g.scale);
     let pixels: usize = parts.iter().map(|p| p.px.len()).sum();
     if pixels == 0 {
+        upstream
+            .par_chunks_mut(GEO_CHUNK * IMAGE_CHANNELS)
+            .for_each(clear_after_rgb);
         return GeoLoss::default();
     }
     let inlier = |p: usize, dd: f64, t: f64| {
@@ -319,6 +340,10 @@ fn accumulate(
         .enumerate()
         .map(|(k, (upstream, part))| {
             let first = k * GEO_CHUNK * IMAGE_CHANNELS;
+            // Each pixel's channels after RGB written once, in pixel order: the gradient where
+            // it takes part, zeros between (the caller's fill of the whole buffer was one
+            // thread writing 10 MB at 640x480, and the sums' read-modify-writes missed cache).
+            let mut cleared = 0;
             let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
             let mut outliers = 0;
             let mut sums = vec![PlaneSums::default(); planes.len()];
@@ -327,13 +352,16 @@ fn accumulate(
                 let p = g.plane_of_pixel[i] as usize;
                 let base = i * IMAGE_CHANNELS;
                 let up = base - first;
+                clear_after_rgb(&mut upstream[cleared..up]);
+                cleared = up + IMAGE_CHANNELS;
+                let out = &mut upstream[up..cleared];
                 let dd = image[base + 3] as f64 - t;
                 let keep = inlier(p, dd, t);
                 outliers += usize::from(!keep);
                 sd += dd.abs();
                 let (ld, sdd) = h_depth.at(dd);
                 sl += dw * ld;
-                upstream[up + 3] += scale * (dw * sdd * inv) as f32;
+                out[3] = scale * (dw * sdd * inv) as f32;
                 // dL/dD_pi = -lambda_d sign / N, and w = dL/dD_pi / (n . r).
                 let wgt = -dw * sdd * inv * scale as f64 * q.inv_den;
                 let flip = if q.inv_den < 0.0 { 1.0 } else { -1.0 };
@@ -352,11 +380,11 @@ fn accumulate(
                     let (ln, sg) = h_normal.at(dn);
                     sl += nw * ln;
                     let s = sg * nw * inv;
-                    upstream[up + 4 + k] += scale * (s * inv_a) as f32;
+                    out[4 + k] = scale * (s * inv_a) as f32;
                     g_alpha -= s * nk * inv_a * inv_a;
                     g_n[k] = -(scale as f64) * s * flip;
                 }
-                upstream[up + 7] += scale * g_alpha as f32;
+                out[7] = scale * g_alpha as f32;
                 if keep {
                     let r_cam = DVec3::new(g.ray_x[q.x as usize], g.ray_y[q.y as usize], 1.0);
                     let acc = &mut sums[p];
@@ -366,6 +394,7 @@ fn accumulate(
                     acc.d -= wgt;
                 }
             }
+            clear_after_rgb(&mut upstream[cleared..]);
             (sd, sn, sl, outliers, sums)
         })
         .collect();
