@@ -208,10 +208,43 @@ pub(super) fn kernels(
         rgb_loss.run(image, &target, w, h, ssim_weight, None, &mut up);
         rgb = rgb.min(c.elapsed().as_secs_f64());
     }
+    // L_geo alone on the same render, with initialization's labels and planes of the view.
+    let geo = init
+        .views
+        .iter()
+        .find(|v| v.view == 0 && v.skipped.is_none())
+        .map(|v| v.plane_labels())
+        .filter(|labels| labels.len() == w * h)
+        .map(|labels| {
+            let planes: Vec<crate::model::geometry::Plane> = init
+                .planes
+                .iter()
+                .map(|p| crate::model::geometry::Plane::new(p.plane.normal.normalize(), p.plane.d))
+                .collect();
+            let params = TrainConfig::default().geo_params();
+            let mut plane_grads = vec![crate::train::topo::PlaneGrad::default(); planes.len()];
+            let mut best = f64::INFINITY;
+            for _ in 0..7 {
+                let c = Instant::now();
+                crate::train::geo::geo_loss(
+                    &cam,
+                    &labels,
+                    &planes,
+                    image,
+                    &params,
+                    1.0,
+                    &mut up,
+                    &mut plane_grads,
+                );
+                best = best.min(c.elapsed().as_secs_f64());
+            }
+            format!(", L_geo alone {:.1} ms", ms(best))
+        })
+        .unwrap_or_default();
     lines.push(format!(
         "  {scene}: the default kernel's phases (best of 7 each): forward = projection {p:.1} + \
          depth sort and binning {b:.1} + tiles {t:.1} ms; backward = tiles {bt:.1} + sums per \
-         Gaussian {bs:.1} + projection's chain rule {bp:.1} ms; L_rgb alone {:.1} ms",
+         Gaussian {bs:.1} + projection's chain rule {bp:.1} ms; L_rgb alone {:.1} ms{geo}",
         ms(rgb)
     ));
     Ok(())

@@ -230,6 +230,18 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// L_geo's weights and outlier rule.
+    pub fn geo_params(&self) -> super::geo::GeoParams {
+        super::geo::GeoParams {
+            depth_weight: self.geo_depth_weight,
+            normal_weight: self.geo_normal_weight,
+            outlier_factor: self.geo_outlier_factor,
+            outlier_floor: self.geo_outlier_floor,
+            huber_depth: self.geo_huber_depth,
+            huber_normal: self.geo_huber_normal,
+        }
+    }
+
     /// First iteration of stage 2 (L_topo on).
     pub fn stage2_start(&self) -> u32 {
         (self.iters as f64 * self.stage1_fraction).round() as u32

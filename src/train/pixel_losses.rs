@@ -18,17 +18,8 @@ impl Trainer {
         matches!(&self.backend, super::backend::Backend::Gpu(g) if g.geo_on_gpu)
     }
 
-    /// L_geo's weights and outlier rule from the configuration.
     pub(super) fn geo_params(&self) -> GeoParams {
-        let c = &self.config;
-        GeoParams {
-            depth_weight: c.geo_depth_weight,
-            normal_weight: c.geo_normal_weight,
-            outlier_factor: c.geo_outlier_factor,
-            outlier_floor: c.geo_outlier_floor,
-            huber_depth: c.geo_huber_depth,
-            huber_normal: c.geo_huber_normal,
-        }
+        self.config.geo_params()
     }
 }
 
