@@ -67,8 +67,8 @@ impl Huber {
         }
     }
 
-    /// Both branches computed and one picked: residuals sit around `delta` once training
-    /// settles, and the branch on which side was mispredicted about every other time (four
+    /// Both sides computed and one picked, without a branch: once training settles the
+    /// residuals sit around `delta`, where a branch on the side is a coin toss (four
     /// residuals a pixel in pass 2).
     #[inline(always)]
     fn at(self, r: f64) -> (f64, f64) {
@@ -132,7 +132,7 @@ pub fn geo_loss(
         } = &mut scratch;
         // The rays' camera x by column and y by row (`Camera::ray_camera`'s formula), so
         // that no pixel divides.
-        let rows = plane_of_pixel.len() / w.max(1);
+        let rows = plane_of_pixel.len().div_ceil(w.max(1));
         ray_x.clear();
         ray_x.extend((0..w).map(|x| cam.ray_camera(pixel_centre_at(x, w)).x));
         ray_y.clear();
@@ -514,6 +514,35 @@ mod tests {
         let expect = (image[i * IMAGE_CHANNELS + 3] - dpi[i]).signum() / l.pixels as f32;
         assert!((up[i * IMAGE_CHANNELS + 3] - expect).abs() < 1e-6);
         assert_eq!(up[3], 0.0, "pixel 0 has no plane");
+    }
+
+    /// The upstream it is given may hold anything (the backend's buffer from the last step):
+    /// every channel after RGB comes out as from a zeroed buffer, the RGB as they were, with a
+    /// pixel without a plane, pixels past the labels and a view with no planar pixel at all.
+    #[test]
+    fn geo_writes_the_channels_after_rgb_and_leaves_the_rgb() {
+        let (cam, labels, planes, image) = setup();
+        let short = &labels[..labels.len() - 3];
+        let off_plane = vec![-1; labels.len()];
+        for labels in [&labels[..], short, &off_plane[..]] {
+            let mut clean = vec![0.0; image.len()];
+            let mut g = vec![PlaneGrad::default()];
+            geo_loss(
+                &cam, labels, &planes, &image, &PARAMS, 1.0, &mut clean, &mut g,
+            );
+            let mut stale: Vec<f32> = (0..image.len()).map(|i| 7.0 + i as f32).collect();
+            let mut g = vec![PlaneGrad::default()];
+            geo_loss(
+                &cam, labels, &planes, &image, &PARAMS, 1.0, &mut stale, &mut g,
+            );
+            for (i, (s, c)) in stale.iter().zip(&clean).enumerate() {
+                if i % IMAGE_CHANNELS < 3 {
+                    assert_eq!(*s, 7.0 + i as f32, "RGB float {i} changed");
+                } else {
+                    assert_eq!(s.to_bits(), c.to_bits(), "float {i}: {s} vs {c}");
+                }
+            }
+        }
     }
 
     #[test]
