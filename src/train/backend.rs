@@ -311,11 +311,6 @@ impl CpuBackend {
         // Every channel is written below (L_geo or a clear the channels after RGB, L_rgb the
         // RGB): no fill of the whole buffer first.
         self.upstream.resize(image.len(), 0.0);
-        if input.geo.is_none() {
-            self.upstream
-                .par_chunks_mut(1 << 16)
-                .for_each(super::geo::clear_after_rgb);
-        }
         if let Some(params) = &input.geo {
             let g = geo_loss(
                 input.camera,
@@ -330,6 +325,10 @@ impl CpuBackend {
             losses.geo = g.loss;
             losses.geo_depth_m = g.depth;
             losses.geo_normal = g.normal;
+        } else {
+            self.upstream
+                .par_chunks_mut(1 << 16)
+                .for_each(super::geo::clear_after_rgb);
         }
         let l = self.rgb_loss.run(
             image,

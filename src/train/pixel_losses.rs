@@ -5,7 +5,7 @@
 //! path `geo`. The CPU backend's side is in `backend`.
 
 use super::backend::{GpuBackend, LossInput};
-use super::geo::{geo_loss, GeoLoss, GeoParams};
+use super::geo::{geo_loss, GeoLoss};
 use super::topo::PlaneGrad;
 use super::trainer::{Losses, Trainer};
 use super::TrainError;
@@ -16,10 +16,6 @@ impl Trainer {
     /// backend.
     pub fn geo_on_gpu(&self) -> bool {
         matches!(&self.backend, super::backend::Backend::Gpu(g) if g.geo_on_gpu)
-    }
-
-    pub(super) fn geo_params(&self) -> GeoParams {
-        self.config.geo_params()
     }
 }
 

@@ -665,7 +665,7 @@ impl Trainer {
             target: &target,
             labels: &labels,
             planes: &planes,
-            geo: self.config.geo.then(|| self.geo_params()),
+            geo: self.config.geo.then(|| self.config.geo_params()),
             weights: weights.as_deref(),
             ssim_weight: self.config.ssim_weight,
         };

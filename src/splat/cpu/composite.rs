@@ -10,7 +10,7 @@
 use glam::{Vec2, Vec3};
 
 use super::project::{
-    pixel_ray, plane_depth_ratio, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
+    ceil, pixel_ray, plane_depth_ratio, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
 };
 use crate::gpu::TILE_SIZE;
 use crate::model::geometry::pixel_centre_f32;
@@ -108,15 +108,10 @@ pub(super) struct RowSpans {
     boxes: Vec<(u32, [u16; 4])>,
 }
 
-/// The smallest whole number >= `v`, clamped to [0, `hi`] (no libm call: `ceilf` is a call
-/// on x86-64 without SSE4.1).
+/// The smallest whole number >= `v`, clamped to [0, `hi`] (`project::ceil`, without libm).
 #[inline(always)]
 fn ceil_in(v: f32, hi: u32) -> u16 {
-    if v <= 0.0 {
-        return 0;
-    }
-    let t = v as u32;
-    (if (t as f32) < v { t + 1 } else { t }).min(hi) as u16
+    (ceil(v).max(0.0) as u32).min(hi) as u16
 }
 
 /// The largest whole number <= `v` (>= 0), clamped to `hi`.
