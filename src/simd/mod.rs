@@ -8,10 +8,12 @@
 //! slices.
 
 mod dispatch;
+mod x16;
 mod x8;
 
-pub use dispatch::has_avx2;
-pub(crate) use dispatch::{avx2, on_lanes};
+pub(crate) use dispatch::{avx2, avx512, on_kernel_lanes, on_lanes};
+pub use dispatch::{has_avx2, has_avx512, widest_lanes};
+pub(crate) use x16::X16;
 pub(crate) use x8::X8;
 
 use std::ops::{
@@ -72,6 +74,8 @@ pub trait Simd:
         v.map(Self::reduce_add)
     }
     fn abs(self) -> Self;
+    /// The correctly rounded square root of each lane (the same bits at every width).
+    fn sqrt(self) -> Self;
     /// The smaller of each pair, `o` where either is NaN.
     fn fast_min(self, o: Self) -> Self;
     fn fast_max(self, o: Self) -> Self;
@@ -147,6 +151,10 @@ macro_rules! simd_for_wide {
                 <$t>::abs(self)
             }
             #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            #[inline(always)]
             fn fast_min(self, o: Self) -> Self {
                 <$t>::fast_min(self, o)
             }
@@ -164,6 +172,7 @@ macro_rules! simd_for_wide {
 }
 simd_for_wide!(wide::f32x4, wide::i32x4, 4);
 simd_for_wide!(wide::f32x8, wide::i32x8, 8);
+simd_for_wide!(wide::f32x16, wide::i32x16, 16);
 
 /// e^x for x <= 0 (clamped to [-87, 0]): x = n ln 2 + r with |r| <= ln 2 / 2, a degree-7
 /// Taylor polynomial in r (truncation under 6e-9 relative), 2^n from the exponent bits. The

@@ -28,7 +28,7 @@ mod avx {
 
     #[derive(Clone, Copy)]
     #[repr(transparent)]
-    pub(crate) struct X8(__m256);
+    pub(crate) struct X8(pub(crate) __m256);
 
     impl Default for X8 {
         #[inline(always)]
@@ -190,6 +190,10 @@ mod avx {
         fn abs(self) -> X8 {
             let magnitude = op!(_mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX)));
             X8(op!(_mm256_and_ps(self.0, magnitude)))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> X8 {
+            X8(op!(_mm256_sqrt_ps(self.0)))
         }
         #[inline(always)]
         fn fast_min(self, o: X8) -> X8 {

@@ -1,0 +1,229 @@
+//! `X16`: sixteen float lanes in one AVX-512 register, for the rasterizer's kernels, which
+//! `dispatch::avx512` runs compiled for AVX-512 on a CPU that has it. A tile row is sixteen
+//! pixels, so at sixteen lanes a row is one group: each splat's span is composited once a row
+//! instead of once for each of the row's two eight-lane groups, and the backward reduces a
+//! splat's gradient across the row without merging two groups' events. Masks are vectors of
+//! all-ones lanes, as `Simd` asks; LLVM keeps them in mask registers where the operations
+//! allow (the comparisons and blends are mask instructions on AVX-512).
+//!
+//! Safety: an AVX-512 instruction on a CPU without it is undefined behaviour, so X16's
+//! operations must run only where the CPU has AVX-512F and DQ. `X16` is the crate's own
+//! (`pub(crate)`), and the crate runs it only through `dispatch::avx512`, which checks the
+//! CPU first (`Kernel::Lanes16` is resolved to eight or four lanes where the check fails).
+//! Off x86-64, `X16` is `wide`'s portable sixteen lanes.
+#![allow(unsafe_code)]
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512::X16;
+#[cfg(not(target_arch = "x86_64"))]
+pub(crate) type X16 = wide::f32x16;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+    use std::ops::{
+        Add, AddAssign, BitAnd, BitAndAssign, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub,
+    };
+
+    use crate::simd::{Simd, X8};
+
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub(crate) struct X16(__m512);
+
+    impl Default for X16 {
+        #[inline(always)]
+        fn default() -> X16 {
+            X16::ZERO
+        }
+    }
+
+    impl std::fmt::Debug for X16 {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            self.to_array().fmt(f)
+        }
+    }
+
+    /// An operation on X16s: an intrinsic that needs AVX-512 (see the module's safety).
+    macro_rules! op {
+        ($e:expr) => {
+            // SAFETY: X16's operations run only on CPUs with AVX-512F and DQ (module
+            // documentation).
+            unsafe { $e }
+        };
+    }
+
+    macro_rules! binary {
+        ($tr:ident $f:ident $atr:ident $af:ident $intr:ident) => {
+            impl $tr for X16 {
+                type Output = X16;
+                #[inline(always)]
+                fn $f(self, o: X16) -> X16 {
+                    X16(op!($intr(self.0, o.0)))
+                }
+            }
+            impl $atr for X16 {
+                #[inline(always)]
+                fn $af(&mut self, o: X16) {
+                    *self = X16(op!($intr(self.0, o.0)));
+                }
+            }
+        };
+    }
+    binary!(Add add AddAssign add_assign _mm512_add_ps);
+    binary!(Mul mul MulAssign mul_assign _mm512_mul_ps);
+    binary!(Div div DivAssign div_assign _mm512_div_ps);
+    binary!(BitAnd bitand BitAndAssign bitand_assign _mm512_and_ps);
+
+    impl Sub for X16 {
+        type Output = X16;
+        #[inline(always)]
+        fn sub(self, o: X16) -> X16 {
+            X16(op!(_mm512_sub_ps(self.0, o.0)))
+        }
+    }
+
+    impl Neg for X16 {
+        type Output = X16;
+        #[inline(always)]
+        fn neg(self) -> X16 {
+            X16(op!(_mm512_xor_ps(self.0, _mm512_set1_ps(-0.0))))
+        }
+    }
+
+    impl Not for X16 {
+        type Output = X16;
+        #[inline(always)]
+        fn not(self) -> X16 {
+            let ones = op!(_mm512_castsi512_ps(_mm512_set1_epi32(-1)));
+            X16(op!(_mm512_xor_ps(self.0, ones)))
+        }
+    }
+
+    impl X16 {
+        /// The lanes whose sign bit is set (a mask's set lanes).
+        #[inline(always)]
+        fn bits(self) -> __mmask16 {
+            op!(_mm512_movepi32_mask(_mm512_castps_si512(self.0)))
+        }
+
+        /// The mask vector of a comparison's mask register.
+        #[inline(always)]
+        fn of_bits(k: __mmask16) -> X16 {
+            X16(op!(_mm512_castsi512_ps(_mm512_movm_epi32(k))))
+        }
+
+        /// The low and high eight lanes.
+        #[inline(always)]
+        fn halves(self) -> (X8, X8) {
+            (
+                X8(op!(_mm512_castps512_ps256(self.0))),
+                X8(op!(_mm512_extractf32x8_ps::<1>(self.0))),
+            )
+        }
+    }
+
+    impl Simd for X16 {
+        const N: usize = 16;
+        type Array = [f32; 16];
+        // SAFETY: a bit copy of sixteen floats into their vector type (no instruction).
+        const ZERO: X16 = X16(unsafe { std::mem::transmute::<[f32; 16], __m512>([0.0; 16]) });
+        const ONE: X16 = X16(unsafe { std::mem::transmute::<[f32; 16], __m512>([1.0; 16]) });
+
+        #[inline(always)]
+        fn splat(v: f32) -> X16 {
+            X16(op!(_mm512_set1_ps(v)))
+        }
+        #[inline(always)]
+        fn from_array(a: [f32; 16]) -> X16 {
+            // The pointer reads sixteen floats of `a`.
+            X16(op!(_mm512_loadu_ps(a.as_ptr())))
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; 16] {
+            let mut a = [0.0; 16];
+            op!(_mm512_storeu_ps(a.as_mut_ptr(), self.0));
+            a
+        }
+        // Ordered comparisons, quiet, as `X8`'s.
+        #[inline(always)]
+        fn simd_lt(self, o: X16) -> X16 {
+            X16::of_bits(op!(_mm512_cmp_ps_mask::<_CMP_LT_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn simd_le(self, o: X16) -> X16 {
+            X16::of_bits(op!(_mm512_cmp_ps_mask::<_CMP_LE_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn simd_gt(self, o: X16) -> X16 {
+            X16::of_bits(op!(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn simd_ge(self, o: X16) -> X16 {
+            X16::of_bits(op!(_mm512_cmp_ps_mask::<_CMP_GE_OQ>(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn select(self, t: X16, f: X16) -> X16 {
+            X16(op!(_mm512_mask_blend_ps(self.bits(), f.0, t.0)))
+        }
+        #[inline(always)]
+        fn any(self) -> bool {
+            self.bits() != 0
+        }
+        #[inline(always)]
+        fn none(self) -> bool {
+            self.bits() == 0
+        }
+        #[inline(always)]
+        fn count_true(self) -> u32 {
+            self.bits().count_ones()
+        }
+        /// The halves added first, then `X8`'s sum of theirs.
+        #[inline(always)]
+        fn reduce_add(self) -> f32 {
+            let (lo, hi) = self.halves();
+            (lo + hi).reduce_add()
+        }
+        /// The halves of each added, then `X8`'s eight sums at once.
+        #[inline(always)]
+        fn reduce_add_8(v: [X16; 8]) -> [f32; 8] {
+            // No `map` with a closure: a closure is compiled apart from the AVX-512 function
+            // it is called in, and there the intrinsics were calls (measured: 40% of a
+            // training step).
+            let mut folded = [X8::ZERO; 8];
+            for k in 0..8 {
+                let (lo, hi) = v[k].halves();
+                folded[k] = lo + hi;
+            }
+            X8::reduce_add_8(folded)
+        }
+        #[inline(always)]
+        fn abs(self) -> X16 {
+            X16(op!(_mm512_abs_ps(self.0)))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> X16 {
+            X16(op!(_mm512_sqrt_ps(self.0)))
+        }
+        #[inline(always)]
+        fn fast_min(self, o: X16) -> X16 {
+            X16(op!(_mm512_min_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn fast_max(self, o: X16) -> X16 {
+            X16(op!(_mm512_max_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn mul_add(self, a: X16, b: X16) -> X16 {
+            X16(op!(_mm512_fmadd_ps(self.0, a.0, b.0)))
+        }
+        #[inline(always)]
+        fn pow2_of_shifted(self) -> X16 {
+            let bits = op!(_mm512_add_epi32(
+                _mm512_castps_si512(self.0),
+                _mm512_set1_epi32(127)
+            ));
+            X16(op!(_mm512_castsi512_ps(_mm512_slli_epi32::<23>(bits))))
+        }
+    }
+}
