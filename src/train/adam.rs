@@ -14,7 +14,7 @@ pub struct Adam {
 
 use rayon::prelude::*;
 
-use crate::simd::{load, store, Lane, LANES};
+use crate::simd::{self, load, on_kernel_lanes, store, Lane, Simd};
 use crate::splat::gather_rows;
 
 const B1: f32 = 0.9;
@@ -23,7 +23,9 @@ const EPS: f32 = 1e-15;
 /// Floats per task of a step.
 const CHUNK: usize = 1 << 14;
 
-/// Adam on one element (a non-finite gradient counts as zero).
+/// Adam on one element (a non-finite gradient counts as zero): the reference the lanes are
+/// tested against.
+#[cfg(test)]
 #[inline(always)]
 fn update_one(p: &mut f32, m: &mut f32, v: &mut f32, g: f32, lr: f32, c1: f32, c2: f32) {
     let g = if g.is_finite() { g } else { 0.0 };
@@ -43,26 +45,22 @@ enum Rates<'a> {
 
 impl Rates<'_> {
     #[inline(always)]
-    fn lanes(self, i: usize) -> Lane {
+    fn lanes<L: Simd>(self, i: usize) -> L {
         match self {
-            Rates::One(r) => Lane::splat(r),
-            Rates::Each(r) => load::<Lane>(r, i),
-        }
-    }
-
-    #[inline(always)]
-    fn at(self, i: usize) -> f32 {
-        match self {
-            Rates::One(r) => r,
-            Rates::Each(r) => r[i],
+            Rates::One(r) => L::splat(r),
+            Rates::Each(r) => load::<L>(r, i),
         }
     }
 }
 
-/// `update_one` over slices, `LANES` elements at a time (the same arithmetic in the same
-/// order: lanes change no bit).
+/// `update_one` over slices, `L::N` elements at a time (the same arithmetic in the same
+/// order, no fused steps: lanes change no bit). Division and square root are most of its
+/// time: four of each element's few operations, so it runs as wide as the CPU has
+/// (`simd::widest_lanes`). A slice's last elements short of `L::N` run in lanes too, the
+/// others zero (an item's three SH colours at degree 0, one float at a time, were a third of
+/// the step's time at sixteen lanes).
 #[inline(always)]
-fn update_lanes(
+fn update_lanes<L: Simd>(
     p: &mut [f32],
     m: &mut [f32],
     v: &mut [f32],
@@ -72,22 +70,100 @@ fn update_lanes(
     c2: f32,
 ) {
     let n = p.len();
-    let lanes = LANES as usize;
-    let sp = Lane::splat;
+    let lanes = L::N;
     let mut i = 0;
     while i + lanes <= n {
-        let gi = load::<Lane>(g, i);
-        let gi = gi.is_finite().select(gi, Lane::ZERO);
-        let mi = sp(B1) * load::<Lane>(m, i) + sp(1.0 - B1) * gi;
-        let vi = sp(B2) * load::<Lane>(v, i) + sp(1.0 - B2) * gi * gi;
-        let step = lr.lanes(i) * (mi / sp(c1)) / ((vi / sp(c2)).sqrt() + sp(EPS));
-        store(p, i, load::<Lane>(p, i) - step);
+        let (pi, mi, vi) = update_vector(
+            load::<L>(p, i),
+            load::<L>(m, i),
+            load::<L>(v, i),
+            load::<L>(g, i),
+            lr.lanes::<L>(i),
+            c1,
+            c2,
+        );
+        store(p, i, pi);
         store(m, i, mi);
         store(v, i, vi);
         i += lanes;
     }
-    for k in i..n {
-        update_one(&mut p[k], &mut m[k], &mut v[k], g[k], lr.at(k), c1, c2);
+    if i < n {
+        let k = n - i;
+        let lr = match lr {
+            Rates::One(r) => L::splat(r),
+            Rates::Each(r) => load_part::<L>(r, i, k),
+        };
+        let (pi, mi, vi) = update_vector(
+            load_part::<L>(p, i, k),
+            load_part::<L>(m, i, k),
+            load_part::<L>(v, i, k),
+            load_part::<L>(g, i, k),
+            lr,
+            c1,
+            c2,
+        );
+        p[i..].copy_from_slice(&pi.to_array().as_ref()[..k]);
+        m[i..].copy_from_slice(&mi.to_array().as_ref()[..k]);
+        v[i..].copy_from_slice(&vi.to_array().as_ref()[..k]);
+    }
+}
+
+/// `update_one` on each lane: the new parameter and moments.
+#[inline(always)]
+fn update_vector<L: Simd>(p: L, m: L, v: L, g: L, lr: L, c1: f32, c2: f32) -> (L, L, L) {
+    let sp = L::splat;
+    // g - g is zero where g is finite, NaN at infinities and NaN.
+    let g = (g - g).simd_le(L::ZERO).select(g, L::ZERO);
+    let m = sp(B1) * m + sp(1.0 - B1) * g;
+    let v = sp(B2) * v + sp(1.0 - B2) * g * g;
+    let step = lr * (m / sp(c1)) / ((v / sp(c2)).sqrt() + sp(EPS));
+    (p - step, m, v)
+}
+
+/// The `k` (< `L::N`) floats of `s` from `at`, in the first lanes, the others zero.
+#[inline(always)]
+fn load_part<L: Simd>(s: &[f32], at: usize, k: usize) -> L {
+    let mut a = L::Array::default();
+    a.as_mut()[..k].copy_from_slice(&s[at..at + k]);
+    L::from_array(a)
+}
+
+/// One task's share of a step: whole items of `width` floats, of which the first `cols` are
+/// stepped.
+struct Chunk<'a> {
+    p: &'a mut [f32],
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+    g: &'a [f32],
+    width: usize,
+    cols: usize,
+}
+
+/// Steps a chunk: flat over it where every element has one rate, else item by item, its
+/// stepped columns in lanes at their own rates (the SH coefficients: 48 a Gaussian at
+/// degree 3, one at a time they were most of the update's time).
+#[inline(always)]
+fn step_chunk<L: Simd>(c: Chunk, lr: Rates, c1: f32, c2: f32) {
+    if let (Rates::One(_), true) = (lr, c.cols == c.width) {
+        update_lanes::<L>(c.p, c.m, c.v, c.g, lr, c1, c2);
+        return;
+    }
+    let (w, cols) = (c.width, c.cols);
+    for (((p, m), v), g) in
+        c.p.chunks_exact_mut(w)
+            .zip(c.m.chunks_exact_mut(w))
+            .zip(c.v.chunks_exact_mut(w))
+            .zip(c.g.chunks_exact(w))
+    {
+        update_lanes::<L>(
+            &mut p[..cols],
+            &mut m[..cols],
+            &mut v[..cols],
+            &g[..cols],
+            lr,
+            c1,
+            c2,
+        );
     }
 }
 
@@ -112,7 +188,7 @@ impl Adam {
     /// are left as they are: they have had no gradient and their moments are zero, so a step
     /// would leave them unchanged anyway (SH bands not yet active).
     ///
-    /// Whole items `LANES` floats at a time when every element is stepped at one rate, else
+    /// Whole items in lanes (`simd::widest_lanes`) when every element is stepped at one rate, else
     /// each item's stepped columns; the arithmetic is the scalar update's, in its order, so
     /// lanes change no bit.
     pub fn step_columns(
@@ -139,30 +215,20 @@ impl Adam {
             .zip(self.v[..len].par_chunks_mut(chunk))
             .zip(grads[..len].par_chunks(chunk))
             .for_each(|(((p, m), v), g)| {
-                if flat {
-                    update_lanes(p, m, v, g, Rates::One(lr[0]), c1, c2);
-                    return;
-                }
-                // Item by item, its stepped columns in lanes at their own rates (the SH
-                // coefficients: 48 a Gaussian at degree 3, one at a time they were most of
-                // the update's time).
-                let rates = Rates::Each(&lr[..cols]);
-                for (((p, m), v), g) in p
-                    .chunks_exact_mut(w)
-                    .zip(m.chunks_exact_mut(w))
-                    .zip(v.chunks_exact_mut(w))
-                    .zip(g.chunks_exact(w))
-                {
-                    update_lanes(
-                        &mut p[..cols],
-                        &mut m[..cols],
-                        &mut v[..cols],
-                        &g[..cols],
-                        rates,
-                        c1,
-                        c2,
-                    );
-                }
+                let chunk = Chunk {
+                    p,
+                    m,
+                    v,
+                    g,
+                    width: w,
+                    cols,
+                };
+                let rates = if flat {
+                    Rates::One(lr[0])
+                } else {
+                    Rates::Each(&lr[..cols])
+                };
+                on_kernel_lanes!(simd::widest_lanes(), Lane, step_chunk(chunk, rates, c1, c2));
             });
     }
 
