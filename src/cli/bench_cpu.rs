@@ -124,14 +124,19 @@ pub(super) fn kernels(
     let upstream: Vec<f32> = (0..IMAGE_CHANNELS * (k.width * k.height) as usize)
         .map(|i| 1e-6 * ((i as f32 * 0.618).fract() - 0.5))
         .collect();
-    let kinds = [Kernel::Scalar, Kernel::Lanes4, Kernel::Lanes8];
+    let kinds = [
+        Kernel::Scalar,
+        Kernel::Lanes4,
+        Kernel::Lanes8,
+        Kernel::Lanes16,
+    ];
     let mut rasters = kinds.map(|k| {
         let mut r = CpuRasterizer::with_kernel(k);
         r.set_camera_grad(false);
         r
     });
     let mut grads = HostGrads::default();
-    let mut best = [[f64::INFINITY; 2]; 3];
+    let mut best = [[f64::INFINITY; 2]; 4];
     // The default kernel's phases, each its best of the 7.
     let mut phases = [f64::INFINITY; 6];
     let default = kinds.iter().position(|&k| k == Kernel::Lanes.resolve());
@@ -162,17 +167,22 @@ pub(super) fn kernels(
         }
     }
     let ms = |s: f64| 1e3 * s;
-    let [scalar, four, eight] = best;
+    let [scalar, four, eight, sixteen] = best;
     let eight_on = if crate::simd::has_avx2() {
         "AVX2"
     } else {
-        "no AVX2 here: plain code"
+        "no AVX2 here: four lanes"
+    };
+    let sixteen_on = if crate::simd::has_avx512() {
+        "AVX-512"
+    } else {
+        "no AVX-512 here: the eight or four lanes again"
     };
     lines.push(format!(
         "  {scene}: CPU raster kernels on {} Gaussians, {} pixel-Gaussian pairs (best of 7, \
          alternated): scalar forward {:.1} ms / backward {:.1} ms, lanes4 {:.1} / {:.1} ms \
-         (x{:.2} / x{:.2}), lanes8 {:.1} / {:.1} ms (x{:.2} / x{:.2}; {eight_on}); default {:?}; \
-         {} rayon threads",
+         (x{:.2} / x{:.2}), lanes8 {:.1} / {:.1} ms (x{:.2} / x{:.2}; {eight_on}), lanes16 \
+         {:.1} / {:.1} ms (x{:.2} / x{:.2}; {sixteen_on}); default {:?}; {} rayon threads",
         g.len(),
         pairs,
         ms(scalar[0]),
@@ -185,6 +195,10 @@ pub(super) fn kernels(
         ms(eight[1]),
         scalar[0] / eight[0],
         scalar[1] / eight[1],
+        ms(sixteen[0]),
+        ms(sixteen[1]),
+        scalar[0] / sixteen[0],
+        scalar[1] / sixteen[1],
         Kernel::Lanes.resolve(),
         rayon::current_num_threads()
     ));

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use super::lanes::F4;
 use super::project::{project_backward, Grad2d, ParamGrads, View};
 use super::{composite, lanes, seconds, CpuRasterizer, Kernel, CAMERA_GRAD_CHUNK};
-use crate::simd::on_lanes;
+use crate::simd::on_kernel_lanes;
 use crate::splat::{CameraGrad, HostGaussians, HostGrads, RasterError, IMAGE_CHANNELS};
 
 impl CpuRasterizer {
@@ -97,8 +97,8 @@ impl CpuRasterizer {
                     }
                     k => {
                         let events = &this.band_events[band];
-                        on_lanes!(
-                            k == Kernel::Lanes8,
+                        on_kernel_lanes!(
+                            k.width(),
                             F4,
                             lanes::backward_tile(
                                 view, tile, tx, ty, image, state, events, upstream, grads

@@ -10,7 +10,7 @@
 use glam::{Vec2, Vec3};
 
 use super::project::{
-    ceil, pixel_ray, plane_depth_ratio, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
+    ceil, pixel_ray, plane_depth_ratio, sigma_cut, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
 };
 use crate::gpu::TILE_SIZE;
 use crate::model::geometry::pixel_centre_f32;
@@ -27,10 +27,10 @@ pub(super) struct TileSplat {
     pub normal: Vec3,
     pub plane_num: f32,
     pub n_cam: Vec3,
-    /// An exponent past which alpha is surely under ALPHA_MIN: ln(255 opacity) plus a margin
-    /// far above f32 rounding, so that the test spares the exp() of most of a splat's
-    /// rectangle without changing which pixels the exact test below it admits.
+    /// An exponent past which alpha is surely under ALPHA_MIN (`project::sigma_cut`).
     pub sigma_cut: f32,
+    /// `Splat::box_half`.
+    pub box_half: Vec2,
 }
 
 impl TileSplat {
@@ -44,7 +44,8 @@ impl TileSplat {
             normal: s.normal,
             plane_num: s.plane_num,
             n_cam: s.n_cam,
-            sigma_cut: s.ln_alpha + 1e-3,
+            sigma_cut: sigma_cut(s.ln_alpha),
+            box_half: s.box_half,
         }
     }
 
@@ -162,8 +163,8 @@ impl RowSpans {
     }
 
     /// Coarser spans for the lane kernels, built in one pass over the splats: each splat's
-    /// bounding box of the ellipse where its exponent is under `sigma_cut` (half-widths
-    /// sqrt(2 cut C^-1) of the conic C, widened by a hundredth of a pixel), the same columns
+    /// bounding box of the ellipse where its exponent is under `sigma_cut` (`box_half`,
+    /// taken by the projection), the same columns
     /// on every row it reaches, listed for each group of `lanes` columns of a row that the
     /// box reaches (`group`): a group walks only the splats whose box reaches it (one list
     /// per row, each group skipped the others' splats, a branch a span that missed often).
@@ -184,14 +185,8 @@ impl RowSpans {
         self.boxes.clear();
         let mut count = [0usize; TILE_SIZE as usize * MAX_ROW_GROUPS];
         for (j, s) in splats.iter().enumerate() {
-            let (a, b, c) = (s.conic.x, s.conic.y, s.conic.z);
-            let det = a * c - b * b;
-            let k = 2.0 * s.sigma_cut;
-            if !(det > 0.0 && a > 0.0 && k >= 0.0) {
-                continue;
-            }
-            let hx = (k * c / det).sqrt() + 0.01;
-            let hy = (k * a / det).sqrt() + 0.01;
+            // NaN (a conic not positive definite) fails the reach test below.
+            let (hx, hy) = (s.box_half.x, s.box_half.y);
             // Tile-local column i has its centre at x0 + i + 0.5.
             let cx = s.xy.x - 0.5 - x0 as f32;
             let cy = s.xy.y - 0.5 - y0 as f32;

@@ -1,22 +1,25 @@
 //! The CPU rasterizer's tile stages over pixel lanes: a group of `L::N` pixels of a tile row
-//! (four or eight, the lane type `L: Simd` the caller picks) composited at once with the same rules as the scalar stages in `composite`
-//! (gsplat's classic ones). The forward records, per group, each splat that shaded some of its
+//! (four, eight or sixteen, the lane type `L: Simd` the caller picks) composited at once with
+//! the same rules as the scalar stages in `composite` (gsplat's classic ones). The forward records, per group, each splat that shaded some of its
 //! lanes with exp(-sigma) at each lane (an `Event`; zero where it shaded none), so that the
 //! backward walks only those, back to front, with no exponential, no cutoff test and no walk
 //! over the splats that shaded nothing; a row's groups are merged by splat so that each
 //! splat's gradient is reduced across the row's lanes once. The exponential is
 //! `simd::exp`. Everything here is `#[inline(always)]` down to the lanes, so that a kernel
-//! inlines whole into `simd::avx2`'s AVX2 function.
+//! inlines whole into `simd::avx2`'s AVX2 function (or `simd::avx512`'s).
 
-use crate::simd::{exp, Simd, X8};
+use crate::simd::{exp, Simd, X16, X8};
 
 use super::composite::{tile_rect, PixelState, RowSpans, TileSplat};
 use super::project::{Grad2d, View, ALPHA_MAX, ALPHA_MIN, T_MIN};
 use crate::splat::DisplayChannel;
 use glam::{Vec2, Vec3};
 
-/// Groups in a tile row at four lanes (at eight, the first half).
+/// Groups in a tile row at four lanes (at eight, the first half; at sixteen, the first).
 const MAX_GROUPS: usize = (crate::gpu::TILE_SIZE / 4) as usize;
+
+/// The widest lane type's lanes.
+const MAX_LANES: usize = 16;
 
 /// Each lane's index as a float.
 #[inline(always)]
@@ -28,7 +31,7 @@ fn lane_ids<L: Simd>() -> L {
     L::from_array(a)
 }
 
-/// One group of up to eight pixels of a tile row: their centres' x (the row's y is shared),
+/// One group of up to sixteen pixels of a tile row: their centres' x (the row's y is shared),
 /// the rays' x at camera z 1, and which lanes are pixels of the image.
 #[derive(Clone, Copy)]
 struct Group<L> {
@@ -154,19 +157,23 @@ fn composite_group<L: Simd>(
     (t, end)
 }
 
-/// The groups of tile `(tx, ty)`, row by row: (tile-local row, group).
+/// Where the groups of tile `(tx, ty)` start, row by row: (tile-local row, image row,
+/// tile-local column of lane 0). Plain numbers: the caller makes each `Group` in its own
+/// body, because a closure here that made them was compiled apart from the AVX-512 function
+/// the kernel runs in, its lane operations calls (measured: 1% of a step in calls).
 #[inline(always)]
-fn tile_groups<L: Simd>(
+fn group_starts(
     view: &View,
     tx: u32,
     ty: u32,
-) -> impl Iterator<Item = (usize, Group<L>)> + '_ {
+    lanes: usize,
+) -> impl Iterator<Item = (usize, u32, u32)> {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     let cols = x1 - x0;
     (y0..y1).flat_map(move |y| {
         (0..cols)
-            .step_by(L::N)
-            .map(move |c| ((y - y0) as usize, Group::new(view, x0, c, cols, y)))
+            .step_by(lanes)
+            .map(move |c| ((y - y0) as usize, y, c))
     })
 }
 
@@ -206,6 +213,7 @@ pub(super) type F4 = wide::f32x4;
 pub(super) struct BandEvents {
     four: Vec<Event<F4>>,
     eight: Vec<Event<X8>>,
+    sixteen: Vec<Event<X16>>,
     used: usize,
 }
 
@@ -239,6 +247,15 @@ impl KernelLanes for X8 {
     }
 }
 
+impl KernelLanes for X16 {
+    fn events(b: &BandEvents) -> &Vec<Event<X16>> {
+        &b.sixteen
+    }
+    fn events_mut(b: &mut BandEvents) -> &mut Vec<Event<X16>> {
+        &mut b.sixteen
+    }
+}
+
 /// `composite::forward_tile` over lanes: composites tile `(tx, ty)` of a band of whole tile
 /// rows into `image` (`[W][8]` floats a row) and `state`, and appends each group's events to
 /// the band's `events` (every lane's `PixelState::first` and `count` name its group's).
@@ -263,7 +280,8 @@ pub(super) fn forward_tile<L: KernelLanes>(
     // `events` is grown ahead of each group to hold one event per span of its list (its
     // events are at most that) and written through a cursor: a push's growth call in the loop
     // made the accumulators live in memory.
-    for (r, g) in tile_groups::<L>(view, tx, ty) {
+    for (r, y, c) in group_starts(view, tx, ty, L::N) {
+        let g = Group::<L>::new(view, x0, c, x1 - x0, y);
         let zero = L::ZERO;
         let (mut cr, mut cg, mut cb, mut depth) = (zero, zero, zero, zero);
         let (mut nx, mut ny, mut nz) = (zero, zero, zero);
@@ -322,7 +340,8 @@ pub(super) fn display_tile<L: Simd>(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0, L::N);
-    for (r, g) in tile_groups::<L>(view, tx, ty) {
+    for (r, y, c) in group_starts(view, tx, ty, L::N) {
+        let g = Group::<L>::new(view, x0, c, x1 - x0, y);
         let zero = L::ZERO;
         let (mut c0, mut c1, mut c2) = (zero, zero, zero);
         let (t, _) = composite_group(splats, rows, r, &g, |_, s, _, wgt| {
@@ -362,9 +381,10 @@ pub(super) fn dominant_tile<L: Simd>(
 ) {
     let (x0, y0, x1, y1) = tile_rect(view, tx, ty);
     rows.build_boxes(splats, x0, y0, y1, x1 - x0, L::N);
-    for (r, g) in tile_groups::<L>(view, tx, ty) {
-        let mut best = [u32::MAX; 8];
-        let mut best_w = [0.0f32; 8];
+    for (r, y, c) in group_starts(view, tx, ty, L::N) {
+        let g = Group::<L>::new(view, x0, c, x1 - x0, y);
+        let mut best = [u32::MAX; MAX_LANES];
+        let mut best_w = [0.0f32; MAX_LANES];
         composite_group(splats, rows, r, &g, |j, _, _, wgt| {
             for (k, &w) in wgt.to_array().as_ref().iter().enumerate() {
                 if w > best_w[k] {
@@ -378,14 +398,28 @@ pub(super) fn dominant_tile<L: Simd>(
     }
 }
 
-/// Eight floats of channel `c` of the `[8]`-interleaved `buf` at the group's live pixels.
+/// The eight channels of the `[8]`-interleaved `buf` at the `n` pixels from `first`, one
+/// vector a channel (lanes past `n` zero): the pixels' floats are one contiguous block, read
+/// once in order (a strided gather a channel, each read bounds-checked, was 4% of a step).
 #[inline(always)]
-fn gather_channel<L: Simd>(buf: &[f32], pixels: &[usize; 8], n: usize, c: usize) -> L {
-    let mut v = L::Array::default();
-    for (k, v) in v.as_mut()[..n].iter_mut().enumerate() {
-        *v = buf[8 * pixels[k] + c];
+fn gather_pixels<L: Simd>(buf: &[f32], first: usize, n: usize) -> [L; 8] {
+    let block = &buf[8 * first..8 * (first + n)];
+    let mut a = [L::Array::default(); 8];
+    for (k, px) in block.chunks_exact(8).enumerate() {
+        for (c, &v) in px.iter().enumerate() {
+            a[c].as_mut()[k] = v;
+        }
     }
-    L::from_array(v)
+    [
+        L::from_array(a[0]),
+        L::from_array(a[1]),
+        L::from_array(a[2]),
+        L::from_array(a[3]),
+        L::from_array(a[4]),
+        L::from_array(a[5]),
+        L::from_array(a[6]),
+        L::from_array(a[7]),
+    ]
 }
 
 /// What the backward knows of one group of a row: the upstream gradient of its lanes, their
@@ -416,30 +450,32 @@ impl<'a, L: Simd> BackGroup<'a, L> {
         upstream: &[f32],
         events: &'a [Event<L>],
     ) -> Self {
-        let mut pixels = [0usize; 8];
+        let mut first = 0;
         let mut n = 0;
         let mut t_final = L::Array::default();
         for (k, i) in lane_pixels(view, &g, 0) {
-            pixels[k] = i;
+            if k == 0 {
+                first = i;
+            }
             t_final.as_mut()[k] = state[i].t_final;
             n = k + 1;
         }
-        let st = state[pixels[0]];
-        let u = |c| gather_channel::<L>(upstream, &pixels, n, c);
-        let a_out = gather_channel::<L>(image, &pixels, n, 7);
-        let ed = gather_channel::<L>(image, &pixels, n, 3);
+        let st = state[first];
+        let u = gather_pixels::<L>(upstream, first, n);
+        let im = gather_pixels::<L>(image, first, n);
+        let (a_out, ed) = (im[7], im[3]);
         let tiny = L::splat(1e-10);
         let zero = L::ZERO;
         let t_final = L::from_array(t_final);
         // Expected depth = (sum w z) / max(alpha, 1e-10): its gradient splits into the sum
         // and the alpha it is divided by.
-        let v_dsum = u(3) / a_out.fast_max(tiny);
+        let v_dsum = u[3] / a_out.fast_max(tiny);
         BackGroup {
             g,
             t_final,
             events: &events[st.first as usize..(st.first + st.count) as usize],
-            v: [u(0), u(1), u(2), v_dsum, u(4), u(5), u(6)],
-            v_a: u(7) - a_out.simd_gt(tiny).select(u(3) * ed / a_out, zero),
+            v: [u[0], u[1], u[2], v_dsum, u[4], u[5], u[6]],
+            v_a: u[7] - a_out.simd_gt(tiny).select(u[3] * ed / a_out, zero),
             t: t_final,
             acc_v: zero,
         }
@@ -527,12 +563,14 @@ pub(super) fn backward_tile<L: KernelLanes>(
     for y in y0..y1 {
         let mut groups: [Option<BackGroup<L>>; MAX_GROUPS] = std::array::from_fn(|_| None);
         for (slot, c) in groups.iter_mut().zip((0..cols).step_by(L::N)) {
-            let g = Group::new(view, x0, c, cols, y);
-            let g = BackGroup::new(view, g, image, state, upstream, events);
-            if !g.events.is_empty() {
-                *slot = Some(g);
+            // A group that no splat shaded has nothing to gather.
+            if state[y as usize * view.width as usize + (x0 + c) as usize].count == 0 {
+                continue;
             }
+            let g = Group::new(view, x0, c, cols, y);
+            *slot = Some(BackGroup::new(view, g, image, state, upstream, events));
         }
+        let groups = &mut groups[..(cols as usize).div_ceil(L::N)];
         let py = y as f32 + 0.5;
         // The groups' events merged back to front by splat index.
         while let Some(j) = groups.iter().flatten().filter_map(BackGroup::next_j).max() {
@@ -543,9 +581,22 @@ pub(super) fn backward_tile<L: KernelLanes>(
                     g.visit(view, s, &mut sums);
                 }
             }
-            let [op, s0, s1, s2, r_, g_, b_, d_] =
-                L::reduce_add_8(std::array::from_fn(|k| sums[k]));
-            let [nx, ny, nz] = [sums[8], sums[9], sums[10]].map(L::reduce_add);
+            let [op, s0, s1, s2, r_, g_, b_, d_] = L::reduce_add_8([
+                sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6], sums[7],
+            ]);
+            // Eight lanes or more: the normal's three sums in one more round of eight (the
+            // padding's lanes are zero), a third of the instructions of three apart.
+            let [nx, ny, nz] = if L::N >= 8 {
+                let z = L::ZERO;
+                let n = L::reduce_add_8([sums[8], sums[9], sums[10], z, z, z, z, z]);
+                [n[0], n[1], n[2]]
+            } else {
+                [
+                    sums[8].reduce_add(),
+                    sums[9].reduce_add(),
+                    sums[10].reduce_add(),
+                ]
+            };
             let dy = py - s.xy.y;
             let gr = &mut grads[j as usize];
             gr.opacity += op;

@@ -20,7 +20,8 @@
 //! settle.
 //!
 //! The pixel loops come in two kernels (`Kernel`): a group of lanes at once (`lanes`, the
-//! default: eight run compiled for AVX2 where the CPU has it, through `simd::avx2`, four
+//! default: sixteen, a whole tile row, run compiled for AVX-512 where the CPU has it, through
+//! `simd::avx512`; eight compiled for AVX2 where it has that, through `simd::avx2`; four
 //! otherwise) and one pixel at a time (`composite`, the reference the tests hold the lanes
 //! to).
 //!
@@ -54,7 +55,7 @@ use super::{
 };
 use crate::gpu::TILE_SIZE;
 use crate::scene::Camera;
-use crate::simd::on_lanes;
+use crate::simd::on_kernel_lanes;
 
 /// A forward pass's result, borrowed from the rasterizer until its next call.
 #[derive(Clone, Copy, Debug)]
@@ -82,24 +83,47 @@ const CAMERA_GRAD_CHUNK: usize = 1024;
 /// tested against (it keeps each pixel's contributors).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel {
-    /// The default: `Lanes8` where the CPU has AVX2, `Lanes4` otherwise.
+    /// The default: the widest of `Lanes16`, `Lanes8` and `Lanes4` that the CPU runs, or
+    /// the one `TOPOGS_LANES` names.
     #[default]
     Lanes,
     /// Four lanes (SSE2 or NEON, or AVX where the build assumes it).
     Lanes4,
     /// Eight lanes, run compiled for AVX2; `Lanes4` where the CPU has no AVX2.
     Lanes8,
+    /// Sixteen lanes, a whole tile row, run compiled for AVX-512; `Lanes8` where the CPU
+    /// has no AVX-512 (and `Lanes4` where it has no AVX2 either).
+    Lanes16,
     Scalar,
 }
 
 impl Kernel {
-    /// The kernel that runs on this CPU: `Lanes` and `Lanes8` are `Lanes8` where it has
-    /// AVX2, `Lanes4` elsewhere.
+    /// The kernel that runs on this CPU: `Lanes` is the widest it runs
+    /// (`simd::widest_lanes`, which `TOPOGS_LANES` can narrow); `Lanes16` is `Lanes16` where
+    /// it has AVX-512 and like `Lanes8` elsewhere, which is `Lanes8` where it has AVX2 and
+    /// `Lanes4` elsewhere.
     pub fn resolve(self) -> Kernel {
         match self {
-            Kernel::Lanes | Kernel::Lanes8 if crate::simd::has_avx2() => Kernel::Lanes8,
-            Kernel::Lanes | Kernel::Lanes8 => Kernel::Lanes4,
+            Kernel::Lanes => match crate::simd::widest_lanes() {
+                16 => Kernel::Lanes16,
+                8 => Kernel::Lanes8,
+                _ => Kernel::Lanes4,
+            },
+            Kernel::Lanes16 if crate::simd::has_avx512() => Kernel::Lanes16,
+            Kernel::Lanes16 | Kernel::Lanes8 if crate::simd::has_avx2() => Kernel::Lanes8,
+            Kernel::Lanes16 | Kernel::Lanes8 => Kernel::Lanes4,
             k => k,
+        }
+    }
+
+    /// Pixels a resolved kernel composites at once (1 for `Scalar`).
+    pub fn width(self) -> usize {
+        match self {
+            Kernel::Lanes16 => 16,
+            Kernel::Lanes8 => 8,
+            Kernel::Lanes4 => 4,
+            Kernel::Scalar => 1,
+            Kernel::Lanes => self.resolve().width(),
         }
     }
 }
@@ -316,8 +340,8 @@ impl CpuRasterizer {
                     Kernel::Scalar => {
                         composite::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
                     }
-                    k => on_lanes!(
-                        k == Kernel::Lanes8,
+                    k => on_kernel_lanes!(
+                        k.width(),
                         F4,
                         lanes::display_tile(&view, tile, tx, ty, y0, channel, img, rows)
                     ),
@@ -483,8 +507,8 @@ impl CpuRasterizer {
                     Kernel::Scalar => {
                         composite::forward_tile(view, tile, tx, ty, y0, img, st, list, rows)
                     }
-                    k => on_lanes!(
-                        k == Kernel::Lanes8,
+                    k => on_kernel_lanes!(
+                        k.width(),
                         F4,
                         lanes::forward_tile(view, tile, tx, ty, y0, img, st, ev, rows)
                     ),

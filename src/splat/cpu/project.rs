@@ -102,6 +102,31 @@ pub(super) struct Splat {
     /// ln(opacity / ALPHA_MIN): the exponent past which alpha is under ALPHA_MIN (taken once
     /// here; the tile lists' copies read it where they took a logarithm each).
     pub ln_alpha: f32,
+    /// The half-widths in x and y of the box around the ellipse where the exponent is under
+    /// `sigma_cut(ln_alpha)`, each widened by a hundredth of a pixel (NaN where the conic is
+    /// not positive definite): what the lane kernels' row lists are built from, taken once a
+    /// splat instead of once for each tile it reaches.
+    pub box_half: Vec2,
+}
+
+/// An exponent past which alpha is surely under ALPHA_MIN, from `Splat::ln_alpha`: a margin
+/// far above f32 rounding, so that the test spares the exp() of most of a splat's rectangle
+/// without changing which pixels the exact test below it admits.
+#[inline(always)]
+pub(super) fn sigma_cut(ln_alpha: f32) -> f32 {
+    ln_alpha + 1e-3
+}
+
+/// `Splat::box_half` of a splat with inverse covariance `conic` and cut `cut`: the ellipse
+/// sigma = cut has half-widths sqrt(2 cut C^-1) on the axes.
+fn box_half(conic: Vec3, cut: f32) -> Vec2 {
+    let (a, b, c) = (conic.x, conic.y, conic.z);
+    let det = a * c - b * b;
+    let k = 2.0 * cut;
+    if !(det > 0.0 && a > 0.0 && k >= 0.0) {
+        return Vec2::NAN;
+    }
+    Vec2::new((k * c / det).sqrt() + 0.01, (k * a / det).sqrt() + 0.01)
 }
 
 impl Splat {
@@ -323,11 +348,12 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     }
     let n_cam = view.rot * n;
     let mpx = pixel_ray(view, xy);
+    let conic = Vec3::new(c11 / det, -c01 / det, c00 / det);
     Some(Splat {
         xy,
         opacity,
         depth: t.z,
-        conic: Vec3::new(c11 / det, -c01 / det, c00 / det),
+        conic,
         radius,
         color,
         normal: n,
@@ -337,6 +363,7 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
         // A visible splat has opacity over ALPHA_MIN (else k is zero), so the max above
         // changed nothing: the logarithm of the ratio itself.
         ln_alpha,
+        box_half: box_half(conic, sigma_cut(ln_alpha)),
     })
 }
 

@@ -226,7 +226,12 @@ fn time_sliced_tile_passes_match_reference() {
 fn cpu_matches_reference_on_random_scenes_with_sh_degree_3() {
     for (seed, w, h) in [(1, 161, 97), (2, 131, 83)] {
         let (g, cam) = random_scene(3000, w, h, 3, seed);
-        for k in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Scalar] {
+        for k in [
+            Kernel::Lanes4,
+            Kernel::Lanes8,
+            Kernel::Lanes16,
+            Kernel::Scalar,
+        ] {
             compare_on(&Raster::Cpu(k), &g, &cam, &RenderOptions::default(), seed);
         }
     }
@@ -245,7 +250,7 @@ fn cpu_matches_reference_with_a_lower_active_sh_degree_and_plane_depth() {
         depth: topogs::splat::DepthMode::Plane,
         ..Default::default()
     };
-    for k in [Kernel::Lanes4, Kernel::Lanes8] {
+    for k in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Lanes16] {
         compare_on(&Raster::Cpu(k), &g, &cam, &opts, 6);
     }
 }
@@ -306,12 +311,13 @@ fn kept(v: &[f32], c: usize, skip: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// The CPU rasterizer's kernels, four lanes, eight and scalar, give the same images,
-/// gradients and dominant Gaussians to f32 noise (the lanes' exponential differs from libm's
-/// by an ulp or two, sums are added in other orders), with plane depth and SH degree 3, away
-/// from the cutoffs; four and eight lanes composite each pixel with the same operations but
-/// for eight's fused multiply-adds (eight run compiled for AVX2 and FMA where this CPU has
-/// them), so their images agree to a few roundings.
+/// The CPU rasterizer's kernels, four lanes, eight, sixteen and scalar, give the same
+/// images, gradients and dominant Gaussians to f32 noise (the lanes' exponential differs from
+/// libm's by an ulp or two, sums are added in other orders), with plane depth and SH degree
+/// 3, away from the cutoffs; four and eight lanes composite each pixel with the same
+/// operations but for eight's fused multiply-adds (eight run compiled for AVX2 and FMA where
+/// this CPU has them), so their images agree to a few roundings, and eight and sixteen
+/// (AVX-512) to the bit.
 #[test]
 fn cpu_lanes_and_scalar_kernels_agree() {
     let (g, cam) = random_scene(3000, 133, 91, 3, 21);
@@ -322,7 +328,7 @@ fn cpu_lanes_and_scalar_kernels_agree() {
     let (skip, u) = upstream_off_cutoffs(&g, &cam, &opts, 21);
     let (si, sn, sg) = Raster::Cpu(Kernel::Scalar).run(&g, &cam, &opts, &u);
     let mut images = Vec::new();
-    for kernel in [Kernel::Lanes4, Kernel::Lanes8] {
+    for kernel in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Lanes16] {
         let (li, ln, lg) = Raster::Cpu(kernel).run(&g, &cam, &opts, &u);
         assert_eq!(ln, sn, "{kernel:?}: (tile, Gaussian) pairs");
         assert_surface_close(&format!("{kernel:?} "), &li, &si, &skip, 2e-5);
@@ -379,6 +385,19 @@ fn cpu_lanes_and_scalar_kernels_agree() {
         &kept(&images[1], 8, &skip),
         2e-6,
         1e-7,
+    );
+    // Sixteen lanes run each pixel's arithmetic as eight do (only the gradients' sums
+    // across a row's lanes are in another order): the same image, bit for bit.
+    let differ = images[1]
+        .iter()
+        .zip(&images[2])
+        .filter(|(a, b)| a.to_bits() != b.to_bits())
+        .count();
+    assert_eq!(
+        differ,
+        0,
+        "floats that differ between eight and sixteen lanes (AVX-512 on this CPU: {})",
+        topogs::simd::has_avx512()
     );
 }
 

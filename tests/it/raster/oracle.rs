@@ -163,11 +163,16 @@ fn gradients_match_gsplat_on_opaque_splats() {
     check_backward("opaque_100.json", None);
 }
 
-/// Every CPU kernel: four and eight lanes (one of which the trainer runs) and the scalar
-/// reference.
+/// Every CPU kernel: four, eight and sixteen lanes (one of which the trainer runs; sixteen
+/// is eight again on a CPU without AVX-512) and the scalar reference.
 #[test]
 fn cpu_forward_matches_gsplat_on_random_and_opaque_splats() {
-    for k in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Scalar] {
+    for k in [
+        Kernel::Lanes4,
+        Kernel::Lanes8,
+        Kernel::Lanes16,
+        Kernel::Scalar,
+    ] {
         check_forward("random_100.json", Some(k));
         check_forward("opaque_100.json", Some(k));
     }
@@ -175,7 +180,12 @@ fn cpu_forward_matches_gsplat_on_random_and_opaque_splats() {
 
 #[test]
 fn cpu_gradients_match_gsplat_on_random_and_opaque_splats() {
-    for k in [Kernel::Lanes4, Kernel::Lanes8, Kernel::Scalar] {
+    for k in [
+        Kernel::Lanes4,
+        Kernel::Lanes8,
+        Kernel::Lanes16,
+        Kernel::Scalar,
+    ] {
         check_backward("random_100.json", Some(k));
         check_backward("opaque_100.json", Some(k));
     }
