@@ -97,21 +97,6 @@ fn with_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
-/// `f::<simd::X8>(args)` run under `avx2` where `eight`, `f::<Four>(args)` otherwise:
-/// `on_lanes!(eight, Four, f(args))`, for a function generic over `Simd` whose lane code is
-/// `#[inline(always)]`. `eight` must hold only where the CPU has AVX2.
-macro_rules! on_lanes {
-    ($eight:expr, $four:ty, $($f:ident)::+ ( $($a:expr),* $(,)? )) => {
-        if $eight {
-            $crate::simd::avx2(#[inline(always)] || $($f)::+::<$crate::simd::X8>($($a),*))
-                .expect("eight lanes only where the CPU has AVX2")
-        } else {
-            $($f)::+::<$four>($($a),*)
-        }
-    };
-}
-pub(crate) use on_lanes;
-
 /// `f::<simd::X16>(args)` run under `avx512` where `width` is 16, `f::<simd::X8>(args)`
 /// under `avx2` where it is 8, `f::<Four>(args)` otherwise: `on_kernel_lanes!(width, Four,
 /// f(args))`. A width of 16 must hold only where the CPU has AVX-512 (`has_avx512`), 8 only

@@ -2,16 +2,17 @@
 //! of the width the build has: eight floats where it has AVX (one register), four otherwise
 //! (SSE2 on a default x86-64 build, NEON on aarch64); eight on two 128-bit registers each ran
 //! out of registers in the rasterizer's backward and spilled (measured on SSE2). The
-//! rasterizer's kernels are generic over `Simd`, which `Lane` and the eight-lane `X8` both
-//! are, so that `dispatch::avx2` can run them eight wide on a CPU with AVX2 that the build did
-//! not assume (`on_lanes!` picks). Also the lanes' exponential and unaligned loads and stores of
+//! rasterizer's kernels, L_rgb's rows and Adam are generic over `Simd`, which `Lane`, the
+//! eight-lane `X8` and the sixteen-lane `X16` all are, so that `dispatch::avx2` and
+//! `dispatch::avx512` can run them eight or sixteen wide on a CPU with AVX2 or AVX-512 that
+//! the build did not assume (`on_kernel_lanes!` picks). Also the lanes' exponential and unaligned loads and stores of
 //! slices.
 
 mod dispatch;
 mod x16;
 mod x8;
 
-pub(crate) use dispatch::{avx2, avx512, on_kernel_lanes, on_lanes};
+pub(crate) use dispatch::{avx2, avx512, on_kernel_lanes};
 pub use dispatch::{has_avx2, has_avx512, widest_lanes};
 pub(crate) use x16::X16;
 pub(crate) use x8::X8;
@@ -296,6 +297,47 @@ mod tests {
         assert_eq!(sums, vs.map(|v| v.iter().sum::<f32>()));
         assert_eq!(sum, 36.0);
         assert!(none);
+    }
+
+    /// `X16`, the sixteen-lane type the AVX-512 kernels run, gives `X8`'s bits lane for lane
+    /// (the exponential, masks, selects, square roots) and its sums are the lanes' sums.
+    #[test]
+    fn x16_matches_x8_lane_for_lane() {
+        let xs: Vec<f32> = (0..64).map(|i| -0.37 * i as f32 + 0.5).collect();
+        fn mixed<L: Simd>(v: L) -> L {
+            let m = v.simd_lt(L::splat(-3.0)) & !v.simd_gt(L::splat(-9.0));
+            m.select(exp(v), v.abs().sqrt())
+        }
+        let Some(eight) = avx2(|| {
+            let mut out = Vec::new();
+            for c in xs.chunks(8) {
+                out.extend(mixed(X8::from_array(c.try_into().unwrap())).to_array());
+            }
+            out
+        }) else {
+            eprintln!("NOT TESTED: this CPU has no AVX2, so X8 and X16 cannot run here");
+            return;
+        };
+        let vs: [[f32; 16]; 8] =
+            std::array::from_fn(|i| std::array::from_fn(|k| (i * 16 + k) as f32));
+        let Some((sixteen, sums, sum, mask)) = avx512(|| {
+            let mut out = Vec::new();
+            for c in xs.chunks(16) {
+                out.extend(mixed(X16::from_array(c.try_into().unwrap())).to_array());
+            }
+            let sums = X16::reduce_add_8(vs.map(X16::from_array));
+            let sum = X16::from_array(vs[1]).reduce_add();
+            let m = X16::from_array(vs[0]).simd_ge(X16::splat(13.0));
+            (out, sums, sum, (m.count_true(), m.any(), m.none()))
+        }) else {
+            eprintln!("NOT TESTED: this CPU has no AVX-512, so X16 cannot run here");
+            return;
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&sixteen), bits(&eight));
+        assert_eq!(sums, vs.map(|v| v.iter().sum::<f32>()));
+        assert_eq!(sum, (16..32).sum::<i32>() as f32);
+        assert_eq!(mask, (3, true, false));
     }
 
     #[test]

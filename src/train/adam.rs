@@ -112,8 +112,8 @@ fn update_lanes<L: Simd>(
 #[inline(always)]
 fn update_vector<L: Simd>(p: L, m: L, v: L, g: L, lr: L, c1: f32, c2: f32) -> (L, L, L) {
     let sp = L::splat;
-    // g - g is zero where g is finite, NaN at infinities and NaN.
-    let g = (g - g).simd_le(L::ZERO).select(g, L::ZERO);
+    // |g| <= f32::MAX holds where g is finite, fails at infinities and NaN.
+    let g = g.abs().simd_le(sp(f32::MAX)).select(g, L::ZERO);
     let m = sp(B1) * m + sp(1.0 - B1) * g;
     let v = sp(B2) * v + sp(1.0 - B2) * g * g;
     let step = lr * (m / sp(c1)) / ((v / sp(c2)).sqrt() + sp(EPS));
@@ -295,6 +295,8 @@ mod tests {
             .map(|i| {
                 if i == 17 {
                     f32::NAN
+                } else if i == 40 {
+                    f32::NEG_INFINITY
                 } else {
                     ((i as f32) * 0.37).sin()
                 }
@@ -330,7 +332,7 @@ mod tests {
         // the columns' lanes give the scalar update's bits.
         let (w, items) = (48, 20);
         let rates: Vec<f32> = (0..w).map(|c| 0.01 / (1 + c) as f32).collect();
-        for cols in [w, 12] {
+        for cols in [w, 12, 3] {
             let mut c = Adam::new(w, items);
             let mut q: Vec<f32> = p[..w * items].to_vec();
             let (mut want_q, mut want_m) = (q.clone(), vec![0.0; w * items]);
@@ -343,6 +345,61 @@ mod tests {
             }
             assert_eq!(q, want_q, "{cols} columns");
             assert_eq!(c.v, want_v, "{cols} columns");
+        }
+    }
+
+    /// Every lane width this CPU runs (four always; eight with AVX2, sixteen with AVX-512)
+    /// gives the scalar update's bits, on slices whose lengths leave every tail short of a
+    /// vector, at one rate and at a rate per element.
+    #[test]
+    fn every_lane_width_matches_the_scalar_update() {
+        let n = 37;
+        let g: Vec<f32> = (0..n)
+            .map(|i| match i {
+                5 => f32::INFINITY,
+                9 => f32::NAN,
+                _ => ((i as f32) * 0.73).sin() * 10f32.powi(i % 7 - 3),
+            })
+            .collect();
+        let rates: Vec<f32> = (0..n).map(|i| 0.001 * (1 + i % 5) as f32).collect();
+        let start: Vec<f32> = (0..n).map(|i| (i as f32 * 0.29).cos()).collect();
+        let run = |width: usize, len: usize, each: bool| {
+            let (mut p, mut m, mut v) = (start[..len].to_vec(), vec![0.1; len], vec![0.2; len]);
+            let lr = if each {
+                Rates::Each(&rates[..len])
+            } else {
+                Rates::One(0.01)
+            };
+            let (pp, mm, vv) = (&mut p[..], &mut m[..], &mut v[..]);
+            on_kernel_lanes!(
+                width,
+                Lane,
+                update_lanes(pp, mm, vv, &g[..len], lr, 0.3, 0.02)
+            );
+            (p, m, v)
+        };
+        let mut widths = vec![0];
+        if simd::has_avx2() {
+            widths.push(8);
+        }
+        if simd::has_avx512() {
+            widths.push(16);
+        }
+        for len in [1, 3, 8, 15, 16, 17, 37] {
+            for each in [false, true] {
+                let (mut p, mut m, mut v) = (start[..len].to_vec(), vec![0.1; len], vec![0.2; len]);
+                for i in 0..len {
+                    let lr = if each { rates[i] } else { 0.01 };
+                    update_one(&mut p[i], &mut m[i], &mut v[i], g[i], lr, 0.3, 0.02);
+                }
+                for &width in &widths {
+                    assert_eq!(
+                        run(width, len, each),
+                        (p.clone(), m.clone(), v.clone()),
+                        "{width} lanes, {len} floats, rate per element {each}"
+                    );
+                }
+            }
         }
     }
 

@@ -7,8 +7,8 @@
 //! upstream gradient. Only the last `RING` rows of each blurred map are kept, so a band's
 //! work stays in cache (a band recomputes the few rows its neighbours also need); the
 //! vertical blurs make `BLOCK` rows at a time, each source row loaded once for all. The blurs
-//! and SSIM run in `simd` lanes, eight compiled for AVX2 where the CPU has it (`simd::avx2`,
-//! one dispatch a row), `simd::Lane` otherwise; every tap is added in the reference's order,
+//! and SSIM run in `simd` lanes, sixteen compiled for AVX-512 or eight for AVX2 where the CPU
+//! has it (`simd::avx512`, `simd::avx2`, one dispatch a row), `simd::Lane` otherwise; every tap is added in the reference's order,
 //! so neither lanes nor bands change a bit. Rows are kept between steps.
 
 use rayon::prelude::*;
@@ -16,15 +16,16 @@ use rayon::prelude::*;
 mod rows;
 
 use super::image_loss::{window, RgbLoss, WINDOW};
-use crate::simd::{self, on_lanes};
+use crate::simd::{self, on_kernel_lanes};
 use crate::splat::IMAGE_CHANNELS;
 use rows::{blur_row, gradient_row, ssim_row, sums_row, vblur_rows, BLOCK, R, RING};
 
 /// The loss's state kept between calls: scratch rows of each band of image rows.
 #[derive(Default)]
 pub struct CpuRgbLoss {
-    /// Whether the rows run on eight lanes compiled for AVX2 (`new`: where the CPU has it).
-    eight: bool,
+    /// The rows' lanes: 16 under AVX-512, 8 under AVX2, else `simd::Lane` (`new`: the
+    /// widest the CPU runs, `simd::widest_lanes`).
+    width: usize,
     bands: Vec<BandRows>,
     /// Per row and channel ([row][3]), its L1 and SSIM sums, added channel by channel in row
     /// order so that the loss does not depend on the bands or on how rayon ran them.
@@ -69,7 +70,7 @@ const ROWS: usize = OUT + 3 * BLOCK;
 impl CpuRgbLoss {
     pub fn new() -> Self {
         Self {
-            eight: simd::has_avx2(),
+            width: simd::widest_lanes(),
             ..Self::default()
         }
     }
@@ -114,7 +115,7 @@ impl CpuRgbLoss {
             w,
             h,
             k: window(),
-            eight: self.eight,
+            width: self.width,
             inv: 1.0 / (3.0 * count),
             ssim_weight,
         };
@@ -149,7 +150,7 @@ struct Band<'a> {
     w: usize,
     h: usize,
     k: [f32; WINDOW],
-    eight: bool,
+    width: usize,
     /// 1 / (3 * the weights' sum): the mean's factor.
     inv: f32,
     ssim_weight: f32,
@@ -215,12 +216,12 @@ impl Band<'_> {
     /// Rows `ys` of the vertical blurs of every map in `rings` (each `RING` rows) into `out`:
     /// row b's maps side by side (map m of row b at `(b * maps + m) * w`).
     fn blur_down(&self, rings: &[f32], ys: std::ops::Range<usize>, out: &mut [f32]) {
-        let (w, h, k, eight) = (self.w, self.h, &self.k, self.eight);
+        let (w, h, k, width) = (self.w, self.h, &self.k, self.width);
         let maps = rings.len() / (RING * w);
         for (m, src) in rings.chunks_exact(RING * w).enumerate() {
             let (y, n, o) = (ys.start, ys.len(), &mut out[m * w..]);
-            on_lanes!(
-                eight,
+            on_kernel_lanes!(
+                width,
                 simd::Lane,
                 vblur_rows(src, w, h, y, n, &k, o, maps * w)
             );
@@ -230,7 +231,7 @@ impl Band<'_> {
     /// Row `y` of x and y in channel `c` into their ring, their squares and product, the
     /// five blurred horizontally into the moments' ring.
     fn moments(&self, c: usize, y: usize, ring: &mut Rings, rows: &mut [f32]) {
-        let (w, k, eight) = (self.w, &self.k, self.eight);
+        let (w, k, width) = (self.w, &self.k, self.width);
         let slot = y % RING;
         let (xr, yr) = ring.xy.split_at_mut(RING * w);
         let x = &mut xr[slot * w..(slot + 1) * w];
@@ -253,7 +254,7 @@ impl Band<'_> {
         let mut out = ring.moments.chunks_exact_mut(w).skip(slot).step_by(RING);
         for src in [&*x, &*yv, &*sq, &*sq2, &*prod] {
             let out = out.next().expect("five moments");
-            on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+            on_kernel_lanes!(width, simd::Lane, blur_row(src, out, &k));
         }
     }
 
@@ -268,7 +269,7 @@ impl Band<'_> {
         ring: &mut Rings,
         rows: &mut [f32],
     ) {
-        let (w, k, eight) = (self.w, &self.k, self.eight);
+        let (w, k, width) = (self.w, &self.k, self.width);
         let (mu, rest) = rows[MU * w..(SSIM + 4) * w].split_at_mut(5 * BLOCK * w);
         self.blur_down(&ring.moments, ys.clone(), mu);
         for (b, y) in ys.enumerate() {
@@ -278,20 +279,20 @@ impl Band<'_> {
             let (g_xy, s) = rest.split_at_mut(w);
             let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
             let g = [&mut *g_mu, &mut *g_xx, &mut *g_xy];
-            on_lanes!(eight, simd::Lane, ssim_row(mu, m_row, s, g));
+            on_kernel_lanes!(width, simd::Lane, ssim_row(mu, m_row, s, g));
             if own.contains(&y) {
                 let slot = (y % RING) * w;
                 let (x, yv) = ring.xy.split_at(RING * w);
                 let (x, yv) = (&x[slot..slot + w], &yv[slot..slot + w]);
                 let s = &*s;
                 sums[(y - own.start) * 3 + c] =
-                    on_lanes!(eight, simd::Lane, sums_row(x, yv, s, m_row));
+                    on_kernel_lanes!(width, simd::Lane, sums_row(x, yv, s, m_row));
             }
             let slot = y % RING;
             let mut out = ring.grads.chunks_exact_mut(w).skip(slot).step_by(RING);
             for src in [&*g_mu, &*g_xx, &*g_xy] {
                 let out = out.next().expect("three gradient maps");
-                on_lanes!(eight, simd::Lane, blur_row(src, out, &k));
+                on_kernel_lanes!(width, simd::Lane, blur_row(src, out, &k));
             }
         }
     }
@@ -299,7 +300,7 @@ impl Band<'_> {
     /// Rows `ys` of dL/d(channel `c`) into the output rows (channel c's row b at
     /// `OUT + c * BLOCK + b`): the gradient maps' vertical blurs and L1's sign.
     fn gradient(&self, ys: std::ops::Range<usize>, ring: &Rings, rows: &mut [f32], c: usize) {
-        let (w, eight) = (self.w, self.eight);
+        let (w, width) = (self.w, self.width);
         let (b_rows, out) = rows[BLURRED * w..(OUT + 3 * BLOCK) * w].split_at_mut(3 * BLOCK * w);
         self.blur_down(&ring.grads, ys.clone(), b_rows);
         let scale = (self.inv, self.ssim_weight);
@@ -310,7 +311,7 @@ impl Band<'_> {
             let m_row = self.weights.map(|m| &m[y * w..(y + 1) * w]);
             let bl = &b_rows[b * 3 * w..(b + 1) * 3 * w];
             let o = &mut out[(c * BLOCK + b) * w..(c * BLOCK + b + 1) * w];
-            on_lanes!(eight, simd::Lane, gradient_row(x, yv, bl, m_row, scale, o));
+            on_kernel_lanes!(width, simd::Lane, gradient_row(x, yv, bl, m_row, scale, o));
         }
     }
 }
@@ -322,16 +323,21 @@ mod tests {
 
     /// The fast loss gives the reference's value and gradient, with and without weights, on
     /// an image narrower and shorter than two windows and on a larger one, on the build's
-    /// lanes and, where the CPU has AVX2, on eight.
+    /// lanes and, where the CPU has AVX2, on eight, and where it has AVX-512, on sixteen.
     #[test]
     fn matches_the_reference_loss_and_gradient() {
-        let widths: &[bool] = if simd::has_avx2() {
-            &[false, true]
+        let mut widths = vec![0];
+        if simd::has_avx2() {
+            widths.push(8);
         } else {
             eprintln!("eight lanes NOT TESTED: this CPU has no AVX2");
-            &[false]
-        };
-        for (&eight, (w, h)) in widths
+        }
+        if simd::has_avx512() {
+            widths.push(16);
+        } else {
+            eprintln!("sixteen lanes NOT TESTED: this CPU has no AVX-512");
+        }
+        for (&width, (w, h)) in widths
             .iter()
             .flat_map(|e| [(e, (13usize, 9usize)), (e, (70, 41))])
         {
@@ -354,7 +360,7 @@ mod tests {
                     rgb_loss_weighted(&rgb, &target, w, h, 0.2, weights, Some((&mut want_g, 1.0)));
                 let mut up = vec![5.0; image.len()];
                 let mut loss = CpuRgbLoss {
-                    eight,
+                    width,
                     ..CpuRgbLoss::default()
                 };
                 let got = loss.run(&image, &target, w, h, 0.2, weights, &mut up);

@@ -1,5 +1,5 @@
-//! The rows L_rgb's CPU loss (`super`) is made of, each generic over `simd::Simd` lanes (eight
-//! under `simd::avx2`, `simd::Lane` otherwise): the separable zero-padded blur across a row
+//! The rows L_rgb's CPU loss (`super`) is made of, each generic over `simd::Simd` lanes
+//! (sixteen under `simd::avx512`, eight under `simd::avx2`, `simd::Lane` otherwise): the separable zero-padded blur across a row
 //! and down a ring of rows (one row, or `BLOCK` rows at once), SSIM and its gradient maps, a
 //! row's sums and a row of the upstream gradient. Every output's taps are added in the
 //! reference's order (`image_loss`), so lanes and blocks change no bit.
