@@ -9,6 +9,7 @@
 //! slices.
 
 mod dispatch;
+mod ops;
 mod x16;
 mod x8;
 

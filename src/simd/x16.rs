@@ -21,28 +21,13 @@ pub(crate) type X16 = wide::f32x16;
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
-    use std::ops::{
-        Add, AddAssign, BitAnd, BitAndAssign, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub,
-    };
 
+    use crate::simd::ops::vector_ops;
     use crate::simd::{Simd, X8};
 
     #[derive(Clone, Copy)]
     #[repr(transparent)]
     pub(crate) struct X16(__m512);
-
-    impl Default for X16 {
-        #[inline(always)]
-        fn default() -> X16 {
-            X16::ZERO
-        }
-    }
-
-    impl std::fmt::Debug for X16 {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            self.to_array().fmt(f)
-        }
-    }
 
     /// An operation on X16s: an intrinsic that needs AVX-512 (see the module's safety).
     macro_rules! op {
@@ -53,52 +38,8 @@ mod avx512 {
         };
     }
 
-    macro_rules! binary {
-        ($tr:ident $f:ident $atr:ident $af:ident $intr:ident) => {
-            impl $tr for X16 {
-                type Output = X16;
-                #[inline(always)]
-                fn $f(self, o: X16) -> X16 {
-                    X16(op!($intr(self.0, o.0)))
-                }
-            }
-            impl $atr for X16 {
-                #[inline(always)]
-                fn $af(&mut self, o: X16) {
-                    *self = X16(op!($intr(self.0, o.0)));
-                }
-            }
-        };
-    }
-    binary!(Add add AddAssign add_assign _mm512_add_ps);
-    binary!(Mul mul MulAssign mul_assign _mm512_mul_ps);
-    binary!(Div div DivAssign div_assign _mm512_div_ps);
-    binary!(BitAnd bitand BitAndAssign bitand_assign _mm512_and_ps);
-
-    impl Sub for X16 {
-        type Output = X16;
-        #[inline(always)]
-        fn sub(self, o: X16) -> X16 {
-            X16(op!(_mm512_sub_ps(self.0, o.0)))
-        }
-    }
-
-    impl Neg for X16 {
-        type Output = X16;
-        #[inline(always)]
-        fn neg(self) -> X16 {
-            X16(op!(_mm512_xor_ps(self.0, _mm512_set1_ps(-0.0))))
-        }
-    }
-
-    impl Not for X16 {
-        type Output = X16;
-        #[inline(always)]
-        fn not(self) -> X16 {
-            let ones = op!(_mm512_castsi512_ps(_mm512_set1_epi32(-1)));
-            X16(op!(_mm512_xor_ps(self.0, ones)))
-        }
-    }
+    vector_ops!(X16: add _mm512_add_ps, sub _mm512_sub_ps, mul _mm512_mul_ps, div _mm512_div_ps,
+        and _mm512_and_ps, xor _mm512_xor_ps, splat _mm512_set1_ps, ones _mm512_castsi512_ps(_mm512_set1_epi32(-1)));
 
     impl X16 {
         /// The lanes whose sign bit is set (a mask's set lanes).

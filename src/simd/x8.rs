@@ -20,28 +20,13 @@ pub(crate) type X8 = wide::f32x8;
 #[cfg(target_arch = "x86_64")]
 mod avx {
     use std::arch::x86_64::*;
-    use std::ops::{
-        Add, AddAssign, BitAnd, BitAndAssign, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub,
-    };
 
+    use crate::simd::ops::vector_ops;
     use crate::simd::Simd;
 
     #[derive(Clone, Copy)]
     #[repr(transparent)]
     pub(crate) struct X8(pub(crate) __m256);
-
-    impl Default for X8 {
-        #[inline(always)]
-        fn default() -> X8 {
-            X8::ZERO
-        }
-    }
-
-    impl std::fmt::Debug for X8 {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            self.to_array().fmt(f)
-        }
-    }
 
     /// An operation on X8s: an intrinsic that needs AVX or AVX2 (see the module's safety).
     macro_rules! op {
@@ -51,52 +36,8 @@ mod avx {
         };
     }
 
-    macro_rules! binary {
-        ($tr:ident $f:ident $atr:ident $af:ident $intr:ident) => {
-            impl $tr for X8 {
-                type Output = X8;
-                #[inline(always)]
-                fn $f(self, o: X8) -> X8 {
-                    X8(op!($intr(self.0, o.0)))
-                }
-            }
-            impl $atr for X8 {
-                #[inline(always)]
-                fn $af(&mut self, o: X8) {
-                    *self = X8(op!($intr(self.0, o.0)));
-                }
-            }
-        };
-    }
-    binary!(Add add AddAssign add_assign _mm256_add_ps);
-    binary!(Mul mul MulAssign mul_assign _mm256_mul_ps);
-    binary!(Div div DivAssign div_assign _mm256_div_ps);
-    binary!(BitAnd bitand BitAndAssign bitand_assign _mm256_and_ps);
-
-    impl Sub for X8 {
-        type Output = X8;
-        #[inline(always)]
-        fn sub(self, o: X8) -> X8 {
-            X8(op!(_mm256_sub_ps(self.0, o.0)))
-        }
-    }
-
-    impl Neg for X8 {
-        type Output = X8;
-        #[inline(always)]
-        fn neg(self) -> X8 {
-            X8(op!(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))))
-        }
-    }
-
-    impl Not for X8 {
-        type Output = X8;
-        #[inline(always)]
-        fn not(self) -> X8 {
-            let ones = op!(_mm256_castsi256_ps(_mm256_set1_epi32(-1)));
-            X8(op!(_mm256_xor_ps(self.0, ones)))
-        }
-    }
+    vector_ops!(X8: add _mm256_add_ps, sub _mm256_sub_ps, mul _mm256_mul_ps, div _mm256_div_ps,
+        and _mm256_and_ps, xor _mm256_xor_ps, splat _mm256_set1_ps, ones _mm256_castsi256_ps(_mm256_set1_epi32(-1)));
 
     impl X8 {
         #[inline(always)]
