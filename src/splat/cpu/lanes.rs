@@ -1,10 +1,11 @@
 //! The CPU rasterizer's tile stages over pixel lanes: a group of `L::N` pixels of a tile row
 //! (four, eight or sixteen, the lane type `L: Simd` the caller picks) composited at once with
-//! the same rules as the scalar stages in `composite` (gsplat's classic ones). The forward records, per group, each splat that shaded some of its
-//! lanes with exp(-sigma) at each lane (an `Event`; zero where it shaded none), so that the
-//! backward walks only those, back to front, with no exponential, no cutoff test and no walk
-//! over the splats that shaded nothing; a row's groups are merged by splat so that each
-//! splat's gradient is reduced across the row's lanes once. The exponential is
+//! the same rules as the scalar stages in `composite` (gsplat's classic ones). The forward
+//! records, per group, each splat that shaded some of its lanes with exp(-sigma) at each lane
+//! (an `Event`; zero where it shaded none), so that the backward walks only those, back to
+//! front, with no exponential, no cutoff test and no walk over the splats that shaded nothing;
+//! a row's groups are merged by splat so that each splat's gradient is reduced across the
+//! row's lanes once (at sixteen lanes a row is one group and nothing is merged). The exponential is
 //! `simd::exp`. Everything here is `#[inline(always)]` down to the lanes, so that a kernel
 //! inlines whole into `simd::avx2`'s AVX2 function (or `simd::avx512`'s).
 
