@@ -184,6 +184,7 @@ impl CpuRasterizer {
                     view,
                     &self.params(g, i),
                     &self.splats[i],
+                    &self.shapes[i],
                     g2,
                     ParamGrads {
                         mean: m,

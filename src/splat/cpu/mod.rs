@@ -48,7 +48,7 @@ use rayon::prelude::*;
 
 use self::composite::{Contrib, PixelState, RowSpans, TileSplat};
 use self::lanes::F4;
-use self::project::{project, Grad2d, Params, Splat, View};
+use self::project::{project, Grad2d, Params, Shape, Splat, View};
 use super::{
     CameraGrad, DisplayChannel, HostGaussians, RasterError, RenderImages, RenderOptions,
     IMAGE_CHANNELS,
@@ -137,6 +137,8 @@ pub struct CpuRasterizer {
     count: usize,
     feature_normals: Vec<[f32; 3]>,
     splats: Vec<Splat>,
+    /// What the chain rule reads again of each visible Gaussian's projection.
+    shapes: Vec<Shape>,
     /// Each Gaussian's tile rectangle [x0, y0, x1, y1) (empty when culled) and visibility.
     rects: Vec<[u32; 4]>,
     visible: Vec<bool>,
@@ -239,6 +241,7 @@ impl CpuRasterizer {
             count: 0,
             feature_normals: Vec::new(),
             splats: Vec::new(),
+            shapes: Vec::new(),
             rects: Vec::new(),
             visible: Vec::new(),
             depth_order: Vec::new(),
@@ -412,23 +415,34 @@ impl CpuRasterizer {
     fn project_all(&mut self, g: &HostGaussians, view: &View) {
         let n = g.len();
         let mut splats = std::mem::take(&mut self.splats);
+        let mut shapes = std::mem::take(&mut self.shapes);
         let mut rects = std::mem::take(&mut self.rects);
         let mut visible = std::mem::take(&mut self.visible);
         splats.resize(n, Splat::default());
+        shapes.resize(n, Shape::default());
         rects.resize(n, [0; 4]);
         visible.resize(n, false);
         let this = &*self;
         splats
             .par_iter_mut()
+            .zip(shapes.par_iter_mut())
             .zip(rects.par_iter_mut())
             .zip(visible.par_iter_mut())
             .enumerate()
-            .for_each(|(i, ((s, rect), vis))| {
-                *s = project(view, &this.params(g, i)).unwrap_or_default();
+            .for_each(|(i, (((s, shape), rect), vis))| {
+                // A culled Gaussian's shape is left as it was: nothing reads it.
+                *s = match project(view, &this.params(g, i)) {
+                    Some((splat, sh)) => {
+                        *shape = sh;
+                        splat
+                    }
+                    None => Splat::default(),
+                };
                 *vis = s.visible();
                 *rect = if *vis { view.tile_rect(s) } else { [0; 4] };
             });
         self.splats = splats;
+        self.shapes = shapes;
         self.rects = rects;
         self.visible = visible;
     }

@@ -135,6 +135,22 @@ impl Splat {
     }
 }
 
+/// What the projection worked out of a visible Gaussian's shape that its chain rule needs
+/// again: taken once in the forward and read back, where the backward took the three
+/// exponentials, the normalisation and the two products of the camera covariance anew.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Shape {
+    /// exp(log_scale), the unit quaternion and the quaternion's length.
+    pub s: Vec3,
+    pub qn: Vec4,
+    pub qlen: f32,
+    /// The camera-space mean and covariance.
+    pub t: Vec3,
+    pub sigma_c: Mat3,
+    /// The SH colour before its clamp at zero.
+    pub raw_colour: Vec3,
+}
+
 /// The parameters of one Gaussian as the projection reads them.
 pub(super) struct Params<'a> {
     pub mean: Vec3,
@@ -280,9 +296,10 @@ fn not_finite(v: f32) -> bool {
     !v.is_finite()
 }
 
-/// Projects one Gaussian; `None` when it is culled (non-finite or degenerate input, outside
-/// the depth range, alpha under 1/255 everywhere, or off the image).
-pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
+/// Projects one Gaussian, with what its chain rule reads again; `None` when it is culled
+/// (non-finite or degenerate input, outside the depth range, alpha under 1/255 everywhere,
+/// or off the image).
+pub(super) fn project(view: &View, p: &Params) -> Option<(Splat, Shape)> {
     // Outside the depth range first: most of a room's Gaussians are behind the camera or
     // past its far plane, and the test needs no exponential. It culls what the order below
     // culls (a non-finite mean fails neither comparison and is caught with the rest).
@@ -304,7 +321,8 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     if bad {
         return None;
     }
-    let qn = p.quat * (1.0 / qq.sqrt());
+    let qlen = qq.sqrt();
+    let qn = p.quat * (1.0 / qlen);
     let r = quat_to_rotmat(qn);
     let m = Mat3::from_cols(r.x_axis * s.x, r.y_axis * s.y, r.z_axis * s.z);
     let sigma_c = view.rot * (m * m.transpose()) * view.rot.transpose();
@@ -330,7 +348,7 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     {
         return None;
     }
-    let color = colour(view, p).max(Vec3::ZERO);
+    let raw_colour = colour(view, p);
 
     let mut axis = 0usize;
     if s.y < s[axis] {
@@ -349,13 +367,13 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
     let n_cam = view.rot * n;
     let mpx = pixel_ray(view, xy);
     let conic = Vec3::new(c11 / det, -c01 / det, c00 / det);
-    Some(Splat {
+    let splat = Splat {
         xy,
         opacity,
         depth: t.z,
         conic,
         radius,
-        color,
+        color: raw_colour.max(Vec3::ZERO),
         normal: n,
         plane_num: n_cam.dot(mpx),
         n_cam,
@@ -364,7 +382,16 @@ pub(super) fn project(view: &View, p: &Params) -> Option<Splat> {
         // changed nothing: the logarithm of the ratio itself.
         ln_alpha,
         box_half: box_half(conic, sigma_cut(ln_alpha)),
-    })
+    };
+    let shape = Shape {
+        s,
+        qn,
+        qlen,
+        t,
+        sigma_c,
+        raw_colour,
+    };
+    Some((splat, shape))
 }
 
 /// The ray of `pixel` at camera z = 1 (what the plane-depth ratio divides by).
@@ -436,7 +463,8 @@ pub(super) struct PoseShare {
 }
 
 /// The chain rule from `g` (summed over the view's pixels) to the parameters of a visible
-/// Gaussian, written (not added) into `out`; returns its share of the pose gradient.
+/// Gaussian, written (not added) into `out`; returns its share of the pose gradient. `shape`
+/// is what the forward's `project` of the same view and parameters returned beside `s2`.
 ///
 /// The pose share: a camera turned by w and shifted by v moves the camera-space mean t to
 /// t + w x t + v and the camera-space covariance S to S + [w]x S - S [w]x, so the mean gives
@@ -448,25 +476,24 @@ pub(super) fn project_backward(
     view: &View,
     p: &Params,
     s2: &Splat,
+    shape: &Shape,
     g: &Grad2d,
     out: ParamGrads,
 ) -> PoseShare {
-    let s = Vec3::new(
-        p.log_scale.x.exp(),
-        p.log_scale.y.exp(),
-        p.log_scale.z.exp(),
-    );
-    let qlen = p.quat.length();
-    let qn = p.quat / qlen;
+    let Shape {
+        s,
+        qn,
+        qlen,
+        t,
+        sigma_c,
+        raw_colour: raw,
+    } = *shape;
     let r = quat_to_rotmat(qn);
-    let t = view.rot * p.mean + view.trans;
     let m = Mat3::from_cols(r.x_axis * s.x, r.y_axis * s.y, r.z_axis * s.z);
-    let sigma_c = view.rot * (m * m.transpose()) * view.rot.transpose();
 
     // Colour: SH coefficients and, past degree 0, the view direction (the constant band's
     // basis has no gradient to it: v_mean starts at zero, as the general path gives).
     let mut v_mean = Vec3::ZERO;
-    let raw = colour(view, p);
     // Clamped channels pass no gradient.
     let v_rgb = Vec3::select(raw.cmpge(Vec3::ZERO), g.color, Vec3::ZERO);
     if view.sh_degree == 0 {
