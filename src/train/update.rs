@@ -14,6 +14,9 @@ use crate::splat::{sh_coeffs, HostGrads};
 /// Gaussians per task of L_scale's gradient.
 const SCALE_CHUNK: usize = 8192;
 
+/// Gaussians per task of the planes' pivots.
+const PIVOT_CHUNK: usize = 8192;
+
 impl Trainer {
     /// Adds lambda_4 dL_topo/d(plane) of view `v` into `grads`; returns L_topo (pixels).
     pub(super) fn topo_into(&self, v: usize, grads: &mut [PlaneGrad]) -> f64 {
@@ -107,24 +110,51 @@ impl Trainer {
             .sh
             .step_columns(&mut self.host.sh, &g.sh, t, &lr, 3 * active);
         // Flat Gaussians must stay renderable: a floor on the log scales.
-        for s in self.host.log_scales.iter_mut().flatten() {
-            *s = s.max(-16.0);
-        }
+        self.host
+            .log_scales
+            .par_chunks_mut(SCALE_CHUNK)
+            .for_each(|part| {
+                for s in part.iter_mut().flatten() {
+                    *s = s.max(-16.0);
+                }
+            });
         (scale_sum / n.max(1) as f64) as f32
     }
 
     /// The centre of each plane's Gaussians (the plane's foot point when it has none).
     pub(super) fn plane_pivots(&self) -> Vec<DVec3> {
-        let mut sum = vec![(DVec3::ZERO, 0usize); self.planes.len()];
-        for (m, &p) in self.host.means.iter().zip(&self.plane_ids) {
-            if let Some(q) = (p >= 0)
-                .then(|| resolve(&self.planes, p as usize))
-                .flatten()
-            {
-                sum[q].0 += DVec3::new(m[0] as f64, m[1] as f64, m[2] as f64);
-                sum[q].1 += 1;
-            }
-        }
+        // Each plane resolved once, not once a Gaussian; the sums in fixed chunks combined in
+        // their order: the same bits on any number of threads (this pass was one thread's,
+        // every step, while the other waited).
+        let current: Vec<Option<usize>> = (0..self.planes.len())
+            .map(|p| resolve(&self.planes, p))
+            .collect();
+        let empty = || vec![(DVec3::ZERO, 0usize); self.planes.len()];
+        let sum = self
+            .host
+            .means
+            .par_chunks(PIVOT_CHUNK)
+            .zip(self.plane_ids.par_chunks(PIVOT_CHUNK))
+            .map(|(means, ids)| {
+                let mut part = empty();
+                for (m, &p) in means.iter().zip(ids) {
+                    let q = usize::try_from(p).ok().and_then(|p| *current.get(p)?);
+                    if let Some(q) = q {
+                        part[q].0 += DVec3::new(m[0] as f64, m[1] as f64, m[2] as f64);
+                        part[q].1 += 1;
+                    }
+                }
+                part
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold(empty(), |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    x.0 += y.0;
+                    x.1 += y.1;
+                }
+                a
+            });
         sum.iter()
             .zip(&self.planes)
             .map(|(&(s, k), p)| {
