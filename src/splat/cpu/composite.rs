@@ -183,7 +183,10 @@ impl RowSpans {
         let groups = (cols as usize).div_ceil(lanes);
         self.groups = groups;
         self.boxes.clear();
-        let mut count = [0usize; TILE_SIZE as usize * MAX_ROW_GROUPS];
+        // Each list's length as differences down the rows: a box adds one to its first row's
+        // lists and takes one from those past its last, two writes a group column where one
+        // a row and column was most of this pass's counting.
+        let mut diff = [0i32; (TILE_SIZE as usize + 1) * MAX_ROW_GROUPS];
         for (j, s) in splats.iter().enumerate() {
             // NaN (a conic not positive definite) fails the reach test below.
             let (hx, hy) = (s.box_half.x, s.box_half.y);
@@ -205,18 +208,23 @@ impl RowSpans {
                 continue;
             }
             let (g0, g1) = (b[0] as usize / lanes, b[1] as usize / lanes);
-            for r in b[2] as usize..=b[3] as usize {
-                for n in &mut count[r * groups + g0..=r * groups + g1] {
-                    *n += 1;
-                }
+            let (first, past) = (b[2] as usize * groups, (b[3] as usize + 1) * groups);
+            for g in g0..=g1 {
+                diff[first + g] += 1;
+                diff[past + g] -= 1;
             }
             self.boxes.push((j as u32, b));
         }
         let lists = rows as usize * groups;
         self.start.resize(lists + 1, 0);
         self.start[0] = 0;
-        for (l, n) in count.iter().take(lists).enumerate() {
-            self.start[l + 1] = self.start[l] + n;
+        let mut count = [0i32; MAX_ROW_GROUPS];
+        for r in 0..rows as usize {
+            for (g, n) in count[..groups].iter_mut().enumerate() {
+                let l = r * groups + g;
+                *n += diff[l];
+                self.start[l + 1] = self.start[l] + *n as usize;
+            }
         }
         let mut next = [0usize; TILE_SIZE as usize * MAX_ROW_GROUPS];
         next[..lists].copy_from_slice(&self.start[..lists]);
