@@ -75,6 +75,16 @@ pub trait Simd:
     fn reduce_add_8(v: [Self; 8]) -> [f32; 8] {
         v.map(Self::reduce_add)
     }
+    /// Sixteen vectors' sums at once (two rounds of eight unless the type has its own).
+    #[inline(always)]
+    fn reduce_add_16(v: [Self; 16]) -> [f32; 16] {
+        let lo = Self::reduce_add_8([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]]);
+        let hi = Self::reduce_add_8([v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15]]);
+        let mut out = [0.0; 16];
+        out[..8].copy_from_slice(&lo);
+        out[8..].copy_from_slice(&hi);
+        out
+    }
     fn abs(self) -> Self;
     /// The correctly rounded square root of each lane (the same bits at every width).
     fn sqrt(self) -> Self;
@@ -321,7 +331,11 @@ mod tests {
         };
         let vs: [[f32; 16]; 8] =
             std::array::from_fn(|i| std::array::from_fn(|k| (i * 16 + k) as f32));
-        let Some((sixteen, sums, sum, mask)) = avx512(|| {
+        // Each vector's lanes distinct from every other's, their sums exact in f32.
+        let vs16: [[f32; 16]; 16] =
+            std::array::from_fn(|i| std::array::from_fn(|k| ((i + 1) * (k + 3) + 7 * i) as f32));
+        let want16 = vs16.map(|v| v.iter().sum::<f32>());
+        let Some((sixteen, sums, sum, mask, sums16)) = avx512(|| {
             let mut out = Vec::new();
             for c in xs.chunks(16) {
                 out.extend(mixed(X16::from_array(c.try_into().unwrap())).to_array());
@@ -329,7 +343,8 @@ mod tests {
             let sums = X16::reduce_add_8(vs.map(X16::from_array));
             let sum = X16::from_array(vs[1]).reduce_add();
             let m = X16::from_array(vs[0]).simd_ge(X16::splat(13.0));
-            (out, sums, sum, (m.count_true(), m.any(), m.none()))
+            let sums16 = X16::reduce_add_16(vs16.map(X16::from_array));
+            (out, sums, sum, (m.count_true(), m.any(), m.none()), sums16)
         }) else {
             eprintln!("NOT TESTED: this CPU has no AVX-512, so X16 cannot run here");
             return;
@@ -339,6 +354,16 @@ mod tests {
         assert_eq!(sums, vs.map(|v| v.iter().sum::<f32>()));
         assert_eq!(sum, (16..32).sum::<i32>() as f32);
         assert_eq!(mask, (3, true, false));
+        assert_eq!(sums16, want16, "X16::reduce_add_16 against the lanes' sums");
+        // The default (two rounds of eight) on the other widths.
+        let halves = |v: [f32; 16]| -> [[f32; 8]; 2] {
+            [v[..8].try_into().unwrap(), v[8..].try_into().unwrap()]
+        };
+        let split = vs16.map(halves);
+        let eight16 =
+            avx2(|| X8::reduce_add_16(std::array::from_fn(|i| X8::from_array(split[i][0]))));
+        let want_lo = split.map(|h| h[0].iter().sum::<f32>());
+        assert_eq!(eight16, Some(want_lo), "X8::reduce_add_16");
     }
 
     #[test]

@@ -64,6 +64,46 @@ mod avx512 {
         }
     }
 
+    /// The rounds of `X16::reduce_add_16`'s tree: functions, not closures, because a
+    /// closure is compiled apart from the AVX-512 function it is called in (see
+    /// `reduce_add_8`).
+    mod tree {
+        use std::arch::x86_64::*;
+
+        /// Blocks (a0 a1 b0 b1) + (a2 a3 b2 b3) of 128 bits.
+        #[inline(always)]
+        pub fn halves(a: __m512, b: __m512) -> __m512 {
+            op!(_mm512_add_ps(
+                _mm512_shuffle_f32x4::<0x44>(a, b),
+                _mm512_shuffle_f32x4::<0xEE>(a, b)
+            ))
+        }
+        /// Blocks (a0 a2 b0 b2) + (a1 a3 b1 b3).
+        #[inline(always)]
+        pub fn quarters(a: __m512, b: __m512) -> __m512 {
+            op!(_mm512_add_ps(
+                _mm512_shuffle_f32x4::<0x88>(a, b),
+                _mm512_shuffle_f32x4::<0xDD>(a, b)
+            ))
+        }
+        /// In each block, lanes (a0 a1 b0 b1) + (a2 a3 b2 b3).
+        #[inline(always)]
+        pub fn pairs(a: __m512, b: __m512) -> __m512 {
+            op!(_mm512_add_ps(
+                _mm512_shuffle_ps::<0x44>(a, b),
+                _mm512_shuffle_ps::<0xEE>(a, b)
+            ))
+        }
+        /// In each block, lanes (a0 a2 b0 b2) + (a1 a3 b1 b3).
+        #[inline(always)]
+        pub fn singles(a: __m512, b: __m512) -> __m512 {
+            op!(_mm512_add_ps(
+                _mm512_shuffle_ps::<0x88>(a, b),
+                _mm512_shuffle_ps::<0xDD>(a, b)
+            ))
+        }
+    }
+
     impl Simd for X16 {
         const N: usize = 16;
         type Array = [f32; 16];
@@ -124,6 +164,29 @@ mod avx512 {
         fn reduce_add(self) -> f32 {
             let (lo, hi) = self.halves();
             (lo + hi).reduce_add()
+        }
+        /// A tree of four rounds, each pairing vectors and adding the halves that a shuffle
+        /// lines up (256-bit halves, then 128-bit quarters, then pairs and single lanes
+        /// within the quarters), so that every instruction works on sixteen lanes; vectors
+        /// the caller passes as constant zeros fold away. The last round leaves vector
+        /// 4m + k's sum in lane 4k + m, which one permutation puts in place. 37 instructions
+        /// for the backward's eleven sums where two rounds of `reduce_add_8` took about 60.
+        #[inline(always)]
+        fn reduce_add_16(v: [X16; 16]) -> [f32; 16] {
+            let mut p = [op!(_mm512_setzero_ps()); 8];
+            for k in 0..8 {
+                p[k] = tree::halves(v[2 * k].0, v[2 * k + 1].0);
+            }
+            let mut r = [op!(_mm512_setzero_ps()); 4];
+            for k in 0..4 {
+                r[k] = tree::quarters(p[2 * k], p[2 * k + 1]);
+            }
+            let w = tree::singles(tree::pairs(r[0], r[1]), tree::pairs(r[2], r[3]));
+            // Output lane i takes vector i's sum from lane 4 (i % 4) + i / 4.
+            let from = op!(_mm512_setr_epi32(
+                0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15
+            ));
+            X16(op!(_mm512_permutexvar_ps(from, w))).to_array()
         }
         /// The halves of each added, then `X8`'s eight sums at once.
         #[inline(always)]

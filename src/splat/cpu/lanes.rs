@@ -573,20 +573,51 @@ pub(super) fn backward_tile<L: KernelLanes>(
         }
         let groups = &mut groups[..(cols as usize).div_ceil(L::N)];
         let py = y as f32 + 0.5;
-        // The groups' events merged back to front by splat index.
-        while let Some(j) = groups.iter().flatten().filter_map(BackGroup::next_j).max() {
+        // The groups' events merged back to front by splat index; a row of one group (a
+        // whole tile row at sixteen lanes) has nothing to merge, and the search for the
+        // largest next index over the groups was 2.5% of a demo step there.
+        let single = groups.len() == 1;
+        loop {
+            let next = if single {
+                groups[0].as_ref().and_then(BackGroup::next_j)
+            } else {
+                groups.iter().flatten().filter_map(BackGroup::next_j).max()
+            };
+            let Some(j) = next else { break };
             let s = &splats[j as usize];
             let mut sums = [L::ZERO; 11];
-            for g in groups.iter_mut().flatten() {
-                if g.next_j() == Some(j) {
+            if single {
+                if let Some(g) = &mut groups[0] {
                     g.visit(view, s, &mut sums);
                 }
+            } else {
+                for g in groups.iter_mut().flatten() {
+                    if g.next_j() == Some(j) {
+                        g.visit(view, s, &mut sums);
+                    }
+                }
+            }
+            // Sixteen lanes: the eleven sums in one tree (`X16::reduce_add_16`; the padding
+            // is constant zeros that fold away).
+            if L::N >= 16 {
+                let z = L::ZERO;
+                let [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz, ..] = L::reduce_add_16([
+                    sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6], sums[7],
+                    sums[8], sums[9], sums[10], z, z, z, z, z,
+                ]);
+                add_row(
+                    &mut grads[j as usize],
+                    s,
+                    py,
+                    [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz],
+                );
+                continue;
             }
             let [op, s0, s1, s2, r_, g_, b_, d_] = L::reduce_add_8([
                 sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6], sums[7],
             ]);
-            // Eight lanes or more: the normal's three sums in one more round of eight (the
-            // padding's lanes are zero), a third of the instructions of three apart.
+            // Eight lanes: the normal's three sums in one more round of eight (the padding's
+            // lanes are zero), a third of the instructions of three apart.
             let [nx, ny, nz] = if L::N >= 8 {
                 let z = L::ZERO;
                 let n = L::reduce_add_8([sums[8], sums[9], sums[10], z, z, z, z, z]);
@@ -598,18 +629,30 @@ pub(super) fn backward_tile<L: KernelLanes>(
                     sums[10].reduce_add(),
                 ]
             };
-            let dy = py - s.xy.y;
-            let gr = &mut grads[j as usize];
-            gr.opacity += op;
-            // sigma = a/2 dx^2 + b dx dy + c/2 dy^2 with dy shared by the row: the sums of
-            // v_sigma dx^k give the conic's and the mean's gradients.
-            gr.conic += Vec3::new(0.5 * s2, s1 * dy, 0.5 * dy * dy * s0);
-            let cc = s.conic;
-            // d = pixel - mean, so d(sigma)/d(mean) is minus d(sigma)/d(d).
-            gr.xy -= Vec2::new(cc.x * s1 + cc.y * dy * s0, cc.y * s1 + cc.z * dy * s0);
-            gr.color += Vec3::new(r_, g_, b_);
-            gr.depth += d_;
-            gr.normal += Vec3::new(nx, ny, nz);
+            add_row(
+                &mut grads[j as usize],
+                s,
+                py,
+                [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz],
+            );
         }
     }
+}
+
+/// Adds into `gr` what splat `s` took from one pixel row at height `py`: its eleven lane
+/// sums (opacity, v_sigma dx^0..2, colour, depth, normal).
+#[inline(always)]
+fn add_row(gr: &mut Grad2d, s: &TileSplat, py: f32, sums: [f32; 11]) {
+    let [op, s0, s1, s2, r_, g_, b_, d_, nx, ny, nz] = sums;
+    let dy = py - s.xy.y;
+    gr.opacity += op;
+    // sigma = a/2 dx^2 + b dx dy + c/2 dy^2 with dy shared by the row: the sums of
+    // v_sigma dx^k give the conic's and the mean's gradients.
+    gr.conic += Vec3::new(0.5 * s2, s1 * dy, 0.5 * dy * dy * s0);
+    let cc = s.conic;
+    // d = pixel - mean, so d(sigma)/d(mean) is minus d(sigma)/d(d).
+    gr.xy -= Vec2::new(cc.x * s1 + cc.y * dy * s0, cc.y * s1 + cc.z * dy * s0);
+    gr.color += Vec3::new(r_, g_, b_);
+    gr.depth += d_;
+    gr.normal += Vec3::new(nx, ny, nz);
 }
