@@ -41,6 +41,12 @@ use clap::{Parser, Subcommand};
 ///   topogs eval out/model.json data/demo/gt  (scores against the ground truth)
 ///   topogs gui data/demo                     (the app: optimize live, accept / reject, export)
 ///   topogs batch rooms.txt --out runs        (many scenes, as one shard of a cluster's job)
+///
+/// Environment (training on the CPU, `--device cpu`):
+///   RAYON_NUM_THREADS=N   threads (default: one per core)
+///   TOPOGS_LANES=4|8|16   narrows the pixel loops' lanes (default: the widest the CPU runs,
+///                         16 with AVX-512, 8 with AVX2 and FMA, else 4); results agree to
+///                         rounding
 #[derive(Parser, Debug)]
 #[command(
     name = "topogs",
