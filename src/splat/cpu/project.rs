@@ -233,7 +233,39 @@ pub(super) fn sh_basis(d: Vec3) -> [f32; 16] {
     ]
 }
 
-/// d(basis k)/d(direction).
+/// The sum over k < `nk` of `w[k]` d(basis k)/d(direction), in k's order: the same terms and
+/// sums as `sh_basis_grad` one k at a time, without its branch a coefficient (at degree 3
+/// a jump for each of sixteen, every visible Gaussian, every step).
+fn sh_dir_grad(d: Vec3, w: &[f32; 16], nk: usize) -> Vec3 {
+    let (x, y, z) = (d.x, d.y, d.z);
+    let (xx, yy, zz) = (x * x, y * y, z * z);
+    let grads = [
+        Vec3::ZERO,
+        Vec3::new(0.0, -0.488_602_5, 0.0),
+        Vec3::new(0.0, 0.0, 0.488_602_5),
+        Vec3::new(-0.488_602_5, 0.0, 0.0),
+        1.092_548_4 * Vec3::new(y, x, 0.0),
+        -1.092_548_4 * Vec3::new(0.0, z, y),
+        0.315_391_57 * Vec3::new(-2.0 * x, -2.0 * y, 4.0 * z),
+        -1.092_548_4 * Vec3::new(z, 0.0, x),
+        0.546_274_2 * Vec3::new(2.0 * x, -2.0 * y, 0.0),
+        -0.590_043_6 * Vec3::new(6.0 * x * y, 3.0 * xx - 3.0 * yy, 0.0),
+        2.890_611_4 * Vec3::new(y * z, x * z, x * y),
+        -0.457_045_8 * Vec3::new(-2.0 * x * y, 4.0 * zz - xx - 3.0 * yy, 8.0 * y * z),
+        0.373_176_33 * Vec3::new(-6.0 * x * z, -6.0 * y * z, 6.0 * zz - 3.0 * xx - 3.0 * yy),
+        -0.457_045_8 * Vec3::new(4.0 * zz - 3.0 * xx - yy, -2.0 * x * y, 8.0 * x * z),
+        1.445_305_7 * Vec3::new(2.0 * x * z, -2.0 * y * z, xx - yy),
+        -0.590_043_6 * Vec3::new(3.0 * xx - 3.0 * yy, -6.0 * x * y, 0.0),
+    ];
+    let mut v = Vec3::ZERO;
+    for (&wk, &gk) in w.iter().zip(&grads).take(nk) {
+        v += wk * gk;
+    }
+    v
+}
+
+/// d(basis k)/d(direction): the reference `sh_dir_grad` is tested against.
+#[cfg(test)]
 fn sh_basis_grad(d: Vec3, k: usize) -> Vec3 {
     let (x, y, z) = (d.x, d.y, d.z);
     let (xx, yy, zz) = (x * x, y * y, z * z);
@@ -516,7 +548,9 @@ pub(super) fn project_backward(
         let dir = dir_raw / dir_len;
         let basis = sh_basis(dir);
         let nk = ((view.sh_degree + 1) * (view.sh_degree + 1)) as usize;
-        let mut v_dir = Vec3::ZERO;
+        // Each coefficient's weight on the direction's gradient: its colour dotted with the
+        // upstream one.
+        let mut w = [0.0f32; 16];
         for (k, (o, c)) in out
             .sh
             .chunks_exact_mut(3)
@@ -526,10 +560,11 @@ pub(super) fn project_backward(
             let mut vk = Vec3::ZERO;
             if k < nk {
                 vk = basis[k] * v_rgb;
-                v_dir += Vec3::new(c[0], c[1], c[2]).dot(v_rgb) * sh_basis_grad(dir, k);
+                w[k] = Vec3::new(c[0], c[1], c[2]).dot(v_rgb);
             }
             o.copy_from_slice(&vk.to_array());
         }
+        let v_dir = sh_dir_grad(dir, &w, nk.min(16).min(p.sh.len() / 3));
         v_mean = (v_dir - dir * dir.dot(v_dir)) / dir_len;
     }
     let v_centre_trans = view.rot * v_mean;
@@ -659,6 +694,31 @@ pub(super) fn project_backward(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `sh_dir_grad` gives the bits of the per-coefficient sum it replaced, at every degree.
+    #[test]
+    fn sh_dir_grad_is_the_sum_of_the_basis_gradients() {
+        let mut state = 11u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / 8_388_608.0 - 1.0
+        };
+        for _ in 0..500 {
+            let d = Vec3::new(next(), next(), next()).normalize();
+            let w: [f32; 16] = std::array::from_fn(|_| 3.0 * next());
+            for nk in [1, 4, 9, 16] {
+                let mut want = Vec3::ZERO;
+                for (k, &wk) in w.iter().enumerate().take(nk) {
+                    want += wk * sh_basis_grad(d, k);
+                }
+                let got = sh_dir_grad(d, &w, nk);
+                assert_eq!(
+                    got.to_array().map(f32::to_bits),
+                    want.to_array().map(f32::to_bits)
+                );
+            }
+        }
+    }
 
     /// The same bits as the standard library's ceil and floor, on whole and half numbers,
     /// signed zeros, the 2^23 edge, extremes, infinities and NaN.
