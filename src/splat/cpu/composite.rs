@@ -10,7 +10,7 @@
 use glam::{Vec2, Vec3};
 
 use super::project::{
-    ceil, pixel_ray, plane_depth_ratio, sigma_cut, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
+    pixel_ray, plane_depth_ratio, sigma_cut, Grad2d, Splat, View, ALPHA_MAX, ALPHA_MIN, T_MIN,
 };
 use crate::gpu::TILE_SIZE;
 use crate::model::geometry::pixel_centre_f32;
@@ -109,10 +109,15 @@ pub(super) struct RowSpans {
     boxes: Vec<(u32, [u16; 4])>,
 }
 
-/// The smallest whole number >= `v`, clamped to [0, `hi`] (`project::ceil`, without libm).
+/// The smallest whole number >= `v`, clamped to [0, `hi`]: `v` clamped first to [-1, hi + 1],
+/// which changes no clamped result, so that a truncation and one comparison give it, without
+/// the general `project::ceil`'s tests for NaN and huge values (1.4% of a sensor_room step,
+/// two a splat and tile).
 #[inline(always)]
 fn ceil_in(v: f32, hi: u32) -> u16 {
-    (ceil(v).max(0.0) as u32).min(hi) as u16
+    let c = v.clamp(-1.0, hi as f32 + 1.0);
+    let t = c as i32;
+    (t + i32::from((t as f32) < c)).clamp(0, hi as i32) as u16
 }
 
 /// The largest whole number <= `v` (>= 0), clamped to `hi`.
@@ -495,6 +500,30 @@ pub(super) fn backward_tile(
             g.color += wgt * v_rgb;
             g.depth += wgt * v_dsum * ratio;
             g.normal += wgt * v_n;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `ceil_in` against the general ceil it replaced, clamped the same way.
+    #[test]
+    fn ceil_in_is_the_clamped_ceil() {
+        let mut values = vec![
+            0.0f32, -0.0, 0.5, -0.5, -1.0, -1.5, 1.0, 14.5, 15.0, 15.25, 16.0, 17.5, 1e9, -1e9,
+        ];
+        let mut state = 5u32;
+        for _ in 0..20_000 {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            values.push((state >> 8) as f32 / 262_144.0 - 24.0);
+        }
+        for v in values {
+            for hi in [0, 3, 7, 15] {
+                let want = (super::super::project::ceil(v).max(0.0) as u32).min(hi) as u16;
+                assert_eq!(ceil_in(v, hi), want, "ceil_in({v}, {hi})");
+            }
         }
     }
 }
