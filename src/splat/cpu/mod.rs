@@ -304,7 +304,7 @@ impl CpuRasterizer {
         let view = View::new(camera, opts, g.sh_degree);
         self.view = Some(view);
         self.count = g.len();
-        self.phases.project = seconds(|| self.project_all(g, &view));
+        self.phases.project = seconds(|| self.project_all(g, &view, true));
         self.phases.bin = seconds(|| self.sort_and_bin(&view));
         self.phases.tiles = seconds(|| self.composite(&view));
         Ok(CpuOutput {
@@ -329,7 +329,8 @@ impl CpuRasterizer {
         let view = View::new(camera, opts, g.sh_degree);
         self.view = None;
         self.count = g.len();
-        self.project_all(g, &view);
+        // No backward follows a display render: the chain rule's shapes are not written.
+        self.project_all(g, &view, false);
         self.sort_and_bin(&view);
         let (w, h) = (view.width as usize, view.height as usize);
         let mut image = std::mem::take(&mut self.display);
@@ -411,8 +412,9 @@ impl CpuRasterizer {
     }
 
     /// Every Gaussian's splat, and beside it (for the binning and the backward, which walk
-    /// them without the rest of the splat) its tile rectangle and whether it is visible.
-    fn project_all(&mut self, g: &HostGaussians, view: &View) {
+    /// them without the rest of the splat) its tile rectangle and whether it is visible; with
+    /// `keep_shapes`, each visible one's `Shape` for the backward.
+    fn project_all(&mut self, g: &HostGaussians, view: &View, keep_shapes: bool) {
         let n = g.len();
         let mut splats = std::mem::take(&mut self.splats);
         let mut shapes = std::mem::take(&mut self.shapes);
@@ -430,10 +432,13 @@ impl CpuRasterizer {
             .zip(visible.par_iter_mut())
             .enumerate()
             .for_each(|(i, (((s, shape), rect), vis))| {
-                // A culled Gaussian's shape is left as it was: nothing reads it.
+                // A culled Gaussian's shape is left as it was, and every one after a display
+                // render: nothing reads them.
                 *s = match project(view, &this.params(g, i)) {
                     Some((splat, sh)) => {
-                        *shape = sh;
+                        if keep_shapes {
+                            *shape = sh;
+                        }
                         splat
                     }
                     None => Splat::default(),
