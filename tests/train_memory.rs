@@ -20,6 +20,10 @@ fn ctx() -> GpuContext {
 
 #[test]
 fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
+    // Its device's allocations, made while a training test measured the heap, were counted
+    // in that test's growth (70 KiB a step once, against the 13 KiB the CPU backend reads
+    // alone).
+    let _one_at_a_time = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     let ctx = ctx();
     let a: Vec<f32> = (0..1000).map(|i| i as f32 * 0.5).collect();
     let b: Vec<f32> = (0..37).map(|i| -(i as f32)).collect();
@@ -45,7 +49,7 @@ fn a_kept_staging_buffer_reads_what_a_one_off_read_reads_and_allocates_once() {
     );
 }
 
-/// The heap is the process's: the tests that train run one at a time, so that one's
+/// The heap is the process's: this file's tests run one at a time, so that one's
 /// allocations are not counted in another's growth.
 static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
