@@ -225,6 +225,22 @@ pub fn load<V: Simd>(s: &[f32], at: usize) -> V {
     V::from_array(a)
 }
 
+/// The `k` (< `V::N`) floats of `s` from `at`, in the first lanes, the others zero: a
+/// slice's tail short of a vector.
+#[inline(always)]
+pub fn load_part<V: Simd>(s: &[f32], at: usize, k: usize) -> V {
+    let mut a = V::Array::default();
+    a.as_mut()[..k].copy_from_slice(&s[at..at + k]);
+    V::from_array(a)
+}
+
+/// Writes the first `k` lanes of `v` into the floats of `s` from `at` (`load_part`'s
+/// inverse).
+#[inline(always)]
+pub fn store_part<V: Simd>(s: &mut [f32], at: usize, k: usize, v: V) {
+    s[at..at + k].copy_from_slice(&v.to_array().as_ref()[..k]);
+}
+
 /// Writes `v` into the `V::N` floats of `s` from `at`.
 #[inline(always)]
 pub fn store<V: Simd>(s: &mut [f32], at: usize, v: V) {

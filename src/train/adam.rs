@@ -14,7 +14,7 @@ pub struct Adam {
 
 use rayon::prelude::*;
 
-use crate::simd::{self, load, on_kernel_lanes, store, Lane, Simd};
+use crate::simd::{self, load, load_part, on_kernel_lanes, store, store_part, Lane, Simd};
 use crate::splat::gather_rows;
 
 const B1: f32 = 0.9;
@@ -102,9 +102,9 @@ fn update_lanes<L: Simd>(
             c1,
             c2,
         );
-        p[i..].copy_from_slice(&pi.to_array().as_ref()[..k]);
-        m[i..].copy_from_slice(&mi.to_array().as_ref()[..k]);
-        v[i..].copy_from_slice(&vi.to_array().as_ref()[..k]);
+        store_part(p, i, k, pi);
+        store_part(m, i, k, mi);
+        store_part(v, i, k, vi);
     }
 }
 
@@ -118,14 +118,6 @@ fn update_vector<L: Simd>(p: L, m: L, v: L, g: L, lr: L, c1: f32, c2: f32) -> (L
     let v = sp(B2) * v + sp(1.0 - B2) * g * g;
     let step = lr * (m / sp(c1)) / ((v / sp(c2)).sqrt() + sp(EPS));
     (p - step, m, v)
-}
-
-/// The `k` (< `L::N`) floats of `s` from `at`, in the first lanes, the others zero.
-#[inline(always)]
-fn load_part<L: Simd>(s: &[f32], at: usize, k: usize) -> L {
-    let mut a = L::Array::default();
-    a.as_mut()[..k].copy_from_slice(&s[at..at + k]);
-    L::from_array(a)
 }
 
 /// One task's share of a step: whole items of `width` floats, of which the first `cols` are
