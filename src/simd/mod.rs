@@ -100,6 +100,18 @@ pub trait Simd:
     fn mul_add(self, a: Self, b: Self) -> Self {
         self * a + b
     }
+    /// The `k` (< `N`) floats of `s` from `at` in the first lanes, the others zero.
+    #[inline(always)]
+    fn load_part(s: &[f32], at: usize, k: usize) -> Self {
+        let mut a = Self::Array::default();
+        a.as_mut()[..k].copy_from_slice(&s[at..at + k]);
+        Self::from_array(a)
+    }
+    /// Writes the first `k` (< `N`) lanes into the floats of `s` from `at`.
+    #[inline(always)]
+    fn store_part(self, s: &mut [f32], at: usize, k: usize) {
+        s[at..at + k].copy_from_slice(&self.to_array().as_ref()[..k]);
+    }
 }
 
 /// `Simd` for `wide`'s vectors, each method its own.
@@ -229,16 +241,14 @@ pub fn load<V: Simd>(s: &[f32], at: usize) -> V {
 /// slice's tail short of a vector.
 #[inline(always)]
 pub fn load_part<V: Simd>(s: &[f32], at: usize, k: usize) -> V {
-    let mut a = V::Array::default();
-    a.as_mut()[..k].copy_from_slice(&s[at..at + k]);
-    V::from_array(a)
+    V::load_part(s, at, k)
 }
 
 /// Writes the first `k` lanes of `v` into the floats of `s` from `at` (`load_part`'s
 /// inverse).
 #[inline(always)]
 pub fn store_part<V: Simd>(s: &mut [f32], at: usize, k: usize, v: V) {
-    s[at..at + k].copy_from_slice(&v.to_array().as_ref()[..k]);
+    v.store_part(s, at, k)
 }
 
 /// Writes `v` into the `V::N` floats of `s` from `at`.
@@ -390,5 +400,50 @@ mod tests {
         let l = LANES as usize;
         assert_eq!(&out[3..3 + l], &src[3..3 + l]);
         assert_eq!(out[2], 0.0);
+    }
+
+    /// A slice's tail in part of a vector: `k` floats read into the first lanes (the rest
+    /// zero), `k` written back and not one more, at the end of the slice too, on every width
+    /// this CPU runs (the masked moves of `X8` and `X16`, the copy of the others).
+    #[test]
+    fn partial_loads_and_stores_touch_k_floats() {
+        fn check<V: Simd>() {
+            for k in 0..V::N {
+                let src: Vec<f32> = (0..k + 5).map(|i| i as f32 + 1.0).collect();
+                let at = 5;
+                let v = V::load_part(&src, at, k);
+                let a = v.to_array();
+                assert_eq!(&a.as_ref()[..k], &src[at..], "{} lanes, k {k}", V::N);
+                assert!(
+                    a.as_ref()[k..].iter().all(|&x| x == 0.0),
+                    "{} lanes, k {k}",
+                    V::N
+                );
+                let mut out = vec![-1.0; k + 5];
+                (v + V::ONE).store_part(&mut out, at, k);
+                assert!(out[..at].iter().all(|&x| x == -1.0));
+                let want: Vec<f32> = src[at..].iter().map(|x| x + 1.0).collect();
+                assert_eq!(&out[at..], &want[..], "{} lanes, k {k}", V::N);
+            }
+        }
+        check::<wide::f32x4>();
+        check::<Lane>();
+        let eight = avx2(check::<X8>);
+        let sixteen = avx512(check::<X16>);
+        if eight.is_none() || sixteen.is_none() {
+            eprintln!(
+                "NOT TESTED: X8 {} X16 {} (this CPU lacks their instructions)",
+                if eight.is_some() {
+                    "tested,"
+                } else {
+                    "not tested,"
+                },
+                if sixteen.is_some() {
+                    "tested"
+                } else {
+                    "not tested"
+                }
+            );
+        }
     }
 }

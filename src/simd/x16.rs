@@ -221,6 +221,21 @@ mod avx512 {
         fn mul_add(self, a: X16, b: X16) -> X16 {
             X16(op!(_mm512_fmadd_ps(self.0, a.0, b.0)))
         }
+        // Masked: a copy through an array was a call to memcpy per tail (Adam's three SH
+        // colours an item at degree 0).
+        #[inline(always)]
+        fn load_part(s: &[f32], at: usize, k: usize) -> X16 {
+            let s = &s[at..at + k];
+            let mask = ((1u32 << k.min(16)) - 1) as __mmask16;
+            // The mask covers at most the slice's k floats: masked-off lanes are not read.
+            X16(op!(_mm512_maskz_loadu_ps(mask, s.as_ptr())))
+        }
+        #[inline(always)]
+        fn store_part(self, s: &mut [f32], at: usize, k: usize) {
+            let s = &mut s[at..at + k];
+            let mask = ((1u32 << k.min(16)) - 1) as __mmask16;
+            op!(_mm512_mask_storeu_ps(s.as_mut_ptr(), mask, self.0))
+        }
         #[inline(always)]
         fn pow2_of_shifted(self) -> X16 {
             let bits = op!(_mm512_add_epi32(

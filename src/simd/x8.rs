@@ -39,6 +39,15 @@ mod avx {
     vector_ops!(X8: add _mm256_add_ps, sub _mm256_sub_ps, mul _mm256_mul_ps, div _mm256_div_ps,
         and _mm256_and_ps, xor _mm256_xor_ps, splat _mm256_set1_ps, ones _mm256_castsi256_ps(_mm256_set1_epi32(-1)));
 
+    /// The mask of the first `k` lanes (sign bits set), for the masked moves.
+    #[inline(always)]
+    fn first_lanes(k: usize) -> __m256i {
+        op!(_mm256_cmpgt_epi32(
+            _mm256_set1_epi32(k.min(8) as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)
+        ))
+    }
+
     impl X8 {
         #[inline(always)]
         fn sign_bits(self) -> u32 {
@@ -147,6 +156,18 @@ mod avx {
         #[inline(always)]
         fn mul_add(self, a: X8, b: X8) -> X8 {
             X8(op!(_mm256_fmadd_ps(self.0, a.0, b.0)))
+        }
+        // Masked, as `X16`'s.
+        #[inline(always)]
+        fn load_part(s: &[f32], at: usize, k: usize) -> X8 {
+            let s = &s[at..at + k];
+            // The mask covers at most the slice's k floats: masked-off lanes are not read.
+            X8(op!(_mm256_maskload_ps(s.as_ptr(), first_lanes(k))))
+        }
+        #[inline(always)]
+        fn store_part(self, s: &mut [f32], at: usize, k: usize) {
+            let s = &mut s[at..at + k];
+            op!(_mm256_maskstore_ps(s.as_mut_ptr(), first_lanes(k), self.0))
         }
         #[inline(always)]
         fn pow2_of_shifted(self) -> X8 {
