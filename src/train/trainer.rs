@@ -551,8 +551,17 @@ impl Trainer {
             .render(&self.host, &self.views[v].camera, &opts)
     }
 
-    /// One iteration (see the module documentation).
+    /// One iteration (see the module documentation), run on a thread of the rayon pool.
+    ///
+    /// Why on the pool: called from outside it, each of the step's parallel passes is a job
+    /// injected into the pool while this thread sleeps until the job ends, two thread wakes a
+    /// pass in which nothing computes; on a pool thread a pass is a fork the other threads
+    /// steal from.
     pub fn step(&mut self) -> Result<StepStats, TrainError> {
+        rayon::scope(|_| self.step_here())
+    }
+
+    fn step_here(&mut self) -> Result<StepStats, TrainError> {
         let it = self.iteration;
         let stage = self.stage();
         let v = self.view_at(it);
