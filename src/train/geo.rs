@@ -11,9 +11,11 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::geo_lanes::{self, LaneInputs};
 use super::topo::PlaneGrad;
 use crate::model::geometry::{pixel_centre_at, Plane, MIN_DEPTH_M, PARALLEL_EPS};
 use crate::scene::Camera;
+use crate::simd::{self, on_kernel_lanes, Lane};
 use crate::splat::IMAGE_CHANNELS;
 
 /// Plane depth of every pixel (0 where the pixel has no plane or the plane is behind).
@@ -101,6 +103,9 @@ pub struct GeoLoss {
 /// Why the outlier rule: L1's gradient is a sign, and Adam normalises the plane's gradient, so
 /// any net imbalance of signs moves a plane at its full rate. Boundary pixels, where the
 /// rendered depth blends a nearer or farther surface, are such an imbalance.
+///
+/// Pass 2 runs in f32 lanes (`geo_lanes`); `geo_loss_reference` is the same loss in f64 a
+/// pixel at a time, which tests hold the lanes to.
 #[allow(clippy::too_many_arguments)]
 pub fn geo_loss(
     cam: &Camera,
@@ -112,6 +117,77 @@ pub fn geo_loss(
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
 ) -> GeoLoss {
+    let input = GeoInput {
+        cam,
+        plane_of_pixel,
+        planes,
+        image,
+        params,
+        scale,
+    };
+    geo_loss_in(
+        &input,
+        Pass2::Lanes(simd::widest_lanes()),
+        upstream,
+        plane_grads,
+    )
+}
+
+/// `geo_loss` with pass 2 in f64, one pixel at a time: the reference.
+#[allow(clippy::too_many_arguments)]
+pub fn geo_loss_reference(
+    cam: &Camera,
+    plane_of_pixel: &[i32],
+    planes: &[Plane],
+    image: &[f32],
+    params: &GeoParams,
+    scale: f32,
+    upstream: &mut [f32],
+    plane_grads: &mut [PlaneGrad],
+) -> GeoLoss {
+    let input = GeoInput {
+        cam,
+        plane_of_pixel,
+        planes,
+        image,
+        params,
+        scale,
+    };
+    geo_loss_in(&input, Pass2::Reference, upstream, plane_grads)
+}
+
+/// `geo_loss`'s inputs but the buffers it writes.
+pub(super) struct GeoInput<'a> {
+    pub cam: &'a Camera,
+    pub plane_of_pixel: &'a [i32],
+    pub planes: &'a [Plane],
+    pub image: &'a [f32],
+    pub params: &'a GeoParams,
+    pub scale: f32,
+}
+
+/// How pass 2 runs: in lanes of a width (`simd::widest_lanes` or narrower), or the f64
+/// reference.
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Pass2 {
+    Lanes(usize),
+    Reference,
+}
+
+pub(super) fn geo_loss_in(
+    input: &GeoInput,
+    pass2: Pass2,
+    upstream: &mut [f32],
+    plane_grads: &mut [PlaneGrad],
+) -> GeoLoss {
+    let &GeoInput {
+        cam,
+        plane_of_pixel,
+        planes,
+        image,
+        params,
+        scale,
+    } = input;
     let w = cam.intrinsics.width as usize;
     let c = cam.center();
     // Per plane: n . C + d and the normal in camera axes, so that a pixel's ray (camera z 1)
@@ -225,6 +301,7 @@ pub fn geo_loss(
                 scale,
                 ray_x,
                 ray_y,
+                pass2,
             },
             upstream,
             plane_grads,
@@ -239,12 +316,12 @@ pub fn geo_loss(
 /// A pixel that takes part in L_geo: its index and column and row, its plane depth and
 /// 1 / (n_cam . r_cam) of its ray.
 #[derive(Clone, Copy, Debug)]
-struct GeoPixel {
-    i: u32,
-    x: u32,
-    y: u32,
-    t: f64,
-    inv_den: f64,
+pub(super) struct GeoPixel {
+    pub i: u32,
+    pub x: u32,
+    pub y: u32,
+    pub t: f64,
+    pub inv_den: f64,
 }
 
 /// Pass 1's findings in one chunk of `GEO_CHUNK` image pixels.
@@ -286,18 +363,19 @@ struct GeoPass<'a> {
     scale: f32,
     ray_x: &'a [f64],
     ray_y: &'a [f64],
+    pass2: Pass2,
 }
 
 /// One plane's share of a chunk of pass 2: with w = dL/dD_pi / (n . r) at each pixel, the
 /// depth term's gradient to n is -w X = -w C - R^T (w t r_cam), summed here as sum w and
 /// sum w t r_cam (camera axes) and turned into world axes once per plane.
 #[derive(Clone, Copy, Default)]
-struct PlaneSums {
-    w: f64,
-    wtr: DVec3,
+pub(super) struct PlaneSums {
+    pub w: f64,
+    pub wtr: DVec3,
     /// The normal term's gradient to n (world axes) and the gradient to d.
-    n: DVec3,
-    d: f64,
+    pub n: DVec3,
+    pub d: f64,
 }
 
 /// Zeroes the channels after RGB of each pixel of `upstream` ([..][8]).
@@ -332,6 +410,26 @@ fn accumulate(
         Huber::new(params.huber_normal),
     );
     let inv = 1.0 / pixels as f64;
+    let normals: Vec<[f32; 3]> = planes.iter().map(|p| p.normal.as_vec3().into()).collect();
+    let limits: Vec<f32> = medians
+        .iter()
+        .map(|m| (params.outlier_factor * m) as f32)
+        .collect();
+    let lanes = LaneInputs {
+        image,
+        plane_of_pixel: g.plane_of_pixel,
+        normals: &normals,
+        limits: &limits,
+        outlier_floor: params.outlier_floor as f32,
+        depth_weight: params.depth_weight,
+        normal_weight: params.normal_weight,
+        inv: inv as f32,
+        scale,
+        huber_depth: params.huber_depth as f32,
+        huber_normal: params.huber_normal as f32,
+        ray_x: g.ray_x,
+        ray_y: g.ray_y,
+    };
     // Pass 1's chunks, each with its own stretch of `upstream`, its partial sums and plane
     // gradients, added in chunk order: the same bits on any number of threads.
     let partial: Vec<(f64, f64, f64, usize, Vec<PlaneSums>)> = upstream
@@ -340,13 +438,21 @@ fn accumulate(
         .enumerate()
         .map(|(k, (upstream, part))| {
             let first = k * GEO_CHUNK * IMAGE_CHANNELS;
+            let mut sums = vec![PlaneSums::default(); planes.len()];
+            if let Pass2::Lanes(width) = g.pass2 {
+                let (sd, sn, sl, outliers) = on_kernel_lanes!(
+                    width,
+                    Lane,
+                    geo_lanes::chunk(&lanes, &part.px, first, upstream, &mut sums)
+                );
+                return (sd, sn, sl, outliers, sums);
+            }
             // Each pixel's channels after RGB written once, in pixel order: the gradient where
             // it takes part, zeros between (the caller's fill of the whole buffer was one
             // thread writing 10 MB at 640x480, and the sums' read-modify-writes missed cache).
             let mut cleared = 0;
             let (mut sd, mut sn, mut sl) = (0.0f64, 0.0f64, 0.0f64);
             let mut outliers = 0;
-            let mut sums = vec![PlaneSums::default(); planes.len()];
             for q in &part.px {
                 let (i, t) = (q.i as usize, q.t);
                 let p = g.plane_of_pixel[i] as usize;

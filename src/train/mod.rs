@@ -13,6 +13,7 @@ pub mod config;
 mod densify;
 pub mod geo;
 pub mod geo_gpu;
+mod geo_lanes;
 pub mod image_loss;
 pub mod image_loss_cpu;
 pub mod image_loss_gpu;
