@@ -5,8 +5,9 @@
 //! dD_pi/dn = -X / (n . r) (X the ray's point on the plane) and dD_pi/dd = -1 / (n . r).
 //! N_pi is n flipped toward the camera, as the rasterizer flips the rendered normals; the
 //! rendered normal is divided by the rendered alpha first, as the depth is.
-//! This is the CPU reference (f64); the trainer runs the same loss on the GPU (`geo_gpu`), and
-//! tests hold the two together.
+//! On the CPU its pass 2 runs in f32 lanes (`geo_lanes`) beside the f64 reference it is tested
+//! against; the trainer runs the same loss on the GPU (`geo_gpu`), and tests hold the two
+//! together.
 
 use glam::DVec3;
 use rayon::prelude::*;
