@@ -203,63 +203,193 @@ pub(super) fn kernels(
         rayon::current_num_threads()
     ));
     let [p, b, t, bt, bs, bp] = phases.map(ms);
-    // L_rgb alone on the default kernel's last render against the view's photo: the losses
-    // stage less it is L_geo and the step's own preparation.
-    let image = rasters[default.unwrap_or(kinds.len() - 1)].image();
-    let target: Vec<f32> = dataset.views[0]
-        .image
-        .as_raw()
-        .iter()
-        .map(|&c| c as f32 / 255.0)
-        .collect();
-    let mut rgb_loss = crate::train::image_loss_cpu::CpuRgbLoss::new();
+    let d = default.unwrap_or(kinds.len() - 1);
+    let image = rasters[d].image().to_vec();
+    let losses = LossInputs::new(dataset, init, &image)?;
     let mut up = vec![0.0; image.len()];
-    let mut rgb = f64::INFINITY;
-    let (w, h) = (k.width as usize, k.height as usize);
-    let ssim_weight = TrainConfig::default().ssim_weight;
+    let (mut rgb, mut geo) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..7 {
-        let c = Instant::now();
-        rgb_loss.run(image, &target, w, h, ssim_weight, None, &mut up);
-        rgb = rgb.min(c.elapsed().as_secs_f64());
+        let [r, g] = losses.run(&image, &mut up);
+        (rgb, geo) = (rgb.min(r), geo.min(g));
     }
-    // L_geo alone on the same render, with initialization's labels and planes of the view.
-    let geo = init
-        .views
-        .iter()
-        .find(|v| v.view == 0 && v.skipped.is_none())
-        .map(|v| v.plane_labels())
-        .filter(|labels| labels.len() == w * h)
-        .map(|labels| {
-            let planes: Vec<crate::model::geometry::Plane> = init
-                .planes
-                .iter()
-                .map(|p| crate::model::geometry::Plane::new(p.plane.normal.normalize(), p.plane.d))
-                .collect();
-            let params = TrainConfig::default().geo_params();
-            let mut plane_grads = vec![crate::train::topo::PlaneGrad::default(); planes.len()];
-            let mut best = f64::INFINITY;
-            for _ in 0..7 {
-                let c = Instant::now();
-                crate::train::geo::geo_loss(
-                    &cam,
-                    &labels,
-                    &planes,
-                    image,
-                    &params,
-                    1.0,
-                    &mut up,
-                    &mut plane_grads,
-                );
-                best = best.min(c.elapsed().as_secs_f64());
-            }
-            format!(", L_geo alone {:.1} ms", ms(best))
-        })
-        .unwrap_or_default();
+    let geo = if losses.geo.is_some() {
+        format!(", L_geo alone {:.1} ms", ms(geo))
+    } else {
+        String::new()
+    };
     lines.push(format!(
         "  {scene}: the default kernel's phases (best of 7 each): forward = projection {p:.1} + \
          depth sort and binning {b:.1} + tiles {t:.1} ms; backward = tiles {bt:.1} + sums per \
          Gaussian {bs:.1} + projection's chain rule {bp:.1} ms; L_rgb alone {:.1} ms{geo}",
         ms(rgb)
     ));
+    lines.push(thread_scaling(
+        scene,
+        &mut rasters[d],
+        &g,
+        &cam,
+        &opts,
+        &upstream,
+        &losses,
+    )?);
     Ok(())
+}
+
+/// What L_rgb and L_geo alone read: the view's photo, and initialization's labels and planes
+/// of the view (no L_geo where it has none).
+struct LossInputs {
+    target: Vec<f32>,
+    w: usize,
+    h: usize,
+    cam: crate::scene::Camera,
+    geo: Option<(Vec<i32>, Vec<crate::model::geometry::Plane>)>,
+}
+
+impl LossInputs {
+    fn new(
+        dataset: &crate::scene::Dataset,
+        init: &crate::init::InitResult,
+        image: &[f32],
+    ) -> anyhow::Result<Self> {
+        let view = &dataset.views[0];
+        let k = view.camera.intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        anyhow::ensure!(image.len() >= w * h, "the render is smaller than the view");
+        let target = view
+            .image
+            .as_raw()
+            .iter()
+            .map(|&c| c as f32 / 255.0)
+            .collect();
+        let geo = init
+            .views
+            .iter()
+            .find(|v| v.view == 0 && v.skipped.is_none())
+            .map(|v| v.plane_labels())
+            .filter(|labels| labels.len() == w * h)
+            .map(|labels| {
+                let planes = init
+                    .planes
+                    .iter()
+                    .map(|p| {
+                        crate::model::geometry::Plane::new(p.plane.normal.normalize(), p.plane.d)
+                    })
+                    .collect();
+                (labels, planes)
+            });
+        Ok(LossInputs {
+            target,
+            w,
+            h,
+            cam: view.camera,
+            geo,
+        })
+    }
+
+    /// Seconds of one L_rgb and one L_geo (0 without L_geo) on `image`.
+    fn run(&self, image: &[f32], up: &mut [f32]) -> [f64; 2] {
+        let ssim_weight = TrainConfig::default().ssim_weight;
+        let mut rgb_loss = crate::train::image_loss_cpu::CpuRgbLoss::new();
+        let c = Instant::now();
+        rgb_loss.run(image, &self.target, self.w, self.h, ssim_weight, None, up);
+        let rgb = c.elapsed().as_secs_f64();
+        let Some((labels, planes)) = &self.geo else {
+            return [rgb, 0.0];
+        };
+        let params = TrainConfig::default().geo_params();
+        let mut plane_grads = vec![crate::train::topo::PlaneGrad::default(); planes.len()];
+        let c = Instant::now();
+        crate::train::geo::geo_loss(
+            &self.cam,
+            labels,
+            planes,
+            image,
+            &params,
+            1.0,
+            up,
+            &mut plane_grads,
+        );
+        [rgb, c.elapsed().as_secs_f64()]
+    }
+}
+
+/// Each phase of a step's pixel work on one rayon thread against all of the pool's, best of
+/// 7 each, alternated: which parts scale with the threads and which do not (both run inside
+/// their pool, as `Trainer::step` does).
+fn thread_scaling(
+    scene: &str,
+    r: &mut crate::splat::CpuRasterizer,
+    g: &crate::splat::HostGaussians,
+    cam: &crate::scene::Camera,
+    opts: &RenderOptions,
+    upstream: &[f32],
+    losses: &LossInputs,
+) -> anyhow::Result<String> {
+    let threads = rayon::current_num_threads();
+    if threads < 2 {
+        return Ok(format!(
+            "  {scene}: one rayon thread: no thread scaling to measure"
+        ));
+    }
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut grads = crate::splat::HostGrads::default();
+    let mut up = vec![0.0; upstream.len()];
+    let mut once = || -> anyhow::Result<[f64; 8]> {
+        r.forward(g, cam, opts)?;
+        r.backward(g, upstream, &mut grads)?;
+        let p = r.phase_times();
+        let [rgb, geo] = losses.run(r.image(), &mut up);
+        Ok([
+            p.project,
+            p.bin,
+            p.tiles,
+            p.back_tiles,
+            p.back_sums,
+            p.back_project,
+            rgb,
+            geo,
+        ])
+    };
+    let mut best = [[f64::INFINITY; 8]; 2];
+    for _ in 0..7 {
+        let single = one.install(&mut once)?;
+        let all = rayon::scope(|_| once())?;
+        for (b, v) in best.iter_mut().zip([single, all]) {
+            for (b, v) in b.iter_mut().zip(v) {
+                *b = b.min(v);
+            }
+        }
+    }
+    let names = [
+        "projection",
+        "sort and binning",
+        "tiles",
+        "backward tiles",
+        "sums",
+        "chain rule",
+        "L_rgb",
+        "L_geo",
+    ];
+    let parts: Vec<String> = names
+        .iter()
+        .zip(best[0].iter().zip(&best[1]))
+        .filter(|(_, (one, _))| **one > 0.0)
+        .map(|(n, (one, all))| {
+            format!(
+                "{n} {:.2} / {:.2} ms x{:.2}",
+                1e3 * one,
+                1e3 * all,
+                one / all
+            )
+        })
+        .collect();
+    let (one, all) = (best[0].iter().sum::<f64>(), best[1].iter().sum::<f64>());
+    Ok(format!(
+        "  {scene}: one thread / {threads} (best of 7 each, alternated): {}; together {:.1} / \
+         {:.1} ms x{:.2}",
+        parts.join(", "),
+        1e3 * one,
+        1e3 * all,
+        one / all
+    ))
 }
