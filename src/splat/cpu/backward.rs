@@ -169,7 +169,7 @@ impl CpuRasterizer {
             .zip(densify_count.par_iter_mut())
             .enumerate()
             .map(|(i, (((((((m, q), s), o), c), nrm), dn), dc))| {
-                if !self.visible[i] {
+                if self.visible[i] == 0 {
                     // Culled: every gradient is zero.
                     *m = [0.0; 3];
                     *q = [0.0; 4];

@@ -139,9 +139,11 @@ pub struct CpuRasterizer {
     splats: Vec<Splat>,
     /// What the chain rule reads again of each visible Gaussian's projection.
     shapes: Vec<Shape>,
-    /// Each Gaussian's tile rectangle [x0, y0, x1, y1) (empty when culled) and visibility.
+    /// Each Gaussian's tile rectangle [x0, y0, x1, y1) (empty when culled), and its splat's
+    /// depth bits where it is visible, 0 where not (a visible depth is over the near plane,
+    /// which is positive): the binning's keys without a read of the 80-byte splats.
     rects: Vec<[u32; 4]>,
-    visible: Vec<bool>,
+    visible: Vec<u32>,
     /// (depth bits << 32 | Gaussian id) of the visible Gaussians, sorted.
     depth_order: Vec<u64>,
     /// The depth sort's other buffer.
@@ -149,7 +151,7 @@ pub struct CpuRasterizer {
     /// Tile t's splats are `isect[tile_start[t]..tile_start[t + 1]]`, front to back.
     tile_start: Vec<u32>,
     isect: Vec<u32>,
-    /// The binning's next free slot per tile.
+    /// The binning's next free slot per tile, a row of tiles for each part of the depth order.
     cursor: Vec<u32>,
     /// Gaussian i's intersections are `isect` slots `isect_of[gauss_start[i]..gauss_start[i + 1]]`,
     /// in tile order: the backward sums them in that order.
@@ -423,7 +425,7 @@ impl CpuRasterizer {
         splats.resize(n, Splat::default());
         shapes.resize(n, Shape::default());
         rects.resize(n, [0; 4]);
-        visible.resize(n, false);
+        visible.resize(n, 0);
         let this = &*self;
         splats
             .par_iter_mut()
@@ -443,8 +445,12 @@ impl CpuRasterizer {
                     }
                     None => Splat::default(),
                 };
-                *vis = s.visible();
-                *rect = if *vis { view.tile_rect(s) } else { [0; 4] };
+                (*vis, *rect) = if s.visible() {
+                    // At least 1: a depth of +0 (a near plane at 0) is still visible.
+                    (s.depth.to_bits().max(1), view.tile_rect(s))
+                } else {
+                    (0, [0; 4])
+                };
             });
         self.splats = splats;
         self.shapes = shapes;
