@@ -151,16 +151,7 @@ pub(super) fn kernels(
             b[1] = b[1].min(c.elapsed().as_secs_f64());
             pairs = r.last_pairs();
             if Some(i) == default {
-                let p = r.phase_times();
-                let now = [
-                    p.project,
-                    p.bin,
-                    p.tiles,
-                    p.back_tiles,
-                    p.back_sums,
-                    p.back_project,
-                ];
-                for (b, v) in phases.iter_mut().zip(now) {
+                for (b, v) in phases.iter_mut().zip(phase_array(r.phase_times())) {
                     *b = b.min(v);
                 }
             }
@@ -337,18 +328,9 @@ fn thread_scaling(
     let mut once = || -> anyhow::Result<[f64; 8]> {
         r.forward(g, cam, opts)?;
         r.backward(g, upstream, &mut grads)?;
-        let p = r.phase_times();
+        let [p, b, t, bt, bs, bp] = phase_array(r.phase_times());
         let [rgb, geo] = losses.run(r.image(), &mut up);
-        Ok([
-            p.project,
-            p.bin,
-            p.tiles,
-            p.back_tiles,
-            p.back_sums,
-            p.back_project,
-            rgb,
-            geo,
-        ])
+        Ok([p, b, t, bt, bs, bp, rgb, geo])
     };
     let mut best = [[f64::INFINITY; 8]; 2];
     for _ in 0..7 {
@@ -392,4 +374,16 @@ fn thread_scaling(
         1e3 * all,
         one / all
     ))
+}
+
+/// The phases in the order the bench prints them.
+fn phase_array(p: crate::splat::PhaseTimes) -> [f64; 6] {
+    [
+        p.project,
+        p.bin,
+        p.tiles,
+        p.back_tiles,
+        p.back_sums,
+        p.back_project,
+    ]
 }

@@ -105,7 +105,7 @@ pub struct GeoLoss {
 /// any net imbalance of signs moves a plane at its full rate. Boundary pixels, where the
 /// rendered depth blends a nearer or farther surface, are such an imbalance.
 ///
-/// Pass 2 runs in f32 lanes (`geo_lanes`); `geo_loss_reference` is the same loss in f64 a
+/// Pass 2 runs in f32 lanes (`geo_lanes`); `Pass2::Reference` is the same pass in f64 a
 /// pixel at a time, which tests hold the lanes to.
 #[allow(clippy::too_many_arguments)]
 pub fn geo_loss(
@@ -134,29 +134,6 @@ pub fn geo_loss(
     )
 }
 
-/// `geo_loss` with pass 2 in f64, one pixel at a time: the reference.
-#[allow(clippy::too_many_arguments)]
-pub fn geo_loss_reference(
-    cam: &Camera,
-    plane_of_pixel: &[i32],
-    planes: &[Plane],
-    image: &[f32],
-    params: &GeoParams,
-    scale: f32,
-    upstream: &mut [f32],
-    plane_grads: &mut [PlaneGrad],
-) -> GeoLoss {
-    let input = GeoInput {
-        cam,
-        plane_of_pixel,
-        planes,
-        image,
-        params,
-        scale,
-    };
-    geo_loss_in(&input, Pass2::Reference, upstream, plane_grads)
-}
-
 /// `geo_loss`'s inputs but the buffers it writes.
 pub(super) struct GeoInput<'a> {
     pub cam: &'a Camera,
@@ -172,6 +149,8 @@ pub(super) struct GeoInput<'a> {
 #[derive(Clone, Copy, PartialEq)]
 pub(super) enum Pass2 {
     Lanes(usize),
+    /// Only the tests run it (`geo_lanes::tests`): the trainer runs the lanes.
+    #[cfg_attr(not(test), allow(dead_code))]
     Reference,
 }
 
