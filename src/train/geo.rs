@@ -118,30 +118,17 @@ pub fn geo_loss(
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
 ) -> GeoLoss {
-    let input = GeoInput {
+    geo_loss_in(
         cam,
         plane_of_pixel,
         planes,
         image,
         params,
         scale,
-    };
-    geo_loss_in(
-        &input,
         Pass2::Lanes(simd::widest_lanes()),
         upstream,
         plane_grads,
     )
-}
-
-/// `geo_loss`'s inputs but the buffers it writes.
-pub(super) struct GeoInput<'a> {
-    pub cam: &'a Camera,
-    pub plane_of_pixel: &'a [i32],
-    pub planes: &'a [Plane],
-    pub image: &'a [f32],
-    pub params: &'a GeoParams,
-    pub scale: f32,
 }
 
 /// How pass 2 runs: in lanes of a width (`simd::widest_lanes` or narrower), or the f64
@@ -154,20 +141,19 @@ pub(super) enum Pass2 {
     Reference,
 }
 
+/// `geo_loss` with pass 2 run as `pass2` says.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn geo_loss_in(
-    input: &GeoInput,
+    cam: &Camera,
+    plane_of_pixel: &[i32],
+    planes: &[Plane],
+    image: &[f32],
+    params: &GeoParams,
+    scale: f32,
     pass2: Pass2,
     upstream: &mut [f32],
     plane_grads: &mut [PlaneGrad],
 ) -> GeoLoss {
-    let &GeoInput {
-        cam,
-        plane_of_pixel,
-        planes,
-        image,
-        params,
-        scale,
-    } = input;
     let w = cam.intrinsics.width as usize;
     let c = cam.center();
     // Per plane: n . C + d and the normal in camera axes, so that a pixel's ray (camera z 1)

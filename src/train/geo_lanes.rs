@@ -182,7 +182,7 @@ pub(super) fn chunk<L: Simd>(
 mod tests {
     use glam::DVec3;
 
-    use super::super::geo::{geo_loss_in, plane_depth, GeoInput, GeoParams, Pass2};
+    use super::super::geo::{geo_loss_in, plane_depth, GeoParams, Pass2};
     use super::super::topo::PlaneGrad;
     use crate::model::geometry::Plane;
     use crate::scene::{Camera, Intrinsics};
@@ -262,17 +262,11 @@ mod tests {
             huber_normal: 0.05,
         };
         let run = |pass2| {
-            let input = GeoInput {
-                cam: &cam,
-                plane_of_pixel: &labels,
-                planes: &planes,
-                image: &image,
-                params: &params,
-                scale: 0.7,
-            };
             let mut up: Vec<f32> = (0..image.len()).map(|i| i as f32).collect();
             let mut g = vec![PlaneGrad::default(); planes.len()];
-            let l = geo_loss_in(&input, pass2, &mut up, &mut g);
+            let l = geo_loss_in(
+                &cam, &labels, &planes, &image, &params, 0.7, pass2, &mut up, &mut g,
+            );
             (l, up, g)
         };
         let (want, want_up, want_g) = run(Pass2::Reference);
