@@ -320,11 +320,25 @@ fn step_until(
     what: &str,
     done: impl Fn(&TopoApp) -> bool,
 ) -> usize {
+    frames_until(h, timeout, what, false, done)
+}
+
+/// `step_until`, with the user moving the view in every frame when `moving`.
+fn frames_until(
+    h: &mut Harness<'static, TopoApp>,
+    timeout: Duration,
+    what: &str,
+    moving: bool,
+    done: impl Fn(&TopoApp) -> bool,
+) -> usize {
     let start = Instant::now();
     let mut frames = 0;
     while !done(h.state()) {
         assert!(h.state().error().is_none(), "{:?}", h.state().error());
         assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        if moving {
+            h.state_mut().view_state().interacted();
+        }
         h.step();
         frames += 1;
         std::thread::sleep(Duration::from_millis(10));
@@ -465,16 +479,24 @@ fn after_iterations_assembly_and_the_panels_use_the_trained_planes() {
 #[test]
 fn while_training_frames_keep_coming_and_pause_stops_the_iterations() {
     let mut h = harness("demo", SIZE);
+    // Frames are not tied to iterations: many pass while a few steps run. A step on the CPU
+    // can take less time than a headless frame, and then a UI that waited for each step
+    // would also show one frame an iteration; so the user moves the view all along with
+    // training's share at its least, and the trainer rests nine times each step's length
+    // after it, which only a UI that does not wait on the trainer fills with frames.
+    h.state_mut()
+        .apply(UiAction::Optimize(OptimizeAction::SetTrainShare(0.1)));
     h.get_by_label("Start").click();
-    step_until(&mut h, Duration::from_secs(600), "the first step", |a| {
+    let long = Duration::from_secs(600);
+    frames_until(&mut h, long, "the first step", true, |a| {
         a.training().iteration >= 1
     });
-    // Frames are not tied to iterations: many pass while a few steps run.
     let it0 = h.state().training().iteration;
-    let frames = step_until(&mut h, Duration::from_secs(600), "two more steps", |a| {
-        a.training().iteration >= it0 + 2
+    let frames = frames_until(&mut h, long, "three more steps", true, |a| {
+        a.training().iteration >= it0 + 3
     });
     let advanced = h.state().training().iteration - it0;
+    eprintln!("{frames} frames while {advanced} iterations ran");
     assert!(
         frames > advanced as usize,
         "only {frames} frames while {advanced} iterations ran"
@@ -484,7 +506,7 @@ fn while_training_frames_keep_coming_and_pause_stops_the_iterations() {
         a.training().state == RunState::Paused
     });
     let paused = h.state().training().iteration;
-    assert!(paused >= it0 + 2);
+    assert!(paused >= it0 + 3);
     for _ in 0..40 {
         h.step();
         std::thread::sleep(Duration::from_millis(50));
