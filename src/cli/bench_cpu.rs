@@ -226,6 +226,73 @@ pub(super) fn kernels(
     Ok(())
 }
 
+/// Whole training steps on a one-thread pool against the whole pool, in one run: a trainer
+/// steps through the schedule, each step on one pool or the other in the order ABBA (so that
+/// densification, every tenth step, falls on both), and each pool's steps are averaged, in
+/// all and per stage. Whole `reconstruct` runs on one and on all threads drift with the
+/// machine between runs (this one's it/s moves by half within minutes); steps interleaved
+/// in one run share its moments.
+pub(super) fn step_scaling(
+    label: &str,
+    dataset: &crate::scene::Dataset,
+    init: &crate::init::InitResult,
+    config: &TrainConfig,
+) -> anyhow::Result<String> {
+    let threads = rayon::current_num_threads();
+    if threads < 2 {
+        return Ok(format!(
+            "  {label}: one rayon thread: no whole-step thread scaling to measure"
+        ));
+    }
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut t = Trainer::new(None, dataset, init, config.clone())?;
+    // Per pool: steps, seconds, and seconds per stage (render, losses, backward, update,
+    // structure).
+    let mut sums = [(0u32, 0.0f64, [0.0f64; 5]); 2];
+    while !t.done() {
+        let k = usize::from(matches!(t.iteration() % 4, 1 | 2));
+        let c = Instant::now();
+        let s = if k == 0 {
+            one.install(|| t.step())?
+        } else {
+            t.step()?
+        };
+        let e = c.elapsed().as_secs_f64();
+        let m = &s.timings;
+        let sum = &mut sums[k];
+        sum.0 += 1;
+        sum.1 += e;
+        for (a, v) in sum
+            .2
+            .iter_mut()
+            .zip([m.render, m.losses, m.backward, m.update, m.structure])
+        {
+            *a += v;
+        }
+    }
+    anyhow::ensure!(t.all_finite(), "training produced a non-finite parameter");
+    let per = |k: usize| {
+        let (n, secs, stages) = sums[k];
+        let n = n.max(1) as f64;
+        (1e3 * secs / n, stages.map(|v| 1e3 * v / n))
+    };
+    let ((a, sa), (b, sb)) = (per(0), per(1));
+    let names = ["render", "losses", "backward", "update", "structure"];
+    let stages: Vec<String> = names
+        .iter()
+        .zip(sa.iter().zip(&sb))
+        .map(|(n, (x, y))| format!("{n} {x:.2} / {y:.2} x{:.2}", x / y.max(1e-12)))
+        .collect();
+    Ok(format!(
+        "  {label}: whole training steps on one thread / {threads}, interleaved ABBA in one run \
+         of {} + {} steps: {a:.2} / {b:.2} ms a step x{:.2} ({})",
+        sums[0].0,
+        sums[1].0,
+        a / b.max(1e-12),
+        stages.join(", ")
+    ))
+}
+
 /// What L_rgb and L_geo alone read: the view's photo, and initialization's labels and planes
 /// of the view (no L_geo where it has none).
 struct LossInputs {

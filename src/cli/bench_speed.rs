@@ -232,6 +232,9 @@ fn measure_backend(
     lines.push(row(&label, &t, &plain, Some(&profiled), px));
     if device == Device::Cpu {
         lines.push(super::bench_cpu::bounds(&label, &t, &profiled, px));
+        lines.push(super::bench_cpu::step_scaling(
+            &label, dataset, init, &config,
+        )?);
     }
     let it_s = plain.steps as f64 / plain.seconds.max(1e-9);
     match device {
