@@ -231,7 +231,8 @@ pub(super) fn kernels(
 /// densification, every tenth step, falls on both), and each pool's steps are averaged, in
 /// all and per stage. Whole `reconstruct` runs on one and on all threads drift with the
 /// machine between runs (this one's it/s moves by half within minutes); steps interleaved
-/// in one run share its moments.
+/// in one run share its moments. They pay what whole runs do not: each switch of pool finds
+/// the step's data in the other core's cache, and the pool's sleeping threads to wake.
 pub(super) fn step_scaling(
     label: &str,
     dataset: &crate::scene::Dataset,
