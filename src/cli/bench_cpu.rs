@@ -239,13 +239,9 @@ pub(super) fn step_scaling(
     init: &crate::init::InitResult,
     config: &TrainConfig,
 ) -> anyhow::Result<String> {
-    let threads = rayon::current_num_threads();
-    if threads < 2 {
-        return Ok(format!(
-            "  {label}: one rayon thread: no whole-step thread scaling to measure"
-        ));
-    }
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let Some((one, threads)) = one_thread_pool()? else {
+        return Ok(format!("  {label}: one rayon thread: no thread scaling"));
+    };
     let mut t = Trainer::new(None, dataset, init, config.clone())?;
     // Per pool: steps, seconds, and seconds per stage (render, losses, backward, update,
     // structure).
@@ -384,13 +380,9 @@ fn thread_scaling(
     upstream: &[f32],
     losses: &LossInputs,
 ) -> anyhow::Result<String> {
-    let threads = rayon::current_num_threads();
-    if threads < 2 {
-        return Ok(format!(
-            "  {scene}: one rayon thread: no thread scaling to measure"
-        ));
-    }
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let Some((one, threads)) = one_thread_pool()? else {
+        return Ok(format!("  {scene}: one rayon thread: no thread scaling"));
+    };
     let mut grads = crate::splat::HostGrads::default();
     let mut up = vec![0.0; upstream.len()];
     let mut once = || -> anyhow::Result<[f64; 8]> {
@@ -442,6 +434,19 @@ fn thread_scaling(
         1e3 * all,
         one / all
     ))
+}
+
+/// A pool of one thread to time against the current pool, and the current pool's threads;
+/// None where it has one thread only.
+fn one_thread_pool() -> anyhow::Result<Option<(rayon::ThreadPool, usize)>> {
+    let threads = rayon::current_num_threads();
+    if threads < 2 {
+        return Ok(None);
+    }
+    Ok(Some((
+        rayon::ThreadPoolBuilder::new().num_threads(1).build()?,
+        threads,
+    )))
 }
 
 /// The phases in the order the bench prints them.
