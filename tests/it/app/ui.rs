@@ -483,7 +483,8 @@ fn while_training_frames_keep_coming_and_pause_stops_the_iterations() {
     // can take less time than a headless frame, and then a UI that waited for each step
     // would also show one frame an iteration; so the user moves the view all along with
     // training's share at its least, and the trainer rests nine times each step's length
-    // after it, which only a UI that does not wait on the trainer fills with frames.
+    // after it (200 ms at most), which only a UI that does not wait on the trainer fills
+    // with frames.
     h.state_mut()
         .apply(UiAction::Optimize(OptimizeAction::SetTrainShare(0.1)));
     h.get_by_label("Start").click();
