@@ -196,7 +196,7 @@ pub(super) fn kernels(
     let [p, b, t, bt, bs, bp] = phases.map(ms);
     let d = default.unwrap_or(kinds.len() - 1);
     let image = rasters[d].image().to_vec();
-    let losses = LossInputs::new(dataset, init, &image)?;
+    let mut losses = LossInputs::new(dataset, init, &image)?;
     let mut up = vec![0.0; image.len()];
     let (mut rgb, mut geo) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..7 {
@@ -221,7 +221,7 @@ pub(super) fn kernels(
         &cam,
         &opts,
         &upstream,
-        &losses,
+        &mut losses,
     )?);
     Ok(())
 }
@@ -298,6 +298,8 @@ struct LossInputs {
     h: usize,
     cam: crate::scene::Camera,
     geo: Option<(Vec<i32>, Vec<crate::model::geometry::Plane>)>,
+    /// Kept between runs, as the trainer keeps it (its band rows are made once).
+    rgb_loss: crate::train::image_loss_cpu::CpuRgbLoss,
 }
 
 impl LossInputs {
@@ -338,15 +340,16 @@ impl LossInputs {
             h,
             cam: view.camera,
             geo,
+            rgb_loss: crate::train::image_loss_cpu::CpuRgbLoss::new(),
         })
     }
 
     /// Seconds of one L_rgb and one L_geo (0 without L_geo) on `image`.
-    fn run(&self, image: &[f32], up: &mut [f32]) -> [f64; 2] {
+    fn run(&mut self, image: &[f32], up: &mut [f32]) -> [f64; 2] {
         let ssim_weight = TrainConfig::default().ssim_weight;
-        let mut rgb_loss = crate::train::image_loss_cpu::CpuRgbLoss::new();
         let c = Instant::now();
-        rgb_loss.run(image, &self.target, self.w, self.h, ssim_weight, None, up);
+        self.rgb_loss
+            .run(image, &self.target, self.w, self.h, ssim_weight, None, up);
         let rgb = c.elapsed().as_secs_f64();
         let Some((labels, planes)) = &self.geo else {
             return [rgb, 0.0];
@@ -378,7 +381,7 @@ fn thread_scaling(
     cam: &crate::scene::Camera,
     opts: &RenderOptions,
     upstream: &[f32],
-    losses: &LossInputs,
+    losses: &mut LossInputs,
 ) -> anyhow::Result<String> {
     let Some((one, threads)) = one_thread_pool()? else {
         return Ok(format!("  {scene}: one rayon thread: no thread scaling"));
