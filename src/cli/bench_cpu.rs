@@ -298,8 +298,9 @@ struct LossInputs {
     h: usize,
     cam: crate::scene::Camera,
     geo: Option<(Vec<i32>, Vec<crate::model::geometry::Plane>)>,
-    /// Kept between runs, as the trainer keeps it (its band rows are made once).
+    /// Kept between runs, as the trainer keeps them (their buffers are made once).
     rgb_loss: crate::train::image_loss_cpu::CpuRgbLoss,
+    geo_scratch: crate::train::geo::GeoScratch,
 }
 
 impl LossInputs {
@@ -341,6 +342,7 @@ impl LossInputs {
             cam: view.camera,
             geo,
             rgb_loss: crate::train::image_loss_cpu::CpuRgbLoss::new(),
+            geo_scratch: Default::default(),
         })
     }
 
@@ -358,6 +360,7 @@ impl LossInputs {
         let mut plane_grads = vec![crate::train::topo::PlaneGrad::default(); planes.len()];
         let c = Instant::now();
         crate::train::geo::geo_loss(
+            &mut self.geo_scratch,
             &self.cam,
             labels,
             planes,

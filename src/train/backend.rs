@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 
 use super::config::{Device, LossDevice};
-use super::geo::{geo_loss, GeoParams};
+use super::geo::{geo_loss, GeoParams, GeoScratch};
 use super::geo_gpu::GpuGeoLoss;
 use super::image_loss_cpu::CpuRgbLoss;
 use super::image_loss_gpu::GpuRgbLoss;
@@ -36,6 +36,8 @@ pub(super) struct GpuBackend {
     pub upstream: wgpu::Buffer,
     pub rgb_loss: GpuRgbLoss,
     pub geo_loss: GpuGeoLoss,
+    /// L_geo's buffers where it runs on the CPU.
+    pub geo_scratch: GeoScratch,
     /// Where L_geo runs (`TrainConfig::geo_device` resolved against the adapter).
     pub geo_on_gpu: bool,
     /// The last forward's image, where the losses read it.
@@ -55,6 +57,7 @@ pub(super) struct CpuBackend {
     /// statistics in it accumulate across steps.
     pub grads: HostGrads,
     pub rgb_loss: CpuRgbLoss,
+    pub geo_scratch: GeoScratch,
 }
 
 pub(super) enum Backend {
@@ -102,6 +105,7 @@ impl Backend {
                     upstream: Vec::new(),
                     grads: HostGrads::default(),
                     rgb_loss: CpuRgbLoss::new(),
+                    geo_scratch: GeoScratch::default(),
                 })))
             }
         };
@@ -117,6 +121,7 @@ impl Backend {
             raster: Rasterizer::new(&ctx),
             rgb_loss: GpuRgbLoss::new(&ctx),
             geo_loss: GpuGeoLoss::new(&ctx),
+            geo_scratch: GeoScratch::default(),
             geo_on_gpu: match config.geo_device {
                 LossDevice::Gpu => true,
                 LossDevice::Cpu => false,
@@ -313,6 +318,7 @@ impl CpuBackend {
         self.upstream.resize(image.len(), 0.0);
         if let Some(params) = &input.geo {
             let g = geo_loss(
+                &mut self.geo_scratch,
                 input.camera,
                 input.labels,
                 input.planes,

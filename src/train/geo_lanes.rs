@@ -265,7 +265,16 @@ mod tests {
             let mut up: Vec<f32> = (0..image.len()).map(|i| i as f32).collect();
             let mut g = vec![PlaneGrad::default(); planes.len()];
             let l = geo_loss_in(
-                &cam, &labels, &planes, &image, &params, 0.7, pass2, &mut up, &mut g,
+                &mut Default::default(),
+                &cam,
+                &labels,
+                &planes,
+                &image,
+                &params,
+                0.7,
+                pass2,
+                &mut up,
+                &mut g,
             );
             (l, up, g)
         };

@@ -59,6 +59,7 @@ impl GpuBackend {
             )?);
             let mut upstream = vec![0.0f32; image.len()];
             geo = Some(geo_loss(
+                &mut self.geo_scratch,
                 cam,
                 input.labels,
                 input.planes,

@@ -12,7 +12,7 @@ use topogs::gpu::{read_buffer, GpuContext, GpuOptions};
 use topogs::model::geometry::Plane;
 use topogs::scene::{Camera, Intrinsics};
 use topogs::splat::IMAGE_CHANNELS;
-use topogs::train::geo::{geo_loss, GeoParams};
+use topogs::train::geo::{geo_loss, GeoParams, GeoScratch};
 use topogs::train::geo_gpu::GpuGeoLoss;
 use topogs::train::topo::PlaneGrad;
 
@@ -109,6 +109,7 @@ fn check(ctx: &GpuContext, w: u32, h: u32, seed: u64) {
     let mut up_cpu = vec![0.0f32; v.image.len()];
     let mut g_cpu = vec![PlaneGrad::default(); v.planes.len()];
     let cpu = geo_loss(
+        &mut GeoScratch::default(),
         &v.cam,
         &v.labels,
         &v.planes,
