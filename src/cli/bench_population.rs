@@ -70,18 +70,35 @@ impl PopulationTable {
             "Table 2 over {n} rooms, {which}: each row's mean, beneath it the standard \
              deviation and the lowest-highest room"
         );
-        let _ = writeln!(s, "{}", self.header);
-        for (row, rooms) in &self.rows {
+        // Labels as wide as the longest ("ours render only (16)" is past Table 2's 20).
+        let labels: Vec<String> = self
+            .rows
+            .iter()
+            .map(|(row, rooms)| format!("{row} ({})", rooms.len()))
+            .collect();
+        let w = labels
+            .iter()
+            .map(|l| l.len() + 1)
+            .max()
+            .unwrap_or(0)
+            .max(20);
+        let columns: Vec<&str> = self.header.split_whitespace().skip(1).collect();
+        let _ = write!(s, "{:<w$}", "Method");
+        for c in &columns {
+            let _ = write!(s, " {c:>8}");
+        }
+        s.push('\n');
+        for ((_, rooms), label) in self.rows.iter().zip(&labels) {
             let column = |c: usize| rooms.iter().map(|(_, v)| v[c]).collect::<Vec<f64>>();
             let Some(columns) = rooms.first().map(|r| r.1.len()) else {
                 continue;
             };
-            let _ = write!(s, "{:<20}", format!("{row} ({})", rooms.len()));
+            let _ = write!(s, "{label:<w$}");
             for c in 0..columns {
                 let _ = write!(s, " {:>8.3}", mean(column(c)));
             }
             s.push('\n');
-            let _ = write!(s, "{:<20}", "  sd, range");
+            let _ = write!(s, "{:<w$}", "  sd, range");
             for c in 0..columns {
                 let v = column(c);
                 let spread = sd(&v);
@@ -99,11 +116,6 @@ impl PopulationTable {
             "\nRoom by room, {which}: the first row minus the second, mean over the rooms, and \
              in how many rooms the first scored at least as much"
         );
-        let _ = write!(s, "{:<22}", "");
-        for c in self.header.split_whitespace().skip(1) {
-            let _ = write!(s, " {c:>11}");
-        }
-        s.push('\n');
         let names: Vec<&str> = self.rows.iter().map(|r| r.0.as_str()).collect();
         let mut pairs: Vec<(&str, &str)> = names
             .iter()
@@ -116,11 +128,22 @@ impl PopulationTable {
                 .filter(|&&r| r != INIT && r != OURS)
                 .map(|&r| (OURS, r)),
         );
+        let pw = pairs
+            .iter()
+            .map(|(a, b)| a.len() + b.len() + 4)
+            .max()
+            .unwrap_or(0)
+            .max(22);
+        let _ = write!(s, "{:<pw$}", "");
+        for c in &columns {
+            let _ = write!(s, " {c:>11}");
+        }
+        s.push('\n');
         for (a, b) in pairs {
             let Some((cols, n)) = self.paired(a, b) else {
                 continue;
             };
-            let _ = write!(s, "{:<22}", format!("{a} - {b}"));
+            let _ = write!(s, "{:<pw$}", format!("{a} - {b}"));
             for (diff, at_least) in cols {
                 let _ = write!(s, " {:>11}", format!("{} {at_least}/{n}", signed(diff)));
             }
@@ -206,5 +229,31 @@ mod tests {
             "{line}"
         );
         assert!(s.lines().any(|l| l.starts_with("w/o Topo - init")), "{s}");
+    }
+
+    #[test]
+    fn a_long_row_name_widens_the_labels_and_the_columns_stay_in_line() {
+        let mut t = PopulationTable::default();
+        let h = "Method                 V@0.05     E@0.05";
+        for row in ["init", "ours", "ours render only s12"] {
+            t.push(h, "r1", row, vec![0.5, 0.25]);
+        }
+        let s = t.render("observed truth");
+        let lines: Vec<&str> = s.lines().collect();
+        let table: Vec<&&str> = lines
+            .iter()
+            .filter(|l| l.starts_with("Method") || l.contains(" (1) "))
+            .collect();
+        assert_eq!(table.len(), 4, "{s}");
+        assert!(table.iter().all(|l| l.len() == table[0].len()), "{s}");
+        let pairs: Vec<&&str> = lines.iter().filter(|l| l.contains(" - ")).collect();
+        let head = lines
+            .iter()
+            .find(|l| l.trim_start().starts_with("V@0.05"))
+            .unwrap();
+        assert!(
+            pairs.len() == 3 && pairs.iter().all(|l| l.len() == head.len()),
+            "{s}"
+        );
     }
 }
