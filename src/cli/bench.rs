@@ -2,7 +2,8 @@
 //! reconstruct, assemble and evaluate, and print the paper's Table 1 and Table 2 with seconds
 //! per stage, each table twice: against the observed truth (what the views see) and against
 //! all of it. Rows per scene: "init" (the initial planes assembled), "ours" (trained with
-//! every loss) and with `--ablate` "w/o Topo" and "w/o Geom", all from the same seed.
+//! every loss) and with `--ablate` "w/o Topo" and "w/o Geom", all from the same seed; with
+//! `--gap-closing-rows` and `--fuse-rows`, each training also assembled another way.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -59,6 +60,13 @@ pub struct BenchArgs {
     /// see what closing the unobserved corners changes.
     #[arg(long)]
     pub gap_closing_rows: bool,
+    /// Also score every trained row re-observed with a part of the rule that keeps
+    /// initialization's evidence left out, from the same training: rows "... no restore"
+    /// (a plane the renders lost keeps no region of initialization's pixels), "... no
+    /// prefer" (the renders' boundary pixels kept where initialization saw the pair too),
+    /// "... neither", and "... render only" (no evidence kept: the renders' structure alone).
+    #[arg(long)]
+    pub fuse_rows: bool,
     /// The structure the trained rows are assembled from (as `reconstruct --observe`): what
     /// the trained Gaussians render, or initialization's labels.
     #[arg(long, value_enum, default_value_t = crate::observe::Observe::Trained)]
@@ -144,6 +152,27 @@ impl Tables {
     }
 }
 
+/// `--fuse-rows`' re-observations of one training: (row suffix, the rule).
+fn fuse_variants(
+    base: &crate::observe::FuseParams,
+) -> Vec<(&'static str, crate::observe::FuseParams)> {
+    let with = |restore_lost, prefer_init, enabled| crate::observe::FuseParams {
+        restore_lost,
+        prefer_init,
+        enabled,
+        ..base.clone()
+    };
+    vec![
+        ("no restore", with(false, base.prefer_init, true)),
+        ("no prefer", with(base.restore_lost, false, true)),
+        ("neither", with(false, false, true)),
+        (
+            "render only",
+            with(base.restore_lost, base.prefer_init, false),
+        ),
+    ]
+}
+
 /// The reconstructions a bench trains per scene: (row label, L_topo, L_geo).
 fn variants(args: &BenchArgs) -> Vec<(&'static str, bool, bool)> {
     let mut v = Vec::new();
@@ -171,6 +200,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         super::bench_population::expand(&args.scenes)?
     };
+    anyhow::ensure!(
+        !args.fuse_rows || args.observe == crate::observe::Observe::Trained,
+        "--fuse-rows varies how the renders are re-observed: it needs --observe trained"
+    );
     let structure =
         super::reconstruct::structure(args.observe, args.topo_observe, args.merge.params()?);
     let base = match &args.train_params {
@@ -330,6 +363,26 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                     &open(&planes, structure)?.model,
                     String::new(),
                 )?;
+            }
+            if args.fuse_rows {
+                for (suffix, fuse) in fuse_variants(&structure.fuse) {
+                    let t = Instant::now();
+                    let variant = crate::pipeline::Structure {
+                        fuse,
+                        ..structure.clone()
+                    };
+                    let (asm, _) =
+                        crate::pipeline::assemble_trained(&run.trainer, &dataset, &init, &variant)?;
+                    add_row(
+                        &format!("{row} {suffix}"),
+                        Some(seed),
+                        &asm.model,
+                        format!(
+                            "re-observe and assemble {:>6.2} s",
+                            t.elapsed().as_secs_f64()
+                        ),
+                    )?;
+                }
             }
         }
         all.insert(spec.name.clone(), serde_json::Value::Object(rows));
