@@ -170,115 +170,113 @@ pub(super) fn geo_loss_in(
         .iter()
         .map(|p| (p.signed_distance(c), cam.rotation * p.normal))
         .collect();
-    {
-        let GeoScratch {
-            parts,
+    let GeoScratch {
+        parts,
+        ray_x,
+        ray_y,
+    } = scratch;
+    // The rays' camera x by column and y by row (`Camera::ray_camera`'s formula), so
+    // that no pixel divides.
+    let rows = plane_of_pixel.len().div_ceil(w.max(1));
+    ray_x.clear();
+    ray_x.extend((0..w).map(|x| cam.ray_camera(pixel_centre_at(x, w)).x));
+    ray_y.clear();
+    ray_y.extend((0..rows).map(|y| cam.ray_camera(pixel_centre_at(y * w, w)).y));
+    let (ray_x, ray_y) = (&ray_x[..], &ray_y[..]);
+    parts.resize_with(plane_of_pixel.len().div_ceil(GEO_CHUNK), GeoPart::default);
+    // Pass 1: which pixels have a plane in front and a rendered surface, with their
+    // plane depth; each chunk's residuals grouped by plane for the medians.
+    plane_of_pixel
+        .par_chunks(GEO_CHUNK)
+        .zip(parts.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, (labels, part))| {
+            part.px.clear();
+            part.start.clear();
+            part.start.resize(planes.len() + 1, 0);
+            let first = k * GEO_CHUNK;
+            let (mut x, mut y) = (first % w, first / w);
+            for (o, &p) in labels.iter().enumerate() {
+                let (px_x, px_y) = (x, y);
+                x += 1;
+                if x == w {
+                    (x, y) = (0, y + 1);
+                }
+                let i = first + o;
+                let alpha = image[i * IMAGE_CHANNELS + 7];
+                if p < 0 || alpha.is_nan() || alpha <= 0.05 {
+                    continue;
+                }
+                let (sd, n_cam) = per_plane[p as usize];
+                let r_cam = DVec3::new(ray_x[px_x], ray_y[px_y], 1.0);
+                let denom = n_cam.dot(r_cam);
+                if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
+                    continue;
+                }
+                let t = -sd / denom;
+                if t.is_finite() && t > MIN_DEPTH_M {
+                    part.start[p as usize + 1] += 1;
+                    part.px.push(GeoPixel {
+                        i: i as u32,
+                        x: px_x as u32,
+                        y: px_y as u32,
+                        t,
+                        inv_den: 1.0 / denom,
+                    });
+                }
+            }
+            for p in 0..planes.len() {
+                part.start[p + 1] += part.start[p];
+            }
+            part.next.clear();
+            part.next.extend_from_slice(&part.start[..planes.len()]);
+            part.residuals.clear();
+            part.residuals.resize(part.px.len(), 0.0);
+            for g in &part.px {
+                let p = plane_of_pixel[g.i as usize] as usize;
+                let d = image[g.i as usize * IMAGE_CHANNELS + 3] as f64;
+                part.residuals[part.next[p]] = (d - g.t).abs();
+                part.next[p] += 1;
+            }
+        });
+    // Each plane's median apart, its residuals gathered from the chunks (the median does
+    // not depend on their order).
+    let parts = &parts[..];
+    let medians: Vec<f64> = (0..planes.len())
+        .into_par_iter()
+        .map_init(Vec::new, |r: &mut Vec<f64>, p| {
+            r.clear();
+            for part in parts {
+                r.extend_from_slice(&part.residuals[part.start[p]..part.start[p + 1]]);
+            }
+            if r.is_empty() {
+                return 0.0;
+            }
+            let k = r.len() / 2;
+            *r.select_nth_unstable_by(k, f64::total_cmp).1
+        })
+        .collect();
+    // Pixels past the labels (none when they cover the image) take no part.
+    if let Some(rest) = upstream.get_mut(parts.len() * GEO_CHUNK * IMAGE_CHANNELS..) {
+        clear_after_rgb(rest);
+    }
+    accumulate(
+        &GeoPass {
+            cam,
+            plane_of_pixel,
+            planes,
+            image,
+            params,
+            scale,
             ray_x,
             ray_y,
-        } = scratch;
-        // The rays' camera x by column and y by row (`Camera::ray_camera`'s formula), so
-        // that no pixel divides.
-        let rows = plane_of_pixel.len().div_ceil(w.max(1));
-        ray_x.clear();
-        ray_x.extend((0..w).map(|x| cam.ray_camera(pixel_centre_at(x, w)).x));
-        ray_y.clear();
-        ray_y.extend((0..rows).map(|y| cam.ray_camera(pixel_centre_at(y * w, w)).y));
-        let (ray_x, ray_y) = (&ray_x[..], &ray_y[..]);
-        parts.resize_with(plane_of_pixel.len().div_ceil(GEO_CHUNK), GeoPart::default);
-        // Pass 1: which pixels have a plane in front and a rendered surface, with their
-        // plane depth; each chunk's residuals grouped by plane for the medians.
-        plane_of_pixel
-            .par_chunks(GEO_CHUNK)
-            .zip(parts.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, (labels, part))| {
-                part.px.clear();
-                part.start.clear();
-                part.start.resize(planes.len() + 1, 0);
-                let first = k * GEO_CHUNK;
-                let (mut x, mut y) = (first % w, first / w);
-                for (o, &p) in labels.iter().enumerate() {
-                    let (px_x, px_y) = (x, y);
-                    x += 1;
-                    if x == w {
-                        (x, y) = (0, y + 1);
-                    }
-                    let i = first + o;
-                    let alpha = image[i * IMAGE_CHANNELS + 7];
-                    if p < 0 || alpha.is_nan() || alpha <= 0.05 {
-                        continue;
-                    }
-                    let (sd, n_cam) = per_plane[p as usize];
-                    let r_cam = DVec3::new(ray_x[px_x], ray_y[px_y], 1.0);
-                    let denom = n_cam.dot(r_cam);
-                    if denom.is_nan() || denom.abs() <= PARALLEL_EPS {
-                        continue;
-                    }
-                    let t = -sd / denom;
-                    if t.is_finite() && t > MIN_DEPTH_M {
-                        part.start[p as usize + 1] += 1;
-                        part.px.push(GeoPixel {
-                            i: i as u32,
-                            x: px_x as u32,
-                            y: px_y as u32,
-                            t,
-                            inv_den: 1.0 / denom,
-                        });
-                    }
-                }
-                for p in 0..planes.len() {
-                    part.start[p + 1] += part.start[p];
-                }
-                part.next.clear();
-                part.next.extend_from_slice(&part.start[..planes.len()]);
-                part.residuals.clear();
-                part.residuals.resize(part.px.len(), 0.0);
-                for g in &part.px {
-                    let p = plane_of_pixel[g.i as usize] as usize;
-                    let d = image[g.i as usize * IMAGE_CHANNELS + 3] as f64;
-                    part.residuals[part.next[p]] = (d - g.t).abs();
-                    part.next[p] += 1;
-                }
-            });
-        // Each plane's median apart, its residuals gathered from the chunks (the median does
-        // not depend on their order).
-        let parts = &parts[..];
-        let medians: Vec<f64> = (0..planes.len())
-            .into_par_iter()
-            .map_init(Vec::new, |r: &mut Vec<f64>, p| {
-                r.clear();
-                for part in parts {
-                    r.extend_from_slice(&part.residuals[part.start[p]..part.start[p + 1]]);
-                }
-                if r.is_empty() {
-                    return 0.0;
-                }
-                let k = r.len() / 2;
-                *r.select_nth_unstable_by(k, f64::total_cmp).1
-            })
-            .collect();
-        // Pixels past the labels (none when they cover the image) take no part.
-        if let Some(rest) = upstream.get_mut(parts.len() * GEO_CHUNK * IMAGE_CHANNELS..) {
-            clear_after_rgb(rest);
-        }
-        accumulate(
-            &GeoPass {
-                cam,
-                plane_of_pixel,
-                planes,
-                image,
-                params,
-                scale,
-                ray_x,
-                ray_y,
-                pass2,
-            },
-            upstream,
-            plane_grads,
-            parts,
-            &medians,
-        )
-    }
+            pass2,
+        },
+        upstream,
+        plane_grads,
+        parts,
+        &medians,
+    )
 }
 
 /// A pixel that takes part in L_geo: its index and column and row, its plane depth and
