@@ -36,8 +36,11 @@ pub(super) struct GpuBackend {
     pub upstream: wgpu::Buffer,
     pub rgb_loss: GpuRgbLoss,
     pub geo_loss: GpuGeoLoss,
-    /// L_geo's buffers where it runs on the CPU.
+    /// L_geo's buffers where it runs on the CPU, and its image gradient there: L_geo writes
+    /// every channel after RGB of each pixel, and the RGB stay zero (L_rgb writes them on the
+    /// device), so it is kept, not made zeroed each step.
     pub geo_scratch: GeoScratch,
+    pub geo_upstream: Vec<f32>,
     /// Where L_geo runs (`TrainConfig::geo_device` resolved against the adapter).
     pub geo_on_gpu: bool,
     /// The last forward's image, where the losses read it.
@@ -122,6 +125,7 @@ impl Backend {
             rgb_loss: GpuRgbLoss::new(&ctx),
             geo_loss: GpuGeoLoss::new(&ctx),
             geo_scratch: GeoScratch::default(),
+            geo_upstream: Vec::new(),
             geo_on_gpu: match config.geo_device {
                 LossDevice::Gpu => true,
                 LossDevice::Cpu => false,

@@ -57,7 +57,7 @@ impl GpuBackend {
                 0,
                 (4 * IMAGE_CHANNELS * w * h) as u64,
             )?);
-            let mut upstream = vec![0.0f32; image.len()];
+            self.geo_upstream.resize(image.len(), 0.0);
             geo = Some(geo_loss(
                 &mut self.geo_scratch,
                 cam,
@@ -66,12 +66,14 @@ impl GpuBackend {
                 &image,
                 params,
                 1.0,
-                &mut upstream,
+                &mut self.geo_upstream,
                 plane_grads,
             ));
-            self.ctx
-                .queue
-                .write_buffer(&self.upstream, 0, bytemuck::cast_slice(&upstream));
+            self.ctx.queue.write_buffer(
+                &self.upstream,
+                0,
+                bytemuck::cast_slice(&self.geo_upstream),
+            );
         }
         if let Some(weights) = input.weights {
             self.rgb_loss.set_weights(&self.ctx, Some(weights));
